@@ -1,0 +1,22 @@
+"""The cost function (13) and its per-direction parts.
+
+    J = (Q1 e)^T (Q1 e),   Q1 = [[q1, q2, 0, 0], [0, 0, q3, q4]]                (13)
+
+so J = J1 + J2 with J1 = (q1 e1 + q2 ė1)², J2 = (q3 e2 + q4 ė2)² (Sec. II-B).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def cost_terms(q, error) -> np.ndarray:
+    """[J1, J2] for weights q = (q1..q4) and e = [e1, ė1, e2, ė2] [m², with q in 1 and s]."""
+    s1 = q[0] * error[0] + q[1] * error[1]
+    s2 = q[2] * error[2] + q[3] * error[3]
+    return np.array([s1 * s1, s2 * s2])
+
+
+def cost(q, error) -> float:
+    """Global J of eq. (13)."""
+    return float(cost_terms(q, error).sum())

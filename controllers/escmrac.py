@@ -1,0 +1,154 @@
+"""MIMO and SISO ESC-MRAC (Sec. III-B): law (8)–(9) with PESC-tuned parameters (10)–(13).
+
+MIMO (the paper's method): all ten loops demodulate the one global J = J1 + J2 of (13), and the
+law includes the coupling terms a3, a4, a8, a9 and cross gains β2, β3, β6, β7.
+
+SISO (the baseline of [10], after Haghi & Ariyur): each direction alone. Loops j = 0..2 use J1,
+j = 5..7 use J2; the coupling terms are absent from the law (ǎ3 = ǎ4 = ǎ8 = ǎ9 = 0) and the cross
+β are zero.
+
+Sampled-data semantics: `step` reads the measurements at tick k, returns u_k (held by the plant
+over [t_k, t_k + h)) and then advances the ESC to tick k + 1.
+
+Safety: no output is ever NaN or inf. A non-finite input freezes adaptation and outputs the last
+finite u (zero before any). |u_i| ≤ u_max (optional, default ∞). When J > j_max or any |â_j| >
+a_hat_max, â is clipped to ±a_hat_max and the `alarm` bits say why (see ALARM_*).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from escmrac.controllers import presets
+from escmrac.controllers.cost import cost_terms
+from escmrac.controllers.design import demodulation_phases
+from escmrac.controllers.esc import PerturbationEsc
+from escmrac.controllers.law import PositionalPD, control, regressor, tracking_error, z_signals
+
+ALARM_COST = 1  # J above j_max
+ALARM_ESTIMATE = 2  # some |â_j| reached a_hat_max (clipped)
+ALARM_INPUT = 4  # non-finite measurement: adaptation frozen, last u held
+ALARM_SATURATED = 8  # |u_i| clipped at u_max
+
+COUPLING_INDICES = np.array([3, 4, 8, 9])
+CROSS_BETA = np.array([2, 3, 6, 7])
+
+
+@dataclass
+class ControllerOutput:
+    u: np.ndarray  # [u1, u2] in N
+    cost: float  # J = J1 + J2 of (13) in m² (with the q weights)
+    a_hat: np.ndarray  # â_0..â_9
+    alarm: int  # bitwise OR of ALARM_*
+    error: np.ndarray  # e = [e1, ė1, e2, ė2]
+
+
+def _preset(value):
+    return field(default_factory=lambda: np.array(value, float))
+
+
+@dataclass
+class EscMracSettings:
+    """All parameters of the controller, with the paper's indices (defaults: docs/choices.md)."""
+
+    h: float = 1e-3  # sampling step [s]
+    mimo: bool = True
+    omega: np.ndarray = _preset(presets.OMEGA_SIMULATION)  # ω_j [rad/s]
+    c: np.ndarray = _preset(presets.C_SIMULATION)  # c_j (units of a_j)
+    g: np.ndarray = _preset(presets.G_DEFAULT)  # g_j
+    d: np.ndarray = _preset(presets.D_DEFAULT)  # d_j [s]
+    phi: np.ndarray | None = None  # φ_j [rad]; None: design.demodulation_phases
+    a_hat_start: np.ndarray = _preset(presets.A_HAT_START_DEFAULT)
+    beta: np.ndarray = _preset(presets.BETA_DEFAULT)  # β0..β7
+    q: np.ndarray = _preset(presets.Q_DEFAULT)  # q1..q4
+    u_max: float = np.inf  # N
+    j_max: float = 1e-2  # m²
+    a_hat_max: float = 1e3
+    adapt: bool = True  # False: fixed law with ǎ = â(0) + dither
+    pd_kp: tuple = (0.0, 0.0)  # PD superposition of Sec. IV-B [N/m]
+    pd_kd: tuple = (0.0, 0.0)  # [N s/m]
+
+
+class EscMracController:
+    def __init__(self, settings: EscMracSettings | None = None, **overrides):
+        s = settings or EscMracSettings()
+        for key, value in overrides.items():
+            if not hasattr(s, key):
+                raise TypeError(f"unknown controller parameter {key!r}")
+            setattr(s, key, value)
+        self.settings = s
+        self.mimo = bool(s.mimo)
+        self.beta = np.array(s.beta, float)
+        self.q = np.array(s.q, float)
+        omega = np.array(s.omega, float)
+        phi = demodulation_phases(self.beta, self.q, omega) if s.phi is None else np.array(s.phi, float)
+        c = np.array(s.c, float)
+        a0 = np.array(s.a_hat_start, float)
+        g = np.array(s.g, float) if s.adapt else np.zeros(10)
+        self.active = np.ones(10, bool)
+        if not self.mimo:
+            self.active[COUPLING_INDICES] = False
+            self.beta[CROSS_BETA] = 0.0
+            c = np.where(self.active, c, 0.0)
+            a0 = np.where(self.active, a0, 0.0)
+            g = np.where(self.active, g, 0.0)
+        for name, arr in (("omega", omega), ("c", c), ("g", g), ("phi", phi), ("a_hat_start", a0)):
+            if arr.shape != (10,) or not np.all(np.isfinite(arr)):
+                raise ValueError(f"controller parameter {name} must be 10 finite values, got {arr!r}")
+        self.esc = PerturbationEsc(omega, c, g, s.d, phi, a0, s.h)
+        self.pd = PositionalPD(s.pd_kp, s.pd_kd)
+        self.u_max = float(s.u_max)
+        self.j_max = float(s.j_max)
+        self.a_hat_max = float(s.a_hat_max)
+        self._last_u = np.zeros(2)
+        self.alarm = 0
+
+    def _loop_costs(self, terms: np.ndarray) -> np.ndarray | float:
+        """J seen by each loop: the global J (MIMO) or its own direction's J_i (SISO)."""
+        if self.mimo:
+            return float(terms[0] + terms[1])
+        return np.where(np.arange(10) < 5, terms[0], terms[1])
+
+    def output(self, state, ref_state, ref_acc) -> ControllerOutput:
+        """Outputs at the current tick for these measurements, without advancing."""
+        return self._evaluate(state, ref_state, ref_acc)[0]
+
+    def step(self, state, ref_state, ref_acc) -> ControllerOutput:
+        """u_k etc. at tick k, then advance the ESC loops to k + 1."""
+        out, loop_cost = self._evaluate(state, ref_state, ref_acc)
+        if loop_cost is None:
+            self.esc.k += 1  # frozen adaptation, clock runs on
+        else:
+            self.esc.advance(loop_cost)
+            np.clip(self.esc.eta, -self.a_hat_max, self.a_hat_max, out=self.esc.eta)
+        self._last_u = out.u
+        self.alarm = out.alarm
+        return out
+
+    def _evaluate(self, state, ref_state, ref_acc):
+        alarm = 0
+        inputs = np.concatenate([np.asarray(state, float), np.asarray(ref_state, float), np.asarray(ref_acc, float)])
+        if not np.all(np.isfinite(inputs)):
+            a_hat = np.clip(self.esc.eta, -self.a_hat_max, self.a_hat_max)
+            return ControllerOutput(self._last_u.copy(), 0.0, a_hat, ALARM_INPUT, np.zeros(4)), None
+        e = tracking_error(state, ref_state)
+        terms = cost_terms(self.q, e)
+        j_total = float(terms[0] + terms[1])
+        loop_cost = self._loop_costs(terms)
+        if j_total > self.j_max:
+            alarm |= ALARM_COST
+        a_hat = self.esc.estimate(loop_cost)
+        if np.any(np.abs(a_hat) >= self.a_hat_max):
+            alarm |= ALARM_ESTIMATE
+            a_hat = np.clip(a_hat, -self.a_hat_max, self.a_hat_max)
+        a_check = np.where(self.active, a_hat + self.esc.dither(), 0.0)
+        v = regressor(state, z_signals(self.beta, e, ref_acc))
+        u = control(a_check, v) + self.pd(e)
+        if not np.all(np.isfinite(u)):
+            return ControllerOutput(self._last_u.copy(), min(j_total, 1e300), a_hat, alarm | ALARM_INPUT, e), None
+        if np.any(np.abs(u) > self.u_max):
+            alarm |= ALARM_SATURATED
+            u = np.clip(u, -self.u_max, self.u_max)
+        return ControllerOutput(u, j_total, a_hat, alarm, e), loop_cost

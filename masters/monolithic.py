@@ -1,0 +1,102 @@
+"""The monolithic closed loop: every component in one Python loop, no FMI.
+
+It has exactly the sampled-data semantics of the Gauss-Seidel co-simulation of the FMUs
+(`masters` orders Controller, Environment, Plant before ReferenceModel, ReferenceSignal): at tick k
+
+    r_k = r(t_k),  fe_k = f_e(x_k, ẋ_k),  u_k = controller(x_k, x*_k, ẍ*_k)
+    plant and reference model advance over [t_k, t_k + h) with u_k − fe_k and r_k held,
+
+where ẍ*_k is the reference model's acceleration at t_k with the r it held on the step before
+(r_0 at k = 0). It is the reference for the co-simulation (≤ 1e-9 m) and the fast engine of
+sweeps.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from escmrac.controllers import presets
+from escmrac.controllers.escmrac import EscMracController, EscMracSettings
+from escmrac.fmus.models.environment import LinearContact
+from escmrac.fmus.models.plant import ImpedancePlant
+from escmrac.fmus.models.reference import EngravingDemonstration, ReferenceModel
+
+
+@dataclass
+class Scenario:
+    """One closed-loop run. Times in s; models default to the paper's Sec. IV-A presets."""
+
+    stop_time: float = 20.0
+    step_size: float = 1e-3
+    controller: EscMracSettings = field(default_factory=EscMracSettings)
+    m_d: np.ndarray = field(default_factory=lambda: presets.M_D.copy())
+    k_d: np.ndarray = field(default_factory=lambda: presets.K_D.copy())
+    k_p: np.ndarray = field(default_factory=lambda: presets.K_P.copy())
+    k_e: float = presets.K_E
+    d_e: float = presets.D_E
+    a_star: np.ndarray = field(default_factory=lambda: presets.A_STAR_PAPER.copy())
+    b_star: np.ndarray = field(default_factory=lambda: presets.B_STAR_PAPER.copy())
+    prefilter: bool = True
+    signal: object = field(default_factory=EngravingDemonstration)
+    environment: object = None  # any object with .force(x, v); default LinearContact(k_e, d_e)
+
+    @property
+    def steps(self) -> int:
+        return int(round(self.stop_time / self.step_size))
+
+
+@dataclass
+class Trajectory:
+    """Samples at t_k = k h, k = 0..N (controller outputs at k = N are those it would emit)."""
+
+    time: np.ndarray
+    state: np.ndarray  # (N+1, 4) x1, ẋ1, x2, ẋ2
+    ref_state: np.ndarray  # (N+1, 4) x*
+    ref_acc: np.ndarray  # (N+1, 2)
+    r: np.ndarray  # (N+1, 2)
+    u: np.ndarray  # (N+1, 2)
+    f_e: np.ndarray  # (N+1, 2)
+    cost: np.ndarray  # (N+1,)
+    a_hat: np.ndarray  # (N+1, 10)
+    alarm: np.ndarray  # (N+1,)
+
+    @property
+    def error(self) -> np.ndarray:
+        return self.state - self.ref_state
+
+
+def simulate(scenario: Scenario | None = None) -> Trajectory:
+    sc = scenario or Scenario()
+    h, n = sc.step_size, sc.steps
+    settings = sc.controller
+    settings.h = h
+    ctrl = EscMracController(settings)
+    plant = ImpedancePlant(sc.m_d, sc.k_d, sc.k_p)
+    env = sc.environment or LinearContact(sc.k_e, sc.d_e)
+    ref = ReferenceModel(sc.a_star, sc.b_star, sc.prefilter)
+    out = {name: np.zeros(shape) for name, shape in (
+        ("state", (n + 1, 4)), ("ref_state", (n + 1, 4)), ("ref_acc", (n + 1, 2)), ("r", (n + 1, 2)),
+        ("u", (n + 1, 2)), ("f_e", (n + 1, 2)), ("cost", n + 1), ("a_hat", (n + 1, 10)), ("alarm", n + 1))}
+    r = sc.signal(0.0)
+    ref.r = r  # initialization: ẍ*_0 uses r_0
+    for k in range(n + 1):
+        r_k = sc.signal(k * h)
+        x = plant.state
+        f_e = env.force(x[[0, 2]], x[[1, 3]])
+        acc = ref.derivative()[[1, 3]]
+        c = ctrl.step(x, ref.state, acc)
+        out["state"][k] = x
+        out["ref_state"][k] = ref.state
+        out["ref_acc"][k] = acc
+        out["r"][k] = r_k
+        out["u"][k] = c.u
+        out["f_e"][k] = f_e
+        out["cost"][k] = c.cost
+        out["a_hat"][k] = c.a_hat
+        out["alarm"][k] = c.alarm
+        if k < n:
+            plant.step(c.u, f_e, h)
+            ref.step(r_k, h)
+    return Trajectory(time=np.arange(n + 1) * h, **out)

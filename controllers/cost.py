@@ -12,9 +12,11 @@ import numpy as np
 
 def cost_terms(q, error) -> np.ndarray:
     """[J1, J2] for weights q = (q1..q4) and e = [e1, ė1, e2, ė2] [m², with q in 1 and s]."""
+    # Squares of huge errors overflow to inf (no warning): callers treat inf as out of bound.
     s1 = q[0] * error[0] + q[1] * error[1]
     s2 = q[2] * error[2] + q[3] * error[3]
-    return np.array([s1 * s1, s2 * s2])
+    with np.errstate(over="ignore"):
+        return np.array([s1 * s1, s2 * s2])
 
 
 def cost(q, error) -> float:

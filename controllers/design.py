@@ -51,3 +51,38 @@ def gains_for_cost_scale(j_scale: float, rate: float = 1.0, n: int = 10) -> np.n
     if not j_scale > 0:
         raise ValueError(f"J_scale must be positive, got {j_scale!r}")
     return np.full(n, rate / j_scale)
+
+
+def averaged_rates(g, c, beta, q, omega, v_rms, a_dir=(1.0, 1.0)) -> np.ndarray:
+    """Average convergence rate λ_j [1/s] of each loop alone near the optimum.
+
+    From J ≈ s̄² + 2 s̄ s̃ with s̄ = −H_j(0) ã_j v_j / a and s̃ = |H_j(iω_j)| c_j v_j sin(ω_j t + ∠H):
+    averaging (11) with the designed φ_j gives dã_j/dt = −λ_j ã_j,
+
+        λ_j = g_j c_j |H_j(0)| |H_j(iω_j)| ⟨v_j²⟩ / a_i²,
+
+    where a_i is the inertia parameter of the loop's direction (a2 or a7). Averaging holds only
+    for λ_j well below ω_j; a loop with λ_j ≳ ω_j/10 may oscillate or diverge.
+    """
+    lam = np.empty(len(omega))
+    for j, w in enumerate(omega):
+        i = DIRECTION_OF_LOOP[j]
+        h0 = abs(path_to_cost(beta, q, i, 1e-12))
+        hw = abs(path_to_cost(beta, q, i, 1j * w))
+        lam[j] = g[j] * c[j] * h0 * hw * v_rms[j] ** 2 / a_dir[i] ** 2
+    return lam
+
+
+def gains_for_rate(rate, c, beta, q, omega, v_rms, a_dir=(1.0, 1.0)) -> np.ndarray:
+    """g_j that give each loop alone the average rate `rate` [1/s] (inverse of averaged_rates)."""
+    unit = averaged_rates(np.ones(len(omega)), c, beta, q, omega, v_rms, a_dir)
+    with np.errstate(divide="ignore"):
+        return np.where(unit > 0, np.asarray(rate, float) / unit, 0.0)
+
+
+def regressor_rms(ref_state, ref_acc) -> np.ndarray:
+    """RMS of the regressors v_j of (8) along a reference trajectory (tracking error ≈ 0, z ≈ ẍ*)."""
+    x1, v1, x2, v2 = (np.asarray(ref_state)[:, i] for i in range(4))
+    z1, z2 = np.asarray(ref_acc)[:, 0], np.asarray(ref_acc)[:, 1]
+    v = np.stack([x1, v1, z1, x2, v2, x2, v2, z2, x1, v1], axis=1)
+    return np.sqrt(np.mean(v * v, axis=0))

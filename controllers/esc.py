@@ -56,5 +56,8 @@ class PerturbationEsc:
 
     def advance(self, cost) -> None:
         """η_{k+1} = η_k − g h ξ_k and k → k + 1."""
-        self.eta = self.eta - self.g * self.h * self._demodulated(cost)
+        with np.errstate(over="ignore", invalid="ignore"):
+            eta = self.eta - self.g * self.h * self._demodulated(cost)
+        # A non-finite update (overflowing J) must never reach the estimates: keep the old η.
+        self.eta = np.where(np.isfinite(eta), eta, self.eta)
         self.k += 1

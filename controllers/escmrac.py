@@ -139,7 +139,11 @@ class EscMracController:
         loop_cost = self._loop_costs(terms)
         if j_total > self.j_max:
             alarm |= ALARM_COST
-        a_hat = self.esc.estimate(loop_cost)
+        if not np.isfinite(j_total):  # error so large that J overflows: freeze adaptation
+            j_total, loop_cost = np.finfo(float).max, None
+            a_hat = self.esc.eta.copy()
+        else:
+            a_hat = self.esc.estimate(loop_cost)
         if np.any(np.abs(a_hat) >= self.a_hat_max):
             alarm |= ALARM_ESTIMATE
             a_hat = np.clip(a_hat, -self.a_hat_max, self.a_hat_max)
@@ -147,7 +151,7 @@ class EscMracController:
         v = regressor(state, z_signals(self.beta, e, ref_acc))
         u = control(a_check, v) + self.pd(e)
         if not np.all(np.isfinite(u)):
-            return ControllerOutput(self._last_u.copy(), min(j_total, 1e300), a_hat, alarm | ALARM_INPUT, e), None
+            return ControllerOutput(self._last_u.copy(), j_total, a_hat, alarm | ALARM_INPUT, e), None
         if np.any(np.abs(u) > self.u_max):
             alarm |= ALARM_SATURATED
             u = np.clip(u, -self.u_max, self.u_max)

@@ -10,15 +10,14 @@ from __future__ import annotations
 import numpy as np
 
 
-def cost_terms(q, error) -> np.ndarray:
+def cost_terms(q, error) -> tuple[float, float]:
     """[J1, J2] for weights q = (q1..q4) and e = [e1, ė1, e2, ė2] [m², with q in 1 and s]."""
-    # Squares of huge errors overflow to inf (no warning): callers treat inf as out of bound.
+    # With Python floats a huge error squares to inf silently: callers treat inf as out of bound.
     s1 = q[0] * error[0] + q[1] * error[1]
     s2 = q[2] * error[2] + q[3] * error[3]
-    with np.errstate(over="ignore"):
-        return np.array([s1 * s1, s2 * s2])
+    return s1 * s1, s2 * s2
 
 
 def cost(q, error) -> float:
     """Global J of eq. (13)."""
-    return float(cost_terms(q, error).sum())
+    return float(sum(cost_terms(q, error)))

@@ -18,6 +18,8 @@ integer tick k (t = k h), so dithers never drift however long the run.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 
@@ -38,26 +40,53 @@ class PerturbationEsc:
         self.eta = np.array(a_hat_start, float)
         self.h = float(h)
         self.k = 0  # tick: t = k h
+        self._omega2 = np.concatenate([self.omega, self.omega])
+        self._phase2 = np.concatenate([np.zeros_like(self.phi), self.phi])
+        self._gh = self.g * self.h
+        self._gd = self.g * self.d
+        self.has_compensator_zero = bool(np.any(self._gd != 0))
+        self._signals_tick = None
+        self._n = len(self.omega)
 
     @property
     def time(self) -> float:
         return self.k * self.h
 
+    def signals(self) -> tuple[np.ndarray, np.ndarray]:
+        """(c_j sin(ω_j t_k), sin(ω_j t_k − φ_j)): dither added to â_j and demodulation (Fig. 2(b)).
+
+        Both come from one vectorised sine per tick, cached until the tick changes.
+        """
+        if self._signals_tick != self.k:
+            sines = np.sin(self._omega2 * (self.k * self.h) - self._phase2)
+            self._signals = (self.c * sines[: self._n], sines[self._n :])
+            self._signals_tick = self.k
+        return self._signals
+
     def dither(self) -> np.ndarray:
-        """c_j sin(ω_j t_k): the perturbation added to â_j (Fig. 2(b))."""
-        return self.c * np.sin(self.omega * self.time)
+        return self.signals()[0]
 
-    def estimate(self, cost) -> np.ndarray:
-        """â_k for the cost J_k (per loop; scalar broadcasts) at the current tick."""
-        return self.eta - self.g * self.d * self._demodulated(cost)
+    def demodulated(self, cost) -> np.ndarray:
+        """ξ_k = sin(ω_j t_k − φ_j) J_k (J per loop; a scalar broadcasts)."""
+        return self.signals()[1] * cost
 
-    def _demodulated(self, cost) -> np.ndarray:
-        return np.sin(self.omega * self.time - self.phi) * cost
+    def estimate(self, xi) -> np.ndarray:
+        """â_k = η_k − g d ξ_k, the output of the compensator (10)."""
+        return self.eta - self._gd * xi if self.has_compensator_zero else self.eta
 
-    def advance(self, cost) -> None:
-        """η_{k+1} = η_k − g h ξ_k and k → k + 1."""
+    def advance(self, xi, bound: float = np.inf) -> bool:
+        """η_{k+1} = η_k − g h ξ_k, clipped to ±bound, and k → k + 1.
+
+        Returns True when the bound was reached. A non-finite update (overflowing J) never
+        reaches the estimates: η is kept.
+        """
         with np.errstate(over="ignore", invalid="ignore"):
-            eta = self.eta - self.g * self.h * self._demodulated(cost)
-        # A non-finite update (overflowing J) must never reach the estimates: keep the old η.
-        self.eta = np.where(np.isfinite(eta), eta, self.eta)
+            eta = self.eta - self._gh * xi
         self.k += 1
+        peak = float(np.abs(eta).max())  # nan or inf if any entry is
+        if not math.isfinite(peak):
+            return False
+        if peak > bound:
+            eta = np.clip(eta, -bound, bound)  # replaced, never mutated: outputs may alias η
+        self.eta = eta
+        return peak > bound

@@ -17,6 +17,7 @@ a_hat_max, â is clipped to ±a_hat_max and the `alarm` bits say why (see ALARM_
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -25,7 +26,7 @@ from escmrac.controllers import presets
 from escmrac.controllers.cost import cost_terms
 from escmrac.controllers.design import demodulation_phases
 from escmrac.controllers.esc import PerturbationEsc
-from escmrac.controllers.law import PositionalPD, control, regressor, tracking_error, z_signals
+from escmrac.controllers.law import PositionalPD, z_signals
 
 ALARM_COST = 1  # J above j_max
 ALARM_ESTIMATE = 2  # some |â_j| reached a_hat_max (clipped)
@@ -33,6 +34,11 @@ ALARM_INPUT = 4  # non-finite measurement: adaptation frozen, last u held
 ALARM_SATURATED = 8  # |u_i| clipped at u_max
 
 COUPLING_INDICES = np.array([3, 4, 8, 9])
+
+
+def _floats(values) -> list[float]:
+    return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
+
 CROSS_BETA = np.array([2, 3, 6, 7])
 
 
@@ -42,7 +48,7 @@ class ControllerOutput:
     cost: float  # J = J1 + J2 of (13) in m² (with the q weights)
     a_hat: np.ndarray  # â_0..â_9
     alarm: int  # bitwise OR of ALARM_*
-    error: np.ndarray  # e = [e1, ė1, e2, ė2]
+    error: tuple  # e = (e1, ė1, e2, ė2)
 
 
 def _preset(value):
@@ -104,12 +110,15 @@ class EscMracController:
         self.a_hat_max = float(s.a_hat_max)
         self._last_u = np.zeros(2)
         self.alarm = 0
-
-    def _loop_costs(self, terms: np.ndarray) -> np.ndarray | float:
-        """J seen by each loop: the global J (MIMO) or its own direction's J_i (SISO)."""
-        if self.mimo:
-            return float(terms[0] + terms[1])
-        return np.where(np.arange(10) < 5, terms[0], terms[1])
+        # u = S (ǎ ∘ v): S sums j = 0..4 into u1 and 5..9 into u2, dropping inactive loops.
+        self._select = np.zeros((2, 10))
+        self._select[0, :5] = self.active[:5]
+        self._select[1, 5:] = self.active[5:]
+        self._siso_u1 = (np.arange(10) < 5).astype(float)
+        self._siso_u2 = 1.0 - self._siso_u1
+        self._has_pd = bool(np.any(self.pd.kp) or np.any(self.pd.kd))
+        self._beta_f = tuple(self.beta.tolist())  # Python floats: cheaper scalar arithmetic
+        self._q_f = tuple(self.q.tolist())
 
     def output(self, state, ref_state, ref_acc) -> ControllerOutput:
         """Outputs at the current tick for these measurements, without advancing."""
@@ -117,42 +126,52 @@ class EscMracController:
 
     def step(self, state, ref_state, ref_acc) -> ControllerOutput:
         """u_k etc. at tick k, then advance the ESC loops to k + 1."""
-        out, loop_cost = self._evaluate(state, ref_state, ref_acc)
-        if loop_cost is None:
+        out, xi = self._evaluate(state, ref_state, ref_acc)
+        if xi is None:
             self.esc.k += 1  # frozen adaptation, clock runs on
-        else:
-            self.esc.advance(loop_cost)
-            np.clip(self.esc.eta, -self.a_hat_max, self.a_hat_max, out=self.esc.eta)
+        elif self.esc.advance(xi, self.a_hat_max):
+            out.alarm |= ALARM_ESTIMATE
         self._last_u = out.u
         self.alarm = out.alarm
         return out
 
     def _evaluate(self, state, ref_state, ref_acc):
-        alarm = 0
-        inputs = np.concatenate([np.asarray(state, float), np.asarray(ref_state, float), np.asarray(ref_acc, float)])
-        if not np.all(np.isfinite(inputs)):
+        """(outputs, ξ) at the current tick; ξ is None when adaptation must not move.
+
+        Written with Python floats for the 2- and 4-vectors: it runs once per 1 ms step.
+        """
+        x1, v1, x2, v2 = _floats(state)
+        r1, rv1, r2, rv2 = _floats(ref_state)
+        acc1, acc2 = _floats(ref_acc)
+        if not math.isfinite(x1 + v1 + x2 + v2 + r1 + rv1 + r2 + rv2 + acc1 + acc2):
             a_hat = np.clip(self.esc.eta, -self.a_hat_max, self.a_hat_max)
-            return ControllerOutput(self._last_u.copy(), 0.0, a_hat, ALARM_INPUT, np.zeros(4)), None
-        e = tracking_error(state, ref_state)
-        terms = cost_terms(self.q, e)
-        j_total = float(terms[0] + terms[1])
-        loop_cost = self._loop_costs(terms)
+            return ControllerOutput(self._last_u.copy(), 0.0, a_hat, ALARM_INPUT, (0.0, 0.0, 0.0, 0.0)), None
+        alarm = 0
+        e = (x1 - r1, v1 - rv1, x2 - r2, v2 - rv2)
+        j1, j2 = cost_terms(self._q_f, e)  # (13)
+        j_total = j1 + j2
         if j_total > self.j_max:
             alarm |= ALARM_COST
-        if not np.isfinite(j_total):  # error so large that J overflows: freeze adaptation
-            j_total, loop_cost = np.finfo(float).max, None
+        dither, _ = self.esc.signals()
+        if not math.isfinite(j_total):  # error so large that J overflows: freeze adaptation
+            j_total, xi = np.finfo(float).max, None
             a_hat = self.esc.eta.copy()
         else:
-            a_hat = self.esc.estimate(loop_cost)
-        if np.any(np.abs(a_hat) >= self.a_hat_max):
+            # MIMO: every loop sees the global J; SISO: loop j sees its direction's J_i.
+            xi = self.esc.demodulated(j_total if self.mimo else self._siso_u1 * j1 + self._siso_u2 * j2)
+            a_hat = self.esc.estimate(xi)
+        if self.esc.has_compensator_zero and float(np.abs(a_hat).max()) >= self.a_hat_max:
+            # with d = 0, â = η, which advance() already keeps within the bound
             alarm |= ALARM_ESTIMATE
             a_hat = np.clip(a_hat, -self.a_hat_max, self.a_hat_max)
-        a_check = np.where(self.active, a_hat + self.esc.dither(), 0.0)
-        v = regressor(state, z_signals(self.beta, e, ref_acc))
-        u = control(a_check, v) + self.pd(e)
-        if not np.all(np.isfinite(u)):
+        z1, z2 = z_signals(self._beta_f, e, (acc1, acc2))  # (9)
+        v = np.array([x1, v1, z1, x2, v2, x2, v2, z2, x1, v1])  # regressors of (6)
+        u = self._select @ ((a_hat + dither) * v)  # (8); SISO: coupling rows are zero
+        if self._has_pd:
+            u = u + self.pd(e)
+        if not math.isfinite(u[0] + u[1]):
             return ControllerOutput(self._last_u.copy(), j_total, a_hat, alarm | ALARM_INPUT, e), None
-        if np.any(np.abs(u) > self.u_max):
+        if abs(u[0]) > self.u_max or abs(u[1]) > self.u_max:
             alarm |= ALARM_SATURATED
             u = np.clip(u, -self.u_max, self.u_max)
-        return ControllerOutput(u, j_total, a_hat, alarm, e), loop_cost
+        return ControllerOutput(u, j_total, a_hat, alarm, e), xi

@@ -25,14 +25,14 @@ def tracking_error(state, ref_state) -> np.ndarray:
     return np.asarray(state, float) - np.asarray(ref_state, float)
 
 
-def z_signals(beta, error, ref_acc) -> np.ndarray:
+def z_signals(beta, error, ref_acc) -> tuple[float, float]:
     """z1, z2 of eq. (9) from β0..β7, e = [e1, ė1, e2, ė2] and [ẍ1*, ẍ2*]."""
     b = beta
     e1, de1, e2, de2 = error
-    return np.array([
+    return (
         ref_acc[0] - b[0] * e1 - b[1] * de1 - b[2] * e2 - b[3] * de2,
         ref_acc[1] - b[4] * e2 - b[5] * de2 - b[6] * e1 - b[7] * de1,
-    ])
+    )
 
 
 def regressor(state, z) -> np.ndarray:

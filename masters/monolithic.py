@@ -76,27 +76,18 @@ def simulate(scenario: Scenario | None = None) -> Trajectory:
     plant = ImpedancePlant(sc.m_d, sc.k_d, sc.k_p)
     env = sc.environment or LinearContact(sc.k_e, sc.d_e)
     ref = ReferenceModel(sc.a_star, sc.b_star, sc.prefilter)
-    out = {name: np.zeros(shape) for name, shape in (
-        ("state", (n + 1, 4)), ("ref_state", (n + 1, 4)), ("ref_acc", (n + 1, 2)), ("r", (n + 1, 2)),
-        ("u", (n + 1, 2)), ("f_e", (n + 1, 2)), ("cost", n + 1), ("a_hat", (n + 1, 10)), ("alarm", n + 1))}
-    r = sc.signal(0.0)
-    ref.r = r  # initialization: ẍ*_0 uses r_0
+    names = ("state", "ref_state", "ref_acc", "r", "u", "f_e", "cost", "a_hat", "alarm")
+    rows = {name: [] for name in names}  # lists of per-step arrays: cheaper than row writes
+    ref.r = np.asarray(sc.signal(0.0), float)  # initialization: ẍ*_0 uses r_0
     for k in range(n + 1):
-        r_k = sc.signal(k * h)
+        r_k = np.asarray(sc.signal(k * h), float)
         x = plant.state
-        f_e = env.force(x[[0, 2]], x[[1, 3]])
-        acc = ref.derivative()[[1, 3]]
+        f_e = env.force(x[0::2], x[1::2])  # positions and velocities of [x1, ẋ1, x2, ẋ2]
+        acc = ref.acceleration()
         c = ctrl.step(x, ref.state, acc)
-        out["state"][k] = x
-        out["ref_state"][k] = ref.state
-        out["ref_acc"][k] = acc
-        out["r"][k] = r_k
-        out["u"][k] = c.u
-        out["f_e"][k] = f_e
-        out["cost"][k] = c.cost
-        out["a_hat"][k] = c.a_hat
-        out["alarm"][k] = c.alarm
+        for name, value in zip(names, (x, ref.state, acc, r_k, c.u, f_e, c.cost, c.a_hat, c.alarm)):
+            rows[name].append(value)
         if k < n:
             plant.step(c.u, f_e, h)
             ref.step(r_k, h)
-    return Trajectory(time=np.arange(n + 1) * h, **out)
+    return Trajectory(time=np.arange(n + 1) * h, **{name: np.array(v) for name, v in rows.items()})

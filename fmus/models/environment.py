@@ -17,7 +17,9 @@ class LinearContact:
         self.k_e, self.d_e = float(k_e), float(d_e)
 
     def force(self, x, v) -> np.ndarray:
-        return self.k_e * np.asarray(x, float) + self.d_e * np.asarray(v, float)
+        """f_e [N] for positions x [m] and velocities v [m/s] of both directions."""
+        k, d = self.k_e, self.d_e
+        return np.array([k * float(x[0]) + d * float(v[0]), k * float(x[1]) + d * float(v[1])])
 
 
 class UnilateralContact:

@@ -49,6 +49,6 @@ class ImpedancePlant:
     def step(self, u, f_e, h: float) -> np.ndarray:
         """Advance one step of length h [s] with u and f_e [N] held; returns the new state."""
         phi, gamma = self._zoh(h)
-        self.force = np.asarray(u, float) - np.asarray(f_e, float)
+        self.force = np.subtract(u, f_e, dtype=float)
         self.state = phi @ self.state + gamma @ self.force
         return self.state

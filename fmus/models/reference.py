@@ -30,14 +30,21 @@ class ReferenceModel:
         self.a_star = np.array(a_star, float)
         self.b_star = np.array(b_star, float)
         self.m = presets.reference_prefilter(self.a_star, self.b_star) if prefilter else np.eye(2)
-        self._zoh = ZohCache(self.a_star, self.b_star @ self.m)
+        self._b_m = self.b_star @ self.m
+        self._zoh = ZohCache(self.a_star, self._b_m)
+        self._acc_rows = self.a_star[[1, 3]]
+        self._b_m_acc = self._b_m[[1, 3]]
         self.state = np.array(x0, float)
         self.r = np.zeros(2)  # r_d held on the current step
 
     def derivative(self, r=None) -> np.ndarray:
         """ẋ* of (5) at the current state for input r_d (default: the held one)."""
         r = self.r if r is None else np.asarray(r, float)
-        return self.a_star @ self.state + self.b_star @ (self.m @ r)
+        return self.a_star @ self.state + self._b_m @ r
+
+    def acceleration(self) -> np.ndarray:
+        """[ẍ1*, ẍ2*]: rows 2 and 4 of (5) at the current state with the held r."""
+        return self._acc_rows @ self.state + self._b_m_acc @ self.r
 
     def step(self, r, h: float) -> np.ndarray:
         phi, gamma = self._zoh(h)
@@ -46,9 +53,9 @@ class ReferenceModel:
         return self.state
 
 
-def smoothstep(s):
+def smoothstep(s: float) -> float:
     """Quintic 0→1 on s ∈ [0, 1], zero velocity and acceleration at both ends (C²)."""
-    s = np.clip(s, 0.0, 1.0)
+    s = min(max(s, 0.0), 1.0)
     return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
 
 
@@ -72,7 +79,7 @@ def _piecewise(segments, t: float) -> float:
     value = segments[0][2]
     for t0, t1, y0, y1 in segments:
         if t >= t0:
-            value = y0 + (y1 - y0) * float(smoothstep((t - t0) / (t1 - t0)))
+            value = y0 + (y1 - y0) * smoothstep((t - t0) / (t1 - t0))
     return value
 
 

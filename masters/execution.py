@@ -1,0 +1,806 @@
+"""The execution: FMUs instantiated with fmpy, initialized together, stepped on integer ticks.
+
+One :class:`Execution` owns the FMU instances of one run of a system (libcosim's "execution").
+Life cycle::
+
+    ex = Execution(system, step_size=1e-3, algorithm="gauss-seidel")   # extract, load, prepare
+    ex.initialize()          # setupExperiment, start values, Initialization Mode exchange
+    ex.step()                # one macro step t_k -> t_{k+1}
+    ex.close()               # terminate, free, remove the extracted FMUs
+
+or everything at once with :func:`run_system` / :func:`run_ssp` (the stable API).
+
+Time is an integer tick count k; t_k = t_0 + k h is computed from k (never accumulated), so
+t_20000 is exactly 20000 h. A component with step multiple m is stepped at the ticks k ≡ 0
+(mod m) with step size m h and holds its outputs in between (multi-rate).
+
+Speed (the per-step cost is what the benchmarks measure): every value that crosses a connection,
+or is recorded, lives in one float64 array. Each FMU gets one batched ``fmi2GetReal`` writing
+straight into its slice of that array (a ctypes view), and one ``fmi2SetReal`` from an input
+buffer filled by ``numpy.take`` with a precomputed index map (the connections), followed by
+``factor * v + offset`` only where a connection has a linear transformation or unit conversion.
+The raw ctypes functions are called directly; statuses are checked inline.
+
+Errors: an FMU returning fmi2Discard/Error/Fatal stops the run with a :class:`SimulationError`
+naming the component, the FMI function, the simulation time and the FMU's last log message.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import math
+import os
+import shutil
+import tempfile
+import time as _time
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from escmrac.masters import algorithm as alg
+
+log = logging.getLogger("escmrac.fmu")
+
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+class SimulationError(RuntimeError):
+    """The run stopped. ``result`` holds what was recorded up to the failure (marked failed)."""
+
+    def __init__(self, message: str, result=None):
+        super().__init__(message)
+        self.result = result
+
+
+# --- the view of a system this module needs --------------------------------------------------
+# ``escmrac.masters.ssp`` (reading/validation) produces `System` objects; the execution reads only
+# these attributes, so systems built in code (tests) work the same.
+
+def _system_components(system):
+    comps = system.components
+    return list(comps.values()) if isinstance(comps, Mapping) else list(comps)
+
+
+def _system_connections(system):
+    return list(system.connections)
+
+
+def _default_experiment(system) -> tuple[float | None, float | None, float | None]:
+    """(start_time, stop_time, step_size) from the system, each None if absent."""
+    de = getattr(system, "default_experiment", None)
+    if de is None:
+        return (getattr(system, "start_time", None), getattr(system, "stop_time", None),
+                getattr(system, "step_size", None))
+    if isinstance(de, Mapping):
+        return de.get("start_time"), de.get("stop_time"), de.get("step_size")
+    return (getattr(de, "start_time", None), getattr(de, "stop_time", None),
+            getattr(de, "step_size", None))
+
+
+def _parameters(component) -> dict[str, Any]:
+    params = getattr(component, "parameters", None) or {}
+    if isinstance(params, Mapping):
+        return dict(params)
+    out = {}
+    for p in params:  # sequence of objects with name/value or (name, value) pairs
+        if isinstance(p, tuple):
+            out[p[0]] = p[1]
+        else:
+            out[p.name] = p.value
+    return out
+
+
+# --- FMU logging ---------------------------------------------------------------------------------
+
+class _LogSink:
+    """fmi2CallbackLogger: keeps the last messages per instance, forwards to `logging`."""
+
+    def __init__(self):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+        self.messages: dict[str, deque] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference (GC)
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # formats the variadic arguments natively (fmpy's proxy)
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+        except Exception:  # pragma: no cover - proxy missing on exotic platforms
+            pass
+
+    def _log(self, env, instance, status, category, message):
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.setdefault(name, deque(maxlen=20)).append((status, text))
+        level = logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.DEBUG
+        log.log(level, "%s: %s", name, text)
+
+    def last(self, instance: str) -> str:
+        msgs = self.messages.get(instance)
+        if not msgs:
+            return ""
+        worst = max(s for s, _ in msgs)
+        for s, text in reversed(msgs):
+            if s == worst:
+                return text.strip().splitlines()[-1] if text.strip() else ""
+        return ""
+
+
+# --- one FMU instance ------------------------------------------------------------------------
+
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
+          "Boolean": ctypes.c_int}
+
+
+class Slave:
+    """One FMU instance (fmpy ``FMU2Slave``) plus the prepared value-reference arrays."""
+
+    def __init__(self, name: str, fmu_path: str, workdir: str, step_multiple: int = 1):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        self.name = name
+        self.fmu_path = os.fspath(fmu_path)
+        self.step_multiple = int(step_multiple)
+        if self.step_multiple < 1:
+            raise ValueError(f"component {name}: step multiple must be a positive integer, got {step_multiple}")
+        try:
+            md = read_model_description(self.fmu_path, validate=False)
+        except Exception as exc:
+            raise ValueError(f"component {name}: cannot read {self.fmu_path}: {exc}") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ValueError(f"component {name}: {self.fmu_path} is not an FMI 2.0 co-simulation FMU")
+        self.model_description = md
+        self.variables = {v.name: v for v in md.modelVariables}
+        self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        self.step_dependencies = alg.output_dependencies(md)
+        self.initial_dependencies = alg.output_dependencies(md, initial=True)
+        self.unzipdir = extract(self.fmu_path, unzipdir=os.path.join(workdir, _safe(name)))
+        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.instantiated = False
+        self.c = None
+
+    # FMI functions with their ctypes signatures as fmpy declared them
+    def _fn(self, name):
+        return self.fmu._functions[name]
+
+    def variable(self, name: str):
+        v = self.variables.get(name)
+        if v is None:
+            raise ValueError(f"component {self.name}: no variable {name!r} in {os.path.basename(self.fmu_path)}")
+        return v
+
+    def feedthrough(self, output: str) -> bool:
+        return alg.has_feedthrough(self.step_dependencies, output, len(self.inputs))
+
+    def depends_initially(self, output: str) -> bool:
+        return alg.has_feedthrough(self.initial_dependencies, output, len(self.inputs))
+
+    def set_start(self, name: str, value) -> None:
+        """Set a start value / parameter before or during initialization, typed by the variable."""
+        v = self.variable(name)
+        if v.causality in ("output", "independent") or v.variability == "constant":
+            raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
+        try:
+            if v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                self.fmu.setInteger([v.valueReference], [_as_int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [_as_bool(value)])
+            elif v.type == "String":
+                self.fmu.setString([v.valueReference], [str(value)])
+            else:
+                raise ValueError(f"component {self.name}: {name} has unsupported type {v.type}")
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}") from None
+
+
+def _safe(name: str) -> str:
+    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name) or "component"
+
+
+def _as_int(value) -> int:
+    if isinstance(value, str):
+        return int(value.strip())
+    f = float(value)
+    if f != int(f):
+        raise ValueError("not an integer")
+    return int(f)
+
+
+def _as_bool(value) -> bool:
+    if isinstance(value, str):
+        s = value.strip().lower()
+        if s in ("true", "1"):
+            return True
+        if s in ("false", "0"):
+            return False
+        raise ValueError("not a Boolean (true/false/1/0)")
+    return bool(value)
+
+
+@dataclass
+class _Port:
+    """A prepared batch of one type for one slave."""
+
+    vr: Any  # ctypes array of value references
+    n: int
+    buf: Any  # ctypes array (typed) the FMU reads/writes
+    view: np.ndarray  # numpy view of buf (float for Real, int for others)
+
+
+@dataclass
+class _Plan:
+    slave: Slave
+    mult: int
+    h: float
+    # outputs (and recorded variables): Real straight into the global array
+    get_real: Any = None
+    out_vr: Any = None
+    out_n: int = 0
+    out_buf: Any = None
+    out_other: list = field(default_factory=list)  # [(get_fn, _Port, global slice)]
+    # inputs
+    set_real: Any = None
+    in_vr: Any = None
+    in_n: int = 0
+    in_buf: Any = None
+    in_view: np.ndarray | None = None
+    src: np.ndarray | None = None  # indices into the global array for each Real input (stepping)
+    src0: np.ndarray | None = None  # the same, always the current values (initialization)
+    factor: np.ndarray | None = None
+    offset: np.ndarray | None = None
+    in_other: list = field(default_factory=list)  # [(set_fn, _Port, src, src0)]
+    do_step: Any = None
+
+
+class Execution:
+    """A running system: see the module docstring."""
+
+    def __init__(self, system, *, step_size: float | None = None, start_time: float | None = None,
+                 stop_time: float | None = None, algorithm: str = alg.GAUSS_SEIDEL,
+                 start_values: Mapping[str, Any] | None = None, record: Sequence[str] | None = None):
+        de_start, de_stop, de_step = _default_experiment(system)
+        self.system = system
+        self.start_time = float(start_time if start_time is not None else (de_start or 0.0))
+        step = step_size if step_size is not None else de_step
+        if step is None:
+            raise ValueError("no step size: give one (--step-size) or a DefaultExperiment stepSize in the SSD")
+        self.step_size = float(step)
+        if not (self.step_size > 0 and math.isfinite(self.step_size)):
+            raise ValueError(f"step size must be positive and finite, got {step}")
+        stop = stop_time if stop_time is not None else de_stop
+        self.stop_time = None if stop is None else float(stop)
+        if self.stop_time is not None and self.stop_time < self.start_time:
+            raise ValueError(f"stop time {self.stop_time} is before the start time {self.start_time}")
+        self.algorithm = algorithm
+        if algorithm not in alg.ALGORITHMS:
+            raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(alg.ALGORITHMS)})")
+        self.k = 0
+        self.state = "created"
+        self._log = _LogSink()
+        self._workdir = tempfile.mkdtemp(prefix="escmrac-run-")
+        self.slaves: dict[str, Slave] = {}
+        try:
+            self._load(start_values or {}, record)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- preparation -------------------------------------------------------------------
+    def _load(self, start_values: Mapping[str, Any], record: Sequence[str] | None) -> None:
+        components = _system_components(self.system)
+        for comp in components:
+            if comp.name in self.slaves:
+                raise ValueError(f"two components named {comp.name!r}")
+            self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, self._workdir,
+                                           getattr(comp, "step_multiple", 1) or 1)
+        names = list(self.slaves)
+        self.start_values: dict[str, dict[str, Any]] = {n: _parameters(c) for n, c in zip(names, components)}
+        for key, value in start_values.items():
+            comp, var = split_name(key, self.slaves)
+            self.slaves[comp].variable(var)
+            self.start_values[comp][var] = value
+
+        # connections -> links (the algorithm's view) and typed transfers
+        self.connections = []
+        for c in _system_connections(self.system):
+            sc, sv, ec, ev = c.start_component, c.start_connector, c.end_component, c.end_connector
+            for comp, var, role in ((sc, sv, "start"), (ec, ev, "end")):
+                if comp not in self.slaves:
+                    raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: unknown component {comp!r}")
+                self.slaves[comp].variable(var)
+            factor = getattr(c, "factor", 1.0)
+            offset = getattr(c, "offset", 0.0)
+            self.connections.append((sc, sv, ec, ev, 1.0 if factor is None else float(factor),
+                                     0.0 if offset is None else float(offset)))
+        self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
+        self.schedule = alg.schedule(self.algorithm, names, self.links,
+                                     lambda l: self.slaves[l.src].feedthrough(l.output))
+        self.init_order = alg.initialization_order(
+            names, self.links, lambda l: self.slaves[l.src].depends_initially(l.output))
+
+        # the variables fetched after every step: connected sources + recorded variables
+        if record is None:
+            record = [f"{n}.{o}" for n, s in self.slaves.items() for o in s.outputs]
+        self.recorded: list[str] = []
+        fetch: dict[str, list[str]] = {n: [] for n in names}
+        for sc, sv, *_ in self.connections:
+            if sv not in fetch[sc]:
+                fetch[sc].append(sv)
+        for key in record:
+            comp, var = split_name(key, self.slaves)
+            v = self.slaves[comp].variable(var)
+            if v.type == "String":
+                raise ValueError(f"cannot record String variable {key}")
+            if var not in fetch[comp]:
+                fetch[comp].append(var)
+            self.recorded.append(f"{comp}.{var}")
+        # global index of every fetched variable; Real ones of a slave are contiguous
+        self.index: dict[str, int] = {}
+        order: list[tuple[str, str]] = []
+        for n in names:
+            reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
+            others = [v for v in fetch[n] if self.slaves[n].variables[v].type != "Real"]
+            for v in reals + others:
+                self.index[f"{n}.{v}"] = len(order)
+                order.append((n, v))
+        self.n_values = len(order)
+        self._fetch = fetch
+        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
+        self.values = np.zeros(2 * max(self.n_values, 1))
+        self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+
+    def _prepare_plans(self) -> None:
+        """ctypes arrays and index maps, once (after instantiation: needs the component pointers)."""
+        n = self.n_values
+        base = self.values
+        by_dst: dict[str, list[tuple[int, int]]] = {s: [] for s in self.slaves}
+        for i, (sc, sv, ec, ev, f, o) in enumerate(self.connections):
+            by_dst[ec].append(i)
+        self.plans: dict[str, _Plan] = {}
+        for name, s in self.slaves.items():
+            plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size)
+            fetch = self._fetch[name]
+            reals = [v for v in fetch if s.variables[v].type == "Real"]
+            if reals:
+                first = self.index[f"{name}.{reals[0]}"]
+                plan.get_real = s._fn("fmi2GetReal")
+                plan.out_n = len(reals)
+                plan.out_vr = (ctypes.c_uint * len(reals))(*[s.variables[v].valueReference for v in reals])
+                plan.out_buf = (ctypes.c_double * len(reals)).from_buffer(base, first * 8)
+            for typ, fname in (("Integer", "fmi2GetInteger"), ("Enumeration", "fmi2GetInteger"),
+                               ("Boolean", "fmi2GetBoolean")):
+                vs = [v for v in fetch if s.variables[v].type == typ]
+                if vs:
+                    port = _typed_port(s, vs, typ)
+                    plan.out_other.append((s._fn(fname), port, [self.index[f"{name}.{v}"] for v in vs]))
+            # inputs, by type; a Real input may be fed by only one connection (validated upstream)
+            real_in, real_src, real_src0, fac, off = [], [], [], [], []
+            other: dict[str, tuple[list, list, list]] = {}
+            for i in by_dst[name]:
+                sc, sv, ec, ev, f, o = self.connections[i]
+                src0 = self.index[f"{sc}.{sv}"]
+                # Gauss-Seidel links cut from the order read the start-of-step snapshot; Jacobi
+                # gets the same by setting every input before any doStep.
+                src = src0 + (n if self._snapshot and i in self.schedule.delayed else 0)
+                typ = s.variables[ev].type
+                if typ == "Real":
+                    real_in.append(ev)
+                    real_src.append(src)
+                    real_src0.append(src0)
+                    fac.append(f)
+                    off.append(o)
+                else:
+                    lists = other.setdefault(typ, ([], [], []))
+                    lists[0].append(ev)
+                    lists[1].append(src)
+                    lists[2].append(src0)
+            if real_in:
+                plan.set_real = s._fn("fmi2SetReal")
+                plan.in_n = len(real_in)
+                plan.in_vr = (ctypes.c_uint * len(real_in))(*[s.variables[v].valueReference for v in real_in])
+                plan.in_view = np.zeros(len(real_in))
+                plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(plan.in_view)
+                plan.src = np.array(real_src, dtype=np.intp)
+                plan.src0 = np.array(real_src0, dtype=np.intp)
+                fac, off = np.array(fac), np.array(off)
+                if np.any(fac != 1.0) or np.any(off != 0.0):
+                    plan.factor, plan.offset = fac, off
+            for typ, (vs, srcs, srcs0) in other.items():
+                fname = "fmi2SetBoolean" if typ == "Boolean" else "fmi2SetInteger"
+                plan.in_other.append((s._fn(fname), _typed_port(s, vs, typ), np.array(srcs, dtype=np.intp),
+                                      np.array(srcs0, dtype=np.intp)))
+            self.plans[name] = plan
+        self._ordered_plans = [self.plans[c] for c in self.schedule.order]
+        for plan in self.plans.values():
+            plan.do_step = plan.slave._fn("fmi2DoStep")
+        # The hot loop iterates flat tuples (no attribute lookups per call).
+        self._hot = [(p.mult, p.slave.c, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
+                      p.in_buf, p.in_other, p.do_step, p.h, p.out_n, p.get_real, p.out_vr, p.out_buf,
+                      p.out_other, p) for p in self._ordered_plans]
+
+    # -- FMI life cycle ------------------------------------------------------------------
+    def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        when = f" at t = {t:.9g} s" if t is not None else ""
+        detail = self._log.last(slave.name)
+        msg = f"component {slave.name}: {function} returned {label}{when}"
+        if detail:
+            msg += f": {detail}"
+        self.state = "failed"
+        raise SimulationError(msg)
+
+    def _call(self, slave: Slave, function: str, *args, t=None):
+        from fmpy.fmi1 import FMICallException
+
+        try:
+            return getattr(slave.fmu, function)(*args)
+        except FMICallException as exc:
+            self._fail(slave, exc.function, exc.status, t)
+        except SimulationError:
+            raise
+        except Exception as exc:
+            self.state = "failed"
+            raise SimulationError(f"component {slave.name}: {function} failed: {exc}") from None
+
+    def initialize(self) -> None:
+        """Instantiate, set start values, exchange outputs in Initialization Mode, exit it."""
+        if self.state != "created":
+            raise RuntimeError(f"initialize() called in state {self.state}")
+        t0 = self.start_time
+        for s in self.slaves.values():
+            try:
+                s.fmu.instantiate(callbacks=self._log.callbacks, loggingOn=False)
+            except Exception as exc:
+                self.state = "failed"
+                detail = self._log.last(s.name)
+                raise SimulationError(f"component {s.name}: fmi2Instantiate failed ({exc})"
+                                      + (f": {detail}" if detail else "")) from None
+            s.instantiated = True
+            s.c = s.fmu.component
+            self._call(s, "setupExperiment", None, t0, self.stop_time, t=t0)
+        for name, s in self.slaves.items():
+            for var, value in self.start_values[name].items():
+                try:
+                    s.set_start(var, value)
+                except SimulationError:
+                    raise
+                except ValueError:
+                    raise
+                except Exception as exc:  # FMI error while setting
+                    self.state = "failed"
+                    raise SimulationError(f"component {name}: setting {var} = {value!r} failed: {exc}") from None
+        for s in self.slaves.values():
+            self._call(s, "enterInitializationMode", t=t0)
+        self._prepare_plans()
+        self._exchange_initial_values(t0)
+        for s in self.slaves.values():
+            self._call(s, "exitInitializationMode", t=t0)
+        for plan in self.plans.values():  # outputs as Step Mode reports them at t0
+            self._get(plan, t0)
+        self.state = "initialized"
+
+    def _exchange_initial_values(self, t0: float) -> None:
+        """Iterate set-inputs/get-outputs in dependency order until the values settle.
+
+        With an acyclic initial-dependency graph one pass in ``init_order`` is exact; the next pass
+        verifies it. Cycles (allowed by FMI only if the FMUs resolve them) get up to N + 1 passes.
+        """
+        n = self.n_values
+        for plan in self.plans.values():
+            self._get(plan, t0)
+        ordered = [self.plans[c] for c in self.init_order]
+        limit = len(ordered) + 2
+        for _ in range(limit):
+            before = self.values[:n].copy()
+            for plan in ordered:
+                self._set(plan, t0, initial=True)
+                self._get(plan, t0)
+            if np.array_equal(before, self.values[:n], equal_nan=True):
+                return
+        changed = [k for k, i in self.index.items() if not (before[i] == self.values[i]
+                                                            or (np.isnan(before[i]) and np.isnan(self.values[i])))]
+        self.state = "failed"
+        raise SimulationError(f"initial values did not settle after {limit} exchanges "
+                              f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}")
+
+    def _get(self, plan: _Plan, t: float) -> None:
+        c = plan.slave.c
+        if plan.out_n:
+            st = plan.get_real(c, plan.out_vr, plan.out_n, plan.out_buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2GetReal", st, t)
+        if plan.out_other:
+            self._get_other(plan, t)
+
+    def _set(self, plan: _Plan, t: float, initial: bool = False) -> None:
+        c = plan.slave.c
+        vals = self.values
+        if plan.in_n:
+            src = plan.src0 if initial else plan.src
+            np.take(vals, src, out=plan.in_view)
+            if plan.factor is not None:
+                plan.in_view *= plan.factor
+                plan.in_view += plan.offset
+            st = plan.set_real(c, plan.in_vr, plan.in_n, plan.in_buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2SetReal", st, t)
+        for fn, port, src, src0 in plan.in_other:
+            port.view[:] = np.rint(vals[src0 if initial else src]).astype(port.view.dtype)
+            st = fn(c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(plan.slave, fn.__name__, st, t)
+
+    # -- stepping ------------------------------------------------------------------------
+    def time_at(self, k: int) -> float:
+        """t_k = t_0 + k h from the integer tick (no accumulation)."""
+        return self.start_time + k * self.step_size
+
+    @property
+    def time(self) -> float:
+        return self.time_at(self.k)
+
+    def step(self) -> None:
+        """One macro step from t_k to t_{k+1}."""
+        if self.state != "initialized":
+            raise RuntimeError(f"step() called in state {self.state}")
+        k = self.k
+        t = self.start_time + k * self.step_size
+        if self.algorithm == alg.GAUSS_SEIDEL:
+            self._step_gauss_seidel(k, t)
+        else:
+            self._step_jacobi(k, t)
+        self.k = k + 1
+
+    def _step_gauss_seidel(self, k: int, t: float) -> None:
+        vals = self.values
+        if self._snapshot:
+            n = self.n_values
+            vals[n:2 * n] = vals[:n]
+        take = vals.take
+        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
+             out_n, get_real, out_vr, out_buf, out_other, p) in self._hot:
+            if mult != 1 and k % mult:
+                continue
+            if in_n:
+                take(src, out=in_view)
+                if factor is not None:
+                    in_view *= factor
+                    in_view += offset
+                st = set_real(c, in_vr, in_n, in_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2SetReal", st, t)
+            if in_other:
+                self._set_other(p, t)
+            st = do_step(c, t, h, 1)
+            if st > 1:
+                self._fail(p.slave, "fmi2DoStep", st, t)
+            if out_n:
+                st = get_real(c, out_vr, out_n, out_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2GetReal", st, t + h)
+            if out_other:
+                self._get_other(p, t + h)
+
+    def _step_jacobi(self, k: int, t: float) -> None:
+        due = [p for p in self._ordered_plans if p.mult == 1 or not k % p.mult]
+        for p in due:
+            self._set(p, t)
+        for p in due:
+            st = p.do_step(p.slave.c, t, p.h, 1)
+            if st > 1:
+                self._fail(p.slave, "fmi2DoStep", st, t)
+        for p in due:
+            self._get(p, t + p.h)
+
+    def _set_other(self, p: _Plan, t: float) -> None:
+        vals = self.values
+        for fn, port, src, _ in p.in_other:
+            port.view[:] = np.rint(vals[src]).astype(port.view.dtype)
+            st = fn(p.slave.c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(p.slave, fn.__name__, st, t)
+
+    def _get_other(self, p: _Plan, t: float) -> None:
+        vals = self.values
+        for fn, port, idx in p.out_other:
+            st = fn(p.slave.c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(p.slave, fn.__name__, st, t)
+            buf = port.buf
+            for j, i in enumerate(idx):  # a few discrete values: scalar copies beat numpy here
+                vals[i] = buf[j]
+
+    # -- values ----------------------------------------------------------------------------
+    def value(self, name: str) -> float:
+        """Current value of a fetched variable ``Comp.var`` (connected source or recorded)."""
+        i = self.index.get(name)
+        if i is None:
+            raise KeyError(f"{name} is neither connected nor recorded")
+        return float(self.values[i])
+
+    def indices(self, names: Iterable[str]) -> np.ndarray:
+        return np.array([self.index[n] for n in names], dtype=np.intp)
+
+    # -- teardown ----------------------------------------------------------------------------
+    def close(self) -> None:
+        """Terminate and free every instance, unload, remove the extracted files. Idempotent."""
+        errors = []
+        for s in getattr(self, "slaves", {}).values():
+            if s.instantiated:
+                try:
+                    if self.state in ("initialized",):
+                        s.fmu.fmi2Terminate(s.c)
+                except Exception as exc:  # keep freeing the others
+                    errors.append(f"{s.name}: terminate: {exc}")
+                try:
+                    s.fmu.fmi2FreeInstance(s.c)
+                except Exception as exc:
+                    errors.append(f"{s.name}: free: {exc}")
+                s.instantiated = False
+            try:
+                s.fmu.freeLibrary()
+            except Exception:
+                pass
+        if self.state == "initialized":
+            self.state = "closed"
+        shutil.rmtree(getattr(self, "_workdir", ""), ignore_errors=True)
+        if errors:
+            log.warning("while closing: %s", "; ".join(errors))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
+    ct = _CTYPE[typ]
+    buf = (ct * len(names))()
+    view = np.frombuffer(buf, dtype=np.intc)
+    vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+    return _Port(vr=vr, n=len(names), buf=buf, view=view)
+
+
+def split_name(key: str, components: Mapping[str, Any]) -> tuple[str, str]:
+    """``"Comp.var[3]"`` -> ("Comp", "var[3]"); component names may not contain dots, variables may."""
+    comp, dot, var = key.partition(".")
+    if not dot or not var:
+        raise ValueError(f"{key!r}: expected COMPONENT.VARIABLE")
+    if comp not in components:
+        raise ValueError(f"{key!r}: no component {comp!r} (have {', '.join(components)})")
+    return comp, var
+
+
+# --- the stable API ----------------------------------------------------------------------------
+
+@dataclass
+class RunResult:
+    """What a run produced: sample times, recorded arrays keyed ``"Comp.var"``, metadata."""
+
+    time: np.ndarray
+    values: dict[str, np.ndarray]
+    metadata: dict
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.values[key]
+
+    @property
+    def complete(self) -> bool:
+        return self.metadata.get("status") == "completed"
+
+
+def run_system(system, *, stop_time: float | None = None, step_size: float | None = None,
+               algorithm: str = alg.GAUSS_SEIDEL, start_values: Mapping[str, Any] | None = None,
+               record: Sequence[str] | None = None, output_interval: float | None = None,
+               observers: Sequence = (), timer=None, start_time: float | None = None,
+               metadata: Mapping[str, Any] | None = None) -> RunResult:
+    """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
+
+    * ``stop_time``, ``step_size``: default to the system's DefaultExperiment.
+    * ``algorithm``: ``"gauss-seidel"`` (default, see `escmrac.masters.algorithm`) or ``"jacobi"``.
+    * ``start_values``: ``{"Comp.var": value}`` applied after the system's parameter bindings.
+    * ``record``: variables ``"Comp.var"`` to record (default: every output of every component);
+      ``output_interval``: seconds between samples, a multiple of the step (default: every step).
+    * ``observers``: extra `escmrac.masters.observers.Observer` objects (progress, monitors).
+    * ``timer``: an object with ``start(t0)`` and ``sleep_until(t)``: ``start`` is called once right
+      before the first macro step, ``sleep_until(t_{k+1})`` right after each macro step, so a
+      real-time pacer starts the step from t_k when the wall clock reaches t_k.
+    * ``start_time``: default the DefaultExperiment's (else 0); ``metadata``: extra entries for the
+      run metadata (e.g. the SSP path and parameter set, as `run_ssp` adds).
+
+    Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
+    an FMU fails; ValueError for a bad system or arguments. The FMUs are always freed.
+    """
+    from escmrac.masters.observers import Recorder, run_metadata
+
+    wall0 = _time.perf_counter()
+    ex = Execution(system, step_size=step_size, start_time=start_time, stop_time=stop_time,
+                   algorithm=algorithm, start_values=start_values, record=record)
+    recorder = Recorder(ex.recorded, output_interval)
+    observers = [recorder, *observers]
+    error: BaseException | None = None
+    try:
+        if ex.stop_time is None:
+            raise ValueError("no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD")
+        n_steps = steps_between(ex.start_time, ex.stop_time, ex.step_size)
+        ex.initialize()
+        for ob in observers:
+            ob.start(ex, n_steps)
+        due = [(ob, max(1, int(ob.every))) for ob in observers]
+        for ob, every in due:
+            ob.observe(0, ex.start_time)
+        if timer is not None:
+            timer.start(ex.start_time)
+        step = ex._step_gauss_seidel if ex.algorithm == alg.GAUSS_SEIDEL else ex._step_jacobi
+        t0, h = ex.start_time, ex.step_size
+        for k in range(n_steps):
+            step(k, t0 + k * h)
+            k1 = k + 1
+            ex.k = k1
+            t1 = t0 + k1 * h
+            for ob, every in due:
+                if not k1 % every:
+                    ob.observe(k1, t1)
+            if timer is not None:
+                timer.sleep_until(t1)
+    except BaseException as exc:
+        error = exc
+    finally:
+        status = "completed" if error is None else (
+            "interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
+        for ob in observers:
+            try:
+                ob.stop(ex, status)
+            except Exception as exc:  # an observer must not hide the run's own error
+                log.warning("observer %s: %s", type(ob).__name__, exc)
+        ex.close()
+    meta = run_metadata(ex, status=status, wall_time=_time.perf_counter() - wall0,
+                        error=None if error is None else str(error), extra=metadata)
+    result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
+    if error is not None:
+        if isinstance(error, (SimulationError, KeyboardInterrupt)):
+            error.result = result  # what was recorded before the failure, marked as such
+        raise error
+    return result
+
+
+def steps_between(start: float, stop: float, h: float) -> int:
+    """Number of macro steps N with t_N = stop; stop - start must be a whole number of steps."""
+    n = (stop - start) / h
+    k = int(round(n))
+    if abs(n - k) > 1e-9 * max(1.0, abs(n)):
+        raise ValueError(f"stop time {stop} - start time {start} is not a whole number of steps of {h}")
+    return k
+
+
+def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
+    """Open an ``.ssp`` archive or ``.ssd`` file/folder and run it: :func:`run_system` arguments.
+
+    The archive is extracted to a private temporary folder that is removed afterwards.
+    """
+    from escmrac.masters import ssp
+
+    extra = {"ssp": os.path.abspath(os.fspath(path)), "parameter_set": parameter_set,
+             **(kw.pop("metadata", None) or {})}
+    with ssp.open_system(path, parameter_set) as system:
+        problems = ssp.check_system(system)
+        if problems:
+            raise ValueError(f"{path}: " + "; ".join(problems))
+        return run_system(system, metadata=extra, **kw)
+
+
+__all__ = ["Execution", "RunResult", "SimulationError", "run_system", "run_ssp", "split_name", "steps_between"]

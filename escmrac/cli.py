@@ -17,6 +17,7 @@ from escmrac import __version__
 SUBCOMMAND_MODULES = [
     "escmrac.fmus.build",
     "escmrac.masters.sweep_cli",
+    "escmrac.masters.thrusttube_emulator",
 ]
 
 

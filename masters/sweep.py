@@ -155,10 +155,10 @@ def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
     system = _open_system(path, parameter_set)
     if engine == "cosim":
         return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}
-    foreign = [c for c in system["components"] if c not in OUR_COMPONENTS]
+    foreign = [f"{c} ({m})" for c, m in system["components"].items() if c not in OUR_COMPONENTS or m != c]
     if foreign:
-        raise ValueError(f"the monolithic engine runs only our components ({', '.join(OUR_COMPONENTS)}); "
-                         f"{path.name} also has {', '.join(foreign)}: use engine = \"cosim\"")
+        raise ValueError(f"the monolithic engine runs only our components ({', '.join(OUR_COMPONENTS)}, "
+                         f"each named as its FMU); {path.name} has {', '.join(foreign)}: use engine = \"cosim\"")
     base = {}
     for name, value in system["values"].items():
         if name not in MONOLITHIC_ELEMENTS:
@@ -169,15 +169,30 @@ def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
 
 
 def _open_system(path: Path, parameter_set: str | None) -> dict:
-    """{components: [...], parameters: {name: type}, values: {name: value}} of an SSP archive."""
+    """{components: {name: model identifier}, parameters: {Comp.var: type}, values: {Comp.var: value}}.
+
+    Settable names are the FMUs' parameters (causality "parameter"); values are those the SSP
+    binds (inline bindings and the chosen parameter set), as the master would apply them.
+    """
+    from fmpy import read_model_description
+
     from escmrac.masters.ssp import open_system
 
-    system = open_system(path, parameter_set)
-    return _describe_system(system)
-
-
-def _describe_system(system) -> dict:
-    raise NotImplementedError  # filled in when masters/ssp.py lands
+    out = {"components": {}, "parameters": {}, "values": {}}
+    with open_system(path, parameter_set) as system:
+        for name, comp in system.components.items():
+            try:
+                md = read_model_description(str(comp.fmu_path))
+            except Exception as exc:  # noqa: BLE001 - a broken FMU is a spec problem here
+                raise ValueError(f"component {name}: cannot read {comp.source}: {exc}") from None
+            cs = md.coSimulation
+            out["components"][name] = cs.modelIdentifier if cs is not None else md.modelName
+            for v in md.modelVariables:
+                if v.causality == "parameter" and v.type in ("Real", "Integer", "Boolean"):
+                    out["parameters"][f"{name}.{v.name}"] = v.type
+            for pname, value in comp.parameters.items():
+                out["values"][f"{name}.{pname}"] = value
+    return out
 
 
 # --------------------------------------------------------------------------------------------

@@ -98,16 +98,28 @@ MONOLITHIC_TABLE = {
     "Plant.M_d": ("scenario.m_d", "Real", (2, 2), 1),
     "Plant.K_D": ("scenario.k_d", "Real", (2, 2), 1),
     "Plant.K_P": ("scenario.k_p", "Real", (2, 2), 1),
+    "ReferenceModel.A_star": ("scenario.a_star", "Real", (4, 4), 1),
+    "ReferenceModel.B_star": ("scenario.b_star", "Real", (4, 2), 1),
+    "ReferenceModel.prefilter": ("scenario.prefilter", "Boolean", (), 0),
     "EscMracController.mimo": ("controller.mimo", "Boolean", (), 0),
     "EscMracController.omega": ("controller.omega", "Real", (10,), 0),
     "EscMracController.c": ("controller.c", "Real", (10,), 0),
     "EscMracController.g": ("controller.g", "Real", (10,), 0),
     "EscMracController.d": ("controller.d", "Real", (10,), 0),
-    "EscMracController.phi": ("controller.phi", "Real", (10,), 0),
+    "EscMracController.phi": ("controller.phi", "Real", (10,), 0),  # used only if auto_phi = false
+    "EscMracController.auto_phi": ("controller.auto_phi", "Boolean", (), 0),
     "EscMracController.a_hat_start": ("controller.a_hat_start", "Real", (10,), 0),
     "EscMracController.beta": ("controller.beta", "Real", (8,), 0),
     "EscMracController.q": ("controller.q", "Real", (4,), 1),
+    "EscMracController.u_max": ("controller.u_max", "Real", (), 0),
+    "EscMracController.j_max": ("controller.j_max", "Real", (), 0),
+    "EscMracController.a_hat_max": ("controller.a_hat_max", "Real", (), 0),
+    "EscMracController.adapt": ("controller.adapt", "Boolean", (), 0),
+    "EscMracController.pd_kp": ("controller.pd_kp", "Real", (2,), 1),
+    "EscMracController.pd_kd": ("controller.pd_kd", "Real", (2,), 1),
 }
+# Not mappable (refused for this engine): Plant.x_start[k] (Scenario starts at rest) and
+# ReferenceSignal.csv_file (a worker-side path).
 
 
 def _element_names(base: str, shape: tuple, first: int) -> list[tuple[str, tuple]]:
@@ -140,45 +152,41 @@ def monolithic_namespace() -> Namespace:
     return Namespace(types, "the monolithic engine (masters/sweep_spec.py MONOLITHIC_TABLE)")
 
 
-def build_scenario(values: dict, stop_time: float, step_size: float, base: dict | None = None):
-    """A `monolithic.Scenario` for element values {FMI name: value}, applied over `base`.
+def build_scenario(values: dict, stop_time: float, step_size: float):
+    """A `monolithic.Scenario` for element values {FMI name: value}, as the FMUs would take them.
 
-    `base` holds values from the base SSP's parameter set (same naming); `values` win.
-    φ_j not set stays "designed" (EscMracSettings.phi = None); when some φ_j are set, the others
-    take the designed value the controller would compute (with SISO's zeroed cross β).
+    Defaults are the FMUs' start values (the presets). As in the EscMracController FMU, φ_j is
+    designed from β, q, ω while auto_phi is true (phi[j] ignored); with auto_phi = false the
+    phi[j] are used, starting from the phases designed for the default β, q, ω.
     """
     from escmrac.controllers.design import demodulation_phases
-    from escmrac.controllers.escmrac import CROSS_BETA, EscMracSettings
+    from escmrac.controllers.escmrac import EscMracSettings
     from escmrac.masters.monolithic import Scenario
 
     sc = Scenario(stop_time=float(stop_time), step_size=float(step_size), controller=EscMracSettings())
-    merged = dict(base or {})
-    merged.update(values)
-    phi_set = {}
-    for name, value in merged.items():
+    defaults = EscMracSettings()
+    phi = np.array(demodulation_phases(defaults.beta, defaults.q, defaults.omega), float)  # FMU start values
+    auto_phi = True
+    for name, value in values.items():
         if name not in MONOLITHIC_ELEMENTS:
             raise ValueError(f"the monolithic engine cannot set {name!r}")
         target, idx = MONOLITHIC_ELEMENTS[name]
         owner_name, attr = target.split(".")
-        if target == "controller.phi":
-            phi_set[idx[0]] = float(value)
-            continue
-        owner = sc if owner_name == "scenario" else sc.controller
-        if idx == ():
-            setattr(owner, attr, bool(value) if attr == "mimo" else float(value))
+        typ = MONOLITHIC_TABLE[name.split("[")[0]][1]
+        value = bool(value) if typ == "Boolean" else float(value)
+        if attr == "phi":
+            phi[idx] = value
+        elif attr == "auto_phi":
+            auto_phi = value
         else:
-            arr = np.array(getattr(owner, attr), float)
-            arr[idx] = float(value)
-            setattr(owner, attr, arr)
-    if phi_set:
-        s = sc.controller
-        beta = np.array(s.beta, float)
-        if not s.mimo:
-            beta[CROSS_BETA] = 0.0
-        phi = np.array(demodulation_phases(beta, np.array(s.q, float), np.array(s.omega, float)), float)
-        for j, v in phi_set.items():
-            phi[j] = v
-        s.phi = phi
+            owner = sc if owner_name == "scenario" else sc.controller
+            if idx == ():
+                setattr(owner, attr, value)
+            else:
+                arr = np.array(getattr(owner, attr), float)
+                arr[idx] = value
+                setattr(owner, attr, arr)
+    sc.controller.phi = None if auto_phi else phi
     return sc
 
 
@@ -246,7 +254,7 @@ class MetricSettings:
         }
 
     def evaluate(self, time, state, ref_state, u, cost) -> dict:
-        """The metric columns of one run (NaN where a value is undefined or non-finite)."""
+        """The metric columns of one run (NaN where a value is undefined, e.g. never settled)."""
         time = np.asarray(time, float)
         e = base_metrics.position_errors(state, ref_state)
         finite = bool(np.all(np.isfinite(state)) and np.all(np.isfinite(ref_state)))
@@ -292,10 +300,7 @@ class MetricSettings:
                 k = int(np.argmax(norm > self.diverged_threshold))
                 out["_why"] = (f"|e| = {norm[k]:.3g} m exceeds diverged_threshold "
                                f"{self.diverged_threshold:.3g} m at t = {time[k]:.6g} s")
-        for key, value in out.items():  # inf/overflow -> NaN keeps the table numeric and honest
-            if isinstance(value, float) and not math.isfinite(value) and key != "settling_time":
-                out[key] = math.nan
-        return out
+        return out  # an overflowing error reads inf: honest, and plots skip diverged runs anyway
 
 
 # --------------------------------------------------------------------------------------------

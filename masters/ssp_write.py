@@ -22,10 +22,10 @@ Parameter sets (every set binds the controller, the plant and, for the linear en
 environment, so each set alone defines the run):
 
 * ``paper-simulation``: Sec. IV-A — the plant/environment split of A (presets.K_P, K_D, M_D,
-  K_E, D_E), ω_j and c_j of Sec. IV-A, the documented choices β, q, g, d, â(0), and φ_j designed
-  for them (design.demodulation_phases).
-* ``paper-experiment``: as paper-simulation with Sec. IV-B's q, c and ω (and φ redesigned for
-  them), applied to the simulated plant.
+  K_E, D_E), ω_j and c_j of Sec. IV-A, the documented choices β, q, g, d, â(0), and
+  ``auto_phi = true`` (φ_j designed by the FMU for these β, q, ω: design.demodulation_phases).
+* ``paper-experiment``: as paper-simulation with Sec. IV-B's q, c and ω (φ redesigned for them
+  by ``auto_phi``), applied to the simulated plant.
 * ``siso``: paper-simulation with ``mimo = false`` (the baseline of [10]).
 """
 
@@ -65,19 +65,28 @@ UNITS = {
     "m/s2": {"m": 1, "s": -2},
     "N": {"kg": 1, "m": 1, "s": -2},
     "m2": {"m": 2},
+    "N/m": {"kg": 1, "s": -2},
+    "N.s/m": {"kg": 1, "s": -1},
+    "kg": {"kg": 1},
 }
 
 _POS, _VEL, _ACC = "m", "m/s", "m/s2"
 _STATE = [("x1", _POS), ("v1", _VEL), ("x2", _POS), ("v2", _VEL)]
 _REF = [("x1_ref", _POS), ("v1_ref", _VEL), ("a1_ref", _ACC), ("x2_ref", _POS), ("v2_ref", _VEL), ("a2_ref", _ACC)]
 
-#: The port contract (DESIGN.md): component -> (inputs, outputs), each [(name, unit or None)].
+#: Units of a_j (eq. 6: regressor x -> N/m, ẋ -> N s/m, z -> kg), as the controller FMU declares them.
+_A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
+
+#: The port contract (DESIGN.md): component -> (inputs, outputs), each [(name, unit, type)]
+#: (unit None: dimensionless or none; type default Real).
 COMPONENTS: dict[str, tuple[list, list]] = {
     "ReferenceSignal": ([], [("r1", _POS), ("r2", _POS)]),
     "ReferenceModel": ([("r1", _POS), ("r2", _POS)], _REF),
     "EscMracController": (
         _STATE + _REF,
-        [("u1", "N"), ("u2", "N"), ("J", "m2")] + [(f"a_hat[{j}]", None) for j in range(10)],
+        [("u1", "N"), ("u2", "N"), ("J", "m2")]
+        + [(f"a_hat[{j}]", _A_UNITS[j]) for j in range(10)]
+        + [("alarm", None, "Integer")],
     ),
     "Plant": ([("u1", "N"), ("u2", "N"), ("fe1", "N"), ("fe2", "N")], _STATE + [("a1", _ACC), ("a2", _ACC)]),
     "ContactEnvironment": (_STATE, [("fe1", "N"), ("fe2", "N")]),
@@ -94,6 +103,9 @@ CONNECTIONS: list[tuple[str, str, str, str]] = (
 )
 
 PARAMETER_SETS = ("paper-simulation", "paper-experiment", "siso")
+
+#: FMUs the alternative systems need beyond the five of escmrac.fmus.build.FMUS: name -> slave module.
+VARIANT_FMUS = {"UnilateralContactEnvironment": "escmrac.fmus.slaves.escmrac_unilateral_contact"}
 
 #: The systems in ssp/: file stem -> (FMU file stem per component, components with parameter files).
 SYSTEMS = {
@@ -141,7 +153,6 @@ def ssv_file(component: str, parameter_set: str) -> str:
 def parameter_values(component: str, parameter_set: str) -> dict[str, float | bool]:
     """The FMI parameter values of ``component`` in ``parameter_set`` (names of the port contract)."""
     from escmrac.controllers import presets
-    from escmrac.controllers.design import demodulation_phases
 
     if parameter_set not in PARAMETER_SETS:
         raise ValueError(f"unknown parameter set {parameter_set!r}")
@@ -160,12 +171,12 @@ def parameter_values(component: str, parameter_set: str) -> dict[str, float | bo
         q, c, omega = presets.Q_EXPERIMENT, presets.C_EXPERIMENT, presets.OMEGA_EXPERIMENT
     else:
         q, c, omega = presets.Q_DEFAULT, presets.C_SIMULATION, presets.OMEGA_SIMULATION
-    beta = presets.BETA_DEFAULT
-    phi = demodulation_phases(beta, q, omega)
-    out = {"mimo": parameter_set != "siso"}
+    # φ_j: the FMU designs them from β, q, ω at initialization (auto_phi), so a set that changes
+    # ω or q gets matching phases; design.demodulation_phases is the same computation.
+    out = {"mimo": parameter_set != "siso", "auto_phi": True}
     vectors = (
         ("omega", omega, 0), ("c", c, 0), ("g", presets.G_DEFAULT, 0), ("d", presets.D_DEFAULT, 0),
-        ("phi", phi, 0), ("a_hat_start", presets.A_HAT_START_DEFAULT, 0), ("beta", beta, 0), ("q", q, 1),
+        ("a_hat_start", presets.A_HAT_START_DEFAULT, 0), ("beta", presets.BETA_DEFAULT, 0), ("q", q, 1),
     )
     for name, values, first in vectors:
         for k, v in enumerate(np.asarray(values, float)):
@@ -221,11 +232,11 @@ def ssd_document(system: str) -> bytes:
         )
         conns = etree.SubElement(c, _ssd("Connectors"))
         for kind, ports in (("input", inputs), ("output", outputs)):
-            for name, unit in ports:
+            for name, unit, *vtype in ports:
                 k = etree.SubElement(conns, _ssd("Connector"), name=name, kind=kind)
-                real = etree.SubElement(k, _ssc("Real"))
+                typed = etree.SubElement(k, _ssc(vtype[0] if vtype else "Real"))
                 if unit:
-                    real.set("unit", unit)
+                    typed.set("unit", unit)
         if comp in with_parameters:
             bindings = etree.SubElement(c, _ssd("ParameterBindings"))
             for pset in PARAMETER_SETS:
@@ -316,8 +327,19 @@ def build_ssp(fmu_dir, output_path, ssd=None) -> Path:
     return output_path
 
 
+def build_variant_fmus(output_dir) -> dict[str, Path]:
+    """Build the :data:`VARIANT_FMUS` into ``output_dir`` (with escmrac.fmus.build.build_fmu)."""
+    from escmrac.fmus.build import build_fmu
+
+    return {name: build_fmu(module, output_dir) for name, module in VARIANT_FMUS.items()}
+
+
 def build_all_ssp(fmu_dir, output_dir) -> dict[str, Path]:
-    """:func:`build_ssp` for every system of ``ssp/`` (``<stem>.ssp`` in ``output_dir``)."""
+    """:func:`build_ssp` for every system of ``ssp/`` (``<stem>.ssp`` in ``output_dir``).
+
+    The variant FMUs (:data:`VARIANT_FMUS`) are built into ``fmu_dir`` first.
+    """
+    build_variant_fmus(fmu_dir)
     return {
         name: build_ssp(fmu_dir, Path(output_dir) / f"{name}.ssp", SYSTEM_DIR / f"{name}.ssd") for name in SYSTEMS
     }

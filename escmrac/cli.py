@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = [
     "escmrac.fmus.build",
     "escmrac.masters.sweep_cli",
     "escmrac.masters.thrusttube_emulator",
+    "escmrac.masters.validate_cli",
 ]
 
 

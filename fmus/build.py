@@ -170,6 +170,12 @@ def _run(args) -> int:
         raise ValueError(f"{args.output}: output exists and is not a folder")
     for name, path in build_fmus(args.output, args.only).items():
         print(f"{name}: {path}")
+    if not args.only:  # pack the SSP systems from these FMUs (escmrac.masters.ssp_write)
+        from escmrac.masters.ssp_write import build_all_ssp
+
+        ssp_dir = DEFAULT_OUTPUT.parent / "ssp" if args.output == DEFAULT_OUTPUT else args.output / "ssp"
+        for name, path in build_all_ssp(args.output, ssp_dir).items():
+            print(f"{name}.ssp: {path}")
     return 0
 
 

@@ -1,0 +1,88 @@
+"""``escmrac validate FILE...``: check SSP systems and FMUs without running anything.
+
+* ``.ssp`` / ``.ssd``: read with :func:`escmrac.masters.ssp.open_system` (schema, safety and
+  structure), then :func:`~escmrac.masters.ssp.check_system` against every FMU's
+  modelDescription, then ``fmpy.validation.validate_fmu`` on each FMU the system uses.
+* ``.fmu``: ``fmpy.validation.validate_fmu`` (after a hardened parse of its modelDescription.xml).
+
+Every problem is printed on its own line (``<file>: <element>: <problem>``). Exit status 0 if
+there are none, 1 if there are any (2 for usage errors, from argparse).
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from escmrac.masters.ssp_safety import SspError
+
+
+def fmu_problems(path: Path, label: str | None = None) -> list[str]:
+    """fmpy's validate_fmu problems of one FMU, each prefixed with ``label`` (default: the path)."""
+    from fmpy.validation import validate_fmu
+
+    from escmrac.masters.ssp_check import read_model_description
+
+    label = label or str(path)
+    if not path.is_file():
+        return [f"{label}: no such file"]
+    try:
+        read_model_description(path, label)  # refuses unsafe XML before fmpy parses it
+    except SspError as exc:
+        return [str(exc)]
+    return [f"{label}: {p.strip()}" for p in validate_fmu(str(path)) if p.strip()]
+
+
+def system_problems(path: Path, parameter_set: str | None = None) -> tuple[list[str], str]:
+    """(problems, one-line summary) of an .ssp/.ssd; FMU problems included."""
+    from escmrac.masters.ssp import check_system, open_system
+
+    try:
+        with open_system(path, parameter_set) as system:
+            problems = check_system(system)
+            for comp in system.components.values():
+                if comp.fmu_path.is_file():
+                    problems += fmu_problems(comp.fmu_path, f"{system.label}: ssd:Component {comp.name!r}: {comp.source}")
+            summary = (
+                f"{path}: {len(system.components)} components, {len(system.connections)} connections, "
+                f"parameter sets: {', '.join(system.parameter_sets) or 'none'}"
+            )
+    except SspError as exc:
+        return [str(exc)], str(path)
+    return problems, summary
+
+
+def check_file(path: Path, parameter_set: str | None = None) -> tuple[list[str], str]:
+    """(every problem of one file, a one-line summary); see the module docstring."""
+    suffix = path.suffix.lower()
+    if suffix == ".fmu":
+        return fmu_problems(path), f"{path}: FMU"
+    if suffix in (".ssp", ".ssd") or path.is_dir():
+        return system_problems(path, parameter_set)
+    return [f"{path}: not an .ssp, .ssd or .fmu file"], str(path)
+
+
+def _run(args) -> int:
+    total = 0
+    for path in args.files:
+        problems, summary = check_file(path, args.parameter_set)
+        for line in problems:
+            print(line)
+        if not problems:
+            print(f"{summary}: OK")
+        total += len(problems)
+    if total:
+        print(f"escmrac validate: {total} problem{'s' if total != 1 else ''} found", file=sys.stderr)
+    return 1 if total else 0
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser(
+        "validate",
+        help="check .ssp/.ssd systems and .fmu files (exit 1 if any problem)",
+        description="Check SSP systems (.ssp archive or .ssd file) against their FMUs, and FMUs with "
+        "fmpy's validate_fmu. Prints every problem found, one per line; exit status 1 if any.",
+    )
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE", help=".ssp, .ssd or .fmu file")
+    p.add_argument("--parameter-set", metavar="NAME", help="also check that this parameter set exists")
+    p.set_defaults(func=_run)

@@ -64,12 +64,19 @@ OUR_COMPONENTS = ("ReferenceSignal", "ReferenceModel", "EscMracController", "Pla
 # --------------------------------------------------------------------------------------------
 
 def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
-    """Trace of one run: time, state (N, 4), ref_state (N, 4), u (N, 2), cost (N,)."""
+    """Trace of one run, the same for both engines.
+
+    time (N+1,), state and ref_state (N+1, 4) at t_k, k = 0..N; u (N, 2) and cost (N,): the
+    controller's u_k and J_k for the steps k = 0..N-1, i.e. the force actually held over
+    [t_k, t_k+1). The monolithic loop stores u_k at t_k; the master records outputs after each
+    macro step, where the controller still holds u_k at t_k+1: both give u_0..u_N-1.
+    """
     if run.engine == "monolithic":
         from escmrac.masters.monolithic import simulate
 
         tr = simulate(build_scenario(run.values, run.stop_time, run.step_size))
-        return {"time": tr.time, "state": tr.state, "ref_state": tr.ref_state, "u": tr.u, "cost": tr.cost}
+        return {"time": tr.time, "state": tr.state, "ref_state": tr.ref_state, "u": tr.u[:-1],
+                "cost": tr.cost[:-1]}
     from escmrac.masters.execution import run_ssp
 
     if ssp_bytes is None:
@@ -80,9 +87,11 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         res = run_ssp(path, parameter_set=run.parameter_set, stop_time=run.stop_time,
                       step_size=run.step_size, algorithm=run.algorithm,
                       start_values=dict(run.values), record=list(RECORD))
-        col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
-        return {"time": np.asarray(res.time, float), "state": col(STATE_OUTPUTS), "ref_state": col(REF_OUTPUTS),
-                "u": col(CONTROL_OUTPUTS[:2]), "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)}
+    if not res.complete:
+        raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
+    col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
+    return {"time": np.asarray(res.time, float), "state": col(STATE_OUTPUTS), "ref_state": col(REF_OUTPUTS),
+            "u": col(CONTROL_OUTPUTS[:2])[1:], "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:]}
 
 
 def _inject_fault(run: Run) -> None:

@@ -220,9 +220,12 @@ class MetricSettings:
     """What each run reports (eqs. of the cost: J of (13) is the controller's output J).
 
     rms / peak: of the position error e_i = x_i − x_i* per direction (e1, e2) and of its norm (e),
-    for every window; settling_time: first t after which |e| ≤ settling_tolerance until the end
-    (NaN if never); final_J: J at the last sample; control_effort: RMS of u1, u2 and peak |u_i|;
+    at the samples t_k of every window; settling_time: first t_k after which |e| ≤
+    settling_tolerance until the end (NaN if never); final_J: J of (13) on the last step
+    (k = N−1); control_effort: RMS over the steps of the held forces u1, u2 and peak |u_i|;
     diverged (always): a non-finite state or peak |e| > diverged_threshold.
+
+    `evaluate` takes state, ref_state at t_0..t_N and u, cost for the steps k = 0..N−1.
     """
 
     windows: tuple = DEFAULT_WINDOWS

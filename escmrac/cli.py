@@ -16,6 +16,7 @@ from escmrac import __version__
 #: (module, ...) providing subcommands, in the order shown by --help.
 SUBCOMMAND_MODULES = [
     "escmrac.fmus.build",
+    "escmrac.masters.run_cli",
     "escmrac.masters.sweep_cli",
     "escmrac.masters.thrusttube_emulator",
     "escmrac.masters.validate_cli",

@@ -772,8 +772,11 @@ def run_system(system, *, stop_time: float | None = None, step_size: float | Non
                         error=None if error is None else str(error), extra=metadata)
     result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
     if error is not None:
-        if isinstance(error, (SimulationError, KeyboardInterrupt)):
-            error.result = result  # what was recorded before the failure, marked as such
+        if ex.state != "created" or isinstance(error, SimulationError):
+            try:  # what was recorded before the failure, marked as such
+                error.result = result
+            except AttributeError:  # pragma: no cover - exceptions without a __dict__
+                pass
         raise error
     return result
 

@@ -738,19 +738,24 @@ def load_spec(path, namespace_for_ssp=None) -> SweepSpec:
         cases.append(check_table(f"case {i + 1}", case))
 
     # A parameter is given in one place only: otherwise which value wins would be a guess.
-    owners: dict[str, str] = {}
+    owners: dict[str, tuple[str, str]] = {}  # element name -> (section, key)
     places = [("parameters", fixed), ("grid", grid)] + ([("sample.ranges", sample["ranges"])] if sample else [])
+
+    def claim(section, key, shared):
+        for name in _owned_names(namespace, key):
+            if name in shared:
+                other_section, other_key = shared[name]
+                where = f"[{other_section}] as {other_key!r}" if other_section != section else repr(other_key)
+                raise w.error(section, key, f"{name} is also set in {where}; set each parameter in one place")
+            shared[name] = (section, key)
+
     for section, table in places:
         for key in table:
-            for name in _owned_names(namespace, key):
-                if name in owners and owners[name] != section:
-                    raise w.error(section, key, f"also set in [{owners[name]}]; set each parameter in one place")
-                owners[name] = section
+            claim(section, key, owners)
     for i, case in enumerate(cases):
+        mine = dict(owners)
         for key in case:
-            for name in _owned_names(namespace, key):
-                if name in owners:
-                    raise w.error(f"case {i + 1}", key, f"also set in [{owners[name]}]; set each parameter in one place")
+            claim(f"case {i + 1}", key, mine)
     if engine == "monolithic":
         for section, table in places + [(f"case {i + 1}", c) for i, c in enumerate(cases)]:
             if "algorithm" in table:

@@ -1,0 +1,168 @@
+"""`escmrac sweep` on the local default cluster (worker processes = cores): the same metrics as
+each run alone (monolithic `simulate`; `escmrac run` for the cosim engine); failing and
+worker-killing runs recorded with their error while the rest complete; `--resume` reruns only
+those; an interrupted sweep keeps what finished."""
+
+from __future__ import annotations
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+from sweep_helpers import WINDOWS, assert_row_matches, independent_metrics
+
+from escmrac import cli
+from escmrac.masters.monolithic import Scenario, simulate
+from escmrac.masters.sweep import RECORD, read_table, run_sweep
+from escmrac.masters.sweep_spec import load_spec
+
+STOP = 1.5  # s: the demonstration's first depth step starts at 1 s
+
+
+def rows_by_id(table):
+    return {r["run_id"]: r for r in read_table(table)}
+
+
+def test_local_default_monolithic_matches_simulate_alone(tmp_path):
+    spec = tmp_path / "mono.toml"
+    spec.write_text(textwrap.dedent(f"""
+        [sweep]
+        engine = "monolithic"
+        stop_time = {STOP}
+        [grid]
+        "ContactEnvironment.k_e" = [1.0, 3.0]
+        "EscMracController.mimo" = [true, false]
+        [parameters]
+        "ContactEnvironment.d_e" = 0.7
+        """) + WINDOWS)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--output", str(out)]) == 0  # no --workers: one per core
+    rows = read_table(out / "results.csv")
+    assert len(rows) == 4
+    for row in rows:
+        sc = Scenario(stop_time=STOP, k_e=row["ContactEnvironment.k_e"], d_e=0.7)
+        sc.controller.mimo = row["EscMracController.mimo"]
+        tr = simulate(sc)
+        assert_row_matches(row, independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1]))
+    assert len({r["worker"] for r in rows}) >= 1
+    assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary table left behind
+
+
+def test_local_default_cosim_matches_escmrac_run_alone(tmp_path, built_ssp):
+    spec = tmp_path / "cosim.toml"
+    spec.write_text(textwrap.dedent(f"""
+        [sweep]
+        engine = "cosim"
+        ssp = "{built_ssp}"
+        parameter_set = "paper-simulation"
+        stop_time = {STOP}
+        [grid]
+        "ContactEnvironment.k_e" = [1.0, 3.0]
+        "EscMracController.mimo" = [true, false]
+        """) + WINDOWS)
+    result = run_sweep(load_spec(spec), output=tmp_path / "out")
+    assert result.counts == {"ok": 4}
+    for row in read_table(result.table):
+        alone = tmp_path / f"alone-{row['index']}"
+        mimo = "true" if row["EscMracController.mimo"] else "false"
+        assert cli.main(["run", str(built_ssp), "-p", "paper-simulation", "--stop-time", str(STOP),
+                         "-s", f"ContactEnvironment.k_e={row['ContactEnvironment.k_e']!r}",
+                         "-s", f"EscMracController.mimo={mimo}", "--record", *RECORD,
+                         "-o", str(alone), "-q"]) == 0
+        d = np.load(alone / "results.npz")
+        col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
+        state, ref = col(RECORD[:4]), col(RECORD[4:8])
+        u = col(RECORD[8:10])[1:]  # recorded after each step: u_k held over [t_k, t_k+1)
+        assert_row_matches(row, independent_metrics(d["time"], state, ref, u, d[RECORD[10]][1:]))
+
+
+def fault_spec(tmp_path, stop=STOP):
+    spec = tmp_path / "faults.toml"
+    spec.write_text(textwrap.dedent(f"""
+        [sweep]
+        engine = "monolithic"
+        stop_time = {stop}
+        [[case]]
+        "ContactEnvironment.k_e" = 1.0
+        [[case]]
+        "ContactEnvironment.k_e" = 2.0
+        [[case]]
+        "ContactEnvironment.k_e" = 3.0
+        [[case]]
+        "ContactEnvironment.k_e" = 4.0
+        [[case]]                       # invalid parameter: the controller refuses a NaN frequency
+        "EscMracController.omega[0]" = nan
+        [[case]]                       # test-only hook: os._exit in the worker process
+        fault_injection = "exit"
+        """) + WINDOWS)
+    return spec
+
+
+def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_path):
+    spec = fault_spec(tmp_path)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--workers", "2", "--output", str(out)]) == 3  # 3: some runs failed
+    first = rows_by_id(out / "results.csv")
+    assert len(first) == 6
+    by_status = {}
+    for row in first.values():
+        by_status.setdefault(row["status"], []).append(row)
+    assert len(by_status["ok"]) == 4, [r["error"] for r in first.values()]
+    assert all(r["rms_e_late"] > 0 for r in by_status["ok"])
+    (err,) = by_status["error"]
+    assert "omega" in err["error"] and "finite" in err["error"] and "ValueError" in err["error"]
+    (killed,) = by_status["killed"]
+    assert "KilledWorker" in killed["error"] and "died" in killed["error"]
+
+    # without --resume an existing table is never overwritten
+    assert cli.main(["sweep", str(spec), "--output", str(out)]) == 1
+
+    result = run_sweep(load_spec(spec), workers=2, output=out, resume=True)
+    assert sorted(result.executed) == sorted([err["run_id"], killed["run_id"]])
+    assert len(result.skipped) == 4
+    second = rows_by_id(out / "results.csv")
+    for rid, row in first.items():
+        if row["status"] == "ok":
+            assert second[rid] == row  # untouched, not rerun
+    assert second[err["run_id"]]["status"] == "error" and second[killed["run_id"]]["status"] == "killed"
+
+
+def test_interrupted_sweep_keeps_finished_runs(tmp_path):
+    spec = tmp_path / "long.toml"
+    spec.write_text(textwrap.dedent("""
+        [sweep]
+        engine = "monolithic"
+        stop_time = 3.0
+        [grid]
+        "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 20 }
+        """))
+    out = tmp_path / "out"
+    table = out / "results.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "escmrac.cli", "sweep", str(spec), "--workers", "2",
+                             "--output", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline:
+            if table.exists() and len(table.read_text().splitlines()) >= 1 + 3:
+                break
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGINT)
+        log = proc.communicate(timeout=60)[0].decode()
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, log
+    with table.open() as f:
+        kept = list(csv.DictReader(f))
+    assert 3 <= len(kept) < 20, log
+    assert all(r["status"] == "ok" for r in kept)
+    result = run_sweep(load_spec(spec), workers=2, output=out, resume=True)
+    assert len(result.executed) == 20 - len(kept) and result.counts == {"ok": 20 - len(kept)}
+    assert len(read_table(table)) == 20

@@ -18,6 +18,7 @@ SUBCOMMAND_MODULES = [
     "escmrac.fmus.build",
     "escmrac.masters.run_cli",
     "escmrac.masters.sweep_cli",
+    "escmrac.masters.swap",
     "escmrac.masters.thrusttube_emulator",
     "escmrac.masters.validate_cli",
 ]

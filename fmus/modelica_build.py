@@ -597,6 +597,49 @@ def build_modelica_fmus(output_dir: str | os.PathLike, solver_step: float = DEFA
     return out
 
 
+# ------------------------------------------------------------------------------------------
+# The system with the Modelica components: ssp/engraving_modelica.ssd
+# ------------------------------------------------------------------------------------------
+MODELICA_SYSTEM = "engraving_modelica"
+
+
+def modelica_ssd() -> bytes:
+    """``engraving.ssd`` with Plant and ContactEnvironment taken from the Modelica FMUs.
+
+    An SSP edit only: the component names, connectors, connections, parameter bindings and the
+    default experiment are those of ``engraving.ssd``; two ``source`` attributes change.
+    """
+    from lxml import etree
+
+    from escmrac.masters import ssp_write
+    from escmrac.masters.ssp import NS
+
+    root = etree.fromstring(ssp_write.ssd_document("engraving"))
+    root.set("name", MODELICA_SYSTEM)
+    root.set("generationTool", "escmrac.fmus.modelica_build")
+    system = root.find("ssd:System", NS)
+    system.set("name", MODELICA_SYSTEM)
+    system.set("description", "The engraving task with the Plant and the ContactEnvironment compiled from "
+               "Modelica (fmus/modelica/*.mo, escmrac.fmus.modelica_build): an SSP edit only.")
+    for model, _ in PROJECT_MODELS:
+        comp = system.find(f"ssd:Elements/ssd:Component[@name='{model}']", NS)
+        comp.set("source", f"resources/{model}{FMU_SUFFIX}.fmu")
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8", pretty_print=True)
+
+
+def modelica_ssd_path() -> Path:
+    from escmrac.masters.ssp_write import SYSTEM_DIR
+
+    return SYSTEM_DIR / f"{MODELICA_SYSTEM}.ssd"
+
+
+def build_modelica_ssp(fmu_dir: str | os.PathLike, output_path: str | os.PathLike) -> Path:
+    """Pack ``ssp/engraving_modelica.ssd`` with the FMUs of ``fmu_dir`` (Python and Modelica ones)."""
+    from escmrac.masters.ssp_write import build_ssp
+
+    return build_ssp(fmu_dir, output_path, modelica_ssd_path())
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m escmrac.fmus.modelica_build FILE.mo --model NAME [--output DIR]``: any model."""
     parser = argparse.ArgumentParser(prog="python -m escmrac.fmus.modelica_build",

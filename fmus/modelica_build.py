@@ -640,6 +640,22 @@ def build_modelica_ssp(fmu_dir: str | os.PathLike, output_path: str | os.PathLik
     return build_ssp(fmu_dir, output_path, modelica_ssd_path())
 
 
+def build_for_cli(fmu_dir: str | os.PathLike, ssp_dir: str | os.PathLike) -> None:
+    """`escmrac build`: the Modelica FMUs into ``fmu_dir`` and ``engraving_modelica.ssp`` into ``ssp_dir``.
+
+    Skipped, with one line saying why, where the Modelica compiler is not installed.
+    """
+    try:
+        _import_compiler()
+    except ModelicaBuildError as exc:
+        print(f"Modelica FMUs skipped: {exc}")
+        return
+    for identifier, path in build_modelica_fmus(fmu_dir).items():
+        print(f"{identifier}: {path}")
+    path = build_modelica_ssp(fmu_dir, Path(ssp_dir) / f"{MODELICA_SYSTEM}.ssp")
+    print(f"{MODELICA_SYSTEM}.ssp: {path}")
+
+
 def main(argv: list[str] | None = None) -> int:
     """``python -m escmrac.fmus.modelica_build FILE.mo --model NAME [--output DIR]``: any model."""
     parser = argparse.ArgumentParser(prog="python -m escmrac.fmus.modelica_build",

@@ -120,7 +120,9 @@ class _LogSink:
         name = instance.decode("utf-8", "replace") if instance else "?"
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.setdefault(name, deque(maxlen=20)).append((status, text))
-        level = logging.ERROR if status >= 3 else logging.WARNING if status >= 1 else logging.DEBUG
+        # Errors end up in the SimulationError message (`last`); warnings are worth showing as
+        # they come (e.g. a controller alarm); the rest is debug output.
+        level = logging.WARNING if status in (1, 2) else logging.DEBUG
         log.log(level, "%s: %s", name, text)
 
     def last(self, instance: str) -> str:
@@ -462,7 +464,8 @@ class Execution:
         t0 = self.start_time
         for s in self.slaves.values():
             try:
-                s.fmu.instantiate(callbacks=self._log.callbacks, loggingOn=False)
+                # loggingOn: pythonfmu forwards the slaves' messages only when it is set
+                s.fmu.instantiate(callbacks=self._log.callbacks, loggingOn=True)
             except Exception as exc:
                 self.state = "failed"
                 detail = self._log.last(s.name)

@@ -32,29 +32,37 @@ _KIND_TO_CAUSALITY = {
 }
 
 
-def read_model_description(fmu: Path, label: str):
-    """fmpy's ModelDescription of ``fmu``, after a hardened parse of its modelDescription.xml."""
-    from fmpy import read_model_description as fmpy_read
-
+def check_fmu_xml(fmu: Path, label: str) -> None:
+    """Hardened parse of an FMU's modelDescription.xml (size limit, no DOCTYPE/entities) before fmpy reads it."""
+    limit = DEFAULT_LIMITS.xml_bytes
     try:
         with zipfile.ZipFile(fmu) as zf:
             info = zf.getinfo("modelDescription.xml")
-            if info.file_size > DEFAULT_LIMITS.xml_bytes:
-                raise SspError(f"{label}: modelDescription.xml is larger than {DEFAULT_LIMITS.xml_bytes} bytes")
+            if info.file_size > limit:
+                raise SspError(f"{label}: modelDescription.xml is larger than {limit} bytes")
             with zf.open(info) as fh:
-                data = fh.read(DEFAULT_LIMITS.xml_bytes + 1)
+                data = fh.read(limit + 1)
     except KeyError:
         raise SspError(f"{label}: not an FMU (no modelDescription.xml)") from None
     except (zipfile.BadZipFile, OSError) as exc:
         raise SspError(f"{label}: not an FMU (not a valid zip archive: {exc})") from None
-    if len(data) > DEFAULT_LIMITS.xml_bytes:
-        raise SspError(f"{label}: modelDescription.xml is larger than {DEFAULT_LIMITS.xml_bytes} bytes")
+    if len(data) > limit:
+        raise SspError(f"{label}: modelDescription.xml is larger than {limit} bytes")
     parse_xml(data, f"{label}/modelDescription.xml")
+
+
+def read_model_description(fmu: Path, label: str):
+    """fmpy's ModelDescription of ``fmu`` (schema-validated), after :func:`check_fmu_xml`."""
+    from fmpy import read_model_description as fmpy_read
+
+    check_fmu_xml(fmu, label)
     try:
         return fmpy_read(str(fmu), validate=True)
-    except Exception as exc:  # fmpy raises plain Exception / ValidationError with many lines
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        raise SspError(f"{label}: invalid modelDescription.xml: {first}") from None
+    except Exception as exc:  # fmpy raises ValidationError (with .problems) or plain Exception
+        problems = [str(p).strip() for p in getattr(exc, "problems", None) or str(exc).strip().splitlines()[-1:]]
+        first = problems[0] if problems and problems[0] else type(exc).__name__
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise SspError(f"{label}: invalid modelDescription.xml: {first}{more}") from None
 
 
 def variable_unit(variable) -> str | None:

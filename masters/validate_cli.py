@@ -21,13 +21,13 @@ def fmu_problems(path: Path, label: str | None = None) -> list[str]:
     """fmpy's validate_fmu problems of one FMU, each prefixed with ``label`` (default: the path)."""
     from fmpy.validation import validate_fmu
 
-    from escmrac.masters.ssp_check import read_model_description
+    from escmrac.masters.ssp_check import check_fmu_xml
 
     label = label or str(path)
     if not path.is_file():
         return [f"{label}: no such file"]
     try:
-        read_model_description(path, label)  # refuses unsafe XML before fmpy parses it
+        check_fmu_xml(path, label)  # refuses unsafe XML before fmpy parses it
     except SspError as exc:
         return [str(exc)]
     return [f"{label}: {p.strip()}" for p in validate_fmu(str(path)) if p.strip()]

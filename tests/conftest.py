@@ -40,3 +40,30 @@ def built_ssp_unilateral(fmu_dir, tmp_path_factory) -> Path:
 
     out = tmp_path_factory.mktemp("ssp") / "engraving_unilateral.ssp"
     return build_ssp(fmu_dir, out, SYSTEM_DIR / "engraving_unilateral.ssd")
+
+
+@pytest.fixture
+def make_system(fmu_dir, tmp_path):
+    """Factory: a system folder made from a committed .ssd, optionally edited, with its FMUs and .ssv.
+
+    ``make_system(edit=None, name="engraving")`` writes ``<tmp>/system/SystemStructure.ssd`` (the
+    text of ``ssp/<name>.ssd`` passed through ``edit(text) -> text``), ``resources/*.fmu`` (copies
+    of the built FMUs) and ``resources/*.ssv``; returns the .ssd path (open it with open_system).
+    """
+    import shutil
+
+    from escmrac.masters.ssp_write import SYSTEM_DIR
+
+    def make(edit=None, name: str = "engraving") -> Path:
+        folder = tmp_path / "system"
+        if folder.exists():
+            shutil.rmtree(folder)
+        shutil.copytree(SYSTEM_DIR / "resources", folder / "resources")
+        for fmu in fmu_dir.glob("*.fmu"):
+            shutil.copy(fmu, folder / "resources" / fmu.name)
+        text = (SYSTEM_DIR / f"{name}.ssd").read_text(encoding="utf-8")
+        ssd = folder / "SystemStructure.ssd"
+        ssd.write_text(edit(text) if edit else text, encoding="utf-8")
+        return ssd
+
+    return make

@@ -10,6 +10,7 @@ Interface
   :mod:`escmrac.masters.ssp_safety`) into a private temporary folder that is **always removed** when
   the ``with`` block ends, error or not; ``SystemStructure.ssd`` is read from it.
 * ``.ssd``: read in place; FMU and ``.ssv`` sources are relative to the ``.ssd`` file's folder.
+* a folder (an extracted archive): its ``SystemStructure.ssd``, read in place.
 
 ``check_system(system) -> list[str]`` validates the system against each FMU's modelDescription
 (``fmpy.read_model_description``) *before anything is instantiated*; an empty list means the
@@ -329,7 +330,8 @@ class _Reader:
             ("ssd:SignalDictionaries", "signal dictionaries are not supported"),
         ):
             for el in system_el.findall(tag, NS):
-                self.problem(f"{tag.split('/')[-1]} {el.get('name', '')!r}".rstrip(" '") + _where(el), what)
+                name = f" {el.get('name')!r}" if el.get("name") else ""
+                self.problem(tag.split("/")[-1] + name + _where(el), what)
         for el in system_el.findall("ssd:ParameterBindings", NS):
             self.problem("ssd:System/ssd:ParameterBindings" + _where(el), "bindings on the system are not supported")
 

@@ -72,7 +72,8 @@ def variable_unit(variable) -> str | None:
     return unit
 
 
-def _value_fits(kind: str, value) -> bool:
+def value_fits(kind: str, value) -> bool:
+    """Whether a parameter value (bool, int, float, str) can be set on an FMI variable of type ``kind``."""
     if kind == "Real":
         return isinstance(value, (int, float)) and not isinstance(value, bool)
     if kind in ("Integer", "Enumeration"):
@@ -172,7 +173,7 @@ class _Checker:
                         f"{self.label}: {pw}: not a parameter (causality {v.causality!r}, variability {v.variability!r})"
                     )
                     continue
-                if not _value_fits(v.type, value):
+                if not value_fits(v.type, value):
                     self.problems.append(f"{self.label}: {pw}: a {_kind_of(value)} value for a {v.type} variable")
                 unit = comp.parameter_units.get(name)
                 if unit is not None and self.unit_mismatch(unit, variable_unit(v), fmu_units):

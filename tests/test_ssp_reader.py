@@ -164,7 +164,7 @@ def test_unsupported_structure_is_reported_not_ignored(tmp_path):
     nested = '<ssd:System name="inner"/>'
     text = tiny().replace("</ssd:Elements>", nested + "</ssd:Elements>")
     with open_system(write(tmp_path, text)) as system:
-        assert any("nested systems are not supported" in p for p in system.problems)
+        assert any(": ssd:System 'inner' (line " in p and "nested systems are not supported" in p for p in system.problems)
 
 
 def test_uri_sources_are_refused(tmp_path):

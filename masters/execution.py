@@ -659,7 +659,10 @@ class Execution:
                 pass
         if self.state == "initialized":
             self.state = "closed"
-        shutil.rmtree(getattr(self, "_workdir", ""), ignore_errors=True)
+        workdir = getattr(self, "_workdir", None)
+        if workdir:
+            self._workdir = None
+            _remove_later(workdir)
         if errors:
             log.warning("while closing: %s", "; ".join(errors))
 
@@ -668,6 +671,31 @@ class Execution:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _remove_later(path: str) -> None:
+    """Remove an extracted-FMU folder in a background thread.
+
+    Deleting the ~50 folders of five extracted FMUs costs ~0.15 s on this machine's file system
+    (rmdir is slow), which would otherwise add to every run. The thread is not a daemon, so the
+    interpreter waits for it at exit: the folder is still always removed. :func:`wait_removals`
+    waits explicitly (tests).
+    """
+    import threading
+
+    t = threading.Thread(target=shutil.rmtree, args=(path,), kwargs={"ignore_errors": True},
+                         name="escmrac-rmtree")
+    _REMOVALS.append(t)
+    t.start()
+
+
+_REMOVALS: list = []
+
+
+def wait_removals() -> None:
+    """Block until every background folder removal has finished."""
+    while _REMOVALS:
+        _REMOVALS.pop().join()
 
 
 def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:

@@ -208,6 +208,9 @@ def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "results.partial.csv", "results.partial.json", "results.partial.npz"]
     assert json.loads(Path(paths["json"]).read_text())["status"] == "failed"
+    from escmrac.masters.execution import wait_removals
+
+    wait_removals()
     assert list((tmp_path / "tmp").iterdir()) == []  # extracted FMUs removed
 
 

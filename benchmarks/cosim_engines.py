@@ -1,0 +1,217 @@
+"""Co-simulation engines on the same ``engraving.ssp``: 20 s at 1 ms, pinned and unpinned.
+
+Engines: this master (Gauss-Seidel and Jacobi, `escmrac.masters.execution.run_ssp`), fmpy's
+``simulate_ssp``, libcosimpy, ecospy, and the monolithic Python loop
+(`escmrac.masters.monolithic.simulate`, no FMI). Each engine runs in its own subprocess, once with
+``taskset -c 0`` (one core) and once unpinned, and repeats the run ``--repeat`` times (≥ 5) in
+that process; the table shows the medians. A run is timed from opening the SSP to the last step
+(archive extraction, instantiation and initialization included; interpreter start and imports
+excluded). The last line is JSON with the Gauss-Seidel master's median divided by the others':
+``ratio_to_ecos_pinned``, ``ratio_to_libcosim_pinned``, ``ratio_to_monolithic`` (pinned).
+
+    python benchmarks/cosim_engines.py [--ssp build/ssp/engraving.ssp] [--repeat 5] [--stop-time 20]
+
+Without ``--ssp`` the FMUs and the archive are built into a temporary folder first. An engine
+that fails (e.g. an FMU refusing a step) is reported with the simulated time it reached; its
+median is then scaled to the full stop time and marked "extrapolated" in the JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import shutil
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+
+H = 1e-3
+PARAMETER_SET = "paper-simulation"
+ENGINES = ("master-gs", "master-jacobi", "fmpy", "libcosim", "ecos", "monolithic")
+MARK = "@@RESULT@@ "
+
+
+# --- one engine, one run (inside the worker process) ---------------------------------------------
+
+def run_master(ssp: str, stop: float, algorithm: str) -> float:
+    from escmrac.masters.execution import run_ssp
+
+    r = run_ssp(ssp, PARAMETER_SET, stop_time=stop, step_size=H, algorithm=algorithm,
+                record=["Plant.x1", "Plant.x2"])
+    return float(r.time[-1])
+
+
+def run_fmpy(ssp: str, stop: float) -> float:
+    from fmpy.ssp.simulation import simulate_ssp
+
+    # fmpy takes a ParameterSet object, not a name; the FMUs' start values are the same values
+    # as "paper-simulation". It steps Jacobi, one get/set call per variable.
+    r = simulate_ssp(ssp, stop_time=stop, step_size=H)
+    return float(r["time"][-1] + H)
+
+
+def run_libcosim(ssp: str, stop: float) -> float:
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+
+    log_output_level(CosimLogLevel.ERROR)
+    # default parameter set = each component's first (.ssd order): "paper-simulation"
+    ex = CosimExecution.from_ssp_file(ssp, step_size=int(round(H * 1e9)))
+    ex.simulate_until(int(round(stop * 1e9)))
+    reached = ex.status().current_time * 1e-9
+    del ex
+    return reached
+
+
+def run_ecos(ssp: str, stop: float) -> float:
+    from ecospy import EcosSimulation
+
+    with EcosSimulation(ssp_path=ssp, step_size=H) as sim:
+        sim.init(parameter_set=PARAMETER_SET)
+        sim.step(int(round(stop / H)))
+        reached = sim.get_time()
+        sim.terminate()
+    return reached
+
+
+def run_monolithic(ssp: str, stop: float) -> float:
+    from escmrac.masters.monolithic import Scenario, simulate
+
+    tr = simulate(Scenario(stop_time=stop, step_size=H))
+    return float(tr.time[-1])
+
+
+def run_engine(engine: str, ssp: str, stop: float) -> float:
+    if engine == "master-gs":
+        return run_master(ssp, stop, "gauss-seidel")
+    if engine == "master-jacobi":
+        return run_master(ssp, stop, "jacobi")
+    return {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "monolithic": run_monolithic}[engine](ssp, stop)
+
+
+def worker(engine: str, ssp: str, stop: float, repeat: int) -> None:
+    """Imports first (not timed), then ``repeat`` timed runs; prints one marked JSON line."""
+    run_engine(engine, ssp, min(stop, 0.01))  # warm-up: imports, first-load costs
+    runs, reached, error = [], [], None
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        try:
+            t_end = run_engine(engine, ssp, stop)
+        except Exception as exc:  # keep the figures of an engine that stops early
+            error = f"{type(exc).__name__}: {exc}".splitlines()[0][:300]
+            t_end = float("nan")
+        runs.append(time.perf_counter() - t0)
+        reached.append(t_end)
+    print(MARK + json.dumps({"engine": engine, "runs": runs, "reached": reached, "error": error}), flush=True)
+
+
+# --- the driver ----------------------------------------------------------------------------------
+
+def spawn(engine: str, ssp: str, stop: float, repeat: int, pinned: bool, timeout: float) -> dict:
+    cmd = [sys.executable, os.path.abspath(__file__), "--worker", engine, "--ssp", ssp,
+           "--stop-time", repr(stop), "--repeat", str(repeat)]
+    if pinned:
+        cmd = ["taskset", "-c", "0", *cmd]
+    try:
+        p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+    except subprocess.TimeoutExpired:
+        return {"engine": engine, "runs": [], "reached": [], "error": f"timed out after {timeout:.0f} s"}
+    for line in reversed(p.stdout.splitlines()):
+        if line.startswith(MARK):
+            return json.loads(line[len(MARK):])
+    tail = (p.stderr or p.stdout).strip().splitlines()[-1:] or ["no output"]
+    return {"engine": engine, "runs": [], "reached": [], "error": f"exit {p.returncode}: {tail[0][:300]}"}
+
+
+def summarize(res: dict, stop: float) -> dict:
+    runs = res["runs"]
+    if not runs:
+        return {"median_s": None, "min_s": None, "n": 0, "reached_s": None, "extrapolated": False,
+                "error": res["error"]}
+    reached = [r for r in res["reached"] if r == r]  # drop NaN
+    reached_s = min(reached) if reached else 0.0
+    med = statistics.median(runs)
+    extrapolated = bool(res["error"]) or reached_s < stop - 1e-6
+    full = med * stop / reached_s if extrapolated and reached_s > 0 else (None if extrapolated else med)
+    return {"median_s": med, "min_s": min(runs), "n": len(runs), "reached_s": reached_s,
+            "full_run_s": full, "extrapolated": extrapolated, "error": res["error"]}
+
+
+def build_ssp(folder: str) -> str:
+    from escmrac.fmus.build import build_fmus
+    from escmrac.masters.ssp_write import build_ssp as pack
+
+    build_fmus(os.path.join(folder, "fmus"))
+    return str(pack(os.path.join(folder, "fmus"), os.path.join(folder, "engraving.ssp")))
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--ssp", help="engraving.ssp to run (default: build one into a temporary folder)")
+    ap.add_argument("--repeat", type=int, default=5, help="timed runs per engine and pinning (default 5)")
+    ap.add_argument("--stop-time", type=float, default=20.0, help="simulated seconds (default 20)")
+    ap.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
+    ap.add_argument("--timeout", type=float, default=1800.0, help="per engine subprocess [s]")
+    ap.add_argument("--worker", choices=ENGINES, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.worker:
+        worker(args.worker, args.ssp, args.stop_time, args.repeat)
+        return 0
+    tmp = None
+    ssp = args.ssp
+    if ssp is None:
+        tmp = tempfile.mkdtemp(prefix="escmrac-bench-")
+        ssp = build_ssp(tmp)
+    pin_ok = shutil.which("taskset") is not None
+    try:
+        table: dict[str, dict[str, dict]] = {}
+        for engine in args.engines:
+            table[engine] = {}
+            for pinned in ((True, False) if pin_ok else (False,)):
+                key = "pinned" if pinned else "unpinned"
+                print(f"  {engine:14s} {key:8s} ...", file=sys.stderr, flush=True)
+                res = spawn(engine, ssp, args.stop_time, args.repeat, pinned, args.timeout)
+                table[engine][key] = summarize(res, args.stop_time)
+    finally:
+        if tmp:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+    print(f"engraving.ssp, {args.stop_time:g} s at {H * 1e3:g} ms ({int(round(args.stop_time / H))} steps), "
+          f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}")
+    print(f"{'engine':16s}{'pinned (taskset -c 0)':>24s}{'unpinned':>14s}   note")
+    for engine, cells in table.items():
+        def cell(c):
+            if not c or c["median_s"] is None:
+                return "failed"
+            return f"{c['median_s']:.3f}" + ("*" if c["extrapolated"] else "")
+        notes = {c["error"] for c in cells.values() if c and c["error"]}
+        reached = {c["reached_s"] for c in cells.values() if c and c["extrapolated"] and c["reached_s"] is not None}
+        note = "; ".join(sorted(notes))
+        if reached:
+            note = f"* stopped at t = {min(reached):.3f} s: " + note
+        print(f"{engine:16s}{cell(cells.get('pinned')):>24s}{cell(cells.get('unpinned', {})):>14s}   {note}")
+
+    def full(engine, key="pinned"):
+        c = table.get(engine, {}).get(key) or table.get(engine, {}).get("unpinned")
+        return None if not c else c.get("full_run_s")
+
+    gs = full("master-gs")
+    out = {}
+    for name, engine in (("ratio_to_ecos_pinned", "ecos"), ("ratio_to_libcosim_pinned", "libcosim"),
+                         ("ratio_to_monolithic", "monolithic")):
+        other = full(engine)
+        out[name] = (gs / other) if gs and other else None
+    out["extrapolated"] = sorted(e for e, cells in table.items()
+                                 if any(c and c.get("extrapolated") for c in cells.values()))
+    out["medians_s"] = {e: {k: c["median_s"] for k, c in cells.items()} for e, cells in table.items()}
+    out["stop_time_s"] = args.stop_time
+    out["repeat"] = args.repeat
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -131,3 +131,23 @@ def test_inline_binding_of_an_unknown_parameter(make_system):
 
     ssd = make_system(edit)
     assert problems_of(ssd) == [f"{ssd}: ssd:Component 'ReferenceSignal': parameter binding: 'gain': the FMU has no such variable"]
+
+
+def test_unconnected_input_without_a_start_value(make_system):
+    import zipfile
+
+    ssd = make_system(lambda t: t.replace(
+        '<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>', ""))
+    fmu = ssd.parent / "resources" / "ContactEnvironment.fmu"
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {i.filename: zf.read(i) for i in zf.infolist()}
+    md = entries["modelDescription.xml"].decode()
+    at = md.index('<ScalarVariable name="x1"')
+    entries["modelDescription.xml"] = (md[:at] + md[at:].replace('<Real unit="m" start="0.0" />', '<Real unit="m" />', 1)).encode()
+    with zipfile.ZipFile(fmu, "w") as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+    # FMI 2.0 requires a start value on every input, so fmpy's schema-level reading already refuses the FMU.
+    (problem,) = problems_of(ssd)
+    assert problem.startswith(f"{ssd}: ssd:Component 'ContactEnvironment': resources/ContactEnvironment.fmu: ")
+    assert 'Variable "x1"' in problem and "no start value" in problem

@@ -36,7 +36,7 @@ import tempfile
 import time
 import traceback
 import uuid
-import zipfile
+import warnings
 from collections import deque
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -118,7 +118,9 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
     row = {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display}
     try:
         _inject_fault(run)
-        trace = simulate_run(run, ssp_bytes)
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)  # overflow of a diverging run: in its row
+            trace = simulate_run(run, ssp_bytes)
         values = run.metrics.evaluate(trace["time"], trace["state"], trace["ref_state"], trace["u"], trace["cost"])
         why = values.pop("_why", "")
         row.update(values)
@@ -143,9 +145,46 @@ def _error_text(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {text}{where}"
 
 
-def _ssp_payload(data: bytes) -> bytes:
-    """Identity task holding the SSP bytes on the cluster (recomputable if its worker dies)."""
-    return data
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin
+except ImportError:  # pragma: no cover - distributed is a dependency
+    WorkerPlugin = object
+
+
+class SspPayload(WorkerPlugin):
+    """The SSP archive's bytes, installed on every worker (also on workers that join or restart).
+
+    A worker plugin rather than a Dask data dependency: the scheduler would place every run on
+    the worker that holds the data (locality), and scattered data dies with its worker.
+    """
+
+    def __init__(self, name: str, data: bytes):
+        self.name = name
+        self.data = data
+
+    def setup(self, worker):  # noqa: D401 - WorkerPlugin hook; the bytes arrive with the plugin
+        pass
+
+
+def _ssp_bytes(name: str | None) -> bytes | None:
+    if name is None:
+        return None
+    from distributed import get_worker
+
+    try:
+        return get_worker().plugins[name].data
+    except KeyError:
+        raise RuntimeError(f"this worker has no SSP payload {name!r} (worker plugin missing)") from None
+
+
+def execute_task(run: Run, payload: str | None = None) -> dict:
+    """The Dask task: `execute_run` with the SSP bytes from this worker's payload plugin."""
+    try:
+        data = _ssp_bytes(payload)
+    except Exception as exc:  # noqa: BLE001
+        return {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display,
+                "status": "error", "error": _error_text(exc), "wall_time": 0.0}
+    return execute_run(run, data)
 
 
 # --------------------------------------------------------------------------------------------
@@ -397,6 +436,16 @@ def start_client(scheduler: str | None, workers: int | None, stream):
     return Client(cluster), cluster
 
 
+def _dashboard(client) -> str:
+    """The dashboard URL, or why there is none (distributed serves it only with bokeh)."""
+    try:
+        services = client.scheduler_info().get("services", {})
+        link = client.dashboard_link if "dashboard" in services else None
+    except Exception:  # noqa: BLE001 - informational only
+        link = None
+    return link or "unavailable (the scheduler runs without its dashboard; it needs bokeh)"
+
+
 def check_workers(client) -> None:
     """Every worker must run this escmrac version (the task function is sent by reference)."""
     mine = importlib.metadata.version("escmrac")
@@ -434,19 +483,20 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
 
     own_client = client is None
     cluster = None
+    ssp_ref = None
     if own_client:
         client, cluster = start_client(scheduler, workers, stream)
     try:
         if scheduler or not own_client:
             check_workers(client)
-        result.dashboard = client.dashboard_link
+        result.dashboard = _dashboard(client)
         nworkers = len(client.nthreads())
         print(f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}",
               file=stream)
         progress = Progress(len(todo), stream)
-        ssp_ref = None
         if spec.engine == "cosim":
-            ssp_ref = client.submit(_ssp_payload, spec.ssp_bytes, key=f"escmrac-ssp-{uuid.uuid4().hex[:12]}")
+            ssp_ref = f"escmrac-ssp-{spec.ssp_sha256[:16]}-{uuid.uuid4().hex[:8]}"
+            client.register_plugin(SspPayload(ssp_ref, spec.ssp_bytes), name=ssp_ref)
 
         def record(row):
             table.add(row)
@@ -460,6 +510,11 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
             _run_batch(client, [run], ssp_ref, record, limit_per_thread=1, alone=True)
     finally:
         table.flush(force=True)
+        if ssp_ref is not None:
+            try:
+                client.unregister_worker_plugin(ssp_ref)  # free the bytes on a shared cluster
+            except Exception:  # noqa: BLE001 - best effort; the workers may be gone
+                pass
         if own_client:
             client.close()
             if cluster is not None:
@@ -485,7 +540,7 @@ def _run_batch(client, runs: list[Run], ssp_ref, record, limit_per_thread: int, 
         threads = sum(client.nthreads().values()) or 1
         while pending and len(inflight) < limit_per_thread * threads:
             run = pending.popleft()
-            fut = client.submit(execute_run, run, ssp_ref, key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
+            fut = client.submit(execute_task, run, ssp_ref, key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
                                 pure=False, retries=0)
             inflight[fut.key] = (run, fut)
             ac.add(fut)

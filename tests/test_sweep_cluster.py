@@ -1,0 +1,147 @@
+"""`escmrac sweep --scheduler`: a real `dask scheduler` and two `dask worker` processes on loopback
+(subprocesses, random free ports via --port 0 and a scheduler file, always cleaned up).
+
+The cosim sweep ships the SSP archive to the workers as bytes (each run extracts it into its own
+temporary folder), and gives the same metrics for the same runs as `escmrac run` alone; the
+monolithic sweep matches `simulate` alone. A run that kills its worker is detected with the
+scheduler's own retry setting (default allowed-failures = 3) and recorded; the others complete.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sweep_helpers import WINDOWS, assert_row_matches, independent_metrics
+
+from escmrac import cli
+from escmrac.masters.monolithic import Scenario, simulate
+from escmrac.masters.sweep import RECORD, read_table
+
+STOP = 1.5
+
+
+def _dask() -> str:
+    exe = Path(sys.executable).parent / "dask"
+    return str(exe) if exe.exists() else "dask"
+
+
+@pytest.fixture
+def dask_cluster(tmp_path):
+    """(address, [worker processes]) of a scheduler + 2 single-thread workers; all stopped after."""
+    sched_file = tmp_path / "scheduler.json"
+    procs = []
+    logs = []
+    env = dict(os.environ, PYTHONUNBUFFERED="1")
+
+    def start(args, name):
+        log = (tmp_path / f"{name}.log").open("w")
+        logs.append(log)
+        p = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=tmp_path,
+                             start_new_session=True)  # own process group: cleanup reaches the nanny's child
+        procs.append(p)
+        return p
+
+    try:
+        start([_dask(), "scheduler", "--host", "127.0.0.1", "--port", "0", "--dashboard-address", "127.0.0.1:0",
+               "--scheduler-file", str(sched_file)], "scheduler")
+        deadline = time.monotonic() + 60
+        while not sched_file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert sched_file.exists(), (tmp_path / "scheduler.log").read_text()
+        address = json.loads(sched_file.read_text())["address"]
+        workers = [start([_dask(), "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
+                          "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], f"worker{i}")
+                   for i in range(2)]
+        from distributed import Client
+
+        with Client(address, timeout="30s") as client:
+            client.wait_for_workers(2, timeout=90)
+        yield address, workers
+    finally:
+        for p in reversed(procs):
+            if p.poll() is None:
+                try:
+                    os.killpg(p.pid, signal.SIGTERM)
+                except ProcessLookupError:
+                    pass
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+                p.wait()
+        for log in logs:
+            log.close()
+
+
+def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, capfd):
+    address, _ = dask_cluster
+    spec = tmp_path / "cluster.toml"
+    # the archive is copied where the workers never look: they get it only as bytes
+    ssp = tmp_path / "client-only" / "engraving.ssp"
+    ssp.parent.mkdir()
+    ssp.write_bytes(built_ssp.read_bytes())
+    spec.write_text(textwrap.dedent(f"""
+        [sweep]
+        engine = "cosim"
+        ssp = "client-only/engraving.ssp"
+        stop_time = {STOP}
+        [grid]
+        "ContactEnvironment.d_e" = [0.5, 1.5]
+        "EscMracController.mimo" = [true, false]
+        """) + WINDOWS)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--scheduler", address, "--output", str(out)]) == 0
+    err = capfd.readouterr().err
+    assert f"scheduler {address}" in err and "dashboard http://127.0.0.1:" in err
+    rows = read_table(out / "results.csv")
+    assert len(rows) == 4
+    assert len({r["worker"] for r in rows}) == 2  # both workers took runs
+    for row in rows:
+        alone = tmp_path / f"alone-{row['index']}"
+        mimo = "true" if row["EscMracController.mimo"] else "false"
+        assert cli.main(["run", str(built_ssp), "--stop-time", str(STOP),
+                         "-s", f"ContactEnvironment.d_e={row['ContactEnvironment.d_e']!r}",
+                         "-s", f"EscMracController.mimo={mimo}", "--record", *RECORD,
+                         "-o", str(alone), "-q"]) == 0
+        d = np.load(alone / "results.npz")
+        col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
+        expected = independent_metrics(d["time"], col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:],
+                                       d[RECORD[10]][1:])
+        assert_row_matches(row, expected)
+
+
+@pytest.mark.slow
+def test_scheduler_sweep_records_a_killed_worker_and_goes_on(tmp_path, dask_cluster):
+    address, workers = dask_cluster
+    spec = tmp_path / "faults.toml"
+    spec.write_text(textwrap.dedent(f"""
+        [sweep]
+        engine = "monolithic"
+        stop_time = {STOP}
+        [[case]]
+        "ContactEnvironment.k_e" = 1.0
+        [[case]]
+        "ContactEnvironment.k_e" = 2.0
+        [[case]]
+        "ContactEnvironment.k_e" = 3.0
+        [[case]]
+        fault_injection = "exit"
+        """) + WINDOWS)
+    out = tmp_path / "out"
+    assert cli.main(["sweep", str(spec), "--scheduler", address, "--output", str(out)]) == 3
+    rows = {r["index"]: r for r in read_table(out / "results.csv")}
+    assert rows[3]["status"] == "killed" and "KilledWorker" in rows[3]["error"]
+    for i, k_e in enumerate((1.0, 2.0, 3.0)):
+        tr = simulate(Scenario(stop_time=STOP, k_e=k_e))
+        assert_row_matches(rows[i], independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1]))
+    assert all(p.poll() is None for p in workers)  # the nannies restarted the killed worker processes

@@ -27,9 +27,15 @@ import time
 
 import numpy as np
 
+from escmrac.masters.execution import SimulationError
 
-class RealTimeError(RuntimeError):
-    """The run fell behind wall-clock time for too many consecutive steps."""
+
+class RealTimeError(SimulationError):
+    """The run fell behind wall-clock time for too many consecutive steps.
+
+    A `SimulationError`, so `run_system` attaches the samples recorded so far and `escmrac run`
+    reports it as one line like any failed run.
+    """
 
 
 def set_realtime_priority(priority: int) -> str:

@@ -388,6 +388,81 @@ def simulate_device_loop(settings, stop_time: float, step_size: float = 1e-3,
 
 
 # ---------------------------------------------------------------------------------------------
+# helpers for tests, benchmarks and users
+
+ADAPTER_MODULE = "escmrac.fmus.slaves.escmrac_thrusttube_adapter"
+HIL_SSD = "engraving_hil.ssd"
+
+
+def build_hil_ssp(fmu_dir, output_path):
+    """Build the ThrustTubeAdapter FMU (and the five components if missing) into `fmu_dir` and
+    pack ``ssp/engraving_hil.ssd`` with its parameter sets into `output_path` (.ssp)."""
+    from pathlib import Path
+
+    from escmrac.fmus.build import FMUS, build_fmu, build_fmus
+    from escmrac.masters.ssp_write import SYSTEM_DIR, build_ssp
+
+    fmu_dir = Path(fmu_dir)
+    missing = [n for n in ("ReferenceSignal", "ReferenceModel", "EscMracController")
+               if not (fmu_dir / f"{n}.fmu").is_file()]
+    if missing:
+        build_fmus(fmu_dir, [n for n in missing if n in FMUS])
+    build_fmu(ADAPTER_MODULE, fmu_dir)
+    return build_ssp(fmu_dir, output_path, SYSTEM_DIR / HIL_SSD)
+
+
+class EmulatorProcess:
+    """`escmrac thrusttube-emulator` started as a separate process on a free loopback port.
+
+    ``args``: extra command-line options; the event log goes to ``log_path``. The constructor
+    returns once the emulator prints that it listens (``.port``).
+    """
+
+    def __init__(self, *args: str, log_path=None, timeout: float = 20.0):
+        import subprocess
+        import tempfile
+
+        self.log_path = log_path or tempfile.mkstemp(prefix="thrusttube-", suffix=".log")[1]
+        cmd = [sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0",
+               "--log", str(self.log_path), *args]
+        self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
+        line = self.proc.stdout.readline() if ready else ""
+        if not line.startswith("listening on "):
+            self.proc.kill()
+            err = self.proc.communicate()[1]
+            raise RuntimeError(f"emulator did not start: {line!r} {err[-2000:]}")
+        self.port = int(line.rsplit(":", 1)[1])
+        self.pid = self.proc.pid
+
+    def log(self) -> str:
+        with open(self.log_path) as f:
+            return f.read()
+
+    def stop(self) -> dict | None:
+        """SIGTERM, wait, return the emulator's summary (None if it was killed)."""
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        out, _ = self.proc.communicate(timeout=10)
+        for line in reversed(out.splitlines()):
+            if line.startswith("{"):
+                return json.loads(line)
+        return None
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=10)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        if self.proc.poll() is None:
+            self.proc.kill()
+            self.proc.wait(timeout=10)
+
+
+# ---------------------------------------------------------------------------------------------
 # command line
 
 

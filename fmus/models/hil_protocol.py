@@ -232,9 +232,11 @@ class DeviceLink:
 
     ``exchange`` sends the command and waits for the state answering it, never longer than
     ``receive_timeout`` [s]. If no answer came after ``retry_interval`` [s] it re-sends the same
-    command under a new sequence number (the device acts on each at most once; answers to
-    superseded sequence numbers are then ``stale``). A connected socket only receives datagrams
-    from the device's address and port (the kernel drops others).
+    command under a new sequence number (the device acts on each at most once). The first answer
+    to any of the step's sequence numbers is accepted (they carry the same command); answers to
+    an earlier step's commands are ``stale``, repeats of the accepted one ``duplicate``, anything
+    older than the last accepted or never sent ``out_of_order``. A connected socket only receives
+    datagrams from the device's address and port (the kernel drops others).
     """
 
     def __init__(self, address: str = "127.0.0.1", port: int = DEFAULT_PORT, local_port: int = 0,
@@ -281,7 +283,7 @@ class DeviceLink:
         """Send the step's command; return the matching state or raise LinkLost at the timeout."""
         start = time.monotonic()
         deadline = start + self.receive_timeout
-        awaited = self.send(t, u1, u2, flags)
+        awaited = first = self.send(t, u1, u2, flags)
         next_retry = start + self.retry_interval
         while True:
             now = time.monotonic()
@@ -305,12 +307,13 @@ class DeviceLink:
                 except ConnectionRefusedError:
                     self.refused += 1
                     continue
-                state = self._accept(data, awaited)
+                state = self._accept(data, first, awaited)
                 if state is not None:
                     self.last_rtt = time.monotonic() - start
                     return state
 
-    def _accept(self, data: bytes, awaited: int) -> State | None:
+    def _accept(self, data: bytes, first: int, awaited: int) -> State | None:
+        """The state if it answers this step's commands (sequence numbers first..awaited)."""
         try:
             s = parse(data, TYPE_STATE)
         except ProtocolError as exc:
@@ -322,8 +325,8 @@ class DeviceLink:
             reason = "duplicate"
         elif s.seq < self.last_accepted or s.seq > awaited:
             reason = "out_of_order"
-        elif s.seq < awaited:
-            reason = "stale"  # answers a command superseded by a retry
+        elif s.seq < first:
+            reason = "stale"  # answers an earlier step's (superseded) command
         else:
             self.last_accepted = s.seq
             self.counters.accepted += 1

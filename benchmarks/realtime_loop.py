@@ -1,0 +1,115 @@
+"""Real-time HIL loop: 20 s at 1 kHz against the ThrustTube emulator (a separate process, UDP loopback).
+
+Runs ``ssp/engraving_hil.ssd`` (parameter set ``hil``) through the master with
+`escmrac.masters.realtime.RealTimeTimer` and prints the per-step start jitter (how late each step
+starts against its wall-clock slot), the step latency (the step's work: four FMUs and one UDP
+round trip) and the deadline-miss rate. ``--loop-only`` paces the bare protocol exchange
+(`hil_protocol.DeviceLink`, no FMUs) instead, to separate the transport from the master.
+
+Target on this 2-core machine (issue 4): p99 jitter ≤ 0.5 ms, misses ≤ 0.1 %. Other processes on
+the machine disturb it; ``--rt-priority P`` runs master and emulator with SCHED_FIFO (if allowed).
+
+    python benchmarks/realtime_loop.py [--duration 20] [--rt-priority 0] [--loop-only]
+
+The last line is JSON with keys p50_jitter_ms, p99_jitter_ms, max_jitter_ms, miss_rate (+ more).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from escmrac.fmus.models import hil_protocol as proto
+from escmrac.masters.realtime import RealTimeTimer, format_statistics, set_realtime_priority
+from escmrac.masters.thrusttube_emulator import EmulatorProcess, build_hil_ssp
+
+
+def run_loop_only(port: int, duration: float, h: float, timer: RealTimeTimer) -> dict:
+    link = proto.DeviceLink("127.0.0.1", port)
+    try:
+        link.exchange(0.0, 0.0, 0.0, proto.FLAG_HELLO)
+        rtt = []
+        timer.start(0.0)
+        for k in range(int(round(duration / h))):
+            link.exchange(k * h, 0.05, 0.0, proto.FLAG_ENABLE)
+            rtt.append(link.last_rtt)
+            timer.sleep_until((k + 1) * h)
+        link.send_final(duration)
+        return {"rtt_ms_p50": float(np.percentile(rtt, 50) * 1e3), "rtt_ms_p99": float(np.percentile(rtt, 99) * 1e3),
+                "link": link.counters.as_dict()}
+    finally:
+        link.close()
+
+
+def run_system(port: int, duration: float, h: float, timer: RealTimeTimer, build_dir: Path) -> dict:
+    from escmrac.masters import metrics
+    from escmrac.masters.execution import run_ssp
+
+    ssp_path = build_hil_ssp(build_dir / "fmus", build_dir / "engraving_hil.ssp")
+    res = run_ssp(ssp_path, "hil", stop_time=duration, step_size=h, timer=timer,
+                  start_values={"ThrustTubeAdapter.port": port})
+    state = np.column_stack([res[f"ThrustTubeAdapter.{n}"] for n in ("x1", "v1", "x2", "v2")])
+    ref = np.column_stack([res[f"ReferenceModel.{n}"] for n in ("x1_ref", "v1_ref", "x2_ref", "v2_ref")])
+    rtt = res["ThrustTubeAdapter.rtt"][1:]
+    return {"rms_error_mm": metrics.rms_error(res.time, metrics.position_errors(state, ref)) * 1e3,
+            "rtt_ms_p50": float(np.percentile(rtt, 50) * 1e3), "rtt_ms_p99": float(np.percentile(rtt, 99) * 1e3),
+            "adapter_rejected": int(res["ThrustTubeAdapter.rejected"][-1]),
+            "adapter_retries": int(res["ThrustTubeAdapter.retries"][-1]),
+            "step_order": res.metadata["step_order"]}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--duration", type=float, default=20.0, help="simulated = wall seconds (default 20)")
+    ap.add_argument("--step", type=float, default=1e-3, help="macro step [s] (default 1 ms = 1 kHz)")
+    ap.add_argument("--rt-priority", type=int, default=0, help="SCHED_FIFO priority for master and emulator")
+    ap.add_argument("--spin-us", type=float, default=200.0, help="busy-wait before each deadline [µs]")
+    ap.add_argument("--loop-only", action="store_true", help="bare protocol exchange, no FMUs")
+    ap.add_argument("--build-dir", type=Path, default=None, help="where to build the FMUs/SSP (default: temp)")
+    args = ap.parse_args(argv)
+
+    build_dir = args.build_dir or Path(tempfile.mkdtemp(prefix="escmrac-bench-"))
+    emu_args = ["--rt-priority", str(args.rt_priority + 1)] if args.rt_priority > 0 else []
+    sched = set_realtime_priority(args.rt_priority)
+    timer = RealTimeTimer(spin=args.spin_us * 1e-6, max_consecutive_misses=10**9)
+    load_before = os.getloadavg()
+    with EmulatorProcess(*emu_args) as emu:
+        t0 = time.perf_counter()
+        if args.loop_only:
+            extra = run_loop_only(emu.port, args.duration, args.step, timer)
+        else:
+            extra = run_system(emu.port, args.duration, args.step, timer, build_dir)
+        wall = time.perf_counter() - t0
+        emu_summary = emu.stop()
+    stats = timer.statistics()
+    print(f"mode: {'protocol loop only' if args.loop_only else 'engraving_hil.ssp through the master'}; "
+          f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
+    print(format_statistics(stats))
+    print(f"round trip ms: p50 {extra['rtt_ms_p50']:.3f}  p99 {extra['rtt_ms_p99']:.3f}; wall {wall:.2f} s")
+    if "rms_error_mm" in extra:
+        print(f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; adapter rejected {extra['adapter_rejected']}, "
+              f"retries {extra['adapter_retries']}")
+    if emu_summary:
+        print(f"emulator: accepted {emu_summary['accepted']}, rejected {emu_summary['rejected']}, "
+              f"watchdog trips {emu_summary['watchdog_trips']}")
+    jit = stats["jitter_ms"]
+    out = {"p50_jitter_ms": jit["p50"], "p99_jitter_ms": jit["p99"], "max_jitter_ms": jit["max"],
+           "miss_rate": stats["miss_rate"], "deadline_misses": stats["deadline_misses"], "steps": stats["steps"],
+           "p50_latency_ms": stats["latency_ms"]["p50"], "p99_latency_ms": stats["latency_ms"]["p99"],
+           "max_latency_ms": stats["latency_ms"]["max"], "rtt_p50_ms": extra["rtt_ms_p50"],
+           "rtt_p99_ms": extra["rtt_ms_p99"], "mode": "loop-only" if args.loop_only else "system",
+           "scheduling": sched, "load_average": load_before[0],
+           "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None}
+    print(json.dumps(out))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -6,7 +6,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from escmrac import cli
 from escmrac.masters import metrics as base_metrics
+from escmrac.masters.monolithic import Scenario, simulate
+from escmrac.masters.sweep import RECORD
 
 LAST = 0.25  # s: the "late" window of the test specs
 
@@ -38,3 +41,27 @@ def assert_row_matches(row: dict, expected: dict, rel: float = 1e-12):
     for key, value in expected.items():
         assert row[key] == pytest.approx(value, rel=rel, abs=1e-300), key
     assert expected["rms_e_late"] > 1e-7  # the runs really track a moving reference
+
+
+def escmrac_run_alone(ssp, out, stop_time, start_values: dict, parameter_set=None) -> dict:
+    """`escmrac run` of one system alone, and the independent metrics of what it recorded."""
+    args = ["run", str(ssp), "--stop-time", str(stop_time), "--record", *RECORD, "-o", str(out), "-q"]
+    if parameter_set:
+        args += ["-p", parameter_set]
+    for name, value in start_values.items():
+        text = ("true" if value else "false") if isinstance(value, bool) else repr(value)
+        args += ["-s", f"{name}={text}"]
+    assert cli.main(args) == 0
+    d = np.load(out / "results.npz")
+    col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
+    # recorded after each macro step: the controller still holds u_k (and J_k) at t_k+1
+    return independent_metrics(d["time"], col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:],
+                               d[RECORD[10]][1:])
+
+
+def simulate_alone(stop_time, mimo=True, **scenario) -> dict:
+    """The monolithic loop of one run alone, and its independent metrics."""
+    sc = Scenario(stop_time=stop_time, **scenario)
+    sc.controller.mimo = mimo
+    tr = simulate(sc)
+    return independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1])

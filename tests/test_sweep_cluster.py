@@ -18,13 +18,11 @@ import textwrap
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from sweep_helpers import WINDOWS, assert_row_matches, independent_metrics
+from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, simulate_alone
 
 from escmrac import cli
-from escmrac.masters.monolithic import Scenario, simulate
-from escmrac.masters.sweep import RECORD, read_table
+from escmrac.masters.sweep import read_table
 
 STOP = 1.5
 
@@ -75,7 +73,7 @@ def dask_cluster(tmp_path):
                     pass
         for p in procs:
             try:
-                p.wait(timeout=20)
+                p.wait(timeout=10)
             except subprocess.TimeoutExpired:
                 os.killpg(p.pid, signal.SIGKILL)
                 p.wait()
@@ -107,16 +105,9 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
     assert len(rows) == 4
     assert len({r["worker"] for r in rows}) == 2  # both workers took runs
     for row in rows:
-        alone = tmp_path / f"alone-{row['index']}"
-        mimo = "true" if row["EscMracController.mimo"] else "false"
-        assert cli.main(["run", str(built_ssp), "--stop-time", str(STOP),
-                         "-s", f"ContactEnvironment.d_e={row['ContactEnvironment.d_e']!r}",
-                         "-s", f"EscMracController.mimo={mimo}", "--record", *RECORD,
-                         "-o", str(alone), "-q"]) == 0
-        d = np.load(alone / "results.npz")
-        col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
-        expected = independent_metrics(d["time"], col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:],
-                                       d[RECORD[10]][1:])
+        expected = escmrac_run_alone(built_ssp, tmp_path / f"alone-{row['index']}", STOP, {
+            "ContactEnvironment.d_e": row["ContactEnvironment.d_e"],
+            "EscMracController.mimo": row["EscMracController.mimo"]})
         assert_row_matches(row, expected)
 
 
@@ -142,6 +133,5 @@ def test_scheduler_sweep_records_a_killed_worker_and_goes_on(tmp_path, dask_clus
     rows = {r["index"]: r for r in read_table(out / "results.csv")}
     assert rows[3]["status"] == "killed" and "KilledWorker" in rows[3]["error"]
     for i, k_e in enumerate((1.0, 2.0, 3.0)):
-        tr = simulate(Scenario(stop_time=STOP, k_e=k_e))
-        assert_row_matches(rows[i], independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1]))
+        assert_row_matches(rows[i], simulate_alone(STOP, k_e=k_e))
     assert all(p.poll() is None for p in workers)  # the nannies restarted the killed worker processes

@@ -13,12 +13,10 @@ import sys
 import textwrap
 import time
 
-import numpy as np
-from sweep_helpers import WINDOWS, assert_row_matches, independent_metrics
+from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, simulate_alone
 
 from escmrac import cli
-from escmrac.masters.monolithic import Scenario, simulate
-from escmrac.masters.sweep import RECORD, read_table, run_sweep
+from escmrac.masters.sweep import read_table, run_sweep
 from escmrac.masters.sweep_spec import load_spec
 
 STOP = 1.5  # s: the demonstration's first depth step starts at 1 s
@@ -45,10 +43,8 @@ def test_local_default_monolithic_matches_simulate_alone(tmp_path):
     rows = read_table(out / "results.csv")
     assert len(rows) == 4
     for row in rows:
-        sc = Scenario(stop_time=STOP, k_e=row["ContactEnvironment.k_e"], d_e=0.7)
-        sc.controller.mimo = row["EscMracController.mimo"]
-        tr = simulate(sc)
-        assert_row_matches(row, independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1]))
+        expected = simulate_alone(STOP, mimo=row["EscMracController.mimo"], k_e=row["ContactEnvironment.k_e"], d_e=0.7)
+        assert_row_matches(row, expected)
     assert len({r["worker"] for r in rows}) >= 1
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary table left behind
 
@@ -68,17 +64,10 @@ def test_local_default_cosim_matches_escmrac_run_alone(tmp_path, built_ssp):
     result = run_sweep(load_spec(spec), output=tmp_path / "out")
     assert result.counts == {"ok": 4}
     for row in read_table(result.table):
-        alone = tmp_path / f"alone-{row['index']}"
-        mimo = "true" if row["EscMracController.mimo"] else "false"
-        assert cli.main(["run", str(built_ssp), "-p", "paper-simulation", "--stop-time", str(STOP),
-                         "-s", f"ContactEnvironment.k_e={row['ContactEnvironment.k_e']!r}",
-                         "-s", f"EscMracController.mimo={mimo}", "--record", *RECORD,
-                         "-o", str(alone), "-q"]) == 0
-        d = np.load(alone / "results.npz")
-        col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
-        state, ref = col(RECORD[:4]), col(RECORD[4:8])
-        u = col(RECORD[8:10])[1:]  # recorded after each step: u_k held over [t_k, t_k+1)
-        assert_row_matches(row, independent_metrics(d["time"], state, ref, u, d[RECORD[10]][1:]))
+        expected = escmrac_run_alone(built_ssp, tmp_path / f"alone-{row['index']}", STOP, {
+            "ContactEnvironment.k_e": row["ContactEnvironment.k_e"],
+            "EscMracController.mimo": row["EscMracController.mimo"]}, parameter_set="paper-simulation")
+        assert_row_matches(row, expected)
 
 
 def fault_spec(tmp_path, stop=STOP):

@@ -74,7 +74,7 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
     if run.engine == "monolithic":
         from escmrac.masters.monolithic import simulate
 
-        tr = simulate(build_scenario(run.values, run.stop_time, run.step_size))
+        tr = simulate(build_scenario(run.values, run.stop_time, run.step_size, run.contact))
         return {"time": tr.time, "state": tr.state, "ref_state": tr.ref_state, "u": tr.u[:-1],
                 "cost": tr.cost[:-1]}
     from escmrac.masters.execution import run_ssp
@@ -192,28 +192,36 @@ def execute_task(run: Run, payload: str | None = None) -> dict:
 # --------------------------------------------------------------------------------------------
 
 def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
-    """(Namespace, base values) for a spec whose base is the SSP archive at `path`.
+    """(Namespace, base values, contact model) for a spec whose base is the SSP archive at `path`.
 
-    cosim: the settable names are the parameters of the archive's FMUs. monolithic: the
-    archive must hold only our five components, and its parameter set's values are mapped through
-    MONOLITHIC_TABLE (a value the table cannot map is refused, naming it).
+    cosim: the settable names are the parameters of the archive's FMUs. monolithic: the archive
+    must hold only our five components (the contact may be either environment FMU of
+    CONTACT_MODELS), and its parameter values are mapped through MONOLITHIC_TABLE (a value the
+    table cannot map is refused, naming it).
     """
-    from escmrac.masters.sweep_spec import MONOLITHIC_ELEMENTS, Namespace, monolithic_namespace
+    from escmrac.masters.sweep_spec import (CONTACT_MODELS, MONOLITHIC_ELEMENTS, UNILATERAL_EXTRA, Namespace,
+                                            monolithic_namespace)
 
     system = _open_system(path, parameter_set)
     if engine == "cosim":
-        return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}
-    foreign = [f"{c} ({m})" for c, m in system["components"].items() if c not in OUR_COMPONENTS or m != c]
-    if foreign:
-        raise ValueError(f"the monolithic engine runs only our components ({', '.join(OUR_COMPONENTS)}, "
-                         f"each named as its FMU); {path.name} has {', '.join(foreign)}: use engine = \"cosim\"")
+        return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}, "linear"
+    comps = system["components"]
+    foreign = [f"{c} ({m})" for c, m in comps.items()
+               if c not in OUR_COMPONENTS or (m != c and not (c == "ContactEnvironment" and m in CONTACT_MODELS))]
+    if foreign or set(comps) != set(OUR_COMPONENTS):
+        missing = sorted(set(OUR_COMPONENTS) - set(comps))
+        raise ValueError(f"the monolithic engine runs only our five components ({', '.join(OUR_COMPONENTS)}); "
+                         f"{path.name} has {', '.join(foreign) or 'no others'}"
+                         f"{' and lacks ' + ', '.join(missing) if missing else ''}: use engine = \"cosim\"")
+    contact = CONTACT_MODELS[comps["ContactEnvironment"]]
+    known = set(MONOLITHIC_ELEMENTS) | (set(UNILATERAL_EXTRA) if contact == "unilateral" else set())
     base = {}
     for name, value in system["values"].items():
-        if name not in MONOLITHIC_ELEMENTS:
+        if name not in known:
             raise ValueError(f"parameter {name!r} of {path.name} has no monolithic equivalent "
                              f"(MONOLITHIC_TABLE): use engine = \"cosim\"")
         base[name] = value
-    return monolithic_namespace(), base
+    return monolithic_namespace(contact), base, contact
 
 
 def _open_system(path: Path, parameter_set: str | None) -> dict:
@@ -536,9 +544,12 @@ def _run_batch(client, runs: list[Run], ssp_ref, record, limit_per_thread: int, 
     suspects = []
     ac = as_completed()
 
+    threads = {"n": 1, "at": -math.inf}
+
     def refill():
-        threads = sum(client.nthreads().values()) or 1
-        while pending and len(inflight) < limit_per_thread * threads:
+        if time.monotonic() - threads["at"] > 2.0:  # the cluster may grow or shrink; ask now and then
+            threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
+        while pending and len(inflight) < limit_per_thread * threads["n"]:
             run = pending.popleft()
             fut = client.submit(execute_task, run, ssp_ref, key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
                                 pure=False, retries=0)

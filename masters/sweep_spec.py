@@ -144,24 +144,45 @@ def _monolithic_elements() -> dict[str, tuple[str, tuple]]:
 MONOLITHIC_ELEMENTS = _monolithic_elements()
 
 
-def monolithic_namespace() -> Namespace:
+#: Contact models of the monolithic loop, by the environment FMU's model identifier, with the
+#: parameters the model has beyond k_e, d_e.
+CONTACT_MODELS = {"ContactEnvironment": "linear", "UnilateralContactEnvironment": "unilateral"}
+UNILATERAL_EXTRA = ("ContactEnvironment.depth_scale",)
+
+
+def monolithic_namespace(contact: str = "linear") -> Namespace:
     types = {}
     for base, (_t, typ, shape, first) in MONOLITHIC_TABLE.items():
         for name, _idx in _element_names(base, shape, first):
             types[name] = typ
+    if contact == "unilateral":
+        types.update({name: "Real" for name in UNILATERAL_EXTRA})
     return Namespace(types, "the monolithic engine (masters/sweep_spec.py MONOLITHIC_TABLE)")
 
 
-def build_scenario(values: dict, stop_time: float, step_size: float):
+def build_scenario(values: dict, stop_time: float, step_size: float, contact: str = "linear"):
     """A `monolithic.Scenario` for element values {FMI name: value}, as the FMUs would take them.
 
     Defaults are the FMUs' start values (the presets). As in the EscMracController FMU, φ_j is
     designed from β, q, ω while auto_phi is true (phi[j] ignored); with auto_phi = false the
-    phi[j] are used, starting from the phases designed for the default β, q, ω.
+    phi[j] are used, starting from the phases designed for the default β, q, ω. contact
+    "unilateral": the UnilateralContactEnvironment FMU's model (its own defaults for k_e, d_e,
+    depth_scale).
     """
     from escmrac.controllers.design import demodulation_phases
     from escmrac.controllers.escmrac import EscMracSettings
+    from escmrac.fmus.models.environment import UnilateralContact
     from escmrac.masters.monolithic import Scenario
+
+    if contact == "unilateral":
+        default = UnilateralContact()
+        env = {"k_e": default.k_e, "d_e": default.d_e, "depth_scale": default.depth_scale}
+        for name in ("ContactEnvironment.k_e", "ContactEnvironment.d_e", *UNILATERAL_EXTRA):
+            if name in values:
+                env[name.split(".")[1]] = float(values[name])
+        values = {k: v for k, v in values.items() if not k.startswith("ContactEnvironment.")}
+    elif contact != "linear":
+        raise ValueError(f"unknown contact model {contact!r}")
 
     sc = Scenario(stop_time=float(stop_time), step_size=float(step_size), controller=EscMracSettings())
     defaults = EscMracSettings()
@@ -187,6 +208,8 @@ def build_scenario(values: dict, stop_time: float, step_size: float):
                 arr[idx] = value
                 setattr(owner, attr, arr)
     sc.controller.phi = None if auto_phi else phi
+    if contact == "unilateral":
+        sc.environment = UnilateralContact(**env)
     return sc
 
 
@@ -325,6 +348,7 @@ class Run:
     values: dict  # {FMI scalar name: value}, the spec's overrides expanded element-wise
     display: dict  # {spec-level name: value} for the table
     metrics: MetricSettings
+    contact: str = "linear"  # monolithic engine: contact model (CONTACT_MODELS)
     run_id: str = ""
 
     def __post_init__(self):
@@ -344,6 +368,7 @@ def run_hash(run: Run) -> str:
         "ssp_sha256": run.ssp_sha256,
         "values": sorted(run.values.items()),
         "metrics": run.metrics.to_json(),
+        "contact": run.contact if run.engine == "monolithic" else None,
     }
     text = json.dumps(doc, sort_keys=True, allow_nan=True, separators=(",", ":"))
     return hashlib.sha256(text.encode()).hexdigest()[:16]
@@ -367,6 +392,7 @@ class SweepSpec:
     namespace: Namespace
     ssp_bytes: bytes | None = field(default=None, repr=False)
     ssp_base: dict = field(default_factory=dict)  # monolithic: parameter values from the SSP
+    contact: str = "linear"  # monolithic: the contact model (CONTACT_MODELS)
 
     @property
     def ssp_sha256(self) -> str | None:
@@ -437,7 +463,8 @@ class SweepSpec:
         return Run(index=index, engine=self.engine, stop_time=float(settings["stop_time"]),
                    step_size=float(settings["step_size"]), algorithm=settings["algorithm"],
                    fault_injection=settings["fault_injection"], parameter_set=self.parameter_set,
-                   ssp_sha256=self.ssp_sha256, values=values, display=shown, metrics=self.metrics)
+                   ssp_sha256=self.ssp_sha256, values=values, display=shown, metrics=self.metrics,
+                   contact=self.contact)
 
 
 def _short(d: dict, n: int = 4) -> str:
@@ -646,8 +673,8 @@ def _metrics(w, table) -> MetricSettings:
 
 
 def load_spec(path, namespace_for_ssp=None) -> SweepSpec:
-    """Read and validate a sweep spec. `namespace_for_ssp(path, bytes, parameter_set)` -> (Namespace,
-    base values) is the engine hook for SSP archives (default: `escmrac.masters.sweep.ssp_namespace`)."""
+    """Read and validate a sweep spec. `namespace_for_ssp(path, engine, parameter_set)` -> (Namespace,
+    base values, contact model) is the hook for SSP archives (default: `escmrac.masters.sweep.ssp_namespace`)."""
     path = Path(path)
     w = _Where(path)
     if not path.is_file():
@@ -678,6 +705,7 @@ def load_spec(path, namespace_for_ssp=None) -> SweepSpec:
         raise w.error("sweep", "parameter_set", f"must be a string, got {parameter_set!r}")
     ssp = ssp_bytes = None
     base: dict = {}
+    contact = "linear"
     if "ssp" in head:
         if not isinstance(head["ssp"], str):
             raise w.error("sweep", "ssp", f"must be a path string, got {head['ssp']!r}")
@@ -693,7 +721,7 @@ def load_spec(path, namespace_for_ssp=None) -> SweepSpec:
         if namespace_for_ssp is None:
             from escmrac.masters.sweep import ssp_namespace as namespace_for_ssp
         try:
-            namespace, base = namespace_for_ssp(ssp, engine, parameter_set)
+            namespace, base, contact = namespace_for_ssp(ssp, engine, parameter_set)
         except ValueError as exc:
             raise w.error("sweep", "ssp", str(exc)) from None
     else:
@@ -767,7 +795,8 @@ def load_spec(path, namespace_for_ssp=None) -> SweepSpec:
     spec = SweepSpec(path=path, name=str(head.get("name", path.stem)), engine=engine, ssp=ssp,
                      parameter_set=parameter_set, stop_time=stop_time, step_size=step_size,
                      algorithm=algorithm, fixed=fixed, grid=grid, sample=sample, cases=cases,
-                     metrics=metric_settings, namespace=namespace, ssp_bytes=ssp_bytes, ssp_base=base)
+                     metrics=metric_settings, namespace=namespace, ssp_bytes=ssp_bytes, ssp_base=base,
+                     contact=contact)
     spec.runs()  # expand once here so that a repeated run is a spec error, not a runtime surprise
     return spec
 

@@ -48,24 +48,20 @@ def _scalar(v):
     return v[0] if isinstance(v, list) and v else v
 
 
-def plot_late_rms(rows, path, metric: str | None = None):
-    """Heat maps of `metric` (default rms_e_late) over (k_e, d_e), one per controller (mimo)."""
-    import matplotlib
+def _modes(rows):
+    return sorted({r.get(MIMO, "") for r in rows}, key=lambda m: (m is not True, str(m)))
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib import patheffects
 
-    metric = metric or next((c for c in rows[0] if c.startswith("rms_e_") and c.endswith("late")), "rms_e_late")
-    if metric not in rows[0]:
+def late_rms_grid(rows, metric: str = "rms_e_late"):
+    """(k_e values, d_e values, {mimo: (median grid [d_e, k_e], run counts)}) of the ok runs."""
+    if not rows or metric not in rows[0]:
         raise ValueError(f"the table has no column {metric!r}")
     ks = sorted({r[K_E] for r in rows if _finite(r.get(K_E))})
     ds = sorted({r[D_E] for r in rows if _finite(r.get(D_E))})
     if not ks or not ds:
         raise ValueError(f"the late-RMS plot needs {K_E} and {D_E} as columns of the table (vary them)")
-    modes = sorted({r.get(MIMO, "") for r in rows}, key=lambda m: (m is not True, str(m)))
     grids = {}
-    for mode in modes:
+    for mode in _modes(rows):
         grid = np.full((len(ds), len(ks)), np.nan)
         counts = np.zeros((len(ds), len(ks)), int)
         for i, d in enumerate(ds):
@@ -76,6 +72,36 @@ def plot_late_rms(rows, path, metric: str | None = None):
                 if vals:
                     grid[i, j] = float(np.median(vals))
         grids[mode] = (grid, counts)
+    return ks, ds, grids
+
+
+def diverged_share(rows, column: str | None = None):
+    """(column, {mimo: (g values, share diverged)}) over the runs that finished (ok or diverged)."""
+    column = column or _gain_column(rows)
+    if column is None or column not in rows[0]:
+        raise ValueError("the diverged-share plot needs the gain g as a column (vary EscMracController.g "
+                         "or EscMracController.g[j])")
+    out = {}
+    for mode in _modes(rows):
+        finished = [r for r in rows if r.get(MIMO, "") == mode and r.get("status") in ("ok", "diverged")
+                    and _finite(_scalar(r.get(column)))]
+        gs = sorted({_scalar(r[column]) for r in finished})
+        out[mode] = (gs, [float(np.mean([r["status"] == "diverged" for r in finished if _scalar(r[column]) == g]))
+                          for g in gs])
+    return column, out
+
+
+def plot_late_rms(rows, path, metric: str | None = None):
+    """Heat maps of `metric` (default rms_e_late) over (k_e, d_e), one per controller (mimo)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib import patheffects
+
+    metric = metric or next((c for c in rows[0] if c.startswith("rms_e_") and c.endswith("late")), "rms_e_late")
+    ks, ds, grids = late_rms_grid(rows, metric)
+    modes = list(grids)
     finite = np.concatenate([g[np.isfinite(g)] for g, _ in grids.values()])
     if finite.size == 0:
         raise ValueError(f"no run finished ok with a finite {metric}: nothing to plot")
@@ -87,8 +113,7 @@ def plot_late_rms(rows, path, metric: str | None = None):
     norm = matplotlib.colors.LogNorm(vmin=vmin, vmax=vmax) if vmin > 0 else None
     for ax, mode in zip(axes[0], modes):
         grid, counts = grids[mode]
-        im = ax.imshow(grid * 1e3 if norm is None else grid, origin="lower", aspect="auto", norm=norm,
-                       cmap="viridis")
+        im = ax.imshow(grid, origin="lower", aspect="auto", norm=norm, cmap="viridis")
         ax.set_xticks(range(len(ks)), [f"{k:g}" for k in ks])
         ax.set_yticks(range(len(ds)), [f"{d:g}" for d in ds])
         ax.set_xlabel("stiffness k_e [N/m]")
@@ -113,19 +138,11 @@ def plot_diverged_share(rows, path, column: str | None = None):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    column = column or _gain_column(rows)
-    if column is None or column not in rows[0]:
-        raise ValueError("the diverged-share plot needs the gain g as a column (vary EscMracController.g "
-                         "or EscMracController.g[j])")
-    modes = sorted({r.get(MIMO, "") for r in rows}, key=lambda m: (m is not True, str(m)))
+    column, shares = diverged_share(rows, column)
     fig, ax = plt.subplots(figsize=(5.5, 3.6))
-    for mode, marker in zip(modes, "os^v"):
-        finished = [r for r in rows if r.get(MIMO, "") == mode and r.get("status") in ("ok", "diverged")
-                    and _finite(_scalar(r.get(column)))]
-        gs = sorted({_scalar(r[column]) for r in finished})
-        share = [np.mean([r["status"] == "diverged" for r in finished if _scalar(r[column]) == g]) for g in gs]
+    for (mode, (gs, share)), marker in zip(shares.items(), "os^v"):
         ax.plot(gs, np.array(share) * 100, marker=marker, label=_mimo_label(mode))
-    if all(g > 0 for r in rows if _finite(_scalar(r.get(column))) for g in [_scalar(r[column])]):
+    if all(g > 0 for gs, _ in shares.values() for g in gs):
         ax.set_xscale("log")
     ax.set_ylim(-5, 105)
     ax.set_xlabel(f"{column} (ESC gain g)")

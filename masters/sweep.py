@@ -426,7 +426,7 @@ def _failed_row(run: Run, exc: BaseException) -> dict:
             "error": f"Dask: {_error_text(exc)}", "wall_time": math.nan, "worker": ""}
 
 
-def start_client(scheduler: str | None, workers: int | None, stream):
+def start_client(scheduler: str | None, workers: int | None):
     """A Dask client: connected to `scheduler`, or on a new LocalCluster of `workers` processes."""
     import dask
     from distributed import Client, LocalCluster
@@ -493,14 +493,14 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
     cluster = None
     ssp_ref = None
     if own_client:
-        client, cluster = start_client(scheduler, workers, stream)
+        client, cluster = start_client(scheduler, workers)
     try:
         if scheduler or not own_client:
             check_workers(client)
         result.dashboard = _dashboard(client)
         nworkers = len(client.nthreads())
-        print(f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}",
-              file=stream)
+        print(f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}"
+              + ("  (no workers yet: the runs wait for them)" if nworkers == 0 else ""), file=stream)
         progress = Progress(len(todo), stream)
         if spec.engine == "cosim":
             ssp_ref = f"escmrac-ssp-{spec.ssp_sha256[:16]}-{uuid.uuid4().hex[:8]}"

@@ -525,6 +525,12 @@ def slave_script(ode: OdeModel, identifier: str, solver_step: float = DEFAULT_SO
     """The pythonfmu slave script (module source) of one Modelica model."""
     from escmrac import __version__
 
+    from escmrac.fmus.slaves.base import UNITS
+
+    for var in ode.parameters + ode.inputs + ode.outputs:
+        if var.unit is not None and var.unit not in UNITS:
+            raise ModelicaBuildError(f"{ode.source}: {ode.name}: unit {var.unit!r} of {var.name!r} is not one "
+                                     f"the FMUs define ({', '.join(sorted(UNITS))})")
     rk4 = rk4_function(ode)
     functions = {"rk4": (rk4, {3}), "outputs": (ode.g, set()), "start": (ode.x0, set())}
     code = (python_function(rk4, "rk4", ["x", "u", "p", "dt"], ("dt",)) + "\n\n"

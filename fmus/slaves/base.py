@@ -177,6 +177,8 @@ class EscmracSlave(Fmi2Slave):
         self.values: dict[str, Any] = {}
         self._names: list[str] = []  # value reference -> name
         self._types: list[str] = []
+        self._vrs_of_type: dict[str, set[int]] = {t: set() for t in _TYPES.values()}
+        self._real_inputs: dict[int, str] = {}  # value reference -> name
         self.mode = "instantiated"  # instantiated | initialization | step | terminated
         self.start_time = 0.0
         self.time = 0.0
@@ -214,6 +216,9 @@ class EscmracSlave(Fmi2Slave):
         self._by_name[var.name] = var
         self._names.append(var.name)
         self._types.append(var.type)
+        self._vrs_of_type[var.type].add(var.value_reference)
+        if var.causality == "input" and var.type == "Real":
+            self._real_inputs[var.value_reference] = var.name
         self.values[var.name] = var.start
         return var
 
@@ -268,17 +273,23 @@ class EscmracSlave(Fmi2Slave):
     def _get(self, vrs, type_: str) -> list:
         if self._stale:
             self._refresh()
-        names, types, values = self._names, self._types, self.values
-        try:
-            out = [values[names[vr]] for vr in vrs]
-        except IndexError:
-            raise ValueError(f"{self.modelName}: unknown value reference in {list(vrs)}") from None
-        if any(types[vr] != type_ for vr in vrs):
-            raise TypeError(f"{self.modelName}: value references {list(vrs)} are not all {type_}")
-        return out
+        if not self._vrs_of_type[type_].issuperset(vrs):
+            raise TypeError(f"{self.modelName}: value references {list(vrs)} are not all {type_} variables")
+        names, values = self._names, self.values
+        return [values[names[vr]] for vr in vrs]
 
     def _set(self, vrs, new_values, type_: str) -> None:
-        names, types, values = self._names, self._types, self.values
+        values = self.values
+        if self.mode == "step" and type_ == "Real":
+            # fast path of every communication step: Real inputs arrive as Python floats
+            inputs = self._real_inputs
+            try:
+                for vr, value in zip(vrs, new_values):
+                    values[inputs[vr]] = value
+                return
+            except KeyError:
+                pass  # not (all) inputs: the checked path below says which
+        names, types = self._names, self._types
         for vr, value in zip(vrs, new_values):
             if vr >= len(names) or types[vr] != type_:
                 raise TypeError(f"{self.modelName}: value reference {vr} is not a {type_} variable")

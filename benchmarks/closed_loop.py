@@ -1,0 +1,152 @@
+"""Closed-loop speed: the monolithic loop and each FMU's doStep through fmpy.
+
+    python benchmarks/closed_loop.py [--runs 3] [--fmu-steps 5000]
+
+Prints µs per step of `escmrac.masters.monolithic.simulate` (default scenario, 20 s at 1 ms,
+median of --runs runs), µs per doStep of each FMU through fmpy with its inputs set every step
+(setReal of all inputs + doStep, median of --runs blocks of --fmu-steps steps), the cost of
+reading all of an FMU's Real outputs, and the whole Gauss-Seidel FMU loop (5 FMUs, fmpy).
+The last line is one JSON object with every figure.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shutil
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+H = 1e-3
+
+
+def monolithic_us_per_step(runs: int) -> float:
+    from escmrac.masters.monolithic import Scenario, simulate
+
+    times = []
+    for _ in range(runs):
+        sc = Scenario(stop_time=20.0, step_size=H)
+        t0 = time.perf_counter()
+        simulate(sc)
+        times.append((time.perf_counter() - t0) / (sc.steps + 1))
+    return statistics.median(times) * 1e6
+
+
+class Slave:
+    def __init__(self, path: Path, name: str):
+        from fmpy import extract, read_model_description
+        from fmpy.fmi2 import FMU2Slave
+
+        md = read_model_description(str(path))
+        self.vr = {v.name: v.valueReference for v in md.modelVariables}
+        self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.valueReference for v in md.modelVariables
+                        if v.causality == "output" and v.type == "Real"]
+        self.dir = extract(str(path))
+        self.s = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
+                           instanceName=name)
+        self.s.instantiate()
+        self.s.setupExperiment(startTime=0.0)
+        self.s.enterInitializationMode()
+
+    def close(self):
+        self.s.terminate()
+        self.s.freeInstance()
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def fmu_figures(path: Path, name: str, steps: int, runs: int) -> tuple[float, float]:
+    """(µs per setReal(inputs) + doStep, µs per getReal(all Real outputs))."""
+    f = Slave(path, name)
+    f.s.exitInitializationMode()
+    set_real, do_step, get_real = f.s.setReal, f.s.doStep, f.s.getReal
+    ins, outs = f.inputs, f.outputs
+    values = [[1e-3 * math.sin(0.001 * k + i) for i in range(len(ins))] for k in range(steps)]
+    step_times, get_times = [], []
+    k0 = 0
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for k in range(steps):
+            if ins:
+                set_real(ins, values[k])
+            do_step((k0 + k) * H, H)
+        step_times.append((time.perf_counter() - t0) / steps)
+        k0 += steps
+        t0 = time.perf_counter()
+        for _ in range(steps):
+            get_real(outs)
+        get_times.append((time.perf_counter() - t0) / steps)
+    f.close()
+    return statistics.median(step_times) * 1e6, statistics.median(get_times) * 1e6
+
+
+def fmpy_loop_us_per_step(paths: dict[str, Path], seconds: float) -> float:
+    """The five FMUs in the Gauss-Seidel order (controller, environment, plant, reference model,
+    signal), through fmpy: the cost a Python master pays per communication step."""
+    f = {n: Slave(p, n) for n, p in paths.items()}
+    sig, ref, plant, env, ctrl = (f[n] for n in ("ReferenceSignal", "ReferenceModel", "Plant",
+                                                "ContactEnvironment", "EscMracController"))
+    vr = lambda s, names: [s.vr[n] for n in names]  # noqa: E731
+    pos, refs = ["x1", "v1", "x2", "v2"], ["x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref"]
+    p_out, r_out, c_in_pos, c_in_ref = vr(plant, pos), vr(ref, refs), vr(ctrl, pos), vr(ctrl, refs)
+    e_in, e_out, c_u = vr(env, pos), vr(env, ["fe1", "fe2"]), vr(ctrl, ["u1", "u2"])
+    p_in, s_out, r_in = vr(plant, ["u1", "u2", "fe1", "fe2"]), vr(sig, ["r1", "r2"]), vr(ref, ["r1", "r2"])
+    for s in f.values():
+        s.s.exitInitializationMode()
+    n = int(round(seconds / H))
+    t0 = time.perf_counter()
+    for k in range(n):
+        t = k * H
+        x = plant.s.getReal(p_out)
+        ctrl.s.setReal(c_in_pos, x)
+        ctrl.s.setReal(c_in_ref, ref.s.getReal(r_out))
+        ctrl.s.doStep(t, H)
+        env.s.setReal(e_in, x)
+        env.s.doStep(t, H)
+        plant.s.setReal(p_in, ctrl.s.getReal(c_u) + env.s.getReal(e_out))
+        plant.s.doStep(t, H)
+        ref.s.setReal(r_in, sig.s.getReal(s_out))
+        ref.s.doStep(t, H)
+        sig.s.doStep(t, H)
+    elapsed = (time.perf_counter() - t0) / n
+    for s in f.values():
+        s.close()
+    return elapsed * 1e6
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--runs", type=int, default=3, help="repetitions (median); ≥ 3")
+    ap.add_argument("--fmu-steps", type=int, default=5000, help="doSteps per FMU and run")
+    ap.add_argument("--loop-seconds", type=float, default=5.0, help="simulated time of the FMU loop")
+    args = ap.parse_args(argv)
+    runs = max(3, args.runs)
+
+    from escmrac.fmus.build import build_fmus
+
+    mono = monolithic_us_per_step(runs)
+    print(f"monolithic closed loop (20 s at 1 ms, median of {runs}): {mono:.1f} us/step")
+    with tempfile.TemporaryDirectory(prefix="escmrac-bench-") as tmp:
+        t0 = time.perf_counter()
+        paths = build_fmus(Path(tmp))
+        build_s = time.perf_counter() - t0
+        print(f"escmrac build (5 FMUs): {build_s:.2f} s")
+        step_us, get_us = {}, {}
+        for name, path in paths.items():
+            step_us[name], get_us[name] = fmu_figures(path, name, args.fmu_steps, runs)
+            print(f"{name:>20}: {step_us[name]:6.1f} us per setReal(inputs) + doStep, "
+                  f"{get_us[name]:5.1f} us per getReal(outputs)  (fmpy)")
+        loop = fmpy_loop_us_per_step(paths, args.loop_seconds)
+        print(f"Gauss-Seidel loop of the 5 FMUs through fmpy: {loop:.1f} us/step")
+    print(json.dumps({"monolithic_us_per_step": round(mono, 2),
+                      "fmu_us_per_step": {k: round(v, 2) for k, v in step_us.items()},
+                      "fmu_get_outputs_us": {k: round(v, 2) for k, v in get_us.items()},
+                      "fmpy_loop_us_per_step": round(loop, 2), "build_seconds": round(build_s, 2)}))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,7 +1,7 @@
 """The FMUs run where only Python, numpy and fmpy are installed (not this project, not scipy).
 
 A fresh virtual environment gets numpy and fmpy from PyPI; a driver script steps every FMU
-there and here (where escmrac is installed), and both must give the same outputs bit for bit.
+there and here (where escmrac is installed), and both must agree to 1e-12 (relative).
 """
 
 from __future__ import annotations
@@ -71,16 +71,21 @@ def _run(python, script, fmu_dir, cwd, *args):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def fresh_venv(env_dir, packages=("numpy", "fmpy")):
+    """A new virtual environment at env_dir with only `packages` from PyPI; returns its python."""
+    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
+    python = env_dir / "bin" / "python"
+    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                          *packages], capture_output=True, text=True, timeout=900)
+    assert pip.returncode == 0, pip.stderr[-3000:]
+    return python
+
+
 @pytest.mark.slow
 def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(tmp_path):
     fmu_dir = tmp_path / "fmus"
     build_fmus(fmu_dir)
-    env_dir = tmp_path / "venv"
-    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
-    python = env_dir / "bin" / "python"
-    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          "numpy", "fmpy"], capture_output=True, text=True, timeout=900)
-    assert pip.returncode == 0, pip.stderr[-3000:]
+    python = fresh_venv(tmp_path / "venv")
     script = tmp_path / "drive.py"
     script.write_text(DRIVER)
     work = tmp_path / "work"

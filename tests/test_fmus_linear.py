@@ -26,11 +26,14 @@ def test_expm_equals_scipy_on_the_project_matrices(h):
 
 def test_expm_equals_scipy_on_random_matrices_across_pade_degrees():
     rng = np.random.default_rng(0)
-    for scale in (1e-3, 1e-2, 0.1, 0.3, 0.8, 1.5, 3.0, 8.0):  # 1-norms spanning degrees 3, 5, 7, 9, 13 (+ squaring)
+    # 1-norms spanning Padé degrees 3, 5, 7, 9, 13 and, at 8, squaring (where both methods' rounding
+    # grows with the norm: the agreement is then ~1e-14 of the largest entry, not better)
+    for scale, tol in ((1e-3, 1e-14), (1e-2, 1e-14), (0.1, 1e-14), (0.3, 1e-14), (0.8, 1e-14), (1.5, 1e-14),
+                       (3.0, 1e-14), (8.0, 5e-14)):
         for _ in range(20):
             m = rng.standard_normal((6, 6)) * scale / 6
             want = scipy.linalg.expm(m)
-            assert np.abs(expm(m) - want).max() <= 1e-14 * max(1.0, np.abs(want).max())
+            assert np.abs(expm(m) - want).max() <= tol * max(1.0, np.abs(want).max())
 
 
 def test_zoh_is_exact_for_a_scalar_system():

@@ -128,6 +128,14 @@ def _run(args) -> int:
                                 timer=timer, metadata=extra)
         except (SimulationError, KeyboardInterrupt) as exc:
             partial = getattr(exc, "result", None)
+            reported = False
+            if timer is not None and not isinstance(exc, KeyboardInterrupt):
+                # real time (HIL): say why at once (saving the samples takes a while), keep the figures
+                _err("run", str(exc))
+                sys.stderr.flush()
+                reported = True
+                if partial is not None and hasattr(timer, "statistics"):
+                    partial.metadata["realtime"] = timer.statistics()
             where = ""
             if partial is not None and len(partial.time):
                 where = f"; samples up to t = {partial.time[-1]:.6g} s kept in " + \
@@ -135,7 +143,11 @@ def _run(args) -> int:
             if isinstance(exc, KeyboardInterrupt):
                 print(f"escmrac run: interrupted{where}", file=sys.stderr)
                 return 130
-            _err("run", f"{exc}{where}")
+            if reported:
+                if where:
+                    print(f"escmrac run: {where[2:]}", file=sys.stderr)
+            else:
+                _err("run", f"{exc}{where}")
             return 1
         except Exception as exc:  # e.g. the real-time timer giving up
             partial = getattr(exc, "result", None)

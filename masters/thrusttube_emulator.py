@@ -199,6 +199,7 @@ class Emulator:
         self.t0 = time.monotonic()
         self.last_command = None  # monotonic time of the last valid command
         self.tripped = False  # watchdog tripped since the last command
+        self.watchdog_seen = False  # ... before the command being answered
         self.enabled = False
         self.latched = 0  # STATUS_FAULT | STATUS_ESTOP once they occurred
         self.trips = 0
@@ -264,7 +265,7 @@ class Emulator:
         self.counters.accepted += 1
         self._advance_to(now)
         self.last_command = now
-        self.tripped = False
+        self.watchdog_seen, self.tripped = self.tripped, False
         stop = cmd.flags & (proto.FLAG_FAULT | proto.FLAG_FINAL)
         if stop or not cmd.flags & proto.FLAG_ENABLE or self.latched:
             self.device.disable()
@@ -284,6 +285,8 @@ class Emulator:
     def _reply(self, cmd: proto.Command, peer, now: float) -> None:
         d = self.device
         status = d.limits | self.latched
+        if self.watchdog_seen:
+            status |= proto.STATUS_WATCHDOG
         if self.enabled:
             status |= proto.STATUS_ENABLED
         if d.clamped and self.enabled:

@@ -279,13 +279,23 @@ class DeviceLink:
             self.refused += 1
         return self.seq
 
-    def exchange(self, t: float, u1: float, u2: float, flags: int) -> State:
-        """Send the step's command; return the matching state or raise LinkLost at the timeout."""
+    def exchange(self, t: float, u1: float, u2: float, flags: int, refused_is_lost: bool = True) -> State:
+        """Send the step's command; return the matching state or raise LinkLost.
+
+        LinkLost at the timeout, or at once when the device's host answers "port unreachable"
+        (ICMP: nothing listens there any more, the device program has stopped) unless
+        ``refused_is_lost`` is false (while connecting, the program may still be starting).
+        """
         start = time.monotonic()
         deadline = start + self.receive_timeout
+        refused = self.refused
         awaited = first = self.send(t, u1, u2, flags)
         next_retry = start + self.retry_interval
         while True:
+            if refused_is_lost and self.refused > refused:
+                raise LinkLost(f"nothing listening at {self.address[0]}:{self.address[1]} any more (ICMP port "
+                               f"unreachable {1e3 * (time.monotonic() - start):.1f} ms after sequence number "
+                               f"{first}): the device program has stopped")
             now = time.monotonic()
             if now >= deadline:
                 raise LinkLost(f"no valid state from {self.address[0]}:{self.address[1]} within "
@@ -296,6 +306,7 @@ class DeviceLink:
                 awaited = self.send(t, u1, u2, flags | FLAG_RETRY)
                 self.counters.retries += 1
                 next_retry = now + self.retry_interval
+                continue
             ready, _, _ = select.select([self.sock], [], [], max(0.0, min(deadline, next_retry) - now))
             if not ready:
                 continue
@@ -306,7 +317,7 @@ class DeviceLink:
                     break
                 except ConnectionRefusedError:
                     self.refused += 1
-                    continue
+                    break
                 state = self._accept(data, first, awaited)
                 if state is not None:
                     self.last_rtt = time.monotonic() - start

@@ -110,7 +110,7 @@ class ThrustTubeAdapter(EscmracSlave):
         except OSError as exc:
             self._raise(f"cannot open a UDP socket to {self['address']}:{self['port']}: {exc}")
         try:
-            state = self.link.exchange(self.start_time, 0.0, 0.0, proto.FLAG_HELLO)
+            state = self.link.exchange(self.start_time, 0.0, 0.0, proto.FLAG_HELLO, refused_is_lost=False)
         except proto.LinkLost as exc:
             self._close_link(final=False)
             self._raise(f"no device answering at {self['address']}:{self['port']} ({exc}); is the device "

@@ -1,0 +1,224 @@
+"""Hardware in the loop end to end: `escmrac run engraving_hil.ssp --realtime` against the emulator.
+
+Both are real processes talking UDP on loopback. The HIL SSP is engraving.ssd with Plant +
+ContactEnvironment replaced by the ThrustTubeAdapter (an SSP edit only, checked here too). The
+master and the emulator run with SCHED_FIFO where the machine allows it (`--rt-priority`), as a
+HIL set-up on a shared 2-core machine should; the measured figures are printed (pytest -s).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+from lxml import etree
+
+from escmrac.masters import metrics
+from escmrac.masters.ssp import NS, open_system
+from escmrac.masters.ssp_write import SYSTEM_DIR
+from escmrac.masters.thrusttube_emulator import EmulatorProcess, build_hil_ssp, simulate_device_loop
+
+RT = ["--rt-priority", "20"]  # master; the emulator gets 30 (ignored where not permitted)
+EMU_RT = ("--rt-priority", "30")
+
+
+@pytest.fixture(scope="module")
+def hil_ssp(fmu_dir, tmp_path_factory):
+    return build_hil_ssp(fmu_dir, tmp_path_factory.mktemp("hil") / "engraving_hil.ssp")
+
+
+def run_args(ssp, port, out, *extra):
+    return [sys.executable, "-m", "escmrac.cli", "run", str(ssp), "-p", "hil", "--realtime", *RT, "-q",
+            "-o", str(out), "-s", f"ThrustTubeAdapter.port={port}", *extra]
+
+
+class StampedProcess:
+    """A subprocess whose stderr lines are time-stamped (CLOCK_MONOTONIC) as they arrive."""
+
+    def __init__(self, args):
+        self.proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self.lines: list[tuple[float, str]] = []
+        self.stdout = ""
+        self._t = threading.Thread(target=self._read, daemon=True)
+        self._t.start()
+
+    def _read(self):
+        for line in self.proc.stderr:
+            self.lines.append((time.monotonic(), line.rstrip("\n")))
+
+    def wait(self, timeout=60):
+        self.stdout = self.proc.stdout.read()
+        rc = self.proc.wait(timeout)
+        self.exited = time.monotonic()
+        self._t.join(5)
+        return rc
+
+    def first(self, pattern):
+        for t, line in self.lines:
+            if re.search(pattern, line):
+                return t, line
+        return None, None
+
+
+def wait_for(predicate, timeout=60.0, what="condition"):
+    end = time.monotonic() + timeout
+    while time.monotonic() < end:
+        if predicate():
+            return
+        time.sleep(0.01)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def controller_settings(ssp):
+    """The controller's settings in the 'hil' set, mapped by the controller FMU's own code."""
+    from escmrac.fmus.slaves.escmrac_controller import EscMracController as ControllerSlave
+
+    with open_system(ssp, "hil") as system:
+        params = dict(system.components["EscMracController"].parameters)
+    slave = ControllerSlave(instance_name="reference", resources=None)
+    for name, value in params.items():
+        slave.values[name] = value
+    slave.build()
+    return slave.model.settings
+
+
+def test_hil_ssd_is_the_simulation_with_plant_and_environment_swapped():
+    read = lambda name: etree.parse(str(SYSTEM_DIR / name)).getroot()  # noqa: E731
+    sim, hil = read("engraving.ssd"), read("engraving_hil.ssd")
+    comps = lambda root: {c.get("name"): c for c in root.iterfind(".//ssd:Component", NS)}  # noqa: E731
+    conns = lambda root: {tuple(c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))  # noqa: E731
+                          for c in root.iterfind(".//ssd:Connection", NS)}
+    swapped = {"Plant", "ContactEnvironment"}
+    assert set(comps(hil)) == set(comps(sim)) - swapped | {"ThrustTubeAdapter"}
+    for name in set(comps(sim)) - swapped:  # the other components are untouched
+        a, b = comps(sim)[name], comps(hil)[name]
+        assert a.get("source") == b.get("source")
+        assert [(k.get("name"), k.get("kind")) for k in a.iterfind(".//ssd:Connector", NS)] == \
+               [(k.get("name"), k.get("kind")) for k in b.iterfind(".//ssd:Connector", NS)]
+    rename = lambda c: "ThrustTubeAdapter" if c in swapped else c  # noqa: E731
+    outer = {(rename(a), y, rename(b), u) for a, y, b, u in conns(sim) if not {a, b} <= swapped}
+    assert conns(hil) == outer  # the same outer ports: u in, x and v out
+
+
+def test_hil_parameter_set_enables_the_pd_superposition(hil_ssp):
+    with open_system(hil_ssp, "hil") as system:
+        ctrl = system.components["EscMracController"].parameters
+        adapter = system.components["ThrustTubeAdapter"].parameters
+    assert all(ctrl[f"pd_{g}[{i}]"] > 0 for g in ("kp", "kd") for i in (1, 2))
+    assert adapter["address"] == "127.0.0.1" and ctrl["u_max"] == adapter["force_limit[1]"]
+    s = controller_settings(hil_ssp)
+    assert s.pd_kp == (ctrl["pd_kp[1]"], ctrl["pd_kp[2]"]) and s.pd_kd == (ctrl["pd_kd[1]"], ctrl["pd_kd[2]"])
+
+
+@pytest.mark.slow
+def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path):
+    stop = 5.0
+    with EmulatorProcess(*EMU_RT) as emu:
+        r = subprocess.run(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", str(stop)), capture_output=True,
+                           text=True, timeout=120)
+        summary = emu.stop()
+    assert r.returncode == 0, r.stderr
+    print(r.stdout)
+    meta = json.loads((tmp_path / "results.json").read_text())
+    rt = meta["realtime"]
+    assert rt["steps"] == 5000 and rt["factor"] == 1.0 and meta["wall_time_s"] >= stop
+    for key in ("latency_ms", "jitter_ms"):
+        assert set(rt[key]) == {"mean", "p50", "p99", "max"}
+    assert "deadline_misses" in rt and "miss_rate" in rt
+    data = np.load(tmp_path / "results.npz")
+    col = lambda name: data[name]  # noqa: E731
+    state = np.column_stack([col(f"ThrustTubeAdapter.{n}") for n in ("x1", "v1", "x2", "v2")])
+    ref = np.column_stack([col(f"ReferenceModel.{n}") for n in ("x1_ref", "v1_ref", "x2_ref", "v2_ref")])
+    t = col("time")
+    hil = metrics.rms_error(t, metrics.position_errors(state, ref))
+    pure = simulate_device_loop(controller_settings(hil_ssp), stop)
+    sim = metrics.rms_error(pure["time"], metrics.position_errors(pure["state"], pure["ref_state"]))
+    print(f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f}); "
+          f"emulator {summary}")
+    assert x_in_contact(state)  # the run did engrave: the tool went into the material
+    assert hil <= 2.0 * sim
+    assert int(col("ThrustTubeAdapter.status")[-1]) & 0xFF00 == 0  # no adapter fault
+    assert summary["rejected"] == 0
+
+
+def x_in_contact(state):
+    return state[:, 0].max() > 1e-3
+
+
+@pytest.mark.slow
+def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):
+    with EmulatorProcess(*EMU_RT) as emu:
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"))
+        wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
+        time.sleep(1.0)  # stepping in real time now
+        assert run.proc.poll() is None
+        killed = time.monotonic()
+        emu.kill()
+        rc = run.wait()
+    t_err, line = run.first("^escmrac run: error: ")
+    assert rc == 1 and t_err is not None, run.lines
+    print(f"error {1e3 * (t_err - killed):.1f} ms after the kill, process exit {1e3 * (run.exited - killed):.1f} ms "
+          f"(after saving the samples);\n{line}")
+    assert t_err - killed <= 0.1
+    assert line.startswith("escmrac run: error: component ThrustTubeAdapter: fmi2DoStep returned discard at t = ")
+    # the kernel answers "port unreachable" for the dead program: the link is lost at once
+    assert "lost link: nothing listening at 127.0.0.1" in line and "zero force commanded" in line
+    assert "Traceback" not in "\n".join(text for _, text in run.lines)
+    partial = json.loads((tmp_path / "results.partial.json").read_text())
+    assert partial["status"] == "failed" and 0.5 < partial["time_reached"] < 20
+    assert partial["realtime"]["steps"] == partial["steps_completed"]  # latency figures of the failed run
+
+
+@pytest.mark.slow
+def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
+    """The device program hangs (SIGSTOP): the adapter times out, commands zero force and stops the
+    run; once the program resumes it finds the FAULT command in its queue and zeroes the force."""
+    with EmulatorProcess(*EMU_RT) as emu:
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"))
+        wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
+        time.sleep(1.0)
+        os.kill(emu.pid, signal.SIGSTOP)
+        frozen = time.monotonic()
+        rc = run.wait()
+        os.kill(emu.pid, signal.SIGCONT)
+        time.sleep(0.3)
+        log = emu.log()
+        emu.stop()
+    t_err, line = run.first("^escmrac run: error: ")
+    assert rc == 1 and t_err is not None and t_err - frozen <= 0.1, run.lines
+    assert "lost link: no valid state from 127.0.0.1" in line and "within 20 ms" in line
+    fault = re.findall(r"fault command seq (\d+) t=([\d.]+): force zeroed", log)
+    assert fault, log[-2000:]
+    partial = json.loads((tmp_path / "results.partial.json").read_text())
+    assert float(fault[0][1]) == pytest.approx(partial["time_reached"], abs=1.5e-3)
+
+
+@pytest.mark.slow
+def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp, tmp_path):
+    with EmulatorProcess(*EMU_RT) as emu:
+        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"),
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
+        time.sleep(1.0)
+        killed = time.monotonic()
+        run.kill()  # no terminate, no FINAL: only the watchdog can stop the device
+        run.wait(30)
+        time.sleep(0.2)
+        log = emu.log()
+        emu.stop()
+    trips = [(float(a), float(b), float(g)) for a, b, g in
+             re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)]
+    assert trips, log[-2000:]
+    last, zeroed, gap = trips[-1]
+    print(f"last command {1e3 * (killed - last):.2f} ms before the kill; force zeroed {gap:.3f} ms after it")
+    assert last <= killed < zeroed
+    assert gap <= 5.0
+    assert "final command" not in log.split(f"{last:.6f}")[-1]

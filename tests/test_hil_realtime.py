@@ -1,0 +1,116 @@
+"""The real-time timer: pacing to wall clock, latency/jitter statistics, deadline misses, and
+`escmrac run --realtime` on the simulated engraving system."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import time
+
+import pytest
+
+from escmrac.masters.realtime import RealTimeError, RealTimeTimer, format_statistics
+
+H = 1e-3
+
+
+def paced(timer, steps, work=lambda k: None, h=H):
+    timer.start(0.0)
+    t0 = time.perf_counter()
+    for k in range(steps):
+        work(k)
+        timer.sleep_until((k + 1) * h)
+    return time.perf_counter() - t0
+
+
+def test_steps_never_start_before_their_wall_clock_slot():
+    timer = RealTimeTimer()
+    wakes = []
+    timer.start(0.0)
+    start = timer.wall0
+    for k in range(200):
+        timer.sleep_until((k + 1) * H)
+        wakes.append(time.perf_counter() - start)
+    stats = timer.statistics()
+    assert stats["steps"] == 200
+    # slot k + 1 is due at (k + 1) h (later if an overrun shifted the schedule), never earlier
+    assert all(w >= (k + 1) * H for k, w in enumerate(wakes))
+    assert min(timer.jitter) >= 0.0 and stats["jitter_ms"]["p50"] < 1.0
+
+
+def test_real_time_factor_scales_the_schedule():
+    fast = paced(RealTimeTimer(factor=4.0), 200)
+    slow = paced(RealTimeTimer(factor=1.0), 200)
+    assert 0.05 <= fast < slow and slow >= 0.2
+    assert fast == pytest.approx(0.05, abs=0.05)
+
+
+def test_an_occasional_late_step_is_a_miss_and_the_run_goes_on():
+    timer = RealTimeTimer(max_consecutive_misses=3)
+    slow_steps = {20, 50, 80}
+    paced(timer, 100, work=lambda k: time.sleep(0.003) if k in slow_steps else None)
+    s = timer.statistics()
+    assert s["steps"] == 100 and s["deadline_misses"] >= len(slow_steps)
+    assert s["slip_ms"] >= 3 * 2.0  # each late step shifted the schedule by its overrun (≈ 2 ms)
+    assert s["latency_ms"]["max"] >= 3.0
+    assert s["miss_rate"] == s["deadline_misses"] / 100
+    text = format_statistics(s)
+    assert "deadline misses" in text and "p99" in text
+
+
+def test_catch_up_mode_regains_the_schedule_after_a_late_step():
+    timer = RealTimeTimer(catch_up=True, max_consecutive_misses=100)
+    elapsed = paced(timer, 100, work=lambda k: time.sleep(0.01) if k == 10 else None)
+    assert timer.statistics()["slip_ms"] == 0.0
+    assert elapsed < 0.1 + 0.01  # the 10 ms overrun was absorbed by running the next steps early
+
+
+def test_a_run_of_misses_stops_with_a_clear_error():
+    timer = RealTimeTimer(max_consecutive_misses=5)
+    with pytest.raises(RealTimeError, match=r"5 consecutive deadline misses up to t = 0\.005 s"):
+        paced(timer, 100, work=lambda k: time.sleep(0.002))
+    s = timer.statistics()
+    assert s["steps"] == 5 and s["deadline_misses"] == 5 and s["max_consecutive_misses"] == 5
+
+
+def test_bad_settings_are_refused():
+    for kw in ({"factor": 0.0}, {"factor": float("inf")}, {"max_consecutive_misses": 0}, {"spin": -1.0}):
+        with pytest.raises(ValueError):
+            RealTimeTimer(**kw)
+
+
+# ---------------------------------------------------------------------------------------------
+# escmrac run --realtime (the simulated system: no device needed)
+
+
+def run_cli(*args):
+    return subprocess.run([sys.executable, "-m", "escmrac.cli", "run", *args], capture_output=True, text=True,
+                          timeout=300)
+
+
+def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
+    r = run_cli(str(built_ssp), "-p", "paper-simulation", "--stop-time", "0.5", "--realtime", "-q",
+                "-o", str(tmp_path))
+    assert r.returncode == 0, r.stderr
+    assert "step latency ms" in r.stdout and "deadline misses" in r.stdout
+    meta = json.loads((tmp_path / "results.json").read_text())
+    rt = meta["realtime"]
+    assert rt["steps"] == 500 and rt["factor"] == 1.0
+    for key in ("latency_ms", "jitter_ms"):
+        assert set(rt[key]) == {"mean", "p50", "p99", "max"}
+        assert 0.0 <= rt[key]["p50"] <= rt[key]["p99"] <= rt[key]["max"]
+    assert 0 <= rt["deadline_misses"] <= 500 and rt["miss_rate"] == rt["deadline_misses"] / 500
+    assert meta["wall_time_s"] >= 0.5  # paced: not faster than real time
+
+
+def test_run_realtime_that_cannot_keep_up_stops_with_one_line(built_ssp, tmp_path):
+    # 1000x real time leaves 1 µs per step: every step misses
+    r = run_cli(str(built_ssp), "-p", "paper-simulation", "--stop-time", "1", "--realtime",
+                "--realtime-factor", "1000", "--max-misses", "3", "-q", "-o", str(tmp_path))
+    assert r.returncode == 1
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("escmrac run: error: ")]
+    assert len(errors) == 1 and errors[0].startswith("escmrac run: error: real-time: 3 consecutive deadline misses")
+    assert "Traceback" not in r.stderr
+    partial = json.loads((tmp_path / "results.partial.json").read_text())
+    assert partial["realtime"]["deadline_misses"] == 3 and partial["status"] == "failed"

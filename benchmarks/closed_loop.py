@@ -5,7 +5,8 @@
 Prints µs per step of `escmrac.masters.monolithic.simulate` (default scenario, 20 s at 1 ms,
 median of --runs runs), µs per doStep of each FMU through fmpy with its inputs set every step
 (setReal of all inputs + doStep, median of --runs blocks of --fmu-steps steps), the cost of
-reading all of an FMU's Real outputs, and the whole Gauss-Seidel FMU loop (5 FMUs, fmpy).
+reading all of an FMU's Real outputs and of an FMU state get + set, and the whole Gauss-Seidel
+FMU loop (5 FMUs, fmpy).
 The last line is one JSON object with every figure.
 """
 
@@ -58,8 +59,9 @@ class Slave:
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
-def fmu_figures(path: Path, name: str, steps: int, runs: int) -> tuple[float, float]:
-    """(µs per setReal(inputs) + doStep, µs per getReal(all Real outputs))."""
+def fmu_figures(path: Path, name: str, steps: int, runs: int) -> tuple[float, float, float]:
+    """(µs per setReal(inputs) + doStep, µs per getReal(all Real outputs), µs per FMU state
+    get + set + free)."""
     f = Slave(path, name)
     f.s.exitInitializationMode()
     set_real, do_step, get_real = f.s.setReal, f.s.doStep, f.s.getReal
@@ -79,8 +81,16 @@ def fmu_figures(path: Path, name: str, steps: int, runs: int) -> tuple[float, fl
         for _ in range(steps):
             get_real(outs)
         get_times.append((time.perf_counter() - t0) / steps)
+    state_times = []
+    for _ in range(runs):
+        t0 = time.perf_counter()
+        for _ in range(200):
+            state = f.s.getFMUstate()
+            f.s.setFMUstate(state)
+            f.s.freeFMUstate(state)
+        state_times.append((time.perf_counter() - t0) / 200)
     f.close()
-    return statistics.median(step_times) * 1e6, statistics.median(get_times) * 1e6
+    return tuple(statistics.median(x) * 1e6 for x in (step_times, get_times, state_times))
 
 
 def fmpy_loop_us_per_step(paths: dict[str, Path], seconds: float) -> float:
@@ -134,16 +144,18 @@ def main(argv=None) -> int:
         paths = build_fmus(Path(tmp))
         build_s = time.perf_counter() - t0
         print(f"escmrac build (5 FMUs): {build_s:.2f} s")
-        step_us, get_us = {}, {}
+        step_us, get_us, state_us = {}, {}, {}
         for name, path in paths.items():
-            step_us[name], get_us[name] = fmu_figures(path, name, args.fmu_steps, runs)
+            step_us[name], get_us[name], state_us[name] = fmu_figures(path, name, args.fmu_steps, runs)
             print(f"{name:>20}: {step_us[name]:6.1f} us per setReal(inputs) + doStep, "
-                  f"{get_us[name]:5.1f} us per getReal(outputs)  (fmpy)")
+                  f"{get_us[name]:5.1f} us per getReal(outputs), {state_us[name]:5.1f} us per "
+                  "FMU state get + set (fmpy)")
         loop = fmpy_loop_us_per_step(paths, args.loop_seconds)
         print(f"Gauss-Seidel loop of the 5 FMUs through fmpy: {loop:.1f} us/step")
     print(json.dumps({"monolithic_us_per_step": round(mono, 2),
                       "fmu_us_per_step": {k: round(v, 2) for k, v in step_us.items()},
                       "fmu_get_outputs_us": {k: round(v, 2) for k, v in get_us.items()},
+                      "fmu_state_get_set_us": {k: round(v, 2) for k, v in state_us.items()},
                       "fmpy_loop_us_per_step": round(loop, 2), "build_seconds": round(build_s, 2)}))
     return 0
 

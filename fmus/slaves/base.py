@@ -179,6 +179,7 @@ class EscmracSlave(Fmi2Slave):
         self._types: list[str] = []
         self._vrs_of_type: dict[str, set[int]] = {t: set() for t in _TYPES.values()}
         self._real_inputs: dict[int, str] = {}  # value reference -> name
+        self._parameter_names: list[str] = []
         self.mode = "instantiated"  # instantiated | initialization | step | terminated
         self.start_time = 0.0
         self.time = 0.0
@@ -217,6 +218,8 @@ class EscmracSlave(Fmi2Slave):
         self._names.append(var.name)
         self._types.append(var.type)
         self._vrs_of_type[var.type].add(var.value_reference)
+        if var.causality == "parameter":
+            self._parameter_names.append(var.name)
         if var.causality == "input" and var.type == "Real":
             self._real_inputs[var.value_reference] = var.name
         self.values[var.name] = var.start
@@ -263,7 +266,8 @@ class EscmracSlave(Fmi2Slave):
         self._stale = False
 
     def _parameter_values(self) -> dict:
-        return {v.name: self.values[v.name] for v in self.variables if v.causality == "parameter"}
+        values = self.values
+        return {name: values[name] for name in self._parameter_names}
 
     def _build(self) -> None:
         self.build()
@@ -369,8 +373,9 @@ class EscmracSlave(Fmi2Slave):
 
     def _set_fmu_state(self, state: dict) -> None:
         values = state["values"]
-        for name, var in self._by_name.items():
-            self.values[name] = _coerce(var.type, values[name])
+        if values.keys() != self.values.keys():
+            raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
+        self.values.update(values)  # JSON keeps float/int/bool/str: no conversion needed
         self.mode = state["mode"]
         self.time = float(state["time"])
         self.start_time = float(state["start_time"])

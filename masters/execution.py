@@ -191,7 +191,7 @@ class Slave:
     def set_start(self, name: str, value) -> None:
         """Set a start value / parameter before or during initialization, typed by the variable."""
         v = self.variable(name)
-        if v.causality in ("output", "independent") or v.variability == "constant":
+        if v.causality in ("output", "calculatedParameter", "independent") or v.variability == "constant":
             raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
         try:
             if v.type == "Real":

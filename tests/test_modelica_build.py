@@ -294,7 +294,8 @@ def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, tmp_pa
                           "numpy", "fmpy"], capture_output=True, text=True, timeout=900)
     assert pip.returncode == 0, pip.stderr[-3000:]
     script = tmp_path / "drive.py"
-    script.write_text(DRIVER + "\nimport importlib.util\nassert importlib.util.find_spec('casadi') is None\n")
+    script.write_text(DRIVER + "\nimport importlib.util\nassert 'casadi' not in sys.modules\n"
+                      "assert sys.argv[2:] == ['project'] or importlib.util.find_spec('casadi') is None\n")
     work = tmp_path / "work"
     work.mkdir()
     there = _run(python, script, fmu_dir, work)

@@ -32,6 +32,7 @@ H = 1e-3
 PARAMETER_SET = "paper-simulation"
 ENGINES = ("master-gs", "master-jacobi", "fmpy", "libcosim", "ecos", "monolithic")
 MARK = "@@RESULT@@ "
+NOTES: list[str] = []  # why an engine stopped early (no exception raised)
 
 
 # --- one engine, one run (inside the worker process) ---------------------------------------------
@@ -60,7 +61,10 @@ def run_libcosim(ssp: str, stop: float) -> float:
     log_output_level(CosimLogLevel.ERROR)
     # default parameter set = each component's first (.ssd order): "paper-simulation"
     ex = CosimExecution.from_ssp_file(ssp, step_size=int(round(H * 1e9)))
-    ex.simulate_until(int(round(stop * 1e9)))
+    if not ex.simulate_until(int(round(stop * 1e9))):
+        from libcosimpy._internal import get_last_error_message
+
+        NOTES.append("libcosim: " + (get_last_error_message() or "simulate_until failed").splitlines()[0][:200])
     reached = ex.status().current_time * 1e-9
     del ex
     return reached
@@ -105,6 +109,8 @@ def worker(engine: str, ssp: str, stop: float, repeat: int) -> None:
             t_end = float("nan")
         runs.append(time.perf_counter() - t0)
         reached.append(t_end)
+    if NOTES and not error:
+        error = NOTES[-1]
     print(MARK + json.dumps({"engine": engine, "runs": runs, "reached": reached, "error": error}), flush=True)
 
 

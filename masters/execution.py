@@ -410,16 +410,25 @@ class Execution:
                     lists[1].append(src)
                     lists[2].append(src0)
             if real_in:
+                # sorted by source, so that inputs fed by one contiguous run of values (and no
+                # transformation) can be passed to fmi2SetReal straight from the value array
+                order = sorted(range(len(real_in)), key=lambda j: real_src[j])
+                real_in, real_src, real_src0, fac, off = ([seq[j] for j in order]
+                                                          for seq in (real_in, real_src, real_src0, fac, off))
                 plan.set_real = s._fn("fmi2SetReal")
                 plan.in_n = len(real_in)
                 plan.in_vr = (ctypes.c_uint * len(real_in))(*[s.variables[v].valueReference for v in real_in])
-                plan.in_view = np.zeros(len(real_in))
-                plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(plan.in_view)
-                plan.src = np.array(real_src, dtype=np.intp)
-                plan.src0 = np.array(real_src0, dtype=np.intp)
                 fac, off = np.array(fac), np.array(off)
-                if np.any(fac != 1.0) or np.any(off != 0.0):
-                    plan.factor, plan.offset = fac, off
+                contiguous = real_src == list(range(real_src[0], real_src[0] + len(real_src)))
+                if contiguous and real_src == real_src0 and not (np.any(fac != 1.0) or np.any(off != 0.0)):
+                    plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(base, real_src[0] * 8)
+                else:
+                    plan.in_view = np.zeros(len(real_in))
+                    plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(plan.in_view)
+                    plan.src = np.array(real_src, dtype=np.intp)
+                    plan.src0 = np.array(real_src0, dtype=np.intp)
+                    if np.any(fac != 1.0) or np.any(off != 0.0):
+                        plan.factor, plan.offset = fac, off
             for typ, (vs, srcs, srcs0) in other.items():
                 fname = "fmi2SetBoolean" if typ == "Boolean" else "fmi2SetInteger"
                 plan.in_other.append((s._fn(fname), _typed_port(s, vs, typ), np.array(srcs, dtype=np.intp),
@@ -532,11 +541,11 @@ class Execution:
         c = plan.slave.c
         vals = self.values
         if plan.in_n:
-            src = plan.src0 if initial else plan.src
-            np.take(vals, src, out=plan.in_view)
-            if plan.factor is not None:
-                plan.in_view *= plan.factor
-                plan.in_view += plan.offset
+            if plan.src is not None:  # else the FMU reads its inputs straight from `values`
+                np.take(vals, plan.src0 if initial else plan.src, out=plan.in_view)
+                if plan.factor is not None:
+                    plan.in_view *= plan.factor
+                    plan.in_view += plan.offset
             st = plan.set_real(c, plan.in_vr, plan.in_n, plan.in_buf)
             if st > 1:
                 self._fail(plan.slave, "fmi2SetReal", st, t)
@@ -578,10 +587,11 @@ class Execution:
             if mult != 1 and k % mult:
                 continue
             if in_n:
-                take(src, out=in_view)
-                if factor is not None:
-                    in_view *= factor
-                    in_view += offset
+                if src is not None:
+                    take(src, out=in_view)
+                    if factor is not None:
+                        in_view *= factor
+                        in_view += offset
                 st = set_real(c, in_vr, in_n, in_buf)
                 if st > 1:
                     self._fail(p.slave, "fmi2SetReal", st, t)

@@ -47,7 +47,10 @@ def libcosim_positions(ssp) -> np.ndarray:
     ex.add_observer(obs)
     for n in ("x1", "x2"):
         obs.start_time_series(plant, ref[n], CosimVariableType.REAL)
-    assert ex.simulate_until(int(round(STOP * 1e9)))
+    if not ex.simulate_until(int(round(STOP * 1e9))):
+        from libcosimpy._internal import get_last_error_message
+
+        pytest.fail(f"libcosim stopped at t = {ex.status().current_time * 1e-9:.6f} s: {get_last_error_message()}")
     cols = []
     for n in ("x1", "x2"):
         # libcosimpy trims one sample per zero step number: read steps 0..N-1, then step N alone

@@ -80,12 +80,17 @@ def main(argv=None) -> int:
     sched = set_realtime_priority(args.rt_priority)
     timer = RealTimeTimer(spin=args.spin_us * 1e-6, max_consecutive_misses=10**9)
     load_before = os.getloadavg()
+    error = None
     with EmulatorProcess(*emu_args) as emu:
         t0 = time.perf_counter()
-        if args.loop_only:
-            extra = run_loop_only(emu.port, args.duration, args.step, timer)
-        else:
-            extra = run_system(emu.port, args.duration, args.step, timer, build_dir)
+        try:
+            if args.loop_only:
+                extra = run_loop_only(emu.port, args.duration, args.step, timer)
+            else:
+                extra = run_system(emu.port, args.duration, args.step, timer, build_dir)
+        except (proto.LinkLost, RuntimeError) as exc:  # a lost link or real time given up: report it
+            error = str(exc).splitlines()[0][:400]
+            extra = {"rtt_ms_p50": float("nan"), "rtt_ms_p99": float("nan")}
         wall = time.perf_counter() - t0
         emu_summary = emu.stop()
     stats = timer.statistics()
@@ -93,6 +98,8 @@ def main(argv=None) -> int:
           f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
     print(format_statistics(stats))
     print(f"round trip ms: p50 {extra['rtt_ms_p50']:.3f}  p99 {extra['rtt_ms_p99']:.3f}; wall {wall:.2f} s")
+    if error:
+        print(f"run stopped early: {error}")
     if "rms_error_mm" in extra:
         print(f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; adapter rejected {extra['adapter_rejected']}, "
               f"retries {extra['adapter_retries']}")
@@ -106,7 +113,8 @@ def main(argv=None) -> int:
            "max_latency_ms": stats["latency_ms"]["max"], "rtt_p50_ms": extra["rtt_ms_p50"],
            "rtt_p99_ms": extra["rtt_ms_p99"], "mode": "loop-only" if args.loop_only else "system",
            "scheduling": sched, "load_average": load_before[0],
-           "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None}
+           "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None,
+           "completed": error is None, "error": error}
     print(json.dumps(out))
     return 0
 

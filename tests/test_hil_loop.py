@@ -133,6 +133,8 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path):
     for key in ("latency_ms", "jitter_ms"):
         assert set(rt[key]) == {"mean", "p50", "p99", "max"}
     assert "deadline_misses" in rt and "miss_rate" in rt
+    order = meta["step_order"]
+    assert order.index("EscMracController") < order.index("ThrustTubeAdapter")  # u_k reaches the device in step k
     data = np.load(tmp_path / "results.npz")
     col = lambda name: data[name]  # noqa: E731
     state = np.column_stack([col(f"ThrustTubeAdapter.{n}") for n in ("x1", "v1", "x2", "v2")])

@@ -229,6 +229,20 @@ def adapter_fmu(tmp_path_factory):
     return build_fmu(ADAPTER, tmp_path_factory.mktemp("adapter"))
 
 
+def test_adapter_fmu_validates_and_declares_end_of_step_outputs(adapter_fmu):
+    from fmpy import read_model_description
+    from fmpy.validation import validate_fmu
+
+    assert validate_fmu(str(adapter_fmu)) == []
+    md = read_model_description(str(adapter_fmu))
+    by = lambda c: [v.name for v in md.modelVariables if v.causality == c]  # noqa: E731
+    assert by("input") == ["u1", "u2"]
+    assert by("output")[:7] == ["x1", "v1", "x2", "v2", "f1", "f2", "status"]  # the contract's ports first
+    assert all(not u.dependencies for u in md.outputs)  # no feedthrough: the master steps it after the controller
+    assert {"address", "port", "receive_timeout", "force_limit[1]", "force_limit[2]", "position_min[1]",
+            "position_max[2]"} <= set(by("parameter"))
+
+
 class Adapter:
     """The ThrustTubeAdapter FMU through fmpy, addressed by variable name."""
 

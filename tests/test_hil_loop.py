@@ -221,6 +221,7 @@ def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp
     assert trips, log[-2000:]
     last, zeroed, gap = trips[-1]
     print(f"last command {1e3 * (killed - last):.2f} ms before the kill; force zeroed {gap:.3f} ms after it")
-    assert last <= killed < zeroed
+    # the last command may land just after the kill was stamped (it was already in flight)
+    assert killed - 0.1 < last < killed + 0.002 and zeroed > killed
     assert gap <= 5.0
-    assert "final command" not in log.split(f"{last:.6f}")[-1]
+    assert "final command" not in log  # killed: no FINAL, the watchdog alone stopped the device

@@ -239,6 +239,7 @@ def test_adapter_fmu_validates_and_declares_end_of_step_outputs(adapter_fmu):
     assert by("input") == ["u1", "u2"]
     assert by("output")[:7] == ["x1", "v1", "x2", "v2", "f1", "f2", "status"]  # the contract's ports first
     assert all(not u.dependencies for u in md.outputs)  # no feedthrough: the master steps it after the controller
+    assert md.coSimulation.canGetAndSetFMUstate is False  # hardware cannot be rolled back
     assert {"address", "port", "receive_timeout", "force_limit[1]", "force_limit[2]", "position_min[1]",
             "position_max[2]"} <= set(by("parameter"))
 

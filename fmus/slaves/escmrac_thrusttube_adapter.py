@@ -218,5 +218,7 @@ class ThrustTubeAdapter(EscmracSlave):
         except Exception:
             pass
 
-    def model_state(self):
-        return {}
+    def to_xml(self, model_options=None):
+        # The device cannot be rolled back: no FMU state get/set (a master must not try).
+        return super().to_xml({"canGetAndSetFMUstate": False, "canSerializeFMUstate": False,
+                               **(model_options or {})})

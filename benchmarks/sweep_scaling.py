@@ -9,6 +9,8 @@ importing numpy/escmrac) is a one-off cost per sweep, reported apart. The loop b
 
     speedup_2_workers = throughput(2 workers) / throughput(1 worker)       target ≥ 1.85
     overhead_fraction = (T(1 worker) − T(loop)) / T(loop)                  target ≤ 0.05
+    cpu_overhead_fraction: the same with CPU time (this process + the worker processes), which
+    other load on the machine does not inflate
 
 The machine has 2 cores; the client and the scheduler share them with the two workers, so other
 load on the machine (e.g. other jobs) lowers the speedup. The last line is JSON.
@@ -19,7 +21,6 @@ from __future__ import annotations
 import argparse
 import io
 import json
-import logging
 import os
 import sys
 import tempfile
@@ -27,7 +28,7 @@ import textwrap
 import time
 from pathlib import Path
 
-from escmrac.masters.sweep import execute_run, run_sweep
+from escmrac.masters.sweep import execute_run, run_sweep, start_client
 from escmrac.masters.sweep_spec import load_spec
 
 
@@ -46,39 +47,44 @@ class Cluster:
     """A LocalCluster of `workers` single-thread processes, warmed (code imported) once."""
 
     def __init__(self, workers: int):
-        import dask
-        from distributed import Client, LocalCluster
-
         t0 = time.perf_counter()
-        with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
-            self.cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                        dashboard_address=":0", silence_logs=logging.CRITICAL)
-        self.client = Client(self.cluster)
+        self.client, self.cluster = start_client(None, workers)  # the local cluster `escmrac sweep` starts
         self.client.run(__import__, "escmrac.masters.sweep")  # as on a warm cluster
         self.startup = time.perf_counter() - t0
         self.workers = workers
+        self.pids = list(self.client.run(os.getpid).values())
 
-    def sweep(self, spec, out: Path) -> float:
-        t0 = time.perf_counter()
+    def _worker_cpu(self) -> float:
+        import psutil  # a dependency of distributed
+
+        return sum(sum(psutil.Process(pid).cpu_times()[:2]) for pid in self.pids)
+
+    def sweep(self, spec, out: Path) -> tuple[float, float]:
+        """(wall time, CPU time of this process + the workers) of one sweep."""
+        t0, c0, w0 = time.perf_counter(), time.process_time(), self._worker_cpu()
         result = run_sweep(spec, output=out, client=self.client, stream=io.StringIO())
         wall = time.perf_counter() - t0
+        cpu = time.process_time() - c0 + self._worker_cpu() - w0
         assert result.failed == 0 and len(result.executed) == len(spec.runs()), result.counts
-        return wall
+        return wall, cpu
 
     def close(self):
         self.client.close()
         self.cluster.close()
 
 
-def loop(spec, runs) -> float:
-    t0 = time.perf_counter()
+def loop(spec, runs) -> tuple[float, float]:
+    t0, c0 = time.perf_counter(), time.process_time()
     for run in runs:
         row = execute_run(run, spec.ssp_bytes)
         assert row["status"] == "ok", row["error"]
-    return time.perf_counter() - t0
+    return time.perf_counter() - t0, time.process_time() - c0
 
 
 def main(argv=None) -> int:
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--runs", type=int, default=32)
     p.add_argument("--stop-time", type=float, default=6.0)
@@ -112,19 +118,24 @@ def main(argv=None) -> int:
         finally:
             for cl in clusters.values():
                 cl.close()
-        best = {k: min(v) for k, v in times.items()}
+        best = {k: min(t for t, _ in v) for k, v in times.items()}
+        cpu = {k: min(c for _, c in v) for k, v in times.items()}
         n = len(runs)
         print(f"plain loop : {best['loop']:7.2f} s  {n / best['loop'] * 60:7.1f} runs/min  "
-              f"({best['loop'] / n * 1e3:.1f} ms/run)   all: {', '.join(f'{t:.2f}' for t in times['loop'])}")
+              f"({best['loop'] / n * 1e3:.1f} ms/run; CPU {cpu['loop']:.2f} s)   "
+              f"all: {', '.join(f'{t:.2f}' for t, _ in times['loop'])}")
         for w in (1, 2):
             print(f"{w} worker{'s' if w > 1 else ' '}  : {best[w]:7.2f} s  {n / best[w] * 60:7.1f} runs/min  "
-                  f"(start-up {clusters[w].startup:.2f} s, not included)   all: {', '.join(f'{t:.2f}' for t in times[w])}")
+                  f"(CPU {cpu[w]:.2f} s; start-up {clusters[w].startup:.2f} s, not included)   "
+                  f"all: {', '.join(f'{t:.2f}' for t, _ in times[w])}")
         speedup = best[1] / best[2]
         overhead = (best[1] - best["loop"]) / best["loop"]
         per_run_ms = (best[1] - best["loop"]) / n * 1e3
+        cpu_overhead = (cpu[1] - cpu["loop"]) / cpu["loop"]  # insensitive to other load on the machine
         load1 = os.getloadavg()[0]
         print(f"speedup 1 -> 2 workers: {speedup:.3f} (target >= 1.85)")
         print(f"overhead of 1 worker vs the loop: {overhead * 100:.2f} % = {per_run_ms:.2f} ms/run (target <= 5 %)")
+        print(f"CPU overhead of 1 worker (client + scheduler + worker processes) vs the loop: {cpu_overhead * 100:.2f} %")
         print(f"load average before/after: {load0:.2f}/{load1:.2f} (above ~1 other jobs share the 2 cores)")
         print(json.dumps({
             "speedup_2_workers": round(speedup, 4),
@@ -134,6 +145,7 @@ def main(argv=None) -> int:
             "runs_per_min_1_worker": round(n / best[1] * 60, 2),
             "runs_per_min_2_workers": round(n / best[2] * 60, 2),
             "overhead_ms_per_run": round(per_run_ms, 3),
+            "cpu_overhead_fraction": round(cpu_overhead, 4),
             "startup_s_2_workers": round(clusters[2].startup, 3),
             "load_average": [round(load0, 2), round(load1, 2)],
         }))

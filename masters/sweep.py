@@ -426,6 +426,20 @@ def _failed_row(run: Run, exc: BaseException) -> dict:
             "error": f"Dask: {_error_text(exc)}", "wall_time": math.nan, "worker": ""}
 
 
+#: Dask settings of the local cluster. allowed-failures 0: a run that kills its worker is not
+#: retried (see the module docstring). The rest slows Dask's own periodic work (profiler 10 ms,
+#: event-loop tick 20 ms, memory monitor 100 ms, system monitor 500 ms by default), which took
+#: ~3 % of a core per worker process and ~3.5 % in the client process (scheduler, nannies);
+#: with these ~1 % each (measured here with psutil CPU times, idle and under a busy task).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.worker.profile.interval": "100ms",
+    "distributed.admin.tick.interval": "200ms",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+
+
 def start_client(scheduler: str | None, workers: int | None):
     """A Dask client: connected to `scheduler`, or on a new LocalCluster of `workers` processes."""
     import dask
@@ -438,7 +452,7 @@ def start_client(scheduler: str | None, workers: int | None):
             raise OSError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
         return client, None
     n = workers or os.cpu_count() or 1
-    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                dashboard_address=":0", silence_logs=logging.CRITICAL)
     return Client(cluster), cluster

@@ -39,7 +39,8 @@ def test_local_default_monolithic_matches_simulate_alone(tmp_path):
         "ContactEnvironment.d_e" = 0.7
         """) + WINDOWS)
     out = tmp_path / "out"
-    assert cli.main(["sweep", str(spec), "--output", str(out)]) == 0  # no --workers: one per core
+    assert cli.main(["sweep", str(spec), "--output", str(out), "--plots"]) == 0  # no --workers: one per core
+    assert (out / "late_rms_mimo_siso.png").stat().st_size > 10_000
     rows = read_table(out / "results.csv")
     assert len(rows) == 4
     for row in rows:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -224,3 +225,11 @@ def test_metrics_match_independent_formulas():
     state[1500, 2] = 0.05
     bad = ms.evaluate(t, state, ref, u, cost)
     assert bad["diverged"] is True and "exceeds diverged_threshold" in bad["_why"]
+
+
+def test_the_example_spec_is_valid():
+    spec = load_spec(Path(__file__).parent.parent / "examples" / "sweep.toml")
+    runs = spec.runs()
+    assert len(runs) == 36 and spec.engine == "monolithic"
+    assert {"ContactEnvironment.k_e", "ContactEnvironment.d_e", "EscMracController.mimo",
+            "EscMracController.g"} <= set(spec.parameter_columns())

@@ -20,6 +20,17 @@ late = {{ last = {LAST} }}
 """
 
 
+def fault_spec(folder, stop_time, k_values=(1.0, 2.0, 3.0, 4.0), invalid=True):
+    """A monolithic spec: one ok run per k_e, [one invalid parameter], one run killing its worker."""
+    cases = "".join(f'[[case]]\n"ContactEnvironment.k_e" = {k}\n' for k in k_values)
+    if invalid:  # the controller refuses a NaN frequency
+        cases += '[[case]]\n"EscMracController.omega[0]" = nan\n'
+    cases += '[[case]]  # test-only hook: os._exit in the worker process\nfault_injection = "exit"\n'
+    spec = folder / "faults.toml"
+    spec.write_text(f'[sweep]\nengine = "monolithic"\nstop_time = {stop_time}\n' + cases + WINDOWS)
+    return spec
+
+
 def independent_metrics(time, state, ref_state, u_steps, j_steps) -> dict:
     """Metrics of one run from the lead's metric functions; u, J of the steps k = 0..N-1."""
     e = base_metrics.position_errors(state, ref_state)

@@ -19,7 +19,7 @@ import time
 from pathlib import Path
 
 import pytest
-from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, simulate_alone
+from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, fault_spec, simulate_alone
 
 from escmrac import cli
 from escmrac.masters.sweep import read_table
@@ -114,20 +114,7 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
 @pytest.mark.slow
 def test_scheduler_sweep_records_a_killed_worker_and_goes_on(tmp_path, dask_cluster):
     address, workers = dask_cluster
-    spec = tmp_path / "faults.toml"
-    spec.write_text(textwrap.dedent(f"""
-        [sweep]
-        engine = "monolithic"
-        stop_time = {STOP}
-        [[case]]
-        "ContactEnvironment.k_e" = 1.0
-        [[case]]
-        "ContactEnvironment.k_e" = 2.0
-        [[case]]
-        "ContactEnvironment.k_e" = 3.0
-        [[case]]
-        fault_injection = "exit"
-        """) + WINDOWS)
+    spec = fault_spec(tmp_path, STOP, k_values=(1.0, 2.0, 3.0), invalid=False)
     out = tmp_path / "out"
     assert cli.main(["sweep", str(spec), "--scheduler", address, "--output", str(out)]) == 3
     rows = {r["index"]: r for r in read_table(out / "results.csv")}

@@ -13,7 +13,7 @@ import sys
 import textwrap
 import time
 
-from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, simulate_alone
+from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, fault_spec, simulate_alone
 
 from escmrac import cli
 from escmrac.masters.sweep import read_table, run_sweep
@@ -71,30 +71,8 @@ def test_local_default_cosim_matches_escmrac_run_alone(tmp_path, built_ssp):
         assert_row_matches(row, expected)
 
 
-def fault_spec(tmp_path, stop=STOP):
-    spec = tmp_path / "faults.toml"
-    spec.write_text(textwrap.dedent(f"""
-        [sweep]
-        engine = "monolithic"
-        stop_time = {stop}
-        [[case]]
-        "ContactEnvironment.k_e" = 1.0
-        [[case]]
-        "ContactEnvironment.k_e" = 2.0
-        [[case]]
-        "ContactEnvironment.k_e" = 3.0
-        [[case]]
-        "ContactEnvironment.k_e" = 4.0
-        [[case]]                       # invalid parameter: the controller refuses a NaN frequency
-        "EscMracController.omega[0]" = nan
-        [[case]]                       # test-only hook: os._exit in the worker process
-        fault_injection = "exit"
-        """) + WINDOWS)
-    return spec
-
-
 def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_path):
-    spec = fault_spec(tmp_path)
+    spec = fault_spec(tmp_path, STOP)
     out = tmp_path / "out"
     assert cli.main(["sweep", str(spec), "--workers", "2", "--output", str(out)]) == 3  # 3: some runs failed
     first = rows_by_id(out / "results.csv")

@@ -13,6 +13,7 @@ import sys
 import textwrap
 import time
 
+import pytest
 from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, fault_spec, simulate_alone
 
 from escmrac import cli
@@ -100,14 +101,15 @@ def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_p
     assert second[err["run_id"]]["status"] == "error" and second[killed["run_id"]]["status"] == "killed"
 
 
+@pytest.mark.slow
 def test_interrupted_sweep_keeps_finished_runs(tmp_path):
     spec = tmp_path / "long.toml"
     spec.write_text(textwrap.dedent("""
         [sweep]
         engine = "monolithic"
-        stop_time = 3.0
+        stop_time = 4.0
         [grid]
-        "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 20 }
+        "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 30 }
         """))
     out = tmp_path / "out"
     table = out / "results.csv"
@@ -129,8 +131,8 @@ def test_interrupted_sweep_keeps_finished_runs(tmp_path):
     assert proc.returncode == 130, log
     with table.open() as f:
         kept = list(csv.DictReader(f))
-    assert 3 <= len(kept) < 20, log
+    assert 3 <= len(kept) < 30, log
     assert all(r["status"] == "ok" for r in kept)
     result = run_sweep(load_spec(spec), workers=2, output=out, resume=True)
-    assert len(result.executed) == 20 - len(kept) and result.counts == {"ok": 20 - len(kept)}
-    assert len(read_table(table)) == 20
+    assert len(result.executed) == 30 - len(kept) and result.counts == {"ok": 30 - len(kept)}
+    assert len(read_table(table)) == 30

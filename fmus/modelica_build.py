@@ -581,6 +581,9 @@ def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str |
     ode = compile_modelica(mo_file, model)
     script = slave_script(ode, identifier, solver_step)
     name = module_name(identifier)
+    # A module of that name imported earlier (e.g. by an FMU instantiated in this process) would
+    # be taken instead of the script just generated.
+    sys.modules.pop(name, None)
     with tempfile.TemporaryDirectory(prefix="escmrac-modelica-") as tmp:
         (Path(tmp) / f"{name}.py").write_text(script, encoding="utf-8")
         sys.path.insert(0, tmp)

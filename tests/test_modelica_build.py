@@ -58,10 +58,16 @@ class Slave:
         return np.array(self.fmu.getReal([self.vr[n] for n in names]))
 
     def close(self):
+        import gc
         import shutil
 
         self.fmu.terminate()
-        self.fmu.freeInstance()
+        # fmpy's freeInstance() = fmi2FreeInstance + dlclose. Collect the freed slave's reference
+        # cycles in between, while the library is loaded: collected after the dlclose, objects
+        # the pythonfmu library created crashed a later garbage collection (measured).
+        self.fmu.fmi2FreeInstance(self.fmu.component)
+        gc.collect()
+        self.fmu.freeLibrary()
         shutil.rmtree(self.dir, ignore_errors=True)
 
 

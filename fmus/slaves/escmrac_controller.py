@@ -142,12 +142,12 @@ class EscMracController(EscmracSlave):
             self.h = h
             if h != self.model.esc.h:  # sampling step = communication step: rebuild for this h
                 self.build()
-        elif abs(h - self.h) > 1e-12 * self.h:
+        elif abs(h - self.h) > 1e-6 * self.h:  # engines with integer-ns clocks (libcosim) jitter by ~1e-12 h
             self.log(f"{self.instance_name}: communication step size {h!r} s differs from the sampling step "
                      f"{self.h!r} s fixed by the first doStep; the controller's discretisation and dither "
                      "ticks need a constant step", Fmi2Status.error)
             return False
-        self.model.esc.k = tick(t, h)
+        self.model.esc.k = tick(t, self.h)
         out = self.model.step(*self._measurements())
         self._publish(out)
         new = out.alarm & ~self._alarm_logged

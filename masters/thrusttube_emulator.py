@@ -193,7 +193,11 @@ class Emulator:
         self.counters = proto.Counters()
         self.log_file = log if log is not None else sys.stderr
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(bind)
+        try:
+            self.sock.bind(bind)
+        except OSError as exc:
+            self.sock.close()
+            raise OSError(f"cannot listen on UDP {bind[0]}:{bind[1]}: {exc.strerror or exc}") from None
         self.sock.setblocking(False)
         self.address = self.sock.getsockname()
         self.t0 = time.monotonic()

@@ -118,6 +118,20 @@ def test_hil_parameter_set_enables_the_pd_superposition(hil_ssp):
     assert s.pd_kp == (ctrl["pd_kp[1]"], ctrl["pd_kp[2]"]) and s.pd_kd == (ctrl["pd_kd[1]"], ctrl["pd_kd[2]"])
 
 
+def test_no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
+    import socket
+
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()  # nothing listens there
+    r = subprocess.run(run_args(hil_ssp, port, tmp_path, "--stop-time", "1", "-s",
+                                "ThrustTubeAdapter.connect_timeout=0.2"), capture_output=True, text=True, timeout=120)
+    assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+    errors = [ln for ln in r.stderr.splitlines() if ln.startswith("escmrac run: error: ")]
+    assert len(errors) == 1 and f"no device answering at 127.0.0.1:{port}" in errors[0]
+
+
 @pytest.mark.slow
 def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path):
     stop = 5.0

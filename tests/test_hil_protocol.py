@@ -374,8 +374,11 @@ def test_adapter_fmu_reports_a_missing_device_at_initialization(adapter_fmu):
     free.close()  # nothing listens there now
     fmu = Adapter(adapter_fmu, port=port, connect_timeout=0.05)
     try:
-        with pytest.raises(Exception):
-            fmu.get("x1")
+        t0 = time.monotonic()
+        assert fmu.get("status") & proto.ADAPTER_LINK_LOST  # no exception: that would be fmi2Fatal
+        assert time.monotonic() - t0 < 0.05 + 0.05  # waited connect_timeout, no longer
+        fmu.fmu.exitInitializationMode()
+        assert fmu.step(0.0) == 2  # the first step refuses (fmi2Discard) with the logged reason
     finally:
         fmu.close(terminate=False)
 

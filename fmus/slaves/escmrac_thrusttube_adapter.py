@@ -90,6 +90,7 @@ class ThrustTubeAdapter(EscmracSlave):
     # -- parameters -> link ---------------------------------------------------------------
     def build(self):
         self._close_link(final=True)
+        self.faulted, self.fault_message = 0, ""  # new parameters: connect anew
         for i in (1, 2):
             lo, hi, f = self[f"position_min[{i}]"], self[f"position_max[{i}]"], self[f"force_limit[{i}]"]
             if not (lo < hi) or not (f >= 0) or not all(math.isfinite(v) for v in (lo, hi, f)):
@@ -103,35 +104,40 @@ class ThrustTubeAdapter(EscmracSlave):
                                 (self["position_min[2]"], self["position_max[2]"]))
 
     def _open(self):
-        """Connect and send HELLO (zero force); outputs = the device's initial state."""
+        """Connect and send HELLO (zero force); outputs = the device's initial state.
+
+        Failing here does not raise (pythonfmu would turn an exception into fmi2Fatal): the
+        adapter is left in fault, logs why, and its first doStep refuses with that message.
+        """
         try:
             self.link = proto.DeviceLink(self["address"], self["port"], self["local_port"],
                                          self["connect_timeout"], self["retry_interval"])
         except OSError as exc:
-            self._raise(f"cannot open a UDP socket to {self['address']}:{self['port']}: {exc}")
+            return self._init_fault(f"cannot open a UDP socket to {self['address']}:{self['port']}: {exc}")
         try:
             state = self.link.exchange(self.start_time, 0.0, 0.0, proto.FLAG_HELLO, refused_is_lost=False)
         except proto.LinkLost as exc:
-            self._close_link(final=False)
-            self._raise(f"no device answering at {self['address']}:{self['port']} ({exc}); is the device "
-                        "program (or `escmrac thrusttube-emulator`) running there, and idle?")
+            return self._init_fault(f"no device answering at {self['address']}:{self['port']} ({exc}); is the "
+                                    "device program (or `escmrac thrusttube-emulator`) running there, and idle?")
         self.link.receive_timeout = self["receive_timeout"]
         self._publish(state, 0)
 
-    def _raise(self, message: str):
+    def _init_fault(self, message: str):
+        self.faulted |= proto.ADAPTER_LINK_LOST
+        self.values["status"] = self.faulted
+        self.fault_message = message
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)
-        raise RuntimeError(message)
 
     def evaluate(self):
-        if self.link is None:
+        if self.link is None and not self.faulted:
             self._open()
 
     # -- stepping -------------------------------------------------------------------------
     def advance(self, t, h):
         if self.faulted:
             self._zero(t)
-            self.log(f"{self.instance_name}: t = {t:.6g} s: step refused, adapter in fault "
-                     f"({self.fault_message})", Fmi2Status.error)
+            self.log(f"{self.instance_name}: t = {t:.6g} s: step refused, adapter in fault: "
+                     f"{self.fault_message}", Fmi2Status.error)
             return False
         bits = 0
         u = [self.values["u1"], self.values["u2"]]

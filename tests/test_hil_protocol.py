@@ -383,6 +383,16 @@ def test_adapter_fmu_reports_a_missing_device_at_initialization(adapter_fmu):
         fmu.close(terminate=False)
 
 
+def test_adapter_fmu_refuses_bad_parameters_at_the_first_step(adapter_fmu):
+    fmu = Adapter(adapter_fmu, receive_timeout=0.0, **{"position_min[2]": 1.0})
+    try:
+        assert fmu.get("status") & proto.ADAPTER_BAD_INPUT  # no exception: that would be fmi2Fatal
+        fmu.fmu.exitInitializationMode()
+        assert fmu.step(0.0) == 2
+    finally:
+        fmu.close(terminate=False)
+
+
 # ---------------------------------------------------------------------------------------------
 # the device end: the emulator process against a hand-made sender
 

@@ -70,7 +70,7 @@ ADAPTER_LINK_LOST = 256  # no valid state within the receive timeout
 ADAPTER_FORCE_CLAMPED = 512  # u clamped to the adapter's force limits this step
 ADAPTER_POSITION_LIMIT = 1024  # a measured position left the adapter's position limits
 ADAPTER_DEVICE_FAULT = 2048  # the device reported fault or e-stop
-ADAPTER_BAD_INPUT = 4096  # non-finite u: zero force commanded
+ADAPTER_BAD_INPUT = 4096  # non-finite u (zero force commanded) or bad adapter parameters
 ADAPTER_FAULT_MASK = ADAPTER_LINK_LOST | ADAPTER_POSITION_LIMIT | ADAPTER_DEVICE_FAULT | ADAPTER_BAD_INPUT
 
 MALFORMED_REASONS = ("truncated", "bad_magic", "bad_version", "bad_length", "bad_checksum", "bad_type",

@@ -72,7 +72,7 @@ class ThrustTubeAdapter(EscmracSlave):
         self.output("status", type="Integer",
                     description="device bits 1 limit 1, 2 limit 2, 4 fault, 8 e-stop, 16 watchdog tripped, "
                     "32 force enabled, 64 device clamped | adapter bits 256 link lost, 512 force clamped, "
-                    "1024 position limit, 2048 device fault/e-stop, 4096 non-finite u")
+                    "1024 position limit, 2048 device fault/e-stop, 4096 bad input (non-finite u, bad parameters)")
         self.output("rejected", type="Integer", description="state datagrams rejected so far (all reasons)")
         self.output("rejected_malformed", type="Integer",
                     description="rejected: truncated, bad magic, length, checksum, type or non-finite")
@@ -91,17 +91,20 @@ class ThrustTubeAdapter(EscmracSlave):
     def build(self):
         self._close_link(final=True)
         self.faulted, self.fault_message = 0, ""  # new parameters: connect anew
-        for i in (1, 2):
-            lo, hi, f = self[f"position_min[{i}]"], self[f"position_max[{i}]"], self[f"force_limit[{i}]"]
-            if not (lo < hi) or not (f >= 0) or not all(math.isfinite(v) for v in (lo, hi, f)):
-                raise ValueError(f"{self.instance_name}: need position_min[{i}] < position_max[{i}] and "
-                                 f"force_limit[{i}] >= 0, finite (got {lo}, {hi}, {f})")
-        for name in ("receive_timeout", "connect_timeout"):
-            if not self[name] > 0:
-                raise ValueError(f"{self.instance_name}: {name} must be > 0 s, got {self[name]}")
         self.force_limit = (self["force_limit[1]"], self["force_limit[2]"])
         self.position_limits = ((self["position_min[1]"], self["position_max[1]"]),
                                 (self["position_min[2]"], self["position_max[2]"]))
+        problems = [f"need position_min[{i}] < position_max[{i}], finite (got {lo}, {hi})"
+                    for i, (lo, hi) in enumerate(self.position_limits, 1)
+                    if not (lo < hi and math.isfinite(lo) and math.isfinite(hi))]
+        problems += [f"force_limit[{i}] must be finite and >= 0 N, got {f}"
+                     for i, f in enumerate(self.force_limit, 1) if not (0 <= f < math.inf)]
+        problems += [f"{name} must be > 0 s, got {self[name]}" for name in ("receive_timeout", "connect_timeout")
+                     if not self[name] > 0]
+        problems += [f"{name} must be 0..65535, got {self[name]}" for name in ("port", "local_port")
+                     if not 0 <= self[name] <= 65535]
+        if problems:  # refused at the first step, not raised (pythonfmu: an exception is fmi2Fatal)
+            self._init_fault("bad parameters: " + "; ".join(problems), proto.ADAPTER_BAD_INPUT)
 
     def _open(self):
         """Connect and send HELLO (zero force); outputs = the device's initial state.
@@ -122,8 +125,8 @@ class ThrustTubeAdapter(EscmracSlave):
         self.link.receive_timeout = self["receive_timeout"]
         self._publish(state, 0)
 
-    def _init_fault(self, message: str):
-        self.faulted |= proto.ADAPTER_LINK_LOST
+    def _init_fault(self, message: str, bit: int = proto.ADAPTER_LINK_LOST):
+        self.faulted |= bit
         self.values["status"] = self.faulted
         self.fault_message = message
         self.log(f"{self.instance_name}: {message}", Fmi2Status.error)

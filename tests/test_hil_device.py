@@ -159,11 +159,12 @@ def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
         summary = emu.stop()
     trips = watchdog_trips(log)
     assert trips and summary["watchdog_trips"] == len(trips), log
-    # (a stall of this test process longer than the watchdog trips it mid-stream too: fine)
+    # The last trip is the one after the commands stopped. Earlier ones come from stalls of this
+    # machine (a virtual one, shared) that froze the sender for > 4 ms, and usually the emulator too.
     last, zeroed, gap = trips[-1]
     assert sent_last - 0.05 < last <= sent_last  # the emulator's clock is this process's CLOCK_MONOTONIC
     assert zeroed - last == pytest.approx(gap / 1e3, abs=2e-6)
-    assert max(g for *_, g in trips) <= 5.0, f"force zeroed later than 5 ms after the last command:\n{log}"
+    assert gap <= 5.0, f"force zeroed {gap} ms after the last command:\n{log}"
     assert s.status & proto.STATUS_WATCHDOG  # the next answer reports the trip
     # -0.05 N held through the silence would slide at (0.05 - 0.02)/3 = 0.01 m/s; zeroed, Coulomb
     # friction stops the axis

@@ -176,6 +176,9 @@ def _run(args) -> int:
         ssp_dir = DEFAULT_OUTPUT.parent / "ssp" if args.output == DEFAULT_OUTPUT else args.output / "ssp"
         for name, path in build_all_ssp(args.output, ssp_dir).items():
             print(f"{name}.ssp: {path}")
+        from escmrac.masters.thrusttube_emulator import build_hil_ssp  # ThrustTubeAdapter + HIL system
+
+        print(f"engraving_hil.ssp: {build_hil_ssp(args.output, ssp_dir / 'engraving_hil.ssp')}")
         from escmrac.fmus.modelica_build import build_for_cli  # Plant, ContactEnvironment from Modelica
 
         build_for_cli(args.output, ssp_dir)

@@ -2,9 +2,10 @@
 
 Engines: this master (Gauss-Seidel and Jacobi, `escmrac.masters.execution.run_ssp`), fmpy's
 ``simulate_ssp``, libcosimpy, ecospy, and the monolithic Python loop
-(`escmrac.masters.monolithic.simulate`, no FMI). Each engine runs in its own subprocess, once with
-``taskset -c 0`` (one core) and once unpinned, and repeats the run ``--repeat`` times (≥ 5) in
-that process; the table shows the medians. A run is timed from opening the SSP to the last step
+(`escmrac.masters.monolithic.simulate`, no FMI). Every timed run is a subprocess (so that
+``taskset -c 0`` pins it to one core; the unpinned runs may use both), which first does an untimed
+0.01 s warm-up run (imports, first loads); ``--repeat`` rounds (≥ 5) each run every engine pinned
+and unpinned, interleaved, and the table shows the medians. A run is timed from opening the SSP to the last step
 (archive extraction, instantiation and initialization included; interpreter start and imports
 excluded). The last line is JSON with the Gauss-Seidel master's median divided by the others':
 ``ratio_to_ecos_pinned``, ``ratio_to_libcosim_pinned``, ``ratio_to_monolithic`` (pinned).
@@ -171,22 +172,35 @@ def main(argv=None) -> int:
     if ssp is None:
         tmp = tempfile.mkdtemp(prefix="escmrac-bench-")
         ssp = build_ssp(tmp)
+    load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     pin_ok = shutil.which("taskset") is not None
+    pinnings = (True, False) if pin_ok else (False,)
+    # Rounds interleave the engines (one timed run per subprocess and round), so that a change of
+    # the machine's load during the benchmark spreads over all engines instead of biasing one.
+    raw: dict[tuple[str, bool], dict] = {(e, p): {"engine": e, "runs": [], "reached": [], "error": None}
+                                         for e in args.engines for p in pinnings}
     try:
-        table: dict[str, dict[str, dict]] = {}
-        for engine in args.engines:
-            table[engine] = {}
-            for pinned in ((True, False) if pin_ok else (False,)):
-                key = "pinned" if pinned else "unpinned"
-                print(f"  {engine:14s} {key:8s} ...", file=sys.stderr, flush=True)
-                res = spawn(engine, ssp, args.stop_time, args.repeat, pinned, args.timeout)
-                table[engine][key] = summarize(res, args.stop_time)
+        for rnd in range(args.repeat):
+            for engine in args.engines:
+                for pinned in pinnings:
+                    print(f"  round {rnd + 1}/{args.repeat}: {engine:14s} {'pinned' if pinned else 'unpinned'}",
+                          file=sys.stderr, flush=True)
+                    res = spawn(engine, ssp, args.stop_time, 1, pinned, args.timeout)
+                    acc = raw[(engine, pinned)]
+                    acc["runs"] += res["runs"]
+                    acc["reached"] += res["reached"]
+                    acc["error"] = acc["error"] or res["error"]
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
+    table: dict[str, dict[str, dict]] = {
+        e: {("pinned" if p else "unpinned"): summarize(raw[(e, p)], args.stop_time) for p in pinnings}
+        for e in args.engines}
 
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"engraving.ssp, {args.stop_time:g} s at {H * 1e3:g} ms ({int(round(args.stop_time / H))} steps), "
-          f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}")
+          f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}, "
+          f"load average {load0:.2f} at the start, {load:.2f} at the end")
     print(f"{'engine':16s}{'pinned (taskset -c 0)':>24s}{'unpinned':>14s}   note")
     for engine, cells in table.items():
         def cell(c):

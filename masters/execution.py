@@ -319,10 +319,12 @@ class Execution:
         self.connections = []
         for c in _system_connections(self.system):
             sc, sv, ec, ev = c.start_component, c.start_connector, c.end_component, c.end_connector
-            for comp, var, role in ((sc, sv, "start"), (ec, ev, "end")):
+            for comp, var in ((sc, sv), (ec, ev)):
                 if comp not in self.slaves:
                     raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: unknown component {comp!r}")
                 self.slaves[comp].variable(var)
+            if self.slaves[ec].variables[ev].causality != "input":
+                raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: {ev} is not an input of {ec}")
             factor = getattr(c, "factor", 1.0)
             offset = getattr(c, "offset", 0.0)
             self.connections.append((sc, sv, ec, ev, 1.0 if factor is None else float(factor),
@@ -348,7 +350,8 @@ class Execution:
                 raise ValueError(f"cannot record String variable {key}")
             if var not in fetch[comp]:
                 fetch[comp].append(var)
-            self.recorded.append(f"{comp}.{var}")
+            if f"{comp}.{var}" not in self.recorded:
+                self.recorded.append(f"{comp}.{var}")
         # global index of every fetched variable; Real ones of a slave are contiguous
         self.index: dict[str, int] = {}
         order: list[tuple[str, str]] = []
@@ -487,9 +490,7 @@ class Execution:
             for var, value in self.start_values[name].items():
                 try:
                     s.set_start(var, value)
-                except SimulationError:
-                    raise
-                except ValueError:
+                except ValueError:  # bad value or variable: the caller's input, not an FMU failure
                     raise
                 except Exception as exc:  # FMI error while setting
                     self.state = "failed"
@@ -508,7 +509,7 @@ class Execution:
         """Iterate set-inputs/get-outputs in dependency order until the values settle.
 
         With an acyclic initial-dependency graph one pass in ``init_order`` is exact; the next pass
-        verifies it. Cycles (allowed by FMI only if the FMUs resolve them) get up to N + 1 passes.
+        verifies it. Cycles (allowed by FMI only if the FMUs resolve them) get up to N + 2 passes.
         """
         n = self.n_values
         for plan in self.plans.values():

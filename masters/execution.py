@@ -12,7 +12,11 @@ or everything at once with :func:`run_system` / :func:`run_ssp` (the stable API)
 
 Time is an integer tick count k; t_k = t_0 + k h is computed from k (never accumulated), so
 t_20000 is exactly 20000 h. A component with step multiple m is stepped at the ticks k ≡ 0
-(mod m) with step size m h and holds its outputs in between (multi-rate).
+(mod m) with step size m h, reading its inputs there (multi-rate). Its sampled-and-held outputs
+(direct feedthrough) are published right after that step (Gauss-Seidel); its end-of-step values,
+which belong to t_k + m h, only when the master reaches t_k + m h, so no reader ever sees a value
+from its future. Jacobi publishes all of a slow component's outputs at the end of its step, as
+libcosim does.
 
 Speed (the per-step cost is what the benchmarks measure): every value that crosses a connection,
 or is recorded, lives in one float64 array. Each FMU gets one batched ``fmi2GetReal`` writing
@@ -265,6 +269,9 @@ class _Plan:
     offset: np.ndarray | None = None
     in_other: list = field(default_factory=list)  # [(set_fn, _Port, src, src0)]
     do_step: Any = None
+    # slow components only: end-of-step values published when the master reaches their end time
+    late_real: tuple | None = None  # (get_fn, n, vr, buf)
+    late_other: list = field(default_factory=list)
 
 
 class Execution:
@@ -355,8 +362,17 @@ class Execution:
         # global index of every fetched variable; Real ones of a slave are contiguous
         self.index: dict[str, int] = {}
         order: list[tuple[str, str]] = []
+        # A slow component (step multiple m > 1) stepped at t_j publishes its sampled-and-held
+        # (feedthrough) outputs at once, but its end-of-step values, which belong to t_j + m h,
+        # only when the master reaches t_j + m h (libcosim does the same for all its outputs).
+        self._late: dict[str, set[str]] = {
+            n: {v for v in fetch[n] if not (self.slaves[n].variables[v].causality == "output"
+                                            and self.slaves[n].feedthrough(v))}
+            for n in names if self.slaves[n].step_multiple > 1}
         for n in names:
+            late = self._late.get(n, set())
             reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
+            reals = [v for v in reals if v not in late] + [v for v in reals if v in late]
             others = [v for v in fetch[n] if self.slaves[n].variables[v].type != "Real"]
             for v in reals + others:
                 self.index[f"{n}.{v}"] = len(order)
@@ -366,6 +382,13 @@ class Execution:
         # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
         self.values = np.zeros(2 * max(self.n_values, 1))
         self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+
+    def _real_batch(self, name: str, names: Sequence[str]):
+        """(n, value references, ctypes view of their contiguous slice of `values`)."""
+        s = self.slaves[name]
+        first = self.index[f"{name}.{names[0]}"]
+        vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+        return len(names), vr, (ctypes.c_double * len(names)).from_buffer(self.values, first * 8)
 
     def _prepare_plans(self) -> None:
         """ctypes arrays and index maps, once (after instantiation: needs the component pointers)."""
@@ -378,19 +401,21 @@ class Execution:
         for name, s in self.slaves.items():
             plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size)
             fetch = self._fetch[name]
-            reals = [v for v in fetch if s.variables[v].type == "Real"]
+            late = self._late.get(name, set())
+            reals = [v for v in fetch if s.variables[v].type == "Real" and v not in late]
             if reals:
-                first = self.index[f"{name}.{reals[0]}"]
                 plan.get_real = s._fn("fmi2GetReal")
-                plan.out_n = len(reals)
-                plan.out_vr = (ctypes.c_uint * len(reals))(*[s.variables[v].valueReference for v in reals])
-                plan.out_buf = (ctypes.c_double * len(reals)).from_buffer(base, first * 8)
+                plan.out_n, plan.out_vr, plan.out_buf = self._real_batch(name, reals)
+            late_reals = [v for v in fetch if s.variables[v].type == "Real" and v in late]
+            if late_reals:
+                plan.late_real = (s._fn("fmi2GetReal"), *self._real_batch(name, late_reals))
             for typ, fname in (("Integer", "fmi2GetInteger"), ("Enumeration", "fmi2GetInteger"),
                                ("Boolean", "fmi2GetBoolean")):
-                vs = [v for v in fetch if s.variables[v].type == typ]
-                if vs:
-                    port = _typed_port(s, vs, typ)
-                    plan.out_other.append((s._fn(fname), port, [self.index[f"{name}.{v}"] for v in vs]))
+                for target, vs in ((plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
+                                   (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late])):
+                    if vs:
+                        port = _typed_port(s, vs, typ)
+                        target.append((s._fn(fname), port, [self.index[f"{name}.{v}"] for v in vs]))
             # inputs, by type; a Real input may be fed by only one connection (validated upstream)
             real_in, real_src, real_src0, fac, off = [], [], [], [], []
             other: dict[str, tuple[list, list, list]] = {}
@@ -444,6 +469,7 @@ class Execution:
         self._hot = [(p.mult, p.slave.c, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
                       p.in_buf, p.in_other, p.do_step, p.h, p.out_n, p.get_real, p.out_vr, p.out_buf,
                       p.out_other, p) for p in self._ordered_plans]
+        self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
 
     # -- FMI life cycle ------------------------------------------------------------------
     def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
@@ -529,14 +555,21 @@ class Execution:
         raise SimulationError(f"initial values did not settle after {limit} exchanges "
                               f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}")
 
-    def _get(self, plan: _Plan, t: float) -> None:
+    def _get(self, plan: _Plan, t: float, now: bool = True, late: bool = True) -> None:
         c = plan.slave.c
-        if plan.out_n:
+        if now and plan.out_n:
             st = plan.get_real(c, plan.out_vr, plan.out_n, plan.out_buf)
             if st > 1:
                 self._fail(plan.slave, "fmi2GetReal", st, t)
-        if plan.out_other:
+        if now and plan.out_other:
             self._get_other(plan, t)
+        if late and plan.late_real is not None:
+            fn, n, vr, buf = plan.late_real
+            st = fn(c, vr, n, buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2GetReal", st, t)
+        if late and plan.late_other:
+            self._get_other(plan, t, plan.late_other)
 
     def _set(self, plan: _Plan, t: float, initial: bool = False) -> None:
         c = plan.slave.c
@@ -585,7 +618,8 @@ class Execution:
         take = vals.take
         for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
              out_n, get_real, out_vr, out_buf, out_other, p) in self._hot:
-            if mult != 1 and k % mult:
+            if mult != 1:
+                self._step_slow(p, k, t)
                 continue
             if in_n:
                 if src is not None:
@@ -608,16 +642,55 @@ class Execution:
             if out_other:
                 self._get_other(p, t + h)
 
-    def _step_jacobi(self, k: int, t: float) -> None:
-        due = [p for p in self._ordered_plans if p.mult == 1 or not k % p.mult]
-        for p in due:
+    def _step_slow(self, p: _Plan, k: int, t: float) -> None:
+        """A component with step multiple m > 1 in the Gauss-Seidel order at tick k."""
+        m = p.mult
+        if not k % m:
             self._set(p, t)
-        for p in due:
             st = p.do_step(p.slave.c, t, p.h, 1)
             if st > 1:
                 self._fail(p.slave, "fmi2DoStep", st, t)
-        for p in due:
-            self._get(p, t + p.h)
+            self._get(p, t + p.h, late=False)
+        if not (k + 1) % m:
+            self._get(p, t + self.step_size, now=False)
+
+    def _step_jacobi(self, k: int, t: float) -> None:
+        # three phases: every input from the values at t_k, then every doStep, then every output
+        vals = self.values
+        take = vals.take
+        if self._all_every_tick:
+            due = done = self._hot
+        else:  # slow components: stepped at k ≡ 0, outputs read when their step ends (mod m)
+            due = [e for e in self._hot if e[0] == 1 or not k % e[0]]
+            done = [e for e in self._hot if e[0] == 1 or not (k + 1) % e[0]]
+        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
+             out_n, get_real, out_vr, out_buf, out_other, p) in due:
+            if in_n:
+                if src is not None:
+                    take(src, out=in_view)
+                    if factor is not None:
+                        in_view *= factor
+                        in_view += offset
+                st = set_real(c, in_vr, in_n, in_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2SetReal", st, t)
+            if in_other:
+                self._set_other(p, t)
+        for e in due:
+            st = e[11](e[1], t, e[12], 1)
+            if st > 1:
+                self._fail(e[18].slave, "fmi2DoStep", st, t)
+        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
+             out_n, get_real, out_vr, out_buf, out_other, p) in done:
+            if mult != 1:
+                self._get(p, t + self.step_size)
+                continue
+            if out_n:
+                st = get_real(c, out_vr, out_n, out_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2GetReal", st, t + h)
+            if out_other:
+                self._get_other(p, t + h)
 
     def _set_other(self, p: _Plan, t: float) -> None:
         vals = self.values
@@ -627,9 +700,9 @@ class Execution:
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)
 
-    def _get_other(self, p: _Plan, t: float) -> None:
+    def _get_other(self, p: _Plan, t: float, entries=None) -> None:
         vals = self.values
-        for fn, port, idx in p.out_other:
+        for fn, port, idx in p.out_other if entries is None else entries:
             st = fn(p.slave.c, port.vr, port.n, port.buf)
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)

@@ -17,7 +17,6 @@ run's samples so far are kept as ``results.partial.*``), 2 usage errors, 130 int
 
 from __future__ import annotations
 
-import argparse
 import os
 import sys
 from pathlib import Path
@@ -112,8 +111,7 @@ def _run(args) -> int:
     out = args.output
     if out.exists() and not out.is_dir():
         raise ValueError(f"{out}: output exists and is not a folder")
-    extra = {"ssp": os.path.abspath(args.ssp), "parameter_set": args.parameter_set,
-             "command": " ".join(["escmrac", *sys.argv[1:]]) if sys.argv else None}
+    extra = {"ssp": os.path.abspath(args.ssp), "parameter_set": args.parameter_set}
     with ssp.open_system(args.ssp, args.parameter_set) as system:
         problems = ssp.check_system(system)
         if problems:

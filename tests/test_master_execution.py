@@ -112,16 +112,41 @@ def test_time_is_integer_ticks_not_accumulated(toy_fmus):
     assert np.array_equal(r["A.n"], k)
 
 
-def test_multi_rate_steps_a_component_every_m_ticks_with_m_h_and_holds_its_outputs(toy_fmus):
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_multi_rate_steps_a_component_every_m_ticks_with_m_h_and_holds_its_outputs(toy_fmus, algorithm):
     s = system(toy_fmus, [("F", "ToyClock", {}, 1), ("S", "ToyClock", {}, 3)], [], stop=1.0, step=0.1)
-    r = run_system(s, start_values={"F.u": 1.0, "S.u": 1.0})
+    r = run_system(s, start_values={"F.u": 1.0, "S.u": 1.0}, algorithm=algorithm)
     k = np.arange(11)
-    n_slow = np.where(k == 0, 0, (k - 1) // 3 + 1)  # stepped at k = 0, 3, 6, 9
+    # stepped at k = 0, 3, 6, 9; each step's end-of-step values appear when t reaches its end
+    n_slow = k // 3
     assert np.array_equal(r["S.n"], n_slow)
-    assert np.allclose(r["S.h_last"][1:], 0.3, rtol=0, atol=1e-15)
-    assert np.allclose(r["S.y"], 0.3 * n_slow, rtol=0, atol=1e-12)  # held between its steps
+    assert np.array_equal(r["S.t_last"][3:], (3 * (n_slow[3:] - 1)) * 0.1)  # exactly k h
+    assert np.allclose(r["S.h_last"][3:], 0.3, rtol=0, atol=1e-15)
+    assert np.allclose(r["S.y"], 0.3 * n_slow, rtol=0, atol=1e-12)  # = t at its own time points
     assert np.allclose(r["F.y"], 0.1 * k, rtol=0, atol=1e-12)
     assert r.metadata["components"]["S"]["step_multiple"] == 3
+
+
+def test_slow_component_samples_its_inputs_at_its_own_steps(toy_fmus):
+    # S (every 2nd tick, step 2h) integrates F.y = t: at its steps t_j it reads F.y(t_j) = j h,
+    # and the result of the step from t_j is visible from t_j + 2h on
+    h, n = 0.1, 9
+    s = system(toy_fmus, [("F", "ToyClock", {}, 1), ("S", "ToyClock", {}, 2)], [("F", "y", "S", "u")],
+               stop=n * h, step=h)
+    r = run_system(s, start_values={"F.u": 1.0})
+    expect = [sum(2 * h * (j * h) for j in range(0, k - 1, 2)) for k in range(n + 1)]
+    assert np.allclose(r["S.y"], expect, rtol=0, atol=1e-12)
+
+
+def test_slow_sampled_output_is_held_from_its_step_on(toy_fmus):
+    # slow gain G (every 3rd tick) samples the clock; its feedthrough output y = 10 x(t_j) is
+    # published at t_j and held; a fast reader R integrates it
+    h, n = 0.1, 9
+    comps = [("A", "ToyClock", {}, 1), ("G", "ToyGain", {"k": 10.0}, 3), ("R", "ToyClock", {}, 1)]
+    r = run_system(system(toy_fmus, comps, [("A", "y", "G", "u"), ("G", "y", "R", "u")], stop=n * h, step=h),
+                   start_values={"A.u": 1.0}, record=["G.y", "R.y"])
+    held = np.array([10.0 * h * (k - k % 3) for k in range(n)])  # value R reads at t_k
+    assert np.allclose(r["R.y"], np.concatenate([[0.0], np.cumsum(h * held)]), rtol=0, atol=1e-12)
 
 
 def test_linear_transformation_and_unit_factor_are_applied_exactly(toy_fmus):

@@ -142,6 +142,7 @@ class _LogSink:
 
 # --- one FMU instance ------------------------------------------------------------------------
 
+_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
 _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
           "Boolean": ctypes.c_int}
 
@@ -179,6 +180,14 @@ class Slave:
     # FMI functions with their ctypes signatures as fmpy declared them
     def _fn(self, name):
         return self.fmu._functions[name]
+
+    def raw(self, name):
+        """A fresh pointer to an FMI function without argtypes, for the hot loop: callers pass
+        ready ctypes objects, which saves ~0.5 µs of argument conversion per call."""
+        fn = self.fmu.dll[name]
+        fn.restype = ctypes.c_int
+        fn.argtypes = None
+        return fn
 
     def variable(self, name: str):
         v = self.variables.get(name)
@@ -251,6 +260,10 @@ class _Plan:
     slave: Slave
     mult: int
     h: float
+    cp: Any = None  # ctypes.c_void_p of the instance (raw functions take ready ctypes arguments)
+    h_c: Any = None  # ctypes.c_double(h)
+    out_nc: Any = None  # ctypes.c_size_t(out_n)
+    in_nc: Any = None
     # outputs (and recorded variables): Real straight into the global array
     get_real: Any = None
     out_vr: Any = None
@@ -270,7 +283,7 @@ class _Plan:
     in_other: list = field(default_factory=list)  # [(set_fn, _Port, src, src0)]
     do_step: Any = None
     # slow components only: end-of-step values published when the master reaches their end time
-    late_real: tuple | None = None  # (get_fn, n, vr, buf)
+    late_real: tuple | None = None  # (raw get_fn, c_size_t n, vr, buf)
     late_other: list = field(default_factory=list)
 
 
@@ -399,16 +412,20 @@ class Execution:
             by_dst[ec].append(i)
         self.plans: dict[str, _Plan] = {}
         for name, s in self.slaves.items():
-            plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size)
+            plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size,
+                         cp=ctypes.c_void_p(s.c))
+            plan.h_c = ctypes.c_double(plan.h)
             fetch = self._fetch[name]
             late = self._late.get(name, set())
             reals = [v for v in fetch if s.variables[v].type == "Real" and v not in late]
             if reals:
-                plan.get_real = s._fn("fmi2GetReal")
+                plan.get_real = s.raw("fmi2GetReal")
                 plan.out_n, plan.out_vr, plan.out_buf = self._real_batch(name, reals)
+                plan.out_nc = ctypes.c_size_t(plan.out_n)
             late_reals = [v for v in fetch if s.variables[v].type == "Real" and v in late]
             if late_reals:
-                plan.late_real = (s._fn("fmi2GetReal"), *self._real_batch(name, late_reals))
+                n_late, vr, buf = self._real_batch(name, late_reals)
+                plan.late_real = (s.raw("fmi2GetReal"), ctypes.c_size_t(n_late), vr, buf)
             for typ, fname in (("Integer", "fmi2GetInteger"), ("Enumeration", "fmi2GetInteger"),
                                ("Boolean", "fmi2GetBoolean")):
                 for target, vs in ((plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
@@ -443,8 +460,9 @@ class Execution:
                 order = sorted(range(len(real_in)), key=lambda j: real_src[j])
                 real_in, real_src, real_src0, fac, off = ([seq[j] for j in order]
                                                           for seq in (real_in, real_src, real_src0, fac, off))
-                plan.set_real = s._fn("fmi2SetReal")
+                plan.set_real = s.raw("fmi2SetReal")
                 plan.in_n = len(real_in)
+                plan.in_nc = ctypes.c_size_t(plan.in_n)
                 plan.in_vr = (ctypes.c_uint * len(real_in))(*[s.variables[v].valueReference for v in real_in])
                 fac, off = np.array(fac), np.array(off)
                 contiguous = real_src == list(range(real_src[0], real_src[0] + len(real_src)))
@@ -464,11 +482,11 @@ class Execution:
             self.plans[name] = plan
         self._ordered_plans = [self.plans[c] for c in self.schedule.order]
         for plan in self.plans.values():
-            plan.do_step = plan.slave._fn("fmi2DoStep")
+            plan.do_step = plan.slave.raw("fmi2DoStep")
         # The hot loop iterates flat tuples (no attribute lookups per call).
-        self._hot = [(p.mult, p.slave.c, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
-                      p.in_buf, p.in_other, p.do_step, p.h, p.out_n, p.get_real, p.out_vr, p.out_buf,
-                      p.out_other, p) for p in self._ordered_plans]
+        self._hot = [(p.mult, p.cp, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
+                      p.in_buf, p.in_other, p.do_step, p.h_c, p.out_n, p.get_real, p.out_vr, p.out_buf,
+                      p.out_other, p, p.in_nc, p.out_nc) for p in self._ordered_plans]
         self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
 
     # -- FMI life cycle ------------------------------------------------------------------
@@ -556,16 +574,15 @@ class Execution:
                               f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}")
 
     def _get(self, plan: _Plan, t: float, now: bool = True, late: bool = True) -> None:
-        c = plan.slave.c
         if now and plan.out_n:
-            st = plan.get_real(c, plan.out_vr, plan.out_n, plan.out_buf)
+            st = plan.get_real(plan.cp, plan.out_vr, plan.out_nc, plan.out_buf)
             if st > 1:
                 self._fail(plan.slave, "fmi2GetReal", st, t)
         if now and plan.out_other:
             self._get_other(plan, t)
         if late and plan.late_real is not None:
-            fn, n, vr, buf = plan.late_real
-            st = fn(c, vr, n, buf)
+            fn, nc, vr, buf = plan.late_real
+            st = fn(plan.cp, vr, nc, buf)
             if st > 1:
                 self._fail(plan.slave, "fmi2GetReal", st, t)
         if late and plan.late_other:
@@ -580,7 +597,7 @@ class Execution:
                 if plan.factor is not None:
                     plan.in_view *= plan.factor
                     plan.in_view += plan.offset
-            st = plan.set_real(c, plan.in_vr, plan.in_n, plan.in_buf)
+            st = plan.set_real(plan.cp, plan.in_vr, plan.in_nc, plan.in_buf)
             if st > 1:
                 self._fail(plan.slave, "fmi2SetReal", st, t)
         for fn, port, src, src0 in plan.in_other:
@@ -616,8 +633,10 @@ class Execution:
             n = self.n_values
             vals[n:2 * n] = vals[:n]
         take = vals.take
+        tc = ctypes.c_double(t)
+        one = _TRUE
         for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p) in self._hot:
+             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in self._hot:
             if mult != 1:
                 self._step_slow(p, k, t)
                 continue
@@ -627,27 +646,27 @@ class Execution:
                     if factor is not None:
                         in_view *= factor
                         in_view += offset
-                st = set_real(c, in_vr, in_n, in_buf)
+                st = set_real(c, in_vr, in_nc, in_buf)
                 if st > 1:
                     self._fail(p.slave, "fmi2SetReal", st, t)
             if in_other:
                 self._set_other(p, t)
-            st = do_step(c, t, h, 1)
+            st = do_step(c, tc, h, one)
             if st > 1:
                 self._fail(p.slave, "fmi2DoStep", st, t)
             if out_n:
-                st = get_real(c, out_vr, out_n, out_buf)
+                st = get_real(c, out_vr, out_nc, out_buf)
                 if st > 1:
-                    self._fail(p.slave, "fmi2GetReal", st, t + h)
+                    self._fail(p.slave, "fmi2GetReal", st, t + p.h)
             if out_other:
-                self._get_other(p, t + h)
+                self._get_other(p, t + p.h)
 
     def _step_slow(self, p: _Plan, k: int, t: float) -> None:
         """A component with step multiple m > 1 in the Gauss-Seidel order at tick k."""
         m = p.mult
         if not k % m:
             self._set(p, t)
-            st = p.do_step(p.slave.c, t, p.h, 1)
+            st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
             if st > 1:
                 self._fail(p.slave, "fmi2DoStep", st, t)
             self._get(p, t + p.h, late=False)
@@ -664,33 +683,34 @@ class Execution:
             due = [e for e in self._hot if e[0] == 1 or not k % e[0]]
             done = [e for e in self._hot if e[0] == 1 or not (k + 1) % e[0]]
         for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p) in due:
+             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in due:
             if in_n:
                 if src is not None:
                     take(src, out=in_view)
                     if factor is not None:
                         in_view *= factor
                         in_view += offset
-                st = set_real(c, in_vr, in_n, in_buf)
+                st = set_real(c, in_vr, in_nc, in_buf)
                 if st > 1:
                     self._fail(p.slave, "fmi2SetReal", st, t)
             if in_other:
                 self._set_other(p, t)
+        tc = ctypes.c_double(t)
         for e in due:
-            st = e[11](e[1], t, e[12], 1)
+            st = e[11](e[1], tc, e[12], _TRUE)
             if st > 1:
                 self._fail(e[18].slave, "fmi2DoStep", st, t)
         for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p) in done:
+             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in done:
             if mult != 1:
                 self._get(p, t + self.step_size)
                 continue
             if out_n:
-                st = get_real(c, out_vr, out_n, out_buf)
+                st = get_real(c, out_vr, out_nc, out_buf)
                 if st > 1:
-                    self._fail(p.slave, "fmi2GetReal", st, t + h)
+                    self._fail(p.slave, "fmi2GetReal", st, t + p.h)
             if out_other:
-                self._get_other(p, t + h)
+                self._get_other(p, t + p.h)
 
     def _set_other(self, p: _Plan, t: float) -> None:
         vals = self.values

@@ -55,15 +55,54 @@ Rules the base class implements:
   in ``do_step`` (FMI 2.0 forbids reading an output after setting an input before the next
   ``doStep``).
 * ``advance`` returning ``False`` makes ``fmi2DoStep`` return ``fmi2Discard`` (pythonfmu turns a
-  raised exception into ``fmi2Fatal`` and destroys the instance); log why with
+  raised exception into ``fmi2Fatal``: the importer must stop); log why with
   ``self.log(msg, Fmi2Status.error)``.
 * FMU state = every variable's value + ``model_state()`` + mode and time; JSON only.
+
+Two defects of pythonfmu 0.7.0's C++ library (``PySlaveInstance.cpp``) corrupt the importer's
+heap; this class neutralises them (regression tests: ``tests/test_fmus_memory.py``). 0.7.0 is
+the newest release; 0.6.x finds only classes declared ``class X(Fmi2Slave)`` and has the
+second defect too.
+
+* ``findClass`` runs at every ``fmi2Instantiate``: it re-executes the slave module's source with
+  the module's namespace as globals and a fresh dict as locals, then releases the namespace, a
+  *borrowed* reference (``PyModule_GetDict``). Each instantiation so takes one
+  reference the namespace does not own; the generated Modelica slave modules hold about five, so
+  their fifth instance in a process freed the module namespace under the live module (segfaults,
+  ``corrupted double-linked list``, impossible ``AttributeError`` later). Defining the slave
+  class in that re-execution calls :meth:`EscmracSlave.__init_subclass__`, which gives the
+  namespace back the reference (:func:`_pin_reexecuted_namespace`).
+* ``handle_py_exception`` (any exception raised into pythonfmu: it becomes ``fmi2Fatal``)
+  releases the instance, its class and its log queue, and ``fmi2FreeInstance`` decrements
+  them again: a double free. Every entry point pythonfmu calls (``do_step``, the getters and
+  setters, ...) hands such an exception over through :meth:`EscmracSlave._fatal`, which adds the
+  three references the second decrement takes and turns queued log messages into the exception
+  text (pythonfmu would otherwise log them with the exception still set). The importer still
+  gets ``fmi2Fatal`` with the reason; the instance is freed at ``fmi2FreeInstance``. State
+  (de)serialization (called on the class, no instance to compensate) never raises.
+
+A third one is in the library's unloading: at process exit the C++ static ``shared_ptr`` that
+holds the library's ``PyState`` is destroyed first, then the library destructor assigns
+``nullptr`` to it again (``finalizePythonInterpreter``): a use-after-free of its 128-byte
+control block in every process that instantiated a pythonfmu FMU (valgrind: "Invalid read ...
+finalizePythonInterpreter ... _dl_fini ... block of size 128 free'd"), which glibc sometimes
+reports as ``corrupted double-linked list`` at exit. (``dlclose`` never unloads the library:
+its ``STB_GNU_UNIQUE`` symbols make it non-deletable.) The first instance pythonfmu creates
+registers an ``atexit`` hook that calls every loaded library's exported
+``finalizePythonInterpreter``, which empties that pointer while it is alive
+(:func:`_finalize_pythonfmu_libraries`).
 """
 
 from __future__ import annotations
 
+import atexit
+import ctypes
 import datetime
+import functools
+import json
 import math
+import os
+import sys
 import uuid
 from dataclasses import dataclass
 from typing import Any, Iterable, Sequence
@@ -151,8 +190,125 @@ def tick_time(t: float, h: float) -> float:
     return t + h
 
 
+_PIN_MARK = "__escmrac_pythonfmu_pin__"
+
+# A bare reference-count increment (no owner): it balances a decrement pythonfmu makes without
+# owning the reference. Keeping the object in a container instead would be wrong: the container
+# releases its reference again at teardown (measured with valgrind: a use-after-free at exit).
+_py_incref = ctypes.pythonapi.Py_IncRef
+_py_incref.argtypes = [ctypes.py_object]
+_py_incref.restype = None
+
+#: The methods pythonfmu's C++ calls on an instance (each hands exceptions over via _fatal).
+ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
+                "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
+                "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state")
+
+
+def _pin_reexecuted_namespace(cls) -> None:
+    """Give back the module-namespace reference pythonfmu 0.7.0's findClass will drop.
+
+    Called when ``cls`` is created. findClass executes the module source again with the module
+    namespace as globals and a separate locals dict; a normal import executes it with locals ==
+    globals. Only a top-level class statement in that re-execution pins (once per execution,
+    marked in its locals), so the count matches findClass's ``Py_DECREF`` exactly.
+    """
+    if cls.__qualname__ != cls.__name__:
+        return  # not a module-level class
+    frame = sys._getframe(1)
+    while frame is not None and not (frame.f_code.co_name == "<module>"
+                                     and frame.f_globals.get("__name__") == cls.__module__):
+        frame = frame.f_back
+    if frame is None:
+        return
+    glob, loc = frame.f_globals, frame.f_locals
+    module = sys.modules.get(cls.__module__)
+    if (loc is glob or not isinstance(loc, dict) or _PIN_MARK in loc
+            or module is None or getattr(module, "__dict__", None) is not glob):
+        return
+    loc[_PIN_MARK] = True
+    _py_incref(glob)
+
+
+class _DlPhdrInfo(ctypes.Structure):
+    _fields_ = [("addr", ctypes.c_void_p), ("name", ctypes.c_char_p)]  # leading fields of dl_phdr_info
+
+
+_exit_hook_registered = False
+
+
+def _loaded_libraries() -> list[str]:
+    """Paths of the shared objects loaded in this process (glibc ``dl_iterate_phdr``)."""
+    names: list[str] = []
+
+    @ctypes.CFUNCTYPE(ctypes.c_int, ctypes.POINTER(_DlPhdrInfo), ctypes.c_size_t, ctypes.c_void_p)
+    def visit(info, size, data):
+        name = info.contents.name
+        if name:
+            names.append(os.fsdecode(name))
+        return 0
+
+    ctypes.CDLL(None).dl_iterate_phdr(visit, None)  # no dlopen inside: it holds the loader lock
+    return names
+
+
+def _finalize_pythonfmu_libraries() -> None:
+    """Empty every loaded pythonfmu library's PyState pointer before the exit-time destructors.
+
+    Runs from Python's ``atexit``. Safe in a Python host, where the libraries did not initialise
+    Python: their PyState thread has already ended, ``finalizePythonInterpreter`` only joins it
+    and frees the state. (Had a library initialised Python, this runs inside the finalization it
+    started, after it emptied its own pointer: a no-op.) Found by symbol, so this also covers
+    libraries whose instantiation failed and files already deleted (``RTLD_NOLOAD`` matches
+    the loaded object by name).
+    """
+    for name in _loaded_libraries():
+        try:
+            lib = ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+            finalize = lib.finalizePythonInterpreter
+        except (OSError, AttributeError):
+            continue
+        finalize.argtypes, finalize.restype = [], None
+        finalize()
+
+
+def _register_exit_hook() -> None:
+    """Once per process, on the first instance pythonfmu creates (Linux: the defect is in its .so)."""
+    global _exit_hook_registered
+    if not _exit_hook_registered and sys.platform.startswith("linux"):
+        atexit.register(_finalize_pythonfmu_libraries)
+        _exit_hook_registered = True
+
+
+def _guard_entry_point(method):
+    """Wrap a subclass's override of an entry point so its exceptions go through _fatal."""
+    if getattr(method, "_escmrac_guarded", False):
+        return method
+
+    @functools.wraps(method)
+    def guarded(self, *args, **kwargs):
+        try:
+            return method(self, *args, **kwargs)
+        except BaseException as exc:
+            raise self._fatal(exc)
+
+    guarded._escmrac_guarded = True
+    return guarded
+
+
+class FmuFatalError(RuntimeError):
+    """An error raised into pythonfmu (reported to the importer as fmi2Fatal), made safe by _fatal."""
+
+
 class EscmracSlave(Fmi2Slave):
     """Base of every escmrac slave; see the module docstring for how to declare one."""
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        _pin_reexecuted_namespace(cls)
+        for name in ENTRY_POINTS:
+            if name in cls.__dict__:
+                setattr(cls, name, _guard_entry_point(cls.__dict__[name]))
 
     model_identifier: str = ""
     description: str = ""
@@ -167,6 +323,8 @@ class EscmracSlave(Fmi2Slave):
     # -- construction -------------------------------------------------------------------
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        # pythonfmu's C++ passes its logger's address; instances made in Python do not.
+        self._in_pythonfmu = "logger" in kwargs
         cls = type(self)
         # pythonfmu's __init__ sets these to None on the instance; restore the class values.
         self.modelName = cls.model_identifier or cls.__name__
@@ -187,6 +345,8 @@ class EscmracSlave(Fmi2Slave):
         self._built_params: dict | None = None
         self._stale = True
         self.declare()
+        if self._in_pythonfmu:
+            _register_exit_hook()
 
     def declare(self) -> None:  # pragma: no cover - every slave overrides
         raise NotImplementedError
@@ -308,58 +468,148 @@ class EscmracSlave(Fmi2Slave):
         if self.mode != "step":
             self._stale = True
 
+    # Entry points called by pythonfmu's C++. Each passes exceptions through _fatal (pythonfmu
+    # 0.7.0 double-frees the instance after an exception; see the module docstring).
     def get_real(self, vrs):
-        return self._get(vrs, "Real")
+        try:
+            return self._get(vrs, "Real")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def get_integer(self, vrs):
-        return self._get(vrs, "Integer")
+        try:
+            return self._get(vrs, "Integer")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def get_boolean(self, vrs):
-        return self._get(vrs, "Boolean")
+        try:
+            return self._get(vrs, "Boolean")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def get_string(self, vrs):
-        return self._get(vrs, "String")
+        try:
+            return self._get(vrs, "String")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def set_real(self, vrs, values):
-        self._set(vrs, values, "Real")
+        try:
+            self._set(vrs, values, "Real")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def set_integer(self, vrs, values):
-        self._set(vrs, values, "Integer")
+        try:
+            self._set(vrs, values, "Integer")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def set_boolean(self, vrs, values):
-        self._set(vrs, values, "Boolean")
+        try:
+            self._set(vrs, values, "Boolean")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def set_string(self, vrs, values):
-        self._set(vrs, values, "String")
+        try:
+            self._set(vrs, values, "String")
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     # -- FMI life cycle -----------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time=None, tolerance=None):
-        self.start_time = self.time = float(start_time)
-        self._stale = True
+        try:
+            self.start_time = self.time = float(start_time)
+            self._stale = True
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def enter_initialization_mode(self):
         self.mode = "initialization"
         self._stale = True
 
     def exit_initialization_mode(self):
-        self._refresh()
-        self.mode = "step"
-
-    def do_step(self, current_time: float, step_size: float) -> bool:
-        if self.mode != "step":  # an importer that skipped exitInitializationMode
+        try:
             self._refresh()
             self.mode = "step"
-        ok = self.advance(current_time, step_size)
-        if ok is False:
-            return False
-        self.time = current_time + step_size
-        return True
+        except BaseException as exc:
+            raise self._fatal(exc)
+
+    def do_step(self, current_time: float, step_size: float) -> bool:
+        try:
+            if self.mode != "step":  # an importer that skipped exitInitializationMode
+                self._refresh()
+                self.mode = "step"
+            ok = self.advance(current_time, step_size)
+            if ok is False:
+                return False
+            self.time = current_time + step_size
+            return True
+        except BaseException as exc:
+            raise self._fatal(exc)
 
     def terminate(self):
         self.mode = "terminated"
 
+    def _fatal(self, exc: BaseException) -> BaseException:
+        """The exception to raise from an entry point for ``exc`` (pythonfmu makes it fmi2Fatal).
+
+        Raised into pythonfmu 0.7.0 (an instance its C++ created), an exception makes
+        ``handle_py_exception`` decrement the instance, its class and its log queue, and
+        ``fmi2FreeInstance`` decrements them again. One extra reference on each makes the second
+        decrement the one that frees them. Queued log messages go into the message: pythonfmu
+        would forward them to the importer's logger with the Python exception still set.
+        Instances made in Python (tests, the build) get ``exc`` back unchanged.
+        """
+        if not getattr(self, "_in_pythonfmu", False) or isinstance(exc, FmuFatalError):
+            return exc
+        queue = self.log_queue
+        earlier = [str(m.msg) for m in queue]
+        del queue[:]
+        for obj in (self, type(self), queue):
+            _py_incref(obj)
+        text = f"{getattr(self, 'instance_name', '?')} ({self.modelName}): {type(exc).__name__}: {exc}"
+        if earlier:
+            text += " [logged before: " + " | ".join(earlier) + "]"
+        err = FmuFatalError(text)
+        err.__cause__ = exc
+        return err
+
     # -- FMU state ----------------------------------------------------------------------
     def _get_fmu_state(self) -> dict:
+        try:
+            return self._state()
+        except BaseException as exc:
+            raise self._fatal(exc)
+
+    def _set_fmu_state(self, state: dict) -> None:
+        try:
+            self._restore(state)
+        except BaseException as exc:
+            raise self._fatal(exc)
+
+    # pythonfmu calls these two on the class, where no instance can be compensated (see _fatal):
+    # they must not raise. Bytes that do not decode become a state _set_fmu_state refuses.
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        try:
+            return json.dumps(state).encode("utf-8")
+        except BaseException as exc:  # not a state of ours
+            return json.dumps({"invalid": f"cannot serialize the FMU state: {exc}"}).encode("utf-8")
+
+    @staticmethod
+    def _fmu_state_from_bytes(data) -> dict:
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+            if not isinstance(state, dict):
+                raise ValueError("not a JSON object")
+            return state
+        except BaseException as exc:
+            return {"invalid": f"serialized FMU state does not decode: {type(exc).__name__}: {exc}"}
+
+    def _state(self) -> dict:
         if self._stale:
             self._refresh()
         return {
@@ -371,7 +621,9 @@ class EscmracSlave(Fmi2Slave):
             "model": self.model_state() if not self._params_changed else None,
         }
 
-    def _set_fmu_state(self, state: dict) -> None:
+    def _restore(self, state: dict) -> None:
+        if "invalid" in state:
+            raise ValueError(f"{self.modelName}: {state['invalid']}")
         values = state["values"]
         if values.keys() != self.values.keys():
             raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
@@ -474,4 +726,5 @@ class EscmracSlave(Fmi2Slave):
         return " ".join(str(i) for i in sorted(index[n] for n in names))
 
 
-__all__ = ["EscmracSlave", "Fmi2Status", "UNITS", "Variable", "tick", "tick_time"]
+__all__ = ["ENTRY_POINTS", "EscmracSlave", "Fmi2Status", "FmuFatalError", "UNITS", "Variable", "tick",
+           "tick_time"]

@@ -150,8 +150,7 @@ _CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctype
 class Slave:
     """One FMU instance (fmpy ``FMU2Slave``) plus the prepared value-reference arrays."""
 
-    def __init__(self, name: str, fmu_path: str, workdir: str, step_multiple: int = 1):
-        from fmpy import extract, read_model_description
+    def __init__(self, name: str, fmu_path: str, step_multiple: int = 1):
         from fmpy.fmi2 import FMU2Slave
 
         self.name = name
@@ -159,19 +158,13 @@ class Slave:
         self.step_multiple = int(step_multiple)
         if self.step_multiple < 1:
             raise ValueError(f"component {name}: step multiple must be a positive integer, got {step_multiple}")
-        try:
-            md = read_model_description(self.fmu_path, validate=False)
-        except Exception as exc:
-            raise ValueError(f"component {name}: cannot read {self.fmu_path}: {exc}") from None
-        if md.fmiVersion != "2.0" or md.coSimulation is None:
-            raise ValueError(f"component {name}: {self.fmu_path} is not an FMI 2.0 co-simulation FMU")
+        self.unzipdir, md = prepared_fmu(self.fmu_path, name)
         self.model_description = md
         self.variables = {v.name: v for v in md.modelVariables}
         self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.step_dependencies = alg.output_dependencies(md)
         self.initial_dependencies = alg.output_dependencies(md, initial=True)
-        self.unzipdir = extract(self.fmu_path, unzipdir=os.path.join(workdir, _safe(name)))
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
         self.instantiated = False
@@ -221,8 +214,58 @@ class Slave:
             raise ValueError(f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}") from None
 
 
-def _safe(name: str) -> str:
-    return "".join(ch if ch.isalnum() or ch in "-_" else "_" for ch in name) or "component"
+# --- extracted FMUs, once per process ------------------------------------------------------------
+
+_FMU_CACHE: dict[str, tuple[str, Any]] = {}  # sha256 of the .fmu -> (unzip dir, model description)
+_FMU_CACHE_LOCK = __import__("threading").Lock()
+_FMU_CACHE_ROOT: list[str] = []
+
+
+def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
+    """(folder with the extracted FMU, its fmpy ModelDescription), extracted once per process.
+
+    Keyed by the archive's SHA-256, so repeated runs (sweeps, benchmarks, an .ssp opened again into
+    a new temporary folder) reuse one extraction. Instances of one FMU may share the folder (the
+    FMU library is loaded once and instantiated per component). Everything lives in one private
+    temporary folder that is removed when the process exits (:func:`clear_fmu_cache` earlier).
+    """
+    import hashlib
+
+    from fmpy import extract, read_model_description
+
+    try:
+        with open(fmu_path, "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()
+    except OSError as exc:
+        raise ValueError(f"component {component}: cannot read {fmu_path}: {exc.strerror or exc}") from None
+    with _FMU_CACHE_LOCK:
+        hit = _FMU_CACHE.get(digest)
+        if hit is not None and os.path.isdir(hit[0]):
+            return hit
+        try:
+            md = read_model_description(fmu_path, validate=False)
+        except Exception as exc:
+            raise ValueError(f"component {component}: cannot read {fmu_path}: {exc}") from None
+        if md.fmiVersion != "2.0" or md.coSimulation is None:
+            raise ValueError(f"component {component}: {fmu_path} is not an FMI 2.0 co-simulation FMU")
+        if not _FMU_CACHE_ROOT:
+            import atexit
+
+            _FMU_CACHE_ROOT.append(tempfile.mkdtemp(prefix="escmrac-fmus-"))
+            atexit.register(clear_fmu_cache)
+        unzipdir = os.path.join(_FMU_CACHE_ROOT[0], digest[:20])
+        shutil.rmtree(unzipdir, ignore_errors=True)
+        extract(fmu_path, unzipdir=unzipdir)
+        _FMU_CACHE[digest] = (unzipdir, md)
+        return unzipdir, md
+
+
+def clear_fmu_cache() -> None:
+    """Remove every extracted FMU of this process (call only when no instance is alive)."""
+    with _FMU_CACHE_LOCK:
+        _FMU_CACHE.clear()
+        while _FMU_CACHE_ROOT:
+            shutil.rmtree(_FMU_CACHE_ROOT.pop(), ignore_errors=True)
 
 
 def _as_int(value) -> int:
@@ -312,7 +355,6 @@ class Execution:
         self.k = 0
         self.state = "created"
         self._log = _LogSink()
-        self._workdir = tempfile.mkdtemp(prefix="escmrac-run-")
         self.slaves: dict[str, Slave] = {}
         try:
             self._load(start_values or {}, record)
@@ -326,8 +368,7 @@ class Execution:
         for comp in components:
             if comp.name in self.slaves:
                 raise ValueError(f"two components named {comp.name!r}")
-            self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, self._workdir,
-                                           getattr(comp, "step_multiple", 1) or 1)
+            self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, getattr(comp, "step_multiple", 1) or 1)
         names = list(self.slaves)
         self.start_values: dict[str, dict[str, Any]] = {n: _parameters(c) for n, c in zip(names, components)}
         for key, value in start_values.items():
@@ -743,7 +784,8 @@ class Execution:
 
     # -- teardown ----------------------------------------------------------------------------
     def close(self) -> None:
-        """Terminate and free every instance, unload, remove the extracted files. Idempotent."""
+        """Terminate and free every instance and unload the libraries. Idempotent. (The extracted
+        FMUs stay in the process's cache for the next run: :func:`prepared_fmu`.)"""
         errors = []
         for s in getattr(self, "slaves", {}).values():
             if s.instantiated:
@@ -763,10 +805,6 @@ class Execution:
                 pass
         if self.state == "initialized":
             self.state = "closed"
-        workdir = getattr(self, "_workdir", None)
-        if workdir:
-            self._workdir = None
-            _remove_later(workdir)
         if errors:
             log.warning("while closing: %s", "; ".join(errors))
 
@@ -775,31 +813,6 @@ class Execution:
 
     def __exit__(self, *exc):
         self.close()
-
-
-def _remove_later(path: str) -> None:
-    """Remove an extracted-FMU folder in a background thread.
-
-    Deleting the ~50 folders of five extracted FMUs costs ~0.15 s on this machine's file system
-    (rmdir is slow), which would otherwise add to every run. The thread is not a daemon, so the
-    interpreter waits for it at exit: the folder is still always removed. :func:`wait_removals`
-    waits explicitly (tests).
-    """
-    import threading
-
-    t = threading.Thread(target=shutil.rmtree, args=(path,), kwargs={"ignore_errors": True},
-                         name="escmrac-rmtree")
-    _REMOVALS.append(t)
-    t.start()
-
-
-_REMOVALS: list = []
-
-
-def wait_removals() -> None:
-    """Block until every background folder removal has finished."""
-    while _REMOVALS:
-        _REMOVALS.pop().join()
 
 
 def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
@@ -858,7 +871,8 @@ def run_system(system, *, stop_time: float | None = None, step_size: float | Non
       run metadata (e.g. the SSP path and parameter set, as `run_ssp` adds).
 
     Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
-    an FMU fails; ValueError for a bad system or arguments. The FMUs are always freed.
+    an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
+    the extracted FMUs are cached per process and removed at exit (:func:`prepared_fmu`).
     """
     from escmrac.masters.observers import Recorder, run_metadata
 
@@ -941,4 +955,5 @@ def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
         return run_system(system, metadata=extra, **kw)
 
 
-__all__ = ["Execution", "RunResult", "SimulationError", "run_system", "run_ssp", "split_name", "steps_between"]
+__all__ = ["Execution", "RunResult", "SimulationError", "clear_fmu_cache", "prepared_fmu", "run_system", "run_ssp",
+           "split_name", "steps_between"]

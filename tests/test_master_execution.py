@@ -215,11 +215,7 @@ def test_algebraic_loop_is_refused_before_anything_runs(toy_fmus):
     assert r.complete
 
 
-def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results(toy_fmus, tmp_path, monkeypatch):
-    import tempfile
-
-    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
-    (tmp_path / "tmp").mkdir()
+def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results(toy_fmus, tmp_path):
     s = system(toy_fmus, [("Ok", "ToyClock", {}, 1), ("Bad", "ToyClock", {"fail_at": 0.35}, 1)], [], stop=1.0)
     with pytest.raises(SimulationError) as err:
         run_system(s, start_values={"Bad.u": 1.0})
@@ -233,10 +229,25 @@ def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
         "results.partial.csv", "results.partial.json", "results.partial.npz"]
     assert json.loads(Path(paths["json"]).read_text())["status"] == "failed"
-    from escmrac.masters.execution import wait_removals
 
-    wait_removals()
-    assert list((tmp_path / "tmp").iterdir()) == []  # extracted FMUs removed
+
+def test_fmus_are_extracted_once_per_process_and_removed_by_clear(toy_fmus, tmp_path, monkeypatch):
+    import tempfile
+
+    from escmrac.masters import execution
+
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
+    (tmp_path / "tmp").mkdir()
+    execution.clear_fmu_cache()
+    s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("B", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [], stop=0.2)
+    for _ in range(3):
+        run_system(s)
+    (root,) = list((tmp_path / "tmp").iterdir())
+    assert len(list(root.iterdir())) == 2  # one folder per distinct FMU, whatever the runs and instances
+    execution.clear_fmu_cache()
+    assert list((tmp_path / "tmp").iterdir()) == []
+    assert run_system(s).complete  # extracts again after a clear
+    execution.clear_fmu_cache()  # later tests extract into the ordinary temporary folder
 
 
 def test_start_value_errors_are_one_clear_value_error(toy_fmus):

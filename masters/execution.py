@@ -716,42 +716,22 @@ class Execution:
 
     def _step_jacobi(self, k: int, t: float) -> None:
         # three phases: every input from the values at t_k, then every doStep, then every output
-        vals = self.values
-        take = vals.take
+        plans = self._ordered_plans
         if self._all_every_tick:
-            due = done = self._hot
+            due = done = plans
         else:  # slow components: stepped at k ≡ 0, outputs read when their step ends (mod m)
-            due = [e for e in self._hot if e[0] == 1 or not k % e[0]]
-            done = [e for e in self._hot if e[0] == 1 or not (k + 1) % e[0]]
-        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in due:
-            if in_n:
-                if src is not None:
-                    take(src, out=in_view)
-                    if factor is not None:
-                        in_view *= factor
-                        in_view += offset
-                st = set_real(c, in_vr, in_nc, in_buf)
-                if st > 1:
-                    self._fail(p.slave, "fmi2SetReal", st, t)
-            if in_other:
-                self._set_other(p, t)
+            due = [p for p in plans if p.mult == 1 or not k % p.mult]
+            done = [p for p in plans if p.mult == 1 or not (k + 1) % p.mult]
+        for p in due:
+            self._set(p, t)
         tc = ctypes.c_double(t)
-        for e in due:
-            st = e[11](e[1], tc, e[12], _TRUE)
+        for p in due:
+            st = p.do_step(p.cp, tc, p.h_c, _TRUE)
             if st > 1:
-                self._fail(e[18].slave, "fmi2DoStep", st, t)
-        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in done:
-            if mult != 1:
-                self._get(p, t + self.step_size)
-                continue
-            if out_n:
-                st = get_real(c, out_vr, out_nc, out_buf)
-                if st > 1:
-                    self._fail(p.slave, "fmi2GetReal", st, t + p.h)
-            if out_other:
-                self._get_other(p, t + p.h)
+                self._fail(p.slave, "fmi2DoStep", st, t)
+        t1 = t + self.step_size
+        for p in done:
+            self._get(p, t1)
 
     def _set_other(self, p: _Plan, t: float) -> None:
         vals = self.values

@@ -251,13 +251,35 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
         if not _FMU_CACHE_ROOT:
             import atexit
 
-            _FMU_CACHE_ROOT.append(tempfile.mkdtemp(prefix="escmrac-fmus-"))
+            _remove_orphaned_caches()
+            _FMU_CACHE_ROOT.append(tempfile.mkdtemp(prefix=f"escmrac-fmus-{os.getpid()}-"))
             atexit.register(clear_fmu_cache)
         unzipdir = os.path.join(_FMU_CACHE_ROOT[0], digest[:20])
         shutil.rmtree(unzipdir, ignore_errors=True)
         extract(fmu_path, unzipdir=unzipdir)
         _FMU_CACHE[digest] = (unzipdir, md)
         return unzipdir, md
+
+
+def _remove_orphaned_caches() -> None:
+    """Remove caches left by processes that died without running atexit (killed workers)."""
+    import re
+
+    root = tempfile.gettempdir()
+    try:
+        names = os.listdir(root)
+    except OSError:
+        return
+    for name in names:
+        m = re.fullmatch(r"escmrac-fmus-(\d+)-\w+", name)
+        if not m or int(m.group(1)) == os.getpid():
+            continue
+        try:
+            os.kill(int(m.group(1)), 0)
+        except ProcessLookupError:
+            shutil.rmtree(os.path.join(root, name), ignore_errors=True)
+        except OSError:  # alive (e.g. another user's): leave it
+            pass
 
 
 def clear_fmu_cache() -> None:

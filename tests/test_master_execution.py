@@ -236,8 +236,13 @@ def test_fmus_are_extracted_once_per_process_and_removed_by_clear(toy_fmus, tmp_
 
     from escmrac.masters import execution
 
+    import subprocess
+
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
+                          text=True).stdout.strip()
+    (tmp_path / "tmp" / f"escmrac-fmus-{dead}-left").mkdir()  # a killed process's cache
     execution.clear_fmu_cache()
     s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("B", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [], stop=0.2)
     for _ in range(3):

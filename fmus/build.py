@@ -44,7 +44,9 @@ BUNDLED_PACKAGES: dict[str, tuple[str, ...] | None] = {
     "escmrac.controllers": None,
     "escmrac.fmus": ("__init__",),
     "escmrac.fmus.models": None,
-    "escmrac.fmus.slaves": ("__init__", "base"),
+    # modelica_ode too: pythonfmu puts the first FMU's resources first on sys.path, so every FMU
+    # in a process imports the bundle of the first one loaded.
+    "escmrac.fmus.slaves": ("__init__", "base", "modelica_ode"),
 }
 
 DEFAULT_OUTPUT = Path("build") / "fmus"

@@ -38,7 +38,7 @@ from pathlib import Path, PurePosixPath
 from lxml import etree
 
 from escmrac.masters.ssp import NS, NS_SSC, NS_SSD, SSD_FILE, SspError, check_system, open_system
-from escmrac.masters.ssp_check import read_model_description, variable_unit
+from escmrac.masters.ssp_check import read_model_description, value_fits, variable_unit
 from escmrac.masters.ssp_safety import DEFAULT_LIMITS, extract_archive, parse_xml, read_limited, remove_tree
 from escmrac.masters.ssp_units import EXPONENTS, Unit, unit_from_fmpy
 
@@ -74,16 +74,6 @@ def _units_of(md) -> dict[str, Unit | None]:
 
 def _describe(var, unit: str | None) -> str:
     return f"{var.causality} {var.type}" + (f" [{unit}]" if unit else "")
-
-
-def _value_fits(var_type: str, value) -> bool:
-    if var_type == "Real":
-        return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if var_type in ("Integer", "Enumeration"):
-        return isinstance(value, int) and not isinstance(value, bool)
-    if var_type == "Boolean":
-        return isinstance(value, bool)
-    return var_type == "String" and isinstance(value, str)
 
 
 def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
@@ -163,7 +153,7 @@ def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
         if var.causality not in ("parameter", "input") or var.variability == "constant":
             report.problems.append(f"{where}: {name!r} is bound as a parameter but is a {var.variability} "
                                    f"{var.causality}, which cannot be set")
-        elif not _value_fits(var.type, bound[name]):
+        elif not value_fits(var.type, bound[name]):
             report.problems.append(f"{where}: parameter {name!r} is {var.type}, the bound value "
                                    f"{bound[name]!r} is not")
     return report

@@ -573,7 +573,6 @@ def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str |
     under ``resources/modelica/``.
     """
     from escmrac.fmus import build as fmu_build
-    from escmrac.fmus.slaves import modelica_ode
 
     identifier = identifier or model + FMU_SUFFIX
     if not re.fullmatch(r"[A-Za-z_]\w*", identifier):
@@ -588,8 +587,8 @@ def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str |
         (Path(tmp) / f"{name}.py").write_text(script, encoding="utf-8")
         sys.path.insert(0, tmp)
         try:
+            # the generic slave (escmrac/fmus/slaves/modelica_ode.py) is in every FMU's bundle
             return fmu_build.build_fmu(name, output_dir, extra_resources={
-                "escmrac/fmus/slaves/modelica_ode.py": Path(modelica_ode.__file__),
                 f"modelica/{Path(mo_file).name}": Path(mo_file),
             })
         finally:

@@ -157,9 +157,12 @@ def build_fmus(output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None) -> di
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("build", help="write the five component FMUs",
+    p = subparsers.add_parser("build", help="write the FMUs and pack the SSP systems",
                               description="Write ReferenceSignal, ReferenceModel, Plant, "
-                              "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs.")
+                              "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs; "
+                              "without --only also the variant FMUs (unilateral contact, ThrustTubeAdapter, "
+                              "Modelica Plant and ContactEnvironment when pymoca is installed) and the "
+                              "systems OUTPUT/../ssp/*.ssp (default build/ssp/).")
     p.add_argument("--output", "-o", type=Path, default=DEFAULT_OUTPUT,
                    help=f"output folder (default: {DEFAULT_OUTPUT})")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=list(FMUS),

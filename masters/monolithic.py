@@ -1,7 +1,8 @@
 """The monolithic closed loop: every component in one Python loop, no FMI.
 
-It has exactly the sampled-data semantics of the Gauss-Seidel co-simulation of the FMUs
-(`masters` orders Controller, Environment, Plant before ReferenceModel, ReferenceSignal): at tick k
+It has exactly the sampled-data semantics of the Gauss-Seidel co-simulation of the FMUs (the
+master steps the controller before the plant and the reference model, the environment before
+the plant, and the reference model before the reference signal): at tick k
 
     r_k = r(t_k),  fe_k = f_e(x_k, ẋ_k),  u_k = controller(x_k, x*_k, ẍ*_k)
     plant and reference model advance over [t_k, t_k + h) with u_k − fe_k and r_k held,

@@ -162,7 +162,7 @@ def add_parser(subparsers) -> None:
                               "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs; "
                               "without --only also the variant FMUs (unilateral contact, ThrustTubeAdapter, "
                               "Modelica Plant and ContactEnvironment when pymoca is installed) and the "
-                              "systems OUTPUT/../ssp/*.ssp (default build/ssp/).")
+                              "systems as .ssp archives (build/ssp/ by default, OUTPUT/ssp/ with --output).")
     p.add_argument("--output", "-o", type=Path, default=DEFAULT_OUTPUT,
                    help=f"output folder (default: {DEFAULT_OUTPUT})")
     p.add_argument("--only", nargs="+", metavar="NAME", choices=list(FMUS),

@@ -42,6 +42,9 @@ Rules the base class implements:
 
 * ``self[name]`` reads any variable's current value; ``self.set_outputs(names, values)``
   writes outputs (``float``/``int`` conversion included).
+* ``self.defer(fn)`` (in ``advance``): ``fn()`` writes some end-of-step outputs only when an
+  output or the FMU state is read next, so outputs no importer reads cost nothing. ``fn`` must
+  depend only on the model state ``advance`` left (not on inputs set after it).
 * ``feedthrough`` lists the inputs an output depends on *at a communication point*
   (direct feedthrough in stepping). ``()`` (the default) declares ``dependencies=""``: the
   output is an end-of-step value that does not respond to inputs set after the step.
@@ -337,6 +340,7 @@ class EscmracSlave(Fmi2Slave):
         self._types: list[str] = []
         self._vrs_of_type: dict[str, set[int]] = {t: set() for t in _TYPES.values()}
         self._real_inputs: dict[int, str] = {}  # value reference -> name
+        self._real_names: dict[int, str] = {}  # value reference -> name, every Real variable
         self._parameter_names: list[str] = []
         self.mode = "instantiated"  # instantiated | initialization | step | terminated
         self.start_time = 0.0
@@ -344,6 +348,7 @@ class EscmracSlave(Fmi2Slave):
         self._params_changed = True
         self._built_params: dict | None = None
         self._stale = True
+        self._deferred = None  # see defer()
         self.declare()
         if self._in_pythonfmu:
             _register_exit_hook()
@@ -380,8 +385,10 @@ class EscmracSlave(Fmi2Slave):
         self._vrs_of_type[var.type].add(var.value_reference)
         if var.causality == "parameter":
             self._parameter_names.append(var.name)
-        if var.causality == "input" and var.type == "Real":
-            self._real_inputs[var.value_reference] = var.name
+        if var.type == "Real":
+            self._real_names[var.value_reference] = var.name
+            if var.causality == "input":
+                self._real_inputs[var.value_reference] = var.name
         self.values[var.name] = var.start
         return var
 
@@ -411,7 +418,17 @@ class EscmracSlave(Fmi2Slave):
 
     # -- value access -------------------------------------------------------------------
     def __getitem__(self, name: str):
+        if self._deferred is not None:
+            self._run_deferred()
         return self.values[name]
+
+    def defer(self, fn) -> None:
+        """Run ``fn()`` (it writes outputs) before the next read of an output or the FMU state."""
+        self._deferred = fn
+
+    def _run_deferred(self) -> None:
+        fn, self._deferred = self._deferred, None
+        fn()
 
     def set_outputs(self, names: Iterable[str], values: Iterable) -> None:
         v = self.values
@@ -422,6 +439,7 @@ class EscmracSlave(Fmi2Slave):
         """Bring outputs up to date with inputs/parameters before the first doStep."""
         if self._params_changed:
             self._build()
+        self._deferred = None  # evaluate() writes every output
         self.evaluate()
         self._stale = False
 
@@ -437,6 +455,8 @@ class EscmracSlave(Fmi2Slave):
     def _get(self, vrs, type_: str) -> list:
         if self._stale:
             self._refresh()
+        if self._deferred is not None:
+            self._run_deferred()
         if not self._vrs_of_type[type_].issuperset(vrs):
             raise TypeError(f"{self.modelName}: value references {list(vrs)} are not all {type_} variables")
         names, values = self._names, self.values
@@ -444,15 +464,6 @@ class EscmracSlave(Fmi2Slave):
 
     def _set(self, vrs, new_values, type_: str) -> None:
         values = self.values
-        if self.mode == "step" and type_ == "Real":
-            # fast path of every communication step: Real inputs arrive as Python floats
-            inputs = self._real_inputs
-            try:
-                for vr, value in zip(vrs, new_values):
-                    values[inputs[vr]] = value
-                return
-            except KeyError:
-                pass  # not (all) inputs: the checked path below says which
         names, types = self._names, self._types
         for vr, value in zip(vrs, new_values):
             if vr >= len(names) or types[vr] != type_:
@@ -472,6 +483,13 @@ class EscmracSlave(Fmi2Slave):
     # 0.7.0 double-frees the instance after an exception; see the module docstring).
     def get_real(self, vrs):
         try:
+            if not self._stale and self._deferred is None:
+                # fast path of every communication step: one dict lookup per value reference
+                names, values = self._real_names, self.values
+                try:
+                    return [values[names[vr]] for vr in vrs]
+                except KeyError:
+                    pass  # not (all) Real variables: the checked path below says which
             return self._get(vrs, "Real")
         except BaseException as exc:
             raise self._fatal(exc)
@@ -496,6 +514,15 @@ class EscmracSlave(Fmi2Slave):
 
     def set_real(self, vrs, values):
         try:
+            if self.mode == "step":
+                # fast path of every communication step: Real inputs arrive as Python floats
+                inputs, store = self._real_inputs, self.values
+                try:
+                    for vr, value in zip(vrs, values):
+                        store[inputs[vr]] = value
+                    return
+                except KeyError:
+                    pass  # not (all) inputs: the checked path below says which
             self._set(vrs, values, "Real")
         except BaseException as exc:
             raise self._fatal(exc)
@@ -612,6 +639,8 @@ class EscmracSlave(Fmi2Slave):
     def _state(self) -> dict:
         if self._stale:
             self._refresh()
+        if self._deferred is not None:
+            self._run_deferred()
         return {
             "values": dict(self.values),
             "mode": self.mode,
@@ -627,6 +656,7 @@ class EscmracSlave(Fmi2Slave):
         values = state["values"]
         if values.keys() != self.values.keys():
             raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
+        self._deferred = None  # the saved outputs are complete (_state ran it)
         self.values.update(values)  # JSON keeps float/int/bool/str: no conversion needed
         self.mode = state["mode"]
         self.time = float(state["time"])

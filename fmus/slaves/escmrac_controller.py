@@ -127,10 +127,9 @@ class EscMracController(EscmracSlave):
 
     def _publish(self, out):
         v = self.values
-        v["u1"], v["u2"] = float(out.u[0]), float(out.u[1])
+        v["u1"], v["u2"] = out.u.tolist()
         v["J"] = float(out.cost)
-        for name, value in zip(A_HAT, out.a_hat.tolist()):
-            v[name] = value
+        v.update(zip(A_HAT, out.a_hat.tolist()))
         v["alarm"] = int(out.alarm)
 
     def evaluate(self):

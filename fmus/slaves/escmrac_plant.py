@@ -65,18 +65,25 @@ class Plant(EscmracSlave):
         x0 = [self[f"x_start[{k}]"] for k, *_ in STATE]
         self.model = ImpedancePlant(self._matrix("M_d"), self._matrix("K_D"), self._matrix("K_P"), x0)
 
-    def _publish(self, acc):
-        s = self.model.state
-        self.set_outputs(OUTPUTS, (s[0], s[1], s[2], s[3], acc[0], acc[1]))
+    def _publish_state(self):
+        v = self.values  # tolist(): Python floats in one call (same values as float() of each)
+        v["x1"], v["v1"], v["x2"], v["v2"] = self.model.state.tolist()
+
+    def _publish_acceleration(self, force=None):
+        self.values["a1"], self.values["a2"] = self.model.acceleration(force).tolist()
 
     def evaluate(self):
         v = self.values
-        self._publish(self.model.acceleration([v["u1"] - v["fe1"], v["u2"] - v["fe2"]]))
+        self._publish_state()
+        self._publish_acceleration([v["u1"] - v["fe1"], v["u2"] - v["fe2"]])
 
     def advance(self, t, h):
         v = self.values
         self.model.step((v["u1"], v["u2"]), (v["fe1"], v["fe2"]), h)
-        self._publish(self.model.acceleration())
+        self._publish_state()
+        # ẍ(t_{k+1}⁻) depends only on the state and the held force: computed when first read
+        # (about a third of this doStep; the engraving loop never reads a1, a2).
+        self.defer(self._publish_acceleration)
 
     def model_state(self):
         return {"state": self.model.state.tolist(), "force": np.asarray(self.model.force, float).tolist()}

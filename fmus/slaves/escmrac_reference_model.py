@@ -64,9 +64,9 @@ class ReferenceModel(EscmracSlave):
         self.model = ReferenceModelEq5(self._matrix(A_NAMES), self._matrix(B_NAMES), bool(self["prefilter"]))
 
     def _publish(self, r=None):
-        x = self.model.state
-        dx = self.model.derivative(r)
-        self.set_outputs(OUTPUTS, (x[0], x[1], dx[1], x[2], x[3], dx[3]))
+        v = self.values  # tolist(): Python floats in one call (same values as float() of each)
+        v["x1_ref"], v["v1_ref"], v["x2_ref"], v["v2_ref"] = self.model.state.tolist()
+        _, v["a1_ref"], _, v["a2_ref"] = self.model.derivative(r).tolist()
 
     def evaluate(self):
         # The monolithic loop's initialization: ẍ*_0 uses r_0 (ReferenceModel.r = r).

@@ -137,23 +137,32 @@ class EscMracController(EscmracSlave):
         self._publish(self.model.output(*self._measurements()))
 
     def advance(self, t, h):
+        if h != self.h and not self._accept_step(h):  # the first doStep, or a different step size
+            return False
+        model = self.model
+        model.esc.k = tick(t, self.h)
+        out = model.step(*self._measurements())
+        self._publish(out)
+        if out.alarm != self._alarm_logged:
+            new = out.alarm & ~self._alarm_logged
+            if new:
+                reasons = "; ".join(text for bit, text in _ALARMS if new & bit)
+                self.log(f"{self.instance_name}: t = {t:.6g} s: alarm {out.alarm}: {reasons}", Fmi2Status.warning)
+            self._alarm_logged = out.alarm
+        return True
+
+    def _accept_step(self, h) -> bool:
+        """Fix the sampling step at the first doStep; refuse (log) a different one later."""
         if self.h is None:
             self.h = h
             if h != self.model.esc.h:  # sampling step = communication step: rebuild for this h
                 self.build()
-        elif abs(h - self.h) > 1e-6 * self.h:  # engines with integer-ns clocks (libcosim) jitter by ~1e-12 h
+            return True
+        if abs(h - self.h) > 1e-6 * self.h:  # engines with integer-ns clocks (libcosim) jitter by ~1e-12 h
             self.log(f"{self.instance_name}: communication step size {h!r} s differs from the sampling step "
                      f"{self.h!r} s fixed by the first doStep; the controller's discretisation and dither "
                      "ticks need a constant step", Fmi2Status.error)
             return False
-        self.model.esc.k = tick(t, self.h)
-        out = self.model.step(*self._measurements())
-        self._publish(out)
-        new = out.alarm & ~self._alarm_logged
-        if new:
-            reasons = "; ".join(text for bit, text in _ALARMS if new & bit)
-            self.log(f"{self.instance_name}: t = {t:.6g} s: alarm {out.alarm}: {reasons}", Fmi2Status.warning)
-        self._alarm_logged = out.alarm
         return True
 
     def model_state(self):

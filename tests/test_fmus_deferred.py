@@ -40,10 +40,13 @@ def test_acceleration_is_the_held_force_left_limit_whatever_is_set_after_the_ste
         ref.step(w[k][:2], w[k][2:], H)
         # an importer may set the next inputs before reading (Jacobi); a1, a2 must not respond
         s.set_real(ins, rng.normal(0, 1.0, 4).tolist())
-        if k % 3:  # also: steps whose accelerations are never read
-            got = s.get_real(outs)
-            assert got == [*ref.state.tolist(), *ref.acceleration().tolist()]
-            assert all(type(v) is float for v in got)
+        expect = [*ref.state.tolist(), *ref.acceleration().tolist()]
+        if k % 3 == 1:  # positions and velocities only (the engraving loop): a1, a2 stay pending
+            assert s.get_real(outs[:4]) == expect[:4]
+        elif k % 3 == 2:  # everything, accelerations first
+            got = s.get_real(outs[::-1])[::-1]
+            assert got == expect and all(type(v) is float for v in got)
+            assert s.get_real(outs) == expect
 
 
 def test_state_saved_with_pending_outputs_restores_them_exactly():

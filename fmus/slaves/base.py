@@ -42,9 +42,9 @@ Rules the base class implements:
 
 * ``self[name]`` reads any variable's current value; ``self.set_outputs(names, values)``
   writes outputs (``float``/``int`` conversion included).
-* ``self.defer(fn)`` (in ``advance``): ``fn()`` writes some end-of-step outputs only when an
-  output or the FMU state is read next, so outputs no importer reads cost nothing. ``fn`` must
-  depend only on the model state ``advance`` left (not on inputs set after it).
+* ``self.defer(fn, names)`` (in ``advance``): ``fn()`` writes the outputs ``names`` only when
+  one of them (or the FMU state) is read, so outputs no importer reads cost nothing. ``fn``
+  must depend only on the model state ``advance`` left (not on inputs set after it).
 * ``feedthrough`` lists the inputs an output depends on *at a communication point*
   (direct feedthrough in stepping). ``()`` (the default) declares ``dependencies=""``: the
   output is an end-of-step value that does not respond to inputs set after the step.
@@ -349,6 +349,7 @@ class EscmracSlave(Fmi2Slave):
         self._built_params: dict | None = None
         self._stale = True
         self._deferred = None  # see defer()
+        self._deferred_names: tuple[str, ...] = ()
         self.declare()
         if self._in_pythonfmu:
             _register_exit_hook()
@@ -422,9 +423,19 @@ class EscmracSlave(Fmi2Slave):
             self._run_deferred()
         return self.values[name]
 
-    def defer(self, fn) -> None:
-        """Run ``fn()`` (it writes outputs) before the next read of an output or the FMU state."""
-        self._deferred = fn
+    def defer(self, fn, names: Sequence[str]) -> None:
+        """Run ``fn()``, which writes the outputs ``names``, when one of them is read next.
+
+        Until then the names are absent from ``values``: the getters' fast path misses them and
+        takes the checked path, which runs ``fn`` (no test on the fast path).
+        """
+        names = tuple(names)
+        if self._deferred is not None and names != self._deferred_names:
+            self._run_deferred()  # a pending fn for other outputs: their values first
+        values = self.values
+        for name in names:
+            values.pop(name, None)  # (absent already if the last step's fn is still pending)
+        self._deferred, self._deferred_names = fn, names
 
     def _run_deferred(self) -> None:
         fn, self._deferred = self._deferred, None
@@ -437,9 +448,10 @@ class EscmracSlave(Fmi2Slave):
 
     def _refresh(self) -> None:
         """Bring outputs up to date with inputs/parameters before the first doStep."""
+        if self._deferred is not None:
+            self._run_deferred()
         if self._params_changed:
             self._build()
-        self._deferred = None  # evaluate() writes every output
         self.evaluate()
         self._stale = False
 
@@ -483,7 +495,7 @@ class EscmracSlave(Fmi2Slave):
     # 0.7.0 double-frees the instance after an exception; see the module docstring).
     def get_real(self, vrs):
         try:
-            if not self._stale and self._deferred is None:
+            if not self._stale:
                 # fast path of every communication step: one dict lookup per value reference
                 names, values = self._real_names, self.values
                 try:
@@ -653,10 +665,11 @@ class EscmracSlave(Fmi2Slave):
     def _restore(self, state: dict) -> None:
         if "invalid" in state:
             raise ValueError(f"{self.modelName}: {state['invalid']}")
+        if self._deferred is not None:  # every variable present for the comparison below
+            self._run_deferred()
         values = state["values"]
         if values.keys() != self.values.keys():
             raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
-        self._deferred = None  # the saved outputs are complete (_state ran it)
         self.values.update(values)  # JSON keeps float/int/bool/str: no conversion needed
         self.mode = state["mode"]
         self.time = float(state["time"])

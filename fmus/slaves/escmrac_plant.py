@@ -82,8 +82,8 @@ class Plant(EscmracSlave):
         self.model.step((v["u1"], v["u2"]), (v["fe1"], v["fe2"]), h)
         self._publish_state()
         # ẍ(t_{k+1}⁻) depends only on the state and the held force: computed when first read
-        # (about a third of this doStep; the engraving loop never reads a1, a2).
-        self.defer(self._publish_acceleration)
+        # (about 40 % of this doStep; the engraving loop never reads a1, a2).
+        self.defer(self._publish_acceleration, ("a1", "a2"))
 
     def model_state(self):
         return {"state": self.model.state.tolist(), "force": np.asarray(self.model.force, float).tolist()}

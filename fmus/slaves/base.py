@@ -350,6 +350,8 @@ class EscmracSlave(Fmi2Slave):
         self._stale = True
         self._deferred = None  # see defer()
         self._deferred_names: tuple[str, ...] = ()
+        self._deferred_vrs: frozenset[int] = frozenset()
+        self._deferred_vr_sets: dict[tuple[str, ...], frozenset[int]] = {}
         self.declare()
         if self._in_pythonfmu:
             _register_exit_hook()
@@ -424,18 +426,18 @@ class EscmracSlave(Fmi2Slave):
         return self.values[name]
 
     def defer(self, fn, names: Sequence[str]) -> None:
-        """Run ``fn()``, which writes the outputs ``names``, when one of them is read next.
+        """Run ``fn()``, which writes the outputs ``names``, before one of them is read next.
 
-        Until then the names are absent from ``values``: the getters' fast path misses them and
-        takes the checked path, which runs ``fn`` (no test on the fast path).
+        Until then ``values`` holds their previous values; every reader (getters, ``self[name]``,
+        FMU state) runs ``fn`` first when it reads one of them.
         """
         names = tuple(names)
         if self._deferred is not None and names != self._deferred_names:
             self._run_deferred()  # a pending fn for other outputs: their values first
-        values = self.values
-        for name in names:
-            values.pop(name, None)  # (absent already if the last step's fn is still pending)
-        self._deferred, self._deferred_names = fn, names
+        vrs = self._deferred_vr_sets.get(names)
+        if vrs is None:
+            vrs = self._deferred_vr_sets[names] = frozenset(self._by_name[n].value_reference for n in names)
+        self._deferred, self._deferred_names, self._deferred_vrs = fn, names, vrs
 
     def _run_deferred(self) -> None:
         fn, self._deferred = self._deferred, None
@@ -497,6 +499,8 @@ class EscmracSlave(Fmi2Slave):
         try:
             if not self._stale:
                 # fast path of every communication step: one dict lookup per value reference
+                if self._deferred is not None and not self._deferred_vrs.isdisjoint(vrs):
+                    self._run_deferred()
                 names, values = self._real_names, self.values
                 try:
                     return [values[names[vr]] for vr in vrs]
@@ -665,11 +669,10 @@ class EscmracSlave(Fmi2Slave):
     def _restore(self, state: dict) -> None:
         if "invalid" in state:
             raise ValueError(f"{self.modelName}: {state['invalid']}")
-        if self._deferred is not None:  # every variable present for the comparison below
-            self._run_deferred()
         values = state["values"]
         if values.keys() != self.values.keys():
             raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
+        self._deferred = None  # the saved values are complete (_state ran it)
         self.values.update(values)  # JSON keeps float/int/bool/str: no conversion needed
         self.mode = state["mode"]
         self.time = float(state["time"])

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from escmrac.controllers.law import error_matrix
+from escmrac.controllers.law import error_matrix, regressor
 
 DIRECTION_OF_LOOP = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1, 1])
 
@@ -82,7 +82,5 @@ def gains_for_rate(rate, c, beta, q, omega, v_rms, a_dir=(1.0, 1.0)) -> np.ndarr
 
 def regressor_rms(ref_state, ref_acc) -> np.ndarray:
     """RMS of the regressors v_j of (8) along a reference trajectory (tracking error ≈ 0, z ≈ ẍ*)."""
-    x1, v1, x2, v2 = (np.asarray(ref_state)[:, i] for i in range(4))
-    z1, z2 = np.asarray(ref_acc)[:, 0], np.asarray(ref_acc)[:, 1]
-    v = np.stack([x1, v1, z1, x2, v2, x2, v2, z2, x1, v1], axis=1)
-    return np.sqrt(np.mean(v * v, axis=0))
+    v = regressor(np.asarray(ref_state).T, np.asarray(ref_acc).T)  # (10, N)
+    return np.sqrt(np.mean(v * v, axis=1))

@@ -26,7 +26,7 @@ from escmrac.controllers import presets
 from escmrac.controllers.cost import cost_terms
 from escmrac.controllers.design import demodulation_phases
 from escmrac.controllers.esc import PerturbationEsc
-from escmrac.controllers.law import PositionalPD, z_signals
+from escmrac.controllers.law import PositionalPD, regressor, z_signals
 
 ALARM_COST = 1  # J above j_max
 ALARM_ESTIMATE = 2  # some |â_j| reached a_hat_max (clipped)
@@ -165,7 +165,7 @@ class EscMracController:
             alarm |= ALARM_ESTIMATE
             a_hat = np.clip(a_hat, -self.a_hat_max, self.a_hat_max)
         z1, z2 = z_signals(self._beta_f, e, (acc1, acc2))  # (9)
-        v = np.array([x1, v1, z1, x2, v2, x2, v2, z2, x1, v1])  # regressors of (6)
+        v = regressor((x1, v1, x2, v2), (z1, z2))  # regressors of (6)
         u = self._select @ ((a_hat + dither) * v)  # (8); SISO: coupling rows are zero
         if self._has_pd:
             u = u + self.pd(e)

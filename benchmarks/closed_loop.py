@@ -6,7 +6,9 @@ Prints µs per step of `escmrac.masters.monolithic.simulate` (default scenario, 
 median of --runs runs), µs per doStep of each FMU through fmpy with its inputs set every step
 (setReal of all inputs + doStep, median of --runs blocks of --fmu-steps steps), the cost of
 reading all of an FMU's Real outputs and of an FMU state get + set, and the whole Gauss-Seidel
-FMU loop (5 FMUs, fmpy).
+FMU loop (5 FMUs, fmpy). For the native (C) FMUs (FMI 2.0, Linux binary): µs per setReal(inputs)
++ doStep through raw calls from C (benchmarks/native_dostep.c, no Python in the loop) and through
+fmpy, side by side with the Python FMUs in the same run.
 The last line is one JSON object with every figure.
 """
 
@@ -127,6 +129,45 @@ def fmpy_loop_us_per_step(paths: dict[str, Path], seconds: float) -> float:
     return elapsed * 1e6
 
 
+def _native_driver(folder: Path) -> Path | None:
+    """Compile benchmarks/native_dostep.c (system cc, else zig cc); None if neither works here."""
+    import subprocess
+    import sys
+
+    from escmrac.fmus.native_build import zig_command
+    from escmrac.fmus.native_codegen import NATIVE_DIR
+
+    if not sys.platform.startswith("linux"):
+        return None
+    source = Path(__file__).with_name("native_dostep.c")
+    exe = folder / "native_dostep"
+    cc = shutil.which("cc")
+    compiler = [cc] if cc else ([*zig_command(), "cc"] if zig_command() else None)
+    if compiler is None:
+        return None
+    subprocess.run([*compiler, "-O2", "-std=c99", f"-I{NATIVE_DIR / 'include'}", str(source), "-o", str(exe),
+                    "-ldl", "-lm"], check=True)
+    return exe
+
+
+def native_raw_us_per_step(driver: Path, path: Path, steps: int, runs: int) -> float:
+    """µs per fmi2SetReal(inputs) + fmi2DoStep of a native FMU's Linux binary, called from C."""
+    import subprocess
+
+    from fmpy import extract, read_model_description
+
+    md = read_model_description(str(path))
+    inputs = [str(v.valueReference) for v in md.modelVariables if v.causality == "input"]
+    folder = Path(extract(str(path)))
+    try:
+        lib = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
+        out = subprocess.run([str(driver), str(lib), md.guid, str(steps), str(runs), *inputs],
+                             capture_output=True, text=True, check=True)
+        return float(out.stdout) * 1e-3
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=3, help="repetitions (median); ≥ 3")
@@ -143,7 +184,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         paths = build_fmus(Path(tmp))
         build_s = time.perf_counter() - t0
-        print(f"escmrac build (5 FMUs): {build_s:.2f} s")
+        print(f"escmrac build (5 FMUs + native twins): {build_s:.2f} s")
         step_us, get_us, state_us = {}, {}, {}
         for name, path in paths.items():
             step_us[name], get_us[name], state_us[name] = fmu_figures(path, name, args.fmu_steps, runs)
@@ -152,11 +193,27 @@ def main(argv=None) -> int:
                   "FMU state get + set (fmpy)")
         loop = fmpy_loop_us_per_step(paths, args.loop_seconds)
         print(f"Gauss-Seidel loop of the 5 FMUs through fmpy: {loop:.1f} us/step")
+        from escmrac.fmus.build import native_fmu_paths
+
+        # the HIL adapter's step is a network round trip to a device (docs/hil.md has its figures)
+        native = {k.rsplit("/", 1)[1]: p for k, p in native_fmu_paths(Path(tmp)).items()
+                  if k.startswith("native/fmi2/") and not k.endswith("/ThrustTubeAdapter")}
+        driver = _native_driver(Path(tmp))
+        native_raw, native_fmpy = {}, {}
+        for name, path in native.items():
+            native_fmpy[name] = fmu_figures(path, f"{name}_native", args.fmu_steps, runs)[0]
+            if driver is not None:
+                native_raw[name] = native_raw_us_per_step(driver, path, 10 * args.fmu_steps, max(15, runs))  # cheap: more runs, steadier median
+            raw = f"{native_raw[name]:6.3f} us raw from C, " if name in native_raw else ""
+            print(f"{name + ' (native)':>30}: {raw}{native_fmpy[name]:6.2f} us through fmpy "
+                  "per setReal(inputs) + doStep")
     print(json.dumps({"monolithic_us_per_step": round(mono, 2),
                       "fmu_us_per_step": {k: round(v, 2) for k, v in step_us.items()},
                       "fmu_get_outputs_us": {k: round(v, 2) for k, v in get_us.items()},
                       "fmu_state_get_set_us": {k: round(v, 2) for k, v in state_us.items()},
-                      "fmpy_loop_us_per_step": round(loop, 2), "build_seconds": round(build_s, 2)}))
+                      "fmpy_loop_us_per_step": round(loop, 2), "build_seconds": round(build_s, 2),
+                      "native_fmu_us_per_step": {k: round(v, 3) for k, v in native_raw.items()},
+                      "native_fmu_us_per_step_fmpy": {k: round(v, 2) for k, v in native_fmpy.items()}}))
     return 0
 
 

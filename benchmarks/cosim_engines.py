@@ -1,14 +1,23 @@
 """Co-simulation engines on the same ``engraving.ssp``: 20 s at 1 ms, pinned and unpinned.
 
-Engines: this master (Gauss-Seidel and Jacobi, `escmrac.masters.execution.run_ssp`), fmpy's
-``simulate_ssp``, libcosimpy, ecospy, and the monolithic Python loop
-(`escmrac.masters.monolithic.simulate`, no FMI). Every timed run is a subprocess (so that
+Engines: this master (Gauss-Seidel and Jacobi in the compiled kernel, and Gauss-Seidel in the
+Python loop it falls back to: `escmrac.masters.cosim.execution.run_ssp`, every output recorded
+at every step), the floor (the same FMI calls from a C loop with no connection logic and no
+recording: `escmrac.masters.cosim.kernel.Kernel.floor`), fmpy's ``simulate_ssp``, libcosimpy,
+ecospy, and the monolithic Python loop (`escmrac.masters.monolithic.simulate`, no FMI). With
+``--native-ssp`` (default: the one built beside the temporary ``engraving.ssp``, else
+``build/ssp/engraving_native.ssp`` if it exists) the master, the floor, fmpy, libcosim and ecos also
+run the native FMUs' system (FMI 2.0, rows ``native:...``). Every timed run is a subprocess (so that
 ``taskset -c 0`` pins it to one core; the unpinned runs may use both), which first does an untimed
 0.01 s warm-up run (imports, first loads); ``--repeat`` rounds (≥ 5) each run every engine pinned
 and unpinned, interleaved, and the table shows the medians. A run is timed from opening the SSP to the last step
 (archive extraction, instantiation and initialization included; interpreter start and imports
-excluded). The last line is JSON with the Gauss-Seidel master's median divided by the others':
-``ratio_to_ecos_pinned``, ``ratio_to_libcosim_pinned``, ``ratio_to_monolithic`` (pinned).
+excluded). The last line is JSON with the Gauss-Seidel master's median divided by the others'
+(pinned): ``ratio_to_ecos_pinned``, ``ratio_to_libcosim_pinned``, ``ratio_to_monolithic``,
+``ratio_to_floor``, ``python_loop_ratio_to_ecos_pinned`` (the fallback loop) and, on the native
+system, ``native_ratio_to_ecos_pinned``, ``native_ratio_to_libcosim_pinned``,
+``native_ratio_to_floor`` and ``native_master_us_per_step`` (the master's µs per macro step on it,
+the pinned median over the whole run; null without a native system).
 
     python benchmarks/cosim_engines.py [--ssp build/ssp/engraving.ssp] [--repeat 5] [--stop-time 20]
 
@@ -31,19 +40,41 @@ import time
 
 H = 1e-3
 PARAMETER_SET = "paper-simulation"
-ENGINES = ("master-gs", "master-jacobi", "fmpy", "libcosim", "ecos", "monolithic")
+ENGINES = ("master-gs", "master-jacobi", "master-gs-python", "floor", "fmpy", "libcosim", "ecos", "monolithic")
+# engines also run on the native FMUs' system (--native-ssp), as "native:<engine>"
+NATIVE_ENGINES = ("master-gs", "floor", "fmpy", "libcosim", "ecos")
 MARK = "@@RESULT@@ "
 NOTES: list[str] = []  # why an engine stopped early (no exception raised)
 
 
 # --- one engine, one run (inside the worker process) ---------------------------------------------
 
-def run_master(ssp: str, stop: float, algorithm: str) -> float:
-    from escmrac.masters.execution import run_ssp
+def run_master(ssp: str, stop: float, algorithm: str, loop: str = "kernel") -> float:
+    from escmrac.masters.cosim.execution import run_ssp
 
-    r = run_ssp(ssp, PARAMETER_SET, stop_time=stop, step_size=H, algorithm=algorithm,
-                record=["Plant.x1", "Plant.x2"])
+    # every output of every component recorded at every step (the default record)
+    r = run_ssp(ssp, PARAMETER_SET, stop_time=stop, step_size=H, algorithm=algorithm, loop=loop)
     return float(r.time[-1])
+
+
+def run_floor(ssp: str, stop: float) -> float:
+    """The floor: the same FMI calls as a Gauss-Seidel step (setReal, doStep, getReal per FMU,
+    same value references and buffers) from a C loop with no connection logic, no recording;
+    the setup (open, check, load, instantiate, initialize) as the master's `run_ssp`."""
+    from escmrac.masters.cosim import kernel
+    from escmrac.masters.cosim.execution import Execution, steps_between
+    from escmrac.masters.structure.reader import check_system, open_system
+
+    with open_system(ssp, PARAMETER_SET) as system:
+        assert not check_system(system)
+        ex = Execution(system, step_size=H, stop_time=stop)
+        try:
+            ex.initialize()
+            n = steps_between(ex.start_time, ex.stop_time, H)
+            kernel.Kernel(kernel.choose("kernel"), ex).floor(0, n)
+        finally:
+            ex.close()
+    return n * H
 
 
 def run_fmpy(ssp: str, stop: float) -> float:
@@ -90,11 +121,15 @@ def run_monolithic(ssp: str, stop: float) -> float:
 
 
 def run_engine(engine: str, ssp: str, stop: float) -> float:
+    engine = engine.removeprefix("native:")
     if engine == "master-gs":
         return run_master(ssp, stop, "gauss-seidel")
     if engine == "master-jacobi":
         return run_master(ssp, stop, "jacobi")
-    return {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "monolithic": run_monolithic}[engine](ssp, stop)
+    if engine == "master-gs-python":
+        return run_master(ssp, stop, "gauss-seidel", loop="python")
+    return {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "monolithic": run_monolithic,
+            "floor": run_floor}[engine](ssp, stop)
 
 
 def worker(engine: str, ssp: str, stop: float, repeat: int) -> None:
@@ -147,12 +182,15 @@ def summarize(res: dict, stop: float) -> dict:
             "full_run_s": full, "extrapolated": extrapolated, "error": res["error"]}
 
 
-def build_ssp(folder: str) -> str:
+def build_ssp(folder: str) -> tuple[str, str]:
+    """engraving.ssp and engraving_native.ssp (FMI 2.0) built into ``folder``."""
     from escmrac.fmus.build import build_fmus
-    from escmrac.masters.ssp_write import build_ssp as pack
+    from escmrac.masters.structure.writer import build_native_ssp
+    from escmrac.masters.structure.writer import build_ssp as pack
 
-    build_fmus(os.path.join(folder, "fmus"))
-    return str(pack(os.path.join(folder, "fmus"), os.path.join(folder, "engraving.ssp")))
+    build_fmus(os.path.join(folder, "fmus"))  # the native twins too (fmus/native/fmi2, fmi3)
+    native = build_native_ssp(os.path.join(folder, "fmus"), folder)["engraving_native"]
+    return str(pack(os.path.join(folder, "fmus"), os.path.join(folder, "engraving.ssp"))), str(native)
 
 
 def main(argv=None) -> int:
@@ -160,32 +198,37 @@ def main(argv=None) -> int:
     ap.add_argument("--ssp", help="engraving.ssp to run (default: build one into a temporary folder)")
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per engine and pinning (default 5)")
     ap.add_argument("--stop-time", type=float, default=20.0, help="simulated seconds (default 20)")
+    ap.add_argument("--native-ssp", help="engraving_native.ssp (the native FMUs): also run "
+                    + ", ".join(NATIVE_ENGINES) + " on it (default: build/ssp/engraving_native.ssp if present)")
     ap.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
     ap.add_argument("--timeout", type=float, default=1800.0, help="per engine subprocess [s]")
-    ap.add_argument("--worker", choices=ENGINES, help=argparse.SUPPRESS)
+    ap.add_argument("--worker", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.worker:
         worker(args.worker, args.ssp, args.stop_time, args.repeat)
         return 0
-    tmp = None
+    tmp = built_native = None
     ssp = args.ssp
     if ssp is None:
         tmp = tempfile.mkdtemp(prefix="escmrac-bench-")
-        ssp = build_ssp(tmp)
+        ssp, built_native = build_ssp(tmp)
+    native = args.native_ssp or built_native or (
+        "build/ssp/engraving_native.ssp" if os.path.exists("build/ssp/engraving_native.ssp") else None)
+    jobs = [(e, ssp) for e in args.engines] + ([(f"native:{e}", native) for e in NATIVE_ENGINES] if native else [])
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     pin_ok = shutil.which("taskset") is not None
     pinnings = (True, False) if pin_ok else (False,)
     # Rounds interleave the engines (one timed run per subprocess and round), so that a change of
     # the machine's load during the benchmark spreads over all engines instead of biasing one.
     raw: dict[tuple[str, bool], dict] = {(e, p): {"engine": e, "runs": [], "reached": [], "error": None}
-                                         for e in args.engines for p in pinnings}
+                                         for e, _ in jobs for p in pinnings}
     try:
         for rnd in range(args.repeat):
-            for engine in args.engines:
+            for engine, path in jobs:
                 for pinned in pinnings:
                     print(f"  round {rnd + 1}/{args.repeat}: {engine:14s} {'pinned' if pinned else 'unpinned'}",
                           file=sys.stderr, flush=True)
-                    res = spawn(engine, ssp, args.stop_time, 1, pinned, args.timeout)
+                    res = spawn(engine, path, args.stop_time, 1, pinned, args.timeout)
                     acc = raw[(engine, pinned)]
                     acc["runs"] += res["runs"]
                     acc["reached"] += res["reached"]
@@ -195,13 +238,13 @@ def main(argv=None) -> int:
             shutil.rmtree(tmp, ignore_errors=True)
     table: dict[str, dict[str, dict]] = {
         e: {("pinned" if p else "unpinned"): summarize(raw[(e, p)], args.stop_time) for p in pinnings}
-        for e in args.engines}
+        for e, _ in jobs}
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"engraving.ssp, {args.stop_time:g} s at {H * 1e3:g} ms ({int(round(args.stop_time / H))} steps), "
           f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}, "
           f"load average {load0:.2f} at the start, {load:.2f} at the end")
-    print(f"{'engine':16s}{'pinned (taskset -c 0)':>24s}{'unpinned':>14s}   note")
+    print(f"{'engine':22s}{'pinned (taskset -c 0)':>24s}{'unpinned':>14s}   note")
     for engine, cells in table.items():
         def cell(c):
             if not c or c["median_s"] is None:
@@ -212,18 +255,28 @@ def main(argv=None) -> int:
         note = "; ".join(sorted(notes))
         if reached:
             note = f"* stopped at t = {min(reached):.3f} s: " + note
-        print(f"{engine:16s}{cell(cells.get('pinned')):>24s}{cell(cells.get('unpinned', {})):>14s}   {note}")
+        print(f"{engine:22s}{cell(cells.get('pinned')):>24s}{cell(cells.get('unpinned', {})):>14s}   {note}")
 
     def full(engine, key="pinned"):
         c = table.get(engine, {}).get(key) or table.get(engine, {}).get("unpinned")
         return None if not c else c.get("full_run_s")
 
-    gs = full("master-gs")
-    out = {}
-    for name, engine in (("ratio_to_ecos_pinned", "ecos"), ("ratio_to_libcosim_pinned", "libcosim"),
-                         ("ratio_to_monolithic", "monolithic")):
-        other = full(engine)
-        out[name] = (gs / other) if gs and other else None
+    def ratio(a, b):
+        x, y = full(a), full(b)
+        return (x / y) if x and y else None
+
+    # master-gs steps in the compiled kernel; master-gs-python is the Python loop (the fallback)
+    out = {"ratio_to_ecos_pinned": ratio("master-gs", "ecos"),
+           "ratio_to_libcosim_pinned": ratio("master-gs", "libcosim"),
+           "ratio_to_monolithic": ratio("master-gs", "monolithic"),
+           "ratio_to_floor": ratio("master-gs", "floor"),
+           "python_loop_ratio_to_ecos_pinned": ratio("master-gs-python", "ecos"),
+           "native_ratio_to_ecos_pinned": ratio("native:master-gs", "native:ecos"),
+           "native_ratio_to_libcosim_pinned": ratio("native:master-gs", "native:libcosim"),
+           "native_ratio_to_floor": ratio("native:master-gs", "native:floor"),
+           "native_master_us_per_step": (full("native:master-gs") / round(args.stop_time / H) * 1e6
+                                         if full("native:master-gs") else None),
+           "native_ssp": native}
     out["extrapolated"] = sorted(e for e, cells in table.items()
                                  if any(c and c.get("extrapolated") for c in cells.values()))
     out["medians_s"] = {e: {k: c["median_s"] for k, c in cells.items()} for e, cells in table.items()}

@@ -1,17 +1,23 @@
 """Real-time HIL loop: 20 s at 1 kHz against the ThrustTube emulator (a separate process, UDP loopback).
 
 Runs ``ssp/engraving_hil.ssd`` (parameter set ``hil``) through the master with
-`escmrac.masters.realtime.RealTimeTimer` and prints the per-step start jitter (how late each step
+`escmrac.masters.cosim.realtime.RealTimeTimer` and prints the per-step start jitter (how late each step
 starts against its wall-clock slot), the step latency (the step's work: four FMUs and one UDP
-round trip) and the deadline-miss rate. ``--loop-only`` paces the bare protocol exchange
-(`hil_protocol.DeviceLink`, no FMUs) instead, to separate the transport from the master.
+round trip) and the deadline-miss rate; then, in the same invocation, a bare 1 kHz loop making one
+UDP round trip per step (`hil_protocol.DeviceLink`, no FMUs; ``--loop-only``: that alone), which
+separates the transport and the machine from the master. The master steps and paces in the
+compiled kernel (`escmrac.masters.cosim.kernel`) where a C compiler is available.
+
+Targets (issue 10, with ``--rt-priority 20``): p99 start jitter ≤ 0.1 ms, step latency p99
+≤ 0.2 ms, miss rate ≤ 1.5× the bare loop's.
 
 Target on this 2-core machine (issue 4): p99 jitter ≤ 0.5 ms, misses ≤ 0.1 %. Other processes on
 the machine disturb it; ``--rt-priority P`` runs master and emulator with SCHED_FIFO (if allowed).
 
     python benchmarks/realtime_loop.py [--duration 20] [--rt-priority 0] [--loop-only]
 
-The last line is JSON with keys p50_jitter_ms, p99_jitter_ms, max_jitter_ms, miss_rate (+ more).
+The last line is JSON with keys miss_rate, bare_miss_rate, p99_jitter_ms, p99_latency_ms (the
+master's; bare_p99_jitter_ms, bare_p99_latency_ms the bare loop's), p50_jitter_ms, ... (+ more).
 """
 
 from __future__ import annotations
@@ -26,13 +32,14 @@ from pathlib import Path
 
 import numpy as np
 
-from escmrac.fmus.models import hil_protocol as proto
-from escmrac.masters.realtime import RealTimeTimer, format_statistics, set_realtime_priority
-from escmrac.masters.thrusttube_emulator import EmulatorProcess, build_hil_ssp
+from escmrac.fmus.hil import protocol as proto
+from escmrac.masters.cosim.realtime import RealTimeTimer, format_statistics, set_realtime_priority
+from escmrac.fmus.hil.emulator import EmulatorProcess
+from escmrac.masters.structure.writer import build_hil_ssp
 
 
-def run_loop_only(port: int, duration: float, h: float, timer: RealTimeTimer) -> dict:
-    link = proto.DeviceLink("127.0.0.1", port)
+def run_loop_only(port: int, duration: float, h: float, timer: RealTimeTimer, key: bytes | None = None) -> dict:
+    link = proto.DeviceLink("127.0.0.1", port, key=key)
     try:
         link.exchange(0.0, 0.0, 0.0, proto.FLAG_HELLO)
         rtt = []
@@ -48,11 +55,12 @@ def run_loop_only(port: int, duration: float, h: float, timer: RealTimeTimer) ->
         link.close()
 
 
-def run_system(port: int, duration: float, h: float, timer: RealTimeTimer, build_dir: Path) -> dict:
-    from escmrac.masters import metrics
-    from escmrac.masters.execution import run_ssp
+def run_system(port: int, duration: float, h: float, timer: RealTimeTimer, build_dir: Path,
+               ssp: str | None = None) -> dict:
+    from escmrac.masters.results import metrics
+    from escmrac.masters.cosim.execution import run_ssp
 
-    ssp_path = build_hil_ssp(build_dir / "fmus", build_dir / "engraving_hil.ssp")
+    ssp_path = ssp or build_hil_ssp(build_dir / "fmus", build_dir / "engraving_hil.ssp")
     res = run_ssp(ssp_path, "hil", stop_time=duration, step_size=h, timer=timer,
                   start_values={"ThrustTubeAdapter.port": port})
     state = np.column_stack([res[f"ThrustTubeAdapter.{n}"] for n in ("x1", "v1", "x2", "v2")])
@@ -62,7 +70,7 @@ def run_system(port: int, duration: float, h: float, timer: RealTimeTimer, build
             "rtt_ms_p50": float(np.percentile(rtt, 50) * 1e3), "rtt_ms_p99": float(np.percentile(rtt, 99) * 1e3),
             "adapter_rejected": int(res["ThrustTubeAdapter.rejected"][-1]),
             "adapter_retries": int(res["ThrustTubeAdapter.retries"][-1]),
-            "step_order": res.metadata["step_order"]}
+            "step_order": res.metadata["step_order"], "loop": res.metadata["loop"]}
 
 
 def main(argv=None) -> int:
@@ -73,51 +81,68 @@ def main(argv=None) -> int:
     ap.add_argument("--spin-us", type=float, default=200.0, help="busy-wait before each deadline [µs]")
     ap.add_argument("--loop-only", action="store_true", help="bare protocol exchange, no FMUs")
     ap.add_argument("--build-dir", type=Path, default=None, help="where to build the FMUs/SSP (default: temp)")
+    ap.add_argument("--ssp", help="the HIL system to run (default: engraving_hil.ssp built from the Python "
+                    "FMUs; e.g. one with the native FMUs and adapter swapped in by `escmrac swap`)")
     args = ap.parse_args(argv)
 
     build_dir = args.build_dir or Path(tempfile.mkdtemp(prefix="escmrac-bench-"))
+    if not os.environ.get(proto.KEY_ENV):  # protocol version 2 on both ends, as a real set-up runs it
+        os.environ[proto.KEY_ENV] = proto.make_key(Path(tempfile.mkdtemp(prefix="escmrac-key-")) / "hil.key")
     emu_args = ["--rt-priority", str(args.rt_priority + 1)] if args.rt_priority > 0 else []
     sched = set_realtime_priority(args.rt_priority)
-    timer = RealTimeTimer(spin=args.spin_us * 1e-6, max_consecutive_misses=10**9)
     load_before = os.getloadavg()
-    error = None
-    with EmulatorProcess(*emu_args) as emu:
-        t0 = time.perf_counter()
-        try:
-            if args.loop_only:
-                extra = run_loop_only(emu.port, args.duration, args.step, timer)
-            else:
-                extra = run_system(emu.port, args.duration, args.step, timer, build_dir)
-        except (proto.LinkLost, RuntimeError) as exc:  # a lost link or real time given up: report it
-            error = str(exc).splitlines()[0][:400]
-            extra = {"rtt_ms_p50": float("nan"), "rtt_ms_p99": float("nan")}
-        wall = time.perf_counter() - t0
-        emu_summary = emu.stop()
-    stats = timer.statistics()
-    print(f"mode: {'protocol loop only' if args.loop_only else 'engraving_hil.ssp through the master'}; "
-          f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
-    print(format_statistics(stats))
-    print(f"round trip ms: p50 {extra['rtt_ms_p50']:.3f}  p99 {extra['rtt_ms_p99']:.3f}; wall {wall:.2f} s")
-    if error:
-        print(f"run stopped early: {error}")
-    if "rms_error_mm" in extra:
-        print(f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; adapter rejected {extra['adapter_rejected']}, "
-              f"retries {extra['adapter_retries']}")
-    if emu_summary:
-        print(f"emulator: accepted {emu_summary['accepted']}, rejected {emu_summary['rejected']}, "
-              f"watchdog trips {emu_summary['watchdog_trips']}")
+    modes = ["loop-only"] if args.loop_only else ["system", "loop-only"]
+    measured = {mode: measure(mode, args, emu_args, build_dir) for mode in modes}
+    print(f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
+    for mode, (stats, extra, wall, error, emu_summary) in measured.items():
+        print(f"-- {'engraving_hil.ssp through the master' if mode == 'system' else 'bare loop: one UDP round trip per step, no FMUs'}")
+        print(format_statistics(stats))
+        print(f"round trip ms: p50 {extra['rtt_ms_p50']:.3f}  p99 {extra['rtt_ms_p99']:.3f}; wall {wall:.2f} s")
+        if error:
+            print(f"run stopped early: {error}")
+        if "rms_error_mm" in extra:
+            print(f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; adapter rejected {extra['adapter_rejected']}, "
+                  f"retries {extra['adapter_retries']}; master loop: {extra['loop']}")
+        if emu_summary:
+            print(f"emulator: accepted {emu_summary['accepted']}, rejected {emu_summary['rejected']}, "
+                  f"watchdog trips {emu_summary['watchdog_trips']}")
+    stats, extra, wall, error, emu_summary = measured[modes[0]]
     jit = stats["jitter_ms"]
     out = {"p50_jitter_ms": jit["p50"], "p99_jitter_ms": jit["p99"], "max_jitter_ms": jit["max"],
            "miss_rate": stats["miss_rate"], "deadline_misses": stats["deadline_misses"], "steps": stats["steps"],
            "p50_latency_ms": stats["latency_ms"]["p50"], "p99_latency_ms": stats["latency_ms"]["p99"],
            "max_latency_ms": stats["latency_ms"]["max"], "rtt_p50_ms": extra["rtt_ms_p50"],
-           "rtt_p99_ms": extra["rtt_ms_p99"], "mode": "loop-only" if args.loop_only else "system",
+           "rtt_p99_ms": extra["rtt_ms_p99"], "mode": modes[0], "loop": extra.get("loop"),
            "scheduling": sched, "load_average": load_before[0],
            "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None,
            "completed": error is None, "error": error}
+    if "loop-only" in measured and modes[0] != "loop-only":
+        bare = measured["loop-only"][0]
+        out.update({"bare_miss_rate": bare["miss_rate"], "bare_p99_jitter_ms": bare["jitter_ms"]["p99"],
+                    "bare_p99_latency_ms": bare["latency_ms"]["p99"],
+                    "miss_rate_to_bare": (stats["miss_rate"] / bare["miss_rate"]) if bare["miss_rate"] else None})
     print(json.dumps(out))
     return 0
 
+
+def measure(mode: str, args, emu_args, build_dir: Path):
+    """One paced run against a fresh emulator: (statistics, extra, wall s, error or None, emulator summary)."""
+    timer = RealTimeTimer(spin=args.spin_us * 1e-6, max_consecutive_misses=10**9)
+    error = None
+    with EmulatorProcess(*emu_args) as emu:
+        t0 = time.perf_counter()
+        try:
+            if mode == "loop-only":
+                extra = run_loop_only(emu.port, args.duration, args.step, timer,
+                                      proto.load_key(os.environ[proto.KEY_ENV]))
+            else:
+                extra = run_system(emu.port, args.duration, args.step, timer, build_dir, args.ssp)
+        except (proto.LinkLost, RuntimeError) as exc:  # a lost link or real time given up: report it
+            error = str(exc).splitlines()[0][:400]
+            extra = {"rtt_ms_p50": float("nan"), "rtt_ms_p99": float("nan")}
+        wall = time.perf_counter() - t0
+        emu_summary = emu.stop()
+    return timer.statistics(), extra, wall, error, emu_summary
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -28,8 +28,8 @@ import textwrap
 import time
 from pathlib import Path
 
-from escmrac.masters.sweep import execute_run, run_sweep, start_client
-from escmrac.masters.sweep_spec import load_spec
+from escmrac.masters.sweep.runner import execute_run, run_sweep, start_client
+from escmrac.masters.sweep.spec import load_spec
 
 
 def make_spec(folder: Path, runs: int, stop_time: float, engine: str, ssp: Path | None) -> Path:
@@ -49,7 +49,7 @@ class Cluster:
     def __init__(self, workers: int):
         t0 = time.perf_counter()
         self.client, self.cluster = start_client(None, workers)  # the local cluster `escmrac sweep` starts
-        self.client.run(__import__, "escmrac.masters.sweep")  # as on a warm cluster
+        self.client.run(__import__, "escmrac.masters.sweep.runner")  # as on a warm cluster
         self.startup = time.perf_counter() - t0
         self.workers = workers
         self.pids = list(self.client.run(os.getpid).values())
@@ -98,7 +98,7 @@ def main(argv=None) -> int:
         ssp = None
         if args.engine == "cosim":
             from escmrac.fmus.build import build_fmus
-            from escmrac.masters.ssp_write import build_ssp
+            from escmrac.masters.structure.writer import build_ssp
 
             build_fmus(tmp / "fmus")
             ssp = build_ssp(tmp / "fmus", tmp / "engraving.ssp")

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from escmrac.controllers.law import error_matrix, regressor
+from .law import error_matrix, regressor
 
 DIRECTION_OF_LOOP = np.array([0, 0, 0, 0, 0, 1, 1, 1, 1, 1])
 

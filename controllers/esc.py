@@ -14,6 +14,13 @@ Realisation without J̇ (hence without measured acceleration): with ξ_j = sin(�
 
 η integrated exactly for ξ held over each sampling step (η_{k+1} = η_k − g h ξ_k). Time is the
 integer tick k (t = k h), so dithers never drift however long the run.
+
+Distinct loops (an option, not in the paper): loops sharing a frequency (Sec. IV-A lists
+ω1 = ω6 = 8 and ω2 = ω7 = 14) demodulate the same J with the same sinusoid and, with equal
+β, q, g and start values, move as one. A quadrature offset θ_j (dither c_j sin(ω_j t + θ_j),
+demodulation sin(ω_j t + θ_j − φ_j)) with θ = 0 for the first loop of a frequency and π/2 for
+the second makes the two dithers orthogonal over a period: each loop then averages only its own
+perturbation's effect (`quadrature_offsets`). φ_j is unchanged (θ cancels in the product).
 """
 
 from __future__ import annotations
@@ -23,15 +30,32 @@ import math
 import numpy as np
 
 
+def quadrature_offsets(omega) -> np.ndarray:
+    """θ_j: 0 for the first loop of each frequency, π/2 for the second (sin vs cos).
+
+    Quadrature separates two loops per frequency only; a third one sharing it is refused.
+    """
+    omega = np.asarray(omega, float)
+    theta = np.zeros(len(omega))
+    for j, w in enumerate(omega):
+        earlier = int(np.sum(omega[:j] == w))
+        if earlier > 1:
+            raise ValueError(f"distinct loops: omega = {w:g} rad/s is shared by more than two loops; "
+                             "quadrature separates two per frequency")
+        theta[j] = 0.5 * math.pi * earlier
+    return theta
+
+
 class PerturbationEsc:
     """Ten (or any number of) PESC loops sharing one clock.
 
     Parameters (arrays of one value per loop): omega [rad/s], c (dither amplitude, units of a_j),
     g (compensator gain, units of a_j per J per s), d (compensator zero [s]), phi (demodulation
-    phase [rad]), a_hat_start (η at t = 0). ``h`` is the sampling step [s].
+    phase [rad]), a_hat_start (η at t = 0), optional theta (quadrature offset [rad], default 0).
+    ``h`` is the sampling step [s].
     """
 
-    def __init__(self, omega, c, g, d, phi, a_hat_start, h: float):
+    def __init__(self, omega, c, g, d, phi, a_hat_start, h: float, theta=None):
         self.omega = np.array(omega, float)
         self.c = np.array(c, float)
         self.g = np.array(g, float)
@@ -41,7 +65,8 @@ class PerturbationEsc:
         self.h = float(h)
         self.k = 0  # tick: t = k h
         self._omega2 = np.concatenate([self.omega, self.omega])
-        self._phase2 = np.concatenate([np.zeros_like(self.phi), self.phi])
+        self.theta = np.zeros_like(self.omega) if theta is None else np.array(theta, float)
+        self._phase2 = np.concatenate([-self.theta, self.phi - self.theta])
         self._gh = self.g * self.h
         self._gd = self.g * self.d
         self.has_compensator_zero = bool(np.any(self._gd != 0))
@@ -53,7 +78,8 @@ class PerturbationEsc:
         return self.k * self.h
 
     def signals(self) -> tuple[np.ndarray, np.ndarray]:
-        """(c_j sin(ω_j t_k), sin(ω_j t_k − φ_j)): dither added to â_j and demodulation (Fig. 2(b)).
+        """(c_j sin(ω_j t_k + θ_j), sin(ω_j t_k + θ_j − φ_j)): dither added to â_j and demodulation
+        (Fig. 2(b); θ = 0 unless the loops are made distinct).
 
         Both come from one vectorised sine per tick, cached until the tick changes.
         """

@@ -22,11 +22,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from escmrac.controllers import presets
-from escmrac.controllers.cost import cost_terms
-from escmrac.controllers.design import demodulation_phases
-from escmrac.controllers.esc import PerturbationEsc
-from escmrac.controllers.law import PositionalPD, regressor, z_signals
+from . import presets
+from .cost import cost_terms
+from .design import demodulation_phases
+from .esc import PerturbationEsc, quadrature_offsets
+from .law import PositionalPD, regressor, z_signals
 
 ALARM_COST = 1  # J above j_max
 ALARM_ESTIMATE = 2  # some |â_j| reached a_hat_max (clipped)
@@ -75,6 +75,19 @@ class EscMracSettings:
     adapt: bool = True  # False: fixed law with ǎ = â(0) + dither
     pd_kp: tuple = (0.0, 0.0)  # PD superposition of Sec. IV-B [N/m]
     pd_kd: tuple = (0.0, 0.0)  # [N s/m]
+    distinct_loops: bool = False  # quadrature dither for loops sharing a frequency (esc.quadrature_offsets)
+
+
+def design_beta(beta, pd_kp, pd_kd, a_hat_start) -> np.ndarray:
+    """β of the error dynamics the loop really has: the superposed PD adds K_p/a2, K_d/a2 to β0, β1
+    (K_p/a7, K_d/a7 to β4, β5), with the inertias taken from â(0) (ignored where â(0) ≤ 0)."""
+    b = np.array(beta, float)
+    for i, (kp_i, kd_i, j, (bp, bd)) in enumerate(zip(pd_kp, pd_kd, (2, 7), ((0, 1), (4, 5)))):
+        inertia = float(a_hat_start[j])
+        if inertia > 0:
+            b[bp] += kp_i / inertia
+            b[bd] += kd_i / inertia
+    return b
 
 
 class EscMracController:
@@ -89,7 +102,10 @@ class EscMracController:
         self.beta = np.array(s.beta, float)
         self.q = np.array(s.q, float)
         omega = np.array(s.omega, float)
-        phi = demodulation_phases(self.beta, self.q, omega) if s.phi is None else np.array(s.phi, float)
+        if s.phi is None:  # designed for the error dynamics with the PD (none: β alone)
+            phi = demodulation_phases(design_beta(self.beta, s.pd_kp, s.pd_kd, s.a_hat_start), self.q, omega)
+        else:
+            phi = np.array(s.phi, float)
         c = np.array(s.c, float)
         a0 = np.array(s.a_hat_start, float)
         g = np.array(s.g, float) if s.adapt else np.zeros(10)
@@ -103,7 +119,8 @@ class EscMracController:
         for name, arr in (("omega", omega), ("c", c), ("g", g), ("phi", phi), ("a_hat_start", a0)):
             if arr.shape != (10,) or not np.all(np.isfinite(arr)):
                 raise ValueError(f"controller parameter {name} must be 10 finite values, got {arr!r}")
-        self.esc = PerturbationEsc(omega, c, g, s.d, phi, a0, s.h)
+        theta = quadrature_offsets(omega) if s.distinct_loops else None
+        self.esc = PerturbationEsc(omega, c, g, s.d, phi, a0, s.h, theta)
         self.pd = PositionalPD(s.pd_kp, s.pd_kd)
         self.u_max = float(s.u_max)
         self.j_max = float(s.j_max)

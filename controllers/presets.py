@@ -104,3 +104,27 @@ def reference_prefilter(a_star, b_star) -> np.ndarray:
     positions = np.array([[1.0, 0, 0, 0], [0, 0, 1.0, 0]])
     static_gain = -positions @ np.linalg.solve(np.asarray(a_star, float), np.asarray(b_star, float))
     return np.linalg.inv(static_gain)
+
+# ---------------------------------------------------------------------------------------------
+# The device experiment (Sec. IV-B) on the ThrustTube model (escmrac.fmus.hil.device); choices
+# where the paper gives no value are in docs/choices.md ("Device experiment").
+
+#: Reference model of the experiment: "set such that the reference position states track the
+#: reference signals" (Sec. IV-B): decoupled, critically damped at 10 rad/s (static gain 1/100,
+#: removed by the reference model's prefilter).
+_WN_EXPERIMENT = 10.0
+A_STAR_EXPERIMENT = np.array(
+    [
+        [0.0, 1.0, 0.0, 0.0],
+        [-_WN_EXPERIMENT**2, -2 * _WN_EXPERIMENT, 0.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [0.0, 0.0, -_WN_EXPERIMENT**2, -2 * _WN_EXPERIMENT],
+    ]
+)
+#: β of (9) for the experiment: a double pole at −10 rad/s per direction (with ǎ2 ≈ m).
+BETA_EXPERIMENT = np.array([100.0, 20.0, 0.0, 0.0, 100.0, 20.0, 0.0, 0.0])
+#: The fixed-gain positional controller superposed on ESC-MRAC (Sec. IV-B), both directions.
+PD_KP_EXPERIMENT = (1.0e4, 1.0e4)  # N/m
+PD_KD_EXPERIMENT = (200.0, 200.0)  # N s/m
+#: â(0): the moving masses from the device data (a2, a7), nothing known about the rest.
+A_HAT_START_EXPERIMENT = np.array([0.0, 0.0, 1.8, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0])

@@ -5,14 +5,22 @@ modelDescription is complete (units, ModelStructure/Outputs dependencies, Initia
 see `escmrac.fmus.slaves.base`) and the archive is self-contained:
 
     modelDescription.xml
-    binaries/linux64/<id>.so, binaries/win64/<id>.dll   pythonfmu's Python-embedding library
+    binaries/linux64/<id>.so                            the loader (escmrac.fmus.python_loader): finds
+                                                        and starts Python, forwards to ...
+    binaries/linux64/libpythonfmu-export.so             the FMI guard (escmrac.fmus.guard: state machine,
+                                                        FMU-state tokens, refusals as fmi2Error) ...
+    binaries/linux64/libpythonfmu-export.pythonfmu.so   ... in front of pythonfmu's Python-embedding library
+    binaries/win64/<id>.dll                             pythonfmu's library for Windows
     resources/slavemodule.txt                           the slave module's name
-    resources/<slave module>.py                         the slave (unique module name)
-    resources/pythonfmu/*.py                            pythonfmu itself (the FMU needs no install)
-    resources/escmrac/...                               the project code the slave imports
+    resources/<slave>_<hash>.py                         the slave module (a stub, escmrac.fmus.bundle)
+    resources/escmrac_<hash>/...                        the project code and pythonfmu's runtime,
+                                                        under a name unique to their content
 
-so an FMU runs wherever Python with numpy is installed. Files are written atomically
-(temporary file in the target folder, then `os.replace`).
+so an FMU runs wherever Python with numpy is installed, in any host, beside any other FMU.
+Files are written atomically (temporary file in the target folder, then `os.replace`).
+
+A full build also writes the native (C) twins, FMI 2.0 and FMI 3.0, into ``native/fmi2/`` and
+``native/fmi3/`` of the same folder (`escmrac.fmus.native_build`).
 
 Other code builds FMUs with :func:`build_fmus` (the five components) or :func:`build_fmu`
 (any slave module deriving from `escmrac.fmus.slaves.base.EscmracSlave`).
@@ -23,11 +31,15 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
-import sys
 import tempfile
+import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
+
+from .bundle import make_bundle, stub_module
+from . import guard
+from .python_loader import REAL_LIBRARY, loader_binary
 
 #: FMU name -> slave module (each with a unique module name).
 FMUS: dict[str, str] = {
@@ -38,23 +50,12 @@ FMUS: dict[str, str] = {
     "EscMracController": "escmrac.fmus.slaves.escmrac_controller",
 }
 
-#: Packages bundled into every FMU: package -> which of its modules (None: all *.py).
-BUNDLED_PACKAGES: dict[str, tuple[str, ...] | None] = {
-    "escmrac": ("__init__",),
-    "escmrac.controllers": None,
-    "escmrac.fmus": ("__init__",),
-    "escmrac.fmus.models": None,
-    # modelica_ode too: pythonfmu puts the first FMU's resources first on sys.path, so every FMU
-    # in a process imports the bundle of the first one loaded.
-    "escmrac.fmus.slaves": ("__init__", "base", "modelica_ode"),
-}
-
 DEFAULT_OUTPUT = Path("build") / "fmus"
 
 
 def slave_class(module_name: str):
     """The one EscmracSlave subclass defined in `module_name`."""
-    from escmrac.fmus.slaves.base import EscmracSlave
+    from .slaves.base import EscmracSlave
 
     module = importlib.import_module(module_name)
     classes = [obj for obj in vars(module).values()
@@ -73,26 +74,9 @@ def model_description(cls) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True) + b"\n"
 
 
-def _bundle_files() -> list[tuple[Path, str]]:
-    """(source file, archive name under resources/) for the project code and pythonfmu."""
-    import pythonfmu
-
-    files = []
-    for package, modules in BUNDLED_PACKAGES.items():
-        folder = Path(importlib.import_module(package).__file__).parent
-        names = sorted(p.stem for p in folder.glob("*.py")) if modules is None else modules
-        prefix = package.replace(".", "/")
-        for name in names:
-            src = folder / f"{name}.py"
-            if not src.is_file():
-                raise OSError(f"{src}: bundled module missing")
-            files.append((src, f"{prefix}/{name}.py"))
-    pfmu = Path(pythonfmu.__file__).parent
-    files += [(p, f"pythonfmu/{p.name}") for p in sorted(pfmu.glob("*.py"))]
-    return files
-
-
 def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
+    """(pythonfmu library, archive name): linux64 keeps it under its own name behind the loader
+    (:mod:`escmrac.fmus.python_loader`), the other platforms as ``<id>`` (their builds link Python)."""
     import pythonfmu
 
     root = Path(pythonfmu.__file__).parent / "resources" / "binaries"
@@ -100,19 +84,35 @@ def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     for lib in sorted(root.rglob("*")):
         if lib.suffix in (".so", ".dll", ".dylib"):
             platform = lib.parent.relative_to(root).as_posix()
+            if platform == "linux64":  # the loader finds REAL_LIBRARY: the guard, pythonfmu's beside it
+                out.append((lib, f"binaries/{platform}/{guard.real_name(REAL_LIBRARY)}"))
+                continue
             out.append((lib, f"binaries/{platform}/{model_identifier}{lib.suffix}"))
     if not out:
         raise OSError(f"{root}: no pythonfmu binaries found")
     return out
 
 
-def _write_atomic(dest: Path, write) -> None:
-    """Call write(tmp_path) then move the result over dest in one step."""
+def ordinary_mode() -> int:
+    """The mode of an ordinary new file: 0666 less the umask (mkstemp's files are 0600)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return 0o666 & ~mask
+
+
+def write_atomic(dest: Path, write, suffix: str = ".tmp") -> None:
+    """Call write(tmp_path) then move the result over dest in one step (write raising leaves dest
+    untouched and removes the temporary file). The FMU build, the .ssp writer and swap use it.
+
+    The file gets the permissions of an ordinary new file (0666 less the umask: 0644 usually),
+    not mkstemp's 0600.
+    """
     dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix, dir=dest.parent)
     os.close(fd)
     try:
         write(Path(tmp))
+        os.chmod(tmp, ordinary_mode())
         os.replace(tmp, dest)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -127,70 +127,61 @@ def build_fmu(module_name: str, output_dir: str | os.PathLike = DEFAULT_OUTPUT,
     """
     module, cls = slave_class(module_name)
     identifier = cls.model_identifier or cls.__name__
-    script = Path(module.__file__)
-    slave_name = module_name.rsplit(".", 1)[-1]  # the FMU imports it as a top-level module
     xml = model_description(cls)
-    entries = [(script, f"resources/{slave_name}.py")]
-    entries += [(src, f"resources/{arc}") for src, arc in _bundle_files()]
-    entries += [(Path(src), f"resources/{arc}") for arc, src in (extra_resources or {}).items()]
+    bundle = make_bundle(module_name, Path(module.__file__))
+    slave_name, stub = stub_module(bundle, cls.__name__, identifier)  # pythonfmu imports it by this name
+    generated = {f"resources/{slave_name}.py": stub.encode("utf-8")}
+    generated.update({f"resources/{arc}": data for arc, data in bundle.files.items()})
+    entries = [(Path(src), f"resources/{arc}") for arc, src in (extra_resources or {}).items()]
     entries += _binaries(identifier)
+    loader = loader_binary()
+    guarded = guard.guard_binary()
     dest = Path(output_dir) / f"{identifier}.fmu"
 
     def write(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             zf.writestr("resources/slavemodule.txt", slave_name)
+            info = zipfile.ZipInfo(f"binaries/linux64/{identifier}.so", time.localtime()[:6])
+            info.external_attr = 0o755 << 16  # rwxr-xr-x when extracted with permissions
+            zf.writestr(info, loader, zipfile.ZIP_DEFLATED)
+            info = zipfile.ZipInfo(f"binaries/linux64/{REAL_LIBRARY}", time.localtime()[:6])
+            info.external_attr = 0o755 << 16
+            zf.writestr(info, guarded, zipfile.ZIP_DEFLATED)
+            for arc, data in generated.items():
+                zf.writestr(arc, data)
             for src, arc in entries:
                 zf.write(src, arc)
 
-    _write_atomic(dest, write)
+    write_atomic(dest, write)
     return dest
 
 
-def build_fmus(output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None) -> dict[str, Path]:
-    """Build the five component FMUs (or those in `names`); returns {FMU name: path}."""
+def build_fmus(output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None,
+               native: bool | None = None) -> dict[str, Path]:
+    """Build the five component FMUs (or those in `names`); returns {FMU name: path}.
+
+    With ``native`` (default: when every FMU is built) the native twins are written beside them
+    (`escmrac.fmus.native_build`): ``output_dir/native/fmi2/<Name>.fmu`` and
+    ``output_dir/native/fmi3/<Name>.fmu``; :func:`native_fmu_paths` lists them.
+    """
+    build_native = names is None if native is None else native
     names = list(FMUS) if names is None else list(names)
     unknown = [n for n in names if n not in FMUS]
     if unknown:
         raise ValueError(f"unknown FMU(s) {unknown}; known: {', '.join(FMUS)}")
-    return {name: build_fmu(FMUS[name], output_dir) for name in names}
+    built = {name: build_fmu(FMUS[name], output_dir) for name in names}
+    if build_native:
+        from .native_build import build_native_fmus
+        from .native_codegen import MODELS
+
+        twins = [n for n in MODELS if n in names or names == list(FMUS)]
+        if twins:
+            build_native_fmus(output_dir, twins)
+    return built
 
 
-def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("build", help="write the FMUs and pack the SSP systems",
-                              description="Write ReferenceSignal, ReferenceModel, Plant, "
-                              "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs; "
-                              "without --only also the variant FMUs (unilateral contact, ThrustTubeAdapter, "
-                              "Modelica Plant and ContactEnvironment when pymoca is installed) and the "
-                              "systems as .ssp archives (build/ssp/ by default, OUTPUT/ssp/ with --output).")
-    p.add_argument("--output", "-o", type=Path, default=DEFAULT_OUTPUT,
-                   help=f"output folder (default: {DEFAULT_OUTPUT})")
-    p.add_argument("--only", nargs="+", metavar="NAME", choices=list(FMUS),
-                   help="build only these FMUs")
-    p.set_defaults(func=_run)
-
-
-def _run(args) -> int:
-    if args.output.exists() and not args.output.is_dir():
-        raise ValueError(f"{args.output}: output exists and is not a folder")
-    for name, path in build_fmus(args.output, args.only).items():
-        print(f"{name}: {path}")
-    if not args.only:  # pack the SSP systems from these FMUs (escmrac.masters.ssp_write)
-        from escmrac.masters.ssp_write import build_all_ssp
-
-        ssp_dir = DEFAULT_OUTPUT.parent / "ssp" if args.output == DEFAULT_OUTPUT else args.output / "ssp"
-        for name, path in build_all_ssp(args.output, ssp_dir).items():
-            print(f"{name}.ssp: {path}")
-        from escmrac.masters.thrusttube_emulator import build_hil_ssp  # ThrustTubeAdapter + HIL system
-
-        print(f"engraving_hil.ssp: {build_hil_ssp(args.output, ssp_dir / 'engraving_hil.ssp')}")
-        from escmrac.fmus.modelica_build import build_for_cli  # Plant, ContactEnvironment from Modelica
-
-        build_for_cli(args.output, ssp_dir)
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    from escmrac.cli import main
-
-    sys.exit(main(["build", *sys.argv[1:]]))
+def native_fmu_paths(output_dir: str | os.PathLike = DEFAULT_OUTPUT) -> dict[str, Path]:
+    """{"native/fmi<v>/<Name>": path} of the native FMUs :func:`build_fmus` wrote into output_dir."""
+    root = Path(output_dir) / "native"
+    return {p.relative_to(root.parent).with_suffix("").as_posix(): p for p in sorted(root.glob("fmi[23]/*.fmu"))}

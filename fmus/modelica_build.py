@@ -43,7 +43,6 @@ import math
 import os
 import random
 import re
-import shutil
 import sys
 import tempfile
 from dataclasses import dataclass, field
@@ -101,7 +100,7 @@ class OdeModel:
     initial_dependencies: dict[str, list[str]] = field(default_factory=dict)  # inputs + parameters
 
 
-def _import_compiler():
+def require_compiler():
     try:
         import casadi as ca
         from pymoca import parser
@@ -141,7 +140,7 @@ def _numeric(value, shape, what: str, src: str):
 
 def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     """Flatten ``model`` from ``mo_file`` (and the ``.mo`` files beside it) and make it explicit."""
-    ca, parser, generate_model = _import_compiler()
+    ca, parser, generate_model = require_compiler()
     mo_file = Path(mo_file)
     src = str(mo_file)
     if not mo_file.is_file():
@@ -523,9 +522,9 @@ class {cls}(ModelicaOdeSlave):
 
 def slave_script(ode: OdeModel, identifier: str, solver_step: float = DEFAULT_SOLVER_STEP) -> str:
     """The pythonfmu slave script (module source) of one Modelica model."""
-    from escmrac import __version__
+    from .. import __version__
 
-    from escmrac.fmus.slaves.base import UNITS
+    from .slaves.base import UNITS
 
     for var in ode.parameters + ode.inputs + ode.outputs:
         if var.unit is not None and var.unit not in UNITS:
@@ -572,7 +571,7 @@ def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str |
     (through :func:`escmrac.fmus.build.build_fmu`) and, for the record, the ``.mo`` source
     under ``resources/modelica/``.
     """
-    from escmrac.fmus import build as fmu_build
+    from . import build as fmu_build
 
     identifier = identifier or model + FMU_SUFFIX
     if not re.fullmatch(r"[A-Za-z_]\w*", identifier):
@@ -603,65 +602,6 @@ def build_modelica_fmus(output_dir: str | os.PathLike, solver_step: float = DEFA
         identifier = model + FMU_SUFFIX
         out[identifier] = build_modelica_fmu(MODELICA_DIR / filename, model, output_dir, identifier, solver_step)
     return out
-
-
-# ------------------------------------------------------------------------------------------
-# The system with the Modelica components: ssp/engraving_modelica.ssd
-# ------------------------------------------------------------------------------------------
-MODELICA_SYSTEM = "engraving_modelica"
-
-
-def modelica_ssd() -> bytes:
-    """``engraving.ssd`` with Plant and ContactEnvironment taken from the Modelica FMUs.
-
-    An SSP edit only: the component names, connectors, connections, parameter bindings and the
-    default experiment are those of ``engraving.ssd``; two ``source`` attributes change.
-    """
-    from lxml import etree
-
-    from escmrac.masters import ssp_write
-    from escmrac.masters.ssp import NS
-
-    root = etree.fromstring(ssp_write.ssd_document("engraving"))
-    root.set("name", MODELICA_SYSTEM)
-    root.set("generationTool", "escmrac.fmus.modelica_build")
-    system = root.find("ssd:System", NS)
-    system.set("name", MODELICA_SYSTEM)
-    system.set("description", "The engraving task with the Plant and the ContactEnvironment compiled from "
-               "Modelica (fmus/modelica/*.mo, escmrac.fmus.modelica_build): an SSP edit only.")
-    for model, _ in PROJECT_MODELS:
-        comp = system.find(f"ssd:Elements/ssd:Component[@name='{model}']", NS)
-        comp.set("source", f"resources/{model}{FMU_SUFFIX}.fmu")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8", pretty_print=True)
-
-
-def modelica_ssd_path() -> Path:
-    from escmrac.masters.ssp_write import SYSTEM_DIR
-
-    return SYSTEM_DIR / f"{MODELICA_SYSTEM}.ssd"
-
-
-def build_modelica_ssp(fmu_dir: str | os.PathLike, output_path: str | os.PathLike) -> Path:
-    """Pack ``ssp/engraving_modelica.ssd`` with the FMUs of ``fmu_dir`` (Python and Modelica ones)."""
-    from escmrac.masters.ssp_write import build_ssp
-
-    return build_ssp(fmu_dir, output_path, modelica_ssd_path())
-
-
-def build_for_cli(fmu_dir: str | os.PathLike, ssp_dir: str | os.PathLike) -> None:
-    """`escmrac build`: the Modelica FMUs into ``fmu_dir`` and ``engraving_modelica.ssp`` into ``ssp_dir``.
-
-    Skipped, with one line saying why, where the Modelica compiler is not installed.
-    """
-    try:
-        _import_compiler()
-    except ModelicaBuildError as exc:
-        print(f"Modelica FMUs skipped: {exc}")
-        return
-    for identifier, path in build_modelica_fmus(fmu_dir).items():
-        print(f"{identifier}: {path}")
-    path = build_modelica_ssp(fmu_dir, Path(ssp_dir) / f"{MODELICA_SYSTEM}.ssp")
-    print(f"{MODELICA_SYSTEM}.ssp: {path}")
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -9,14 +9,20 @@ import pytest
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
-    """{FMU name: path}: the five components (escmrac.fmus.build.build_fmus) and the variant FMUs."""
-    from escmrac.fmus.build import build_fmus
-    from escmrac.masters.ssp_write import build_variant_fmus
+    """{FMU name: path}: the five components (escmrac.fmus.build.build_fmus) and the variant FMUs.
 
-    out = tmp_path_factory.mktemp("fmus")
-    fmus = dict(build_fmus(out))
-    fmus.update(build_variant_fmus(out))
-    return fmus
+    Built once per source tree (tests/fmu_build_cache.py: a fresh copy for each session).
+    """
+    from escmrac.fmus.build import build_fmus
+    from escmrac.masters.structure.writer import VARIANT_FMUS, build_variant_fmus
+    from fmu_build_cache import cached_build
+
+    def build(out: Path) -> dict[str, Path]:
+        return {**build_fmus(out), **build_variant_fmus(out)}
+
+    # the variants' modules are in fmus/ (in the key); their list is the recipe
+    return cached_build(f"conftest built_fmus: build_fmus + variants {VARIANT_FMUS!r}", build,
+                        tmp_path_factory.mktemp("fmus"))
 
 
 @pytest.fixture(scope="session")
@@ -27,8 +33,8 @@ def fmu_dir(built_fmus) -> Path:
 
 @pytest.fixture(scope="session")
 def built_ssp(fmu_dir, tmp_path_factory) -> Path:
-    """``engraving.ssp`` packed from :func:`built_fmus` (escmrac.masters.ssp_write.build_ssp)."""
-    from escmrac.masters.ssp_write import build_ssp
+    """``engraving.ssp`` packed from :func:`built_fmus` (escmrac.masters.structure.writer.build_ssp)."""
+    from escmrac.masters.structure.writer import build_ssp
 
     return build_ssp(fmu_dir, tmp_path_factory.mktemp("ssp") / "engraving.ssp")
 
@@ -36,10 +42,33 @@ def built_ssp(fmu_dir, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def built_ssp_unilateral(fmu_dir, tmp_path_factory) -> Path:
     """``engraving_unilateral.ssp``: the same system with the unilateral contact environment."""
-    from escmrac.masters.ssp_write import SYSTEM_DIR, build_ssp
+    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
 
     out = tmp_path_factory.mktemp("ssp") / "engraving_unilateral.ssp"
     return build_ssp(fmu_dir, out, SYSTEM_DIR / "engraving_unilateral.ssd")
+
+
+@pytest.fixture(scope="session")
+def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
+    """{identifier: path}: PlantModelica and ContactEnvironmentModelica
+    (escmrac.fmus.modelica_build.build_modelica_fmus), built once per source tree (~4 s a build;
+    tests/fmu_build_cache.py: a fresh copy for each session)."""
+    pytest.importorskip("pymoca")
+    pytest.importorskip("casadi")
+    from escmrac.fmus import modelica_build as mb
+    from fmu_build_cache import cached_build
+
+    return cached_build("conftest modelica_fmus: build_modelica_fmus", mb.build_modelica_fmus,
+                        tmp_path_factory.mktemp("modelica_fmus"))
+
+
+def copy_fmus(paths, folder: Path) -> dict[str, Path]:
+    """Copies of the FMU files ``paths`` in ``folder`` (made if missing): {file stem: copy}. For
+    tests that need the session's FMUs side by side in one folder of their own."""
+    import shutil
+
+    folder.mkdir(parents=True, exist_ok=True)
+    return {Path(p).stem: Path(shutil.copy(p, folder / Path(p).name)) for p in paths}
 
 
 @pytest.fixture
@@ -52,7 +81,7 @@ def make_system(fmu_dir, tmp_path):
     """
     import shutil
 
-    from escmrac.masters.ssp_write import SYSTEM_DIR
+    from escmrac.masters.structure.writer import SYSTEM_DIR
 
     def make(edit=None, name: str = "engraving") -> Path:
         folder = tmp_path / "system"
@@ -67,3 +96,139 @@ def make_system(fmu_dir, tmp_path):
         return ssd
 
     return make
+
+
+@pytest.fixture(scope="session")
+def native_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
+    """{(name, FMI version): path}: the native FMUs (escmrac.fmus.native_build), built once per session.
+
+    The binaries come from the build's cache (keyed by the hash of their sources), so an
+    unchanged tree only re-zips them.
+    """
+    from escmrac.fmus.native_build import build_native_fmus
+
+    return build_native_fmus(tmp_path_factory.mktemp("native"))
+
+
+@pytest.fixture(scope="session")
+def built_native_ssp(native_fmus, tmp_path_factory) -> dict[int, Path]:
+    """{FMI version: archive}: ``engraving_native.ssp`` (2) and ``engraving_native_fmi3.ssp`` (3),
+    packed from :func:`native_fmus` (escmrac.masters.structure.writer.build_native_ssp)."""
+    from escmrac.masters.structure.writer import NATIVE_SYSTEMS, build_native_ssp
+
+    root = next(iter(native_fmus.values())).parents[2]  # <root>/native/fmi<v>/<Name>.fmu
+    built = build_native_ssp(root, tmp_path_factory.mktemp("native-ssp"))
+    return {v: built[name] for v, name in NATIVE_SYSTEMS.items()}
+
+
+def _pinned(package: str) -> str:
+    """``package`` with the version specifier pyproject.toml gives it (e.g. ``fmpy==0.3.32``)."""
+    import re
+    import tomllib
+
+    project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
+    for spec in project["dependencies"]:
+        if re.match(rf"{package}\b(?![-\w])", spec):
+            return spec.split(";")[0].strip()
+    raise LookupError(f"pyproject.toml: no dependency {package}")
+
+
+@pytest.fixture(scope="session")
+def minimal_python(tmp_path_factory) -> Path:
+    """The python of a fresh virtual environment with only numpy and fmpy (pyproject's versions):
+    what an FMU user has. Shared by the tests that run FMUs in a child process of their own."""
+    import subprocess
+    import venv
+
+    env_dir = tmp_path_factory.mktemp("minimal-venv")
+    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
+    python = env_dir / "bin" / "python"
+    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
+                          _pinned("numpy"), _pinned("fmpy")], capture_output=True, text=True, timeout=900)
+    assert pip.returncode == 0, pip.stderr[-3000:]
+    return python
+
+
+_FMPY_PRINT_LOGGER = []  # fmpy's printLogMessage as a C callback, alive for the whole session
+
+
+@pytest.fixture(autouse=True)
+def _fmpy_default_logger_alive():
+    """After each test, point fmpy's logger proxy back at fmpy's own printLogMessage.
+
+    fmpy.logging.addLoggerProxy keeps one process-wide logger: every instance made with fmpy's
+    default callbacks forwards its messages to the logger registered last (by fmpy.simulate_fmu,
+    the master's slaves, a test's own callbacks). Once that one is freed, the next message of any
+    default-callback instance jumps into freed memory: a segfault in some later test.
+    """
+    yield
+    import ctypes
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, printLogMessage
+    from fmpy.logging import addLoggerProxy
+
+    if not _FMPY_PRINT_LOGGER:
+        _FMPY_PRINT_LOGGER.append(fmi2CallbackLoggerTYPE(printLogMessage))
+    callbacks = fmi2CallbackFunctions()  # addLoggerProxy takes its logger, then points it at the proxy
+    callbacks.logger = _FMPY_PRINT_LOGGER[0]
+    addLoggerProxy(ctypes.byref(callbacks))
+
+
+@pytest.fixture(scope="session")
+def monolithic_run():
+    """``monolithic_run(name)``: a 20 s, 1 ms monolithic run of the default scenario, computed once.
+
+    ``"mimo"`` (defaults), ``"siso"`` (``mimo=False``), ``"fixed"`` (law (8)-(9) with ǎ = a, no
+    dither, no adaptation). Each costs ~4 s, and several test files compare against the same runs.
+    Treat the returned Trajectory as read-only.
+    """
+    import functools
+
+    import numpy as np
+
+    from escmrac.controllers import presets
+    from escmrac.controllers.escmrac import EscMracSettings
+    from escmrac.masters.monolithic import Scenario, simulate
+
+    settings = {
+        "mimo": lambda: EscMracSettings(),
+        "siso": lambda: EscMracSettings(mimo=False),
+        "fixed": lambda: EscMracSettings(adapt=False, c=np.zeros(10), a_hat_start=presets.A_TRUE.copy()),
+    }
+
+    @functools.cache
+    def run(name: str):
+        return simulate(Scenario(stop_time=20.0, step_size=1e-3, controller=settings[name]()))
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def gauss_seidel_run(built_ssp):
+    """``gauss_seidel_run(parameter_set)``: the master's 20 s Gauss-Seidel run of engraving.ssp, once.
+
+    Records Plant.x1, Plant.x2, EscMracController.u1 and EscMracController.J.
+    """
+    import functools
+
+    from escmrac.masters.cosim.execution import run_ssp
+
+    @functools.cache
+    def run(parameter_set: str):
+        return run_ssp(built_ssp, parameter_set, stop_time=20.0,
+                       record=["Plant.x1", "Plant.x2", "EscMracController.u1", "EscMracController.J"])
+
+    return run
+
+
+@pytest.fixture(scope="session")
+def sweep_client():
+    """A Dask client on one LocalCluster of 2 single-thread worker processes, shared by the sweep
+    tests that call run_sweep(..., client=...) (a cluster costs seconds to start). Tests that kill
+    workers or test the worker count start their own."""
+    from escmrac.masters.sweep.runner import start_client
+
+    client, cluster = start_client(None, 2)
+    yield client
+    client.close()
+    cluster.close()

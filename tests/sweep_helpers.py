@@ -1,4 +1,4 @@
-"""Shared by the sweep tests: independent metric formulas (escmrac.masters.metrics + numpy) for a
+"""Shared by the sweep tests: independent metric formulas (plain numpy, not escmrac's metrics module) for a
 trajectory run alone, and the comparison of a results row against them."""
 
 from __future__ import annotations
@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from escmrac import cli
-from escmrac.masters import metrics as base_metrics
 from escmrac.masters.monolithic import Scenario, simulate
-from escmrac.masters.sweep import RECORD
+from escmrac.masters.sweep.runner import RECORD
 
 LAST = 0.25  # s: the "late" window of the test specs
 
@@ -32,18 +31,23 @@ def fault_spec(folder, stop_time, k_values=(1.0, 2.0, 3.0, 4.0), invalid=True):
 
 
 def independent_metrics(time, state, ref_state, u_steps, j_steps) -> dict:
-    """Metrics of one run from the lead's metric functions; u, J of the steps k = 0..N-1."""
-    e = base_metrics.position_errors(state, ref_state)
-    start = time[-1] - LAST - 1e-9
+    """Metrics of one run written out in numpy (not escmrac's metrics module); u, J of steps k = 0..N-1.
+
+    |e| = sqrt(e1² + e2²) with e_i = x_i − x_i*; "late" = the last LAST seconds; RMS over samples.
+    """
+    time, state, ref_state = np.asarray(time), np.asarray(state), np.asarray(ref_state)
+    e1, e2 = state[:, 0] - ref_state[:, 0], state[:, 2] - ref_state[:, 2]
+    late = time >= time[-1] - LAST - 1e-9
+    u = np.asarray(u_steps)
     return {
-        "rms_e_late": base_metrics.rms_error(time, e, start=start),
-        "rms_e1_late": base_metrics.rms_error(time, e[:, [0]], start=start),
-        "rms_e2_late": base_metrics.rms_error(time, e[:, [1]], start=start),
-        "peak_e_all": base_metrics.peak_error(time, e),
-        "rms_e_all": base_metrics.rms_error(time, e),
+        "rms_e_late": float(np.sqrt(np.mean((e1 ** 2 + e2 ** 2)[late]))),
+        "rms_e1_late": float(np.sqrt(np.mean(e1[late] ** 2))),
+        "rms_e2_late": float(np.sqrt(np.mean(e2[late] ** 2))),
+        "peak_e_all": float(np.sqrt(np.max(e1 ** 2 + e2 ** 2))),
+        "rms_e_all": float(np.sqrt(np.mean(e1 ** 2 + e2 ** 2))),
         "final_J": float(j_steps[-1]),
-        "u_rms_1": float(np.sqrt(np.mean(np.asarray(u_steps)[:, 0] ** 2))),
-        "u_rms_2": float(np.sqrt(np.mean(np.asarray(u_steps)[:, 1] ** 2))),
+        "u_rms_1": float(np.sqrt(np.mean(u[:, 0] ** 2))),
+        "u_rms_2": float(np.sqrt(np.mean(u[:, 1] ** 2))),
     }
 
 

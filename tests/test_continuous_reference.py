@@ -48,11 +48,12 @@ def continuous_closed_loop(t_eval):
 
 
 @pytest.mark.slow
-def test_sampled_loop_converges_to_the_continuous_solution():
-    sampled = {}
-    for h in (1e-3, 5e-4):
-        tr = simulate(Scenario(stop_time=STOP, step_size=h, controller=EscMracSettings()))
-        sampled[h] = (tr.time, tr.error[:, [0, 2]])
+def test_sampled_loop_converges_to_the_continuous_solution(monolithic_run):
+    tr = monolithic_run("mimo")  # the shared 20 s, 1 ms run (conftest)
+    assert tr.time[-1] == STOP
+    sampled = {1e-3: (tr.time, tr.error[:, [0, 2]])}
+    tr = simulate(Scenario(stop_time=STOP, step_size=5e-4, controller=EscMracSettings()))
+    sampled[5e-4] = (tr.time, tr.error[:, [0, 2]])
     t_common = sampled[1e-3][0]
     exact = continuous_closed_loop(t_common)
     peak = np.max(np.abs(exact))

@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import ast
+import os
+import re
+import stat
 import sys
 import zipfile
 
@@ -40,7 +43,7 @@ PARAMETERS = {
     "EscMracController": (["mimo"] + [f"{p}[{j}]" for p in ("omega", "c", "g", "d", "phi", "a_hat_start")
                                       for j in range(10)]
                           + [f"beta[{i}]" for i in range(8)] + [f"q[{k}]" for k in range(1, 5)]
-                          + ["auto_phi", "u_max", "j_max", "a_hat_max", "adapt"]
+                          + ["auto_phi", "distinct_loops", "u_max", "j_max", "a_hat_max", "adapt"]
                           + [f"pd_kp[{i}]" for i in (1, 2)] + [f"pd_kd[{i}]" for i in (1, 2)]),
 }
 FEEDTHROUGH = {"ContactEnvironment", "EscMracController"}
@@ -138,33 +141,42 @@ def test_default_parameters_are_the_presets(descriptions):
     for sym, value in (("omega", presets.OMEGA_SIMULATION), ("c", presets.C_SIMULATION), ("g", presets.G_DEFAULT),
                        ("d", presets.D_DEFAULT), ("a_hat_start", presets.A_HAT_START_DEFAULT)):
         assert np.array_equal(num(ct, [f"{sym}[{j}]" for j in range(10)]), value)
+    # the designed phases, rounded to 1e-12 rad so that every machine writes the same start values
     phi = demodulation_phases(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION)
-    assert np.array_equal(num(ct, [f"phi[{j}]" for j in range(10)]), phi)
+    starts = num(ct, [f"phi[{j}]" for j in range(10)])
+    assert np.max(np.abs(starts - phi)) <= 5e-13 and np.array_equal(starts, np.round(starts, 12))
     assert np.array_equal(num(ct, [f"beta[{i}]" for i in range(8)]), presets.BETA_DEFAULT)
     assert np.array_equal(num(ct, [f"q[{k}]" for k in range(1, 5)]), presets.Q_DEFAULT)
     assert float(ct["u_max"]) == np.inf  # written as xs:double "INF"
 
 
 def test_fmus_are_self_contained(built):
-    slave_modules = set()
+    slave_modules, packages = set(), set()
     for name, path in built.items():
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
             module = zf.read("resources/slavemodule.txt").decode().strip()
             slave_modules.add(module)
             assert f"resources/{module}.py" in names
-            assert f"binaries/linux64/{name}.so" in names
-            for needed in ("pythonfmu/fmi2slave.py", "escmrac/__init__.py", "escmrac/fmus/slaves/base.py",
-                           "escmrac/controllers/escmrac.py", "escmrac/fmus/models/linear.py"):
-                assert f"resources/{needed}" in names, needed
+            assert f"binaries/linux64/{name}.so" in names  # the loader
+            assert "binaries/linux64/libpythonfmu-export.so" in names  # what it loads
+            package = {n.split("/")[1] for n in names if n.startswith("resources/escmrac_")} - {f"{module}.py"}
+            assert len(package) == 1 and re.fullmatch(r"escmrac_[0-9a-f]{12}", next(iter(package))), package
+            package = package.pop()
+            packages.add(package)
+            assert module.endswith(package[len("escmrac"):])
+            for needed in ("_pythonfmu/fmi2slave.py", "__init__.py", "fmus/slaves/base.py",
+                           "controllers/escmrac.py", "fmus/models/linear.py"):
+                assert f"resources/{package}/{needed}" in names, needed
             # nothing bundled imports a package beyond the stdlib, numpy and the bundle itself
             for arc in (n for n in names if n.endswith(".py")):
                 for top in _imported_top_levels(zf.read(arc).decode()):
-                    assert top in _ALLOWED_IMPORTS or top == module, (arc, top)
+                    assert top in _ALLOWED_IMPORTS or top in (module, package), (arc, top)
     assert len(slave_modules) == len(built)  # unique slave module names
+    assert len(packages) == 1  # one build: one bundle, shared by its FMUs
 
 
-_ALLOWED_IMPORTS = {"numpy", "escmrac", "pythonfmu", *sys.stdlib_module_names}
+_ALLOWED_IMPORTS = {"numpy", *sys.stdlib_module_names}
 
 
 def _imported_top_levels(source: str) -> set[str]:
@@ -197,3 +209,13 @@ def test_build_command_rejects_a_file_as_output(tmp_path, capsys):
     assert cli.main(["build", "--output", str(target)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "not_a_folder" in err[0] and "not a folder" in err[0]
+
+
+def test_fmu_and_ssp_files_get_ordinary_permissions(built, tmp_path):
+    from escmrac.masters.structure.writer import build_ssp
+
+    mask = os.umask(0o022)
+    os.umask(mask)
+    ssp = build_ssp(next(iter(built.values())).parent, tmp_path / "engraving.ssp")
+    for path in [*built.values(), ssp]:  # mkstemp's 0600 would keep other users (and their tools) out
+        assert stat.S_IMODE(path.stat().st_mode) == 0o666 & ~mask, path

@@ -12,7 +12,6 @@ import pytest
 from fmpy import read_model_description
 
 from escmrac.controllers.escmrac import EscMracController, EscMracSettings
-from escmrac.fmus.build import build_fmus
 from escmrac.fmus.models.environment import LinearContact
 from escmrac.fmus.models.plant import ImpedancePlant
 from escmrac.fmus.models.reference import EngravingDemonstration, ReferenceModel
@@ -22,8 +21,9 @@ TOL = 1e-12
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("fmus"))
+def fmus(built_fmus):
+    """The session's build (read only here; was a second build of the same five FMUs)."""
+    return built_fmus
 
 
 def run_libcosim(fmus, instances, connections, initial, stop, read):

@@ -8,7 +8,6 @@ Gauss-Seidel loop ordered by declared feedthrough must reproduce `monolithic.sim
 from __future__ import annotations
 
 import shutil
-from ctypes import byref
 
 import numpy as np
 import pytest
@@ -18,7 +17,6 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from escmrac.controllers import presets
 from escmrac.controllers.escmrac import EscMracController, EscMracSettings
-from escmrac.fmus.build import build_fmus
 from escmrac.fmus.models.environment import LinearContact
 from escmrac.fmus.models.plant import ImpedancePlant
 from escmrac.fmus.models.reference import CsvDemonstration, EngravingDemonstration, ReferenceModel
@@ -43,16 +41,18 @@ class Fmu:
         callbacks = None
         if logging:
             from fmpy.fmi2 import calloc, free
-            from fmpy.logging import addLoggerProxy
 
+            # Not fmpy's logger proxy (fmpy.logging.addLoggerProxy): it has one process-wide slot,
+            # which every default-callback instance forwards to; once the logger registered there
+            # is freed, the next message of any such instance jumps into freed memory (a segfault
+            # in a later test). The message is a format without arguments here ('%%' is '%').
             def log(_env, _name, status, _category, message):
-                self.messages.append((status, message.decode()))
+                self.messages.append((status, message.decode().replace("%%", "%")))
 
             callbacks = fmi2CallbackFunctions()
             callbacks.logger = fmi2CallbackLoggerTYPE(log)
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-            addLoggerProxy(byref(callbacks))
             self._callbacks = callbacks  # keep alive
         self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
                                modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
@@ -85,8 +85,9 @@ class Fmu:
 
 
 @pytest.fixture(scope="module")
-def fmus(tmp_path_factory):
-    return build_fmus(tmp_path_factory.mktemp("fmus"))
+def fmus(built_fmus):
+    """The session's build (read only here; was a second build of the same five FMUs)."""
+    return built_fmus
 
 
 @pytest.fixture
@@ -122,9 +123,14 @@ def test_reference_signal_csv(open_fmu, tmp_path):
     demo = CsvDemonstration(csv)
     assert np.array_equal(f.get(["r1", "r2"]), demo(0.0))
     f.slave.exitInitializationMode()
+    got = {}
     for k in range(30):
         f.slave.doStep(k * H, H)
-        assert np.abs(f.get(["r1", "r2"]) - demo((k + 1) * H)).max() <= TOL
+        got[k + 1] = f.get(["r1", "r2"])
+        assert np.abs(got[k + 1] - demo((k + 1) * H)).max() <= TOL
+    # by hand from the three samples: t = 5 ms, 15 ms between samples; 25 ms after the last
+    for k, want in ((5, [0.0005, 0.001]), (15, [0.00125, 0.0015]), (25, [0.0015, 0.001])):
+        assert got[k] == pytest.approx(want, rel=1e-9), k
 
 
 def test_reference_model_reproduces_eq5(open_fmu):

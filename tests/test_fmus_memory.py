@@ -92,7 +92,7 @@ def fatal(call, *args):
     try:
         call(*args)
     except FMICallException as exc:
-        assert exc.status == 4, exc
+        assert exc.status in (3, 4), exc  # a harmless refusal is fmi2Error (the FMI guard), else fatal
         return 1
     raise AssertionError(f"{call.__name__}: no fmi2Fatal")
 
@@ -150,7 +150,7 @@ for path in paths:
         counts.append(sys.getrefcount(sys.modules[module].__dict__))
     live = sum(1 for o in gc.get_objects() if type(o).__module__ == module and hasattr(o, "instance_name"))
     out[ident] = {"namespace_refcounts": counts, "live_instances": live, "fatals": fatals}
-out["fatal_messages"] = [m for s, m in log if s == 4]
+out["fatal_messages"] = [m for s, m in log if s in (3, 4)]
 print(json.dumps(out))
 '''
 
@@ -198,18 +198,15 @@ def test_every_fmi_operation_in_a_loop_leaves_the_heap_intact(thin_fmu, built_fm
     result = _run_driver(tmp_path, [thin_fmu] + [built_fmus[n] for n in names], rounds)
     _check(result, ["MemToy", *names], rounds, constant={"MemToy"})
     messages = result["fatal_messages"]
-    # the importer still gets fmi2Fatal with the reason, and what the slave logged before raising
-    assert any("FmuFatalError" in m and "are not all Real variables" in m for m in messages)
+    # the importer gets the reason (fmi2Error for a refusal, fmi2Fatal for a raising doStep) and
+    # what the slave logged before raising
+    assert any("are not all Real variables" in m for m in messages)
     assert any("serialized FMU state does not decode" in m for m in messages)
     assert any("RuntimeError: negative input" in m and "logged before: about to fail" in m for m in messages)
 
 
-def test_modelica_slaves_survive_many_instantiations(tmp_path):
-    pytest.importorskip("pymoca")
-    pytest.importorskip("casadi")
-    from escmrac.fmus import modelica_build as mb
-
-    fmus = mb.build_modelica_fmus(tmp_path / "fmus")
+def test_modelica_slaves_survive_many_instantiations(modelica_fmus, tmp_path):
+    fmus = modelica_fmus
     rounds = 10  # their namespaces held 5 references: freed at the 5th instantiation before the fix
     result = _run_driver(tmp_path, list(fmus.values()), rounds)
     _check(result, list(fmus), rounds, constant=set(fmus))
@@ -253,12 +250,14 @@ def test_the_loop_and_the_process_exit_are_free_of_invalid_accesses(thin_fmu, bu
     4 at finalizePythonInterpreter ... _dl_fini ... inside a block of size 128 free'd"."""
     script = tmp_path / "driver.py"
     script.write_text(DRIVER)
-    exe = Path(sys.executable).resolve()  # the interpreter itself, not a wrapper script
-    proc = subprocess.run(["valgrind", "--tool=memcheck", "--error-limit=no", "--num-callers=30", str(exe),
+    # sys.executable as it is: in a venv it is a link whose location tells Python the venv (its
+    # resolved target would run without the venv's packages)
+    proc = subprocess.run(["valgrind", "--tool=memcheck", "--error-limit=no", "--num-callers=30", sys.executable,
                            str(script), "2", str(thin_fmu), str(built_fmus["ContactEnvironment"])],
                           capture_output=True, text=True, timeout=1200,
                           env={**os.environ, "PYTHONMALLOC": "malloc"})
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    own_lines = [line for line in proc.stderr.splitlines() if not re.match(r"==\d+==", line)]
+    assert proc.returncode == 0, "\n".join(own_lines[-30:])  # the driver's own error, not valgrind's noise
     _check(json.loads(proc.stdout.strip().splitlines()[-1]), ["MemToy", "ContactEnvironment"], 2, {"MemToy"})
     ours = [b for b in _valgrind_errors(proc.stderr) if "dl-load.c" not in b]
     assert not ours, ours[:2]

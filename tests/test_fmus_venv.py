@@ -11,7 +11,6 @@ import os
 import subprocess
 import sys
 import textwrap
-import venv
 
 import pytest
 
@@ -58,6 +57,8 @@ DRIVER = textwrap.dedent('''
         s.freeInstance()
     mod = sys.modules.get("escmrac")
     report["escmrac_file"] = getattr(mod, "__file__", None)
+    report["bundles"] = sorted({m.__file__ for n, m in sys.modules.items()
+                                if n.startswith("escmrac_") and "." not in n and getattr(m, "__file__", None)})
     report["scipy_loaded"] = "scipy" in sys.modules
     print(json.dumps(report))
 ''')
@@ -71,21 +72,11 @@ def _run(python, script, fmu_dir, cwd, *args):
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def fresh_venv(env_dir, packages=("numpy", "fmpy")):
-    """A new virtual environment at env_dir with only `packages` from PyPI; returns its python."""
-    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
-    python = env_dir / "bin" / "python"
-    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          *packages], capture_output=True, text=True, timeout=900)
-    assert pip.returncode == 0, pip.stderr[-3000:]
-    return python
-
-
 @pytest.mark.slow
-def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(tmp_path):
+def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(minimal_python, tmp_path):
     fmu_dir = tmp_path / "fmus"
     build_fmus(fmu_dir)
-    python = fresh_venv(tmp_path / "venv")
+    python = minimal_python
     script = tmp_path / "drive.py"
     script.write_text(DRIVER)
     work = tmp_path / "work"
@@ -93,10 +84,12 @@ def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(tmp_path):
     there = _run(python, script, fmu_dir, work)
     assert there["before"] == {"escmrac": False, "scipy": False, "pythonfmu": False}
     assert there["scipy_loaded"] is False
-    assert there["escmrac_file"] and "resources" in there["escmrac_file"]  # the bundled copy
+    assert there["escmrac_file"] is None  # the FMUs ran their bundles (escmrac_<hash>), not "escmrac"
+    assert there["bundles"] and all("resources" in f for f in there["bundles"])
     assert sorted(there["outputs"]) == sorted(p.name for p in fmu_dir.glob("*.fmu"))
     here = _run(sys.executable, script, fmu_dir, work, "project")
-    assert "resources" not in here["escmrac_file"]  # this project's code, as installed
+    assert "resources" not in here["escmrac_file"]  # this project's code, as installed...
+    assert here["bundles"] and all("resources" in f for f in here["bundles"])  # ...beside the bundles
     for name, values in here["outputs"].items():
         assert len(there["outputs"][name]) == len(values)
         for a, b in zip(there["outputs"][name], values):

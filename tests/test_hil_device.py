@@ -11,16 +11,17 @@ import time
 import numpy as np
 import pytest
 
-from escmrac.fmus.models import hil_protocol as proto
-from escmrac.fmus.models.environment import UnilateralContact
-from escmrac.masters.thrusttube_emulator import DeviceParameters, EmulatorProcess, ThrustTubeDevice
+from escmrac.fmus.hil import protocol as proto
+from escmrac.fmus.hil.emulator import DeviceParameters, EmulatorProcess, ThrustTubeDevice
+from realtime_helpers import realtime_bound
 
 QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
 
 
 def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
     """m v' = F − b v (no Coulomb, out of contact): v = F/b (1 − e^{−bt/m}), x = F/b (t − m/b (1 − e^{−bt/m}))."""
-    p = DeviceParameters(mass=(2.0, 0.5), viscous=(3.0, 1.5), coulomb=(0.0, 0.0), travel=((-1, 1), (-1, 1)), **QUIET)
+    p = DeviceParameters(mass=(2.0, 0.5), viscous=(3.0, 1.5), coulomb=(0.0, 0.0), stiction=(0.0, 0.0),
+                         travel=((-1, 1), (-1, 1)), **QUIET)
     dev = ThrustTubeDevice(p)
     force = (-0.3, 0.2)  # axis 1 pulls away from the material: no contact
     dev.set_force(*force)
@@ -36,38 +37,32 @@ def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
 
 
 def test_coulomb_friction_sets_the_sliding_speed_and_holds_below_breakaway():
-    p = DeviceParameters(coulomb=(0.1, 0.1), travel=((-1, 1), (-1, 1)), **QUIET)
+    p = DeviceParameters(coulomb=(0.1, 0.1), stiction=(0.12, 0.12), travel=((-1, 1), (-1, 1)), **QUIET)
     dev = ThrustTubeDevice(p)
-    dev.set_force(-0.4, 0.05)  # axis 1 above breakaway (0.1 N), axis 2 below
+    dev.set_force(-0.4, 0.1)  # axis 1 above breakaway (0.12 N), axis 2 below
     for _ in range(3000):
         dev.advance(1e-3)
     b = p.viscous[0]
-    assert dev.v[0] == pytest.approx((-0.4 + 0.1) / b, rel=1e-3)  # F = b v + F_c sign(v)
-    creep = p.coulomb_velocity * math.atanh(0.05 / 0.1)  # tanh-smoothed stiction: a creep, not F/b
-    assert abs(dev.v[1]) < 1.01 * creep < 0.01 * 0.05 / b
+    assert dev.v[0] == pytest.approx((-0.4 + 0.1) / b, rel=1e-3)  # F = b v + F_c sign(v), v ≫ v_s
+    assert dev.v[1] == 0.0 and dev.x[1] == 0.0  # stiction: stuck, not creeping
 
 
-def test_contact_is_the_unilateral_plasticine_model():
-    """The inlined contact force equals UnilateralContact.force along a trajectory into the material."""
-    p = DeviceParameters(coulomb=(0.0, 0.0), **QUIET)
+def test_tool_pushed_into_the_plasticine_comes_to_rest_in_a_groove_and_leaves_it():
+    """Quasi-statics of the device + plasticine: pushed with F the axis stops where the contact
+    force balances F within the stiction band, the groove stays when the tool is pulled out."""
+    p = DeviceParameters(**QUIET)
     dev = ThrustTubeDevice(p)
-    contact = UnilateralContact(p.k_e, p.d_e, p.depth_scale)
-    x, v = np.zeros(2), np.zeros(2)
-    force = np.array([0.05, 0.02])
-    dev.set_force(*force)
-    h = p.substep
-    for _ in range(4000):  # reference: the same semi-implicit Euler with the model's force
-        fe = contact.force(x, v)
-        v = v + h * (force - np.array(p.viscous) * v - fe) / np.array(p.mass)
-        x = x + h * v
-        dev.advance(h)
-    assert x[0] > 1e-3  # in contact, stiffening
-    assert np.allclose(dev.x, x, rtol=1e-12, atol=0) and np.allclose(dev.v, v, rtol=1e-12, atol=0)
-    assert np.allclose(dev.contact_force(), contact.force(x, v), rtol=1e-12)
-    dev.set_force(-1.0, 0.0)
+    dev.set_force(3.0, 0.0)
+    dev.advance(20.0)  # the groove creeps (flow time constant F_y/(H v0) = 2 s) to its end
+    f1, _ = dev.contact_force()
+    assert abs(dev.v[0]) < 1e-6 and abs(3.0 - f1) <= p.stiction[0] + 1e-6
+    groove = dev.contact.plastic_depth
+    assert 0 < groove < dev.x[0]
+    dev.set_force(-3.0, 0.0)
     for _ in range(2000):
         dev.advance(1e-3)
-    assert dev.x[0] < 0 and np.all(dev.contact_force() == 0.0)  # out of the material: no force
+    assert dev.x[0] < 0 and dev.contact_force() == (0.0, 0.0)
+    assert dev.contact.plastic_depth == pytest.approx(groove, rel=1e-6)  # unloading: no more flow
 
 
 def test_sensors_are_quantised_noisy_and_seeded():
@@ -90,7 +85,7 @@ def test_sensors_are_quantised_noisy_and_seeded():
 def test_travel_end_is_a_hard_stop_with_a_limit_switch():
     p = DeviceParameters(travel=((-0.02, 0.02), (-0.001, 0.001)), **QUIET)
     dev = ThrustTubeDevice(p)
-    dev.set_force(0.0, 1.0)
+    dev.set_force(0.0, 3.0)
     for _ in range(500):
         dev.advance(1e-3)
     assert dev.x[1] == 0.001 and dev.v[1] == 0.0 and dev.limits == proto.STATUS_LIMIT_2
@@ -137,6 +132,7 @@ def watchdog_trips(log: str):
             re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)]
 
 
+@pytest.mark.realtime
 def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
     # the device program runs its watchdog at real-time priority (as a drive's firmware does);
     # without the privilege the emulator says so in its log and runs normally
@@ -152,7 +148,9 @@ def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
                 time.sleep(0.001)
             sent_last = time.monotonic()
             time.sleep(0.3)
-            s = c.send((k + 1) * 1e-3, u1=0.0)
+            # the probe ends the session (FINAL): an accepted command would arm the watchdog again,
+            # and it would trip once more if reading the log took more than 5 ms
+            s = c.send((k + 1) * 1e-3, u1=0.0, flags=proto.FLAG_FINAL)
         finally:
             c.close()
         log = emu.log()
@@ -162,13 +160,76 @@ def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
     # The last trip is the one after the commands stopped. Earlier ones come from stalls of this
     # machine (a virtual one, shared) that froze the sender for > 4 ms, and usually the emulator too.
     last, zeroed, gap = trips[-1]
-    assert sent_last - 0.05 < last <= sent_last  # the emulator's clock is this process's CLOCK_MONOTONIC
+    # the emulator's clock is this process's CLOCK_MONOTONIC; 1 s: this process may stall that long
+    # between the last answer and stamping it on a loaded machine
+    assert sent_last - 1.0 < last <= sent_last
     assert zeroed - last == pytest.approx(gap / 1e3, abs=2e-6)
-    assert gap <= 5.0, f"force zeroed {gap} ms after the last command:\n{log}"
     assert s.status & proto.STATUS_WATCHDOG  # the next answer reports the trip
-    # -0.05 N held through the silence would slide at (0.05 - 0.02)/3 = 0.01 m/s; zeroed, Coulomb
-    # friction stops the axis
-    assert abs(s.v1) < 0.002
+    # what the device did physically: test_watchdog_measured_on_the_device_motion_...
+    realtime_bound(gap, 5.0, "emulator log: force zeroed", "ms after the last command")
+
+
+WATCHDOG_PUSH = -3.0  # N on axis 1, above its breakaway friction (away from the material: no contact)
+
+
+def position_after(x0, v0, hold, until):
+    """x1 at ``until`` [s] of the device model from (x0, v0) with WATCHDOG_PUSH held ``hold`` [s], then zero."""
+    dev = ThrustTubeDevice(DeviceParameters(**QUIET, x0=(x0, v0, 0.0, 0.0)))
+    dev.set_force(WATCHDOG_PUSH, 0.0)
+    dev.advance(min(hold, until))
+    dev.disable()
+    dev.advance(until - min(hold, until))
+    return dev.x[0]
+
+
+def measured_hold(watchdog_ms):
+    """(force hold [s] that explains the device's position, prediction band, measured x1, tolerance).
+
+    One push command, then silence; 300 ms later a disabled command reads where the device got to.
+    The hold is found by bisection on the device model integrated from the push's answered state.
+    """
+    with EmulatorProcess("--rt-priority", "50", "--watchdog-ms", str(watchdog_ms)) as emu:
+        c = Client(emu.port)
+        try:
+            c.send(0.0, flags=proto.FLAG_HELLO)
+            pushed = c.send(1e-3, u1=WATCHDOG_PUSH)  # the state at the device's receipt of the push
+            time.sleep(0.3)
+            later = c.send(2e-3, flags=0)  # disabled: reads the state, commands nothing
+        finally:
+            c.close()
+        emu.stop()
+    until = later.device_time - pushed.device_time
+    lo, hi = 0.0, until
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        if position_after(pushed.x1, pushed.v1, mid, until) > later.x1:  # pushing towards -x
+            lo = mid
+        else:
+            hi = mid
+    band = (position_after(pushed.x1, pushed.v1, 0.0, until), position_after(pushed.x1, pushed.v1, 5e-3, until))
+    # encoder on both readings, 3 sigma of the velocity noise over m/b of coasting, Euler chunking
+    p = DeviceParameters()
+    tol = 2 * p.encoder_resolution + 3 * p.velocity_noise * p.mass[0] / p.viscous[0] + 2e-6
+    return 0.5 * (lo + hi), band, later.x1, tol
+
+
+@pytest.mark.realtime
+def test_watchdog_measured_on_the_device_motion_zeroes_the_force_within_5_ms():
+    # Independent of the emulator's own log: where the axis coasted to after the commands
+    # stopped, against the device model with the force zeroed 0 and 5 ms after the last command.
+    hold, (x_zero_at_once, x_zero_at_5ms), x1, tol = measured_hold(5.0)
+    assert x_zero_at_5ms - tol <= x1, (hold, x1, x_zero_at_5ms)  # no more push than 5 ms of it
+    assert x1 <= x_zero_at_once + tol  # and the push did act: the device is not frozen
+    print(f"watchdog: force zeroed {hold * 1e3:.3f} ms after the last command (from the motion)")
+    realtime_bound(hold * 1e3, 5.0, "force zeroed (from the device's motion)", "ms after the last command")
+
+
+def test_watchdog_measurement_sees_a_50_ms_watchdog():
+    # The same measurement against a device whose watchdog is 50 ms: it must tell it from 5 ms
+    # (the 5 ms test's check fails here) and find the hold near 50 ms - the 1 ms wake-up lead.
+    hold, (_, x_zero_at_5ms), x1, tol = measured_hold(50.0)
+    assert x1 < x_zero_at_5ms - 20 * tol, (hold, x1, x_zero_at_5ms)
+    assert 0.045 <= hold <= 0.049 + 0.03, hold  # + slack for a stalled emulator on a loaded machine
 
 
 def test_fault_injection_is_survived_by_the_link_and_counted():

@@ -19,15 +19,36 @@ import time
 
 import numpy as np
 import pytest
+from realtime_helpers import realtime_bound
 from lxml import etree
 
-from escmrac.masters import metrics
-from escmrac.masters.ssp import NS, open_system
-from escmrac.masters.ssp_write import SYSTEM_DIR
-from escmrac.masters.thrusttube_emulator import EmulatorProcess, build_hil_ssp, simulate_device_loop
+from escmrac.masters.results import metrics
+from escmrac.masters.structure.reader import NS, open_system
+from escmrac.masters.structure.writer import SYSTEM_DIR
+from escmrac.fmus.hil.emulator import EmulatorProcess, simulate_device_loop
+from escmrac.masters.structure.writer import build_hil_ssp
 
 RT = ["--rt-priority", "20"]  # master; the emulator gets 30 (ignored where not permitted)
 EMU_RT = ("--rt-priority", "30")
+# A stall of this (virtual, shared) machine — 10 missed 1 ms deadlines in a row, the default limit —
+# ends a real-time run; deadline misses only measure the machine (docs/testing.md), so the tests that
+# check tracking or time how soon a lost link is noticed let the run go on through them.
+STALLS_DO_NOT_STOP = ("--max-misses", "100000")
+
+
+@pytest.fixture(scope="module", autouse=True)
+def hil_key(tmp_path_factory):
+    """Both ends read the key of protocol version 2 from $ESCMRAC_HIL_KEY_FILE (children inherit it)."""
+    from escmrac.fmus.hil import protocol as proto
+
+    path = proto.make_key(tmp_path_factory.mktemp("key") / "hil.key")
+    old = os.environ.get(proto.KEY_ENV)
+    os.environ[proto.KEY_ENV] = str(path)
+    yield path
+    if old is None:
+        del os.environ[proto.KEY_ENV]
+    else:
+        os.environ[proto.KEY_ENV] = old
 
 
 @pytest.fixture(scope="module")
@@ -35,8 +56,8 @@ def hil_ssp(fmu_dir, tmp_path_factory):
     return build_hil_ssp(fmu_dir, tmp_path_factory.mktemp("hil") / "engraving_hil.ssp")
 
 
-def run_args(ssp, port, out, *extra):
-    return [sys.executable, "-m", "escmrac.cli", "run", str(ssp), "-p", "hil", "--realtime", *RT, "-q",
+def run_args(ssp, port, out, *extra, pset="hil"):
+    return [sys.executable, "-m", "escmrac.cli", "run", str(ssp), "-p", pset, "--realtime", *RT, "-q",
             "-o", str(out), "-s", f"ThrustTubeAdapter.port={port}", *extra]
 
 
@@ -77,11 +98,11 @@ def wait_for(predicate, timeout=60.0, what="condition"):
     raise AssertionError(f"timed out waiting for {what}")
 
 
-def controller_settings(ssp):
-    """The controller's settings in the 'hil' set, mapped by the controller FMU's own code."""
+def controller_settings(ssp, pset="hil"):
+    """The controller's settings in a parameter set, mapped by the controller FMU's own code."""
     from escmrac.fmus.slaves.escmrac_controller import EscMracController as ControllerSlave
 
-    with open_system(ssp, "hil") as system:
+    with open_system(ssp, pset) as system:
         params = dict(system.components["EscMracController"].parameters)
     slave = ControllerSlave(instance_name="reference", resources=None)
     for name, value in params.items():
@@ -133,11 +154,16 @@ def test_no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
 
 
 @pytest.mark.slow
-def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path):
+@pytest.mark.realtime
+@pytest.mark.parametrize("pset", ["paper-experiment", "paper-experiment-siso"])
+def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset):
+    """The device sets against the emulator in real time agree with the pure device simulation
+    (the same device model): RMS error ratio within 0.8–1.25 (issue 12)."""
     stop = 5.0
     with EmulatorProcess(*EMU_RT) as emu:
-        r = subprocess.run(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", str(stop)), capture_output=True,
-                           text=True, timeout=120)
+        r = subprocess.run(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", str(stop), *STALLS_DO_NOT_STOP,
+                                    pset=pset),
+                           capture_output=True, text=True, timeout=120)
         summary = emu.stop()
     assert r.returncode == 0, r.stderr
     print(r.stdout)
@@ -155,27 +181,32 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path):
     ref = np.column_stack([col(f"ReferenceModel.{n}") for n in ("x1_ref", "v1_ref", "x2_ref", "v2_ref")])
     t = col("time")
     hil = metrics.rms_error(t, metrics.position_errors(state, ref))
-    pure = simulate_device_loop(controller_settings(hil_ssp), stop)
+    from escmrac.controllers import presets
+
+    pure = simulate_device_loop(controller_settings(hil_ssp, pset), stop,
+                                a_star=presets.A_STAR_EXPERIMENT)
     sim = metrics.rms_error(pure["time"], metrics.position_errors(pure["state"], pure["ref_state"]))
     print(f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f}); "
           f"emulator {summary}")
     assert x_in_contact(state)  # the run did engrave: the tool went into the material
-    assert hil <= 2.0 * sim
+    assert 0.8 <= hil / sim, hil / sim  # not better than the loop without a link
+    realtime_bound(hil / sim, 1.25, "rms |e| of the HIL run over the pure simulation's", "x")
     assert int(col("ThrustTubeAdapter.status")[-1]) & 0xFF00 == 0  # no adapter fault
     assert summary["rejected"] == 0
 
 
 def x_in_contact(state):
-    return state[:, 0].max() > 1e-3
+    return state[:, 0].max() > 2e-4  # the surface is x1 = 0: 0.2 mm into the plasticine
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"))
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP))
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)  # stepping in real time now
-        assert run.proc.poll() is None
+        assert run.proc.poll() is None, run.lines
         killed = time.monotonic()
         emu.kill()
         rc = run.wait()
@@ -183,7 +214,7 @@ def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_p
     assert rc == 1 and t_err is not None, run.lines
     print(f"error {1e3 * (t_err - killed):.1f} ms after the kill, process exit {1e3 * (run.exited - killed):.1f} ms "
           f"(after saving the samples);\n{line}")
-    assert t_err - killed <= 0.1
+    realtime_bound(t_err - killed, 0.1, "error line after the emulator was killed:")
     assert line.startswith("escmrac run: error: component ThrustTubeAdapter: fmi2DoStep returned discard at t = ")
     # the kernel answers "port unreachable" for the dead program: the link is lost at once
     assert "lost link: nothing listening at 127.0.0.1" in line and "zero force commanded" in line
@@ -194,11 +225,12 @@ def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_p
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
     """The device program hangs (SIGSTOP): the adapter times out, commands zero force and stops the
     run; once the program resumes it finds the FAULT command in its queue and zeroes the force."""
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"))
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP))
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)
         os.kill(emu.pid, signal.SIGSTOP)
@@ -209,7 +241,8 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
         log = emu.log()
         emu.stop()
     t_err, line = run.first("^escmrac run: error: ")
-    assert rc == 1 and t_err is not None and t_err - frozen <= 0.1, run.lines
+    assert rc == 1 and t_err is not None, run.lines
+    realtime_bound(t_err - frozen, 0.1, "error line after the device froze:")
     assert "lost link: no valid state from 127.0.0.1" in line and "within 20 ms" in line
     fault = re.findall(r"fault command seq (\d+) t=([\d.]+): force zeroed", log)
     assert fault, log[-2000:]
@@ -218,12 +251,14 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.realtime
 def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20"),
+        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP),
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)
+        assert run.poll() is None, "the run ended before it was killed"
         killed = time.monotonic()
         run.kill()  # no terminate, no FINAL: only the watchdog can stop the device
         run.wait(30)
@@ -237,5 +272,5 @@ def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp
     print(f"last command {1e3 * (killed - last):.2f} ms before the kill; force zeroed {gap:.3f} ms after it")
     # the last command may land just after the kill was stamped (it was already in flight)
     assert killed - 0.1 < last < killed + 0.002 and zeroed > killed
-    assert gap <= 5.0
+    realtime_bound(gap, 5.0, "emulator log: force zeroed", "ms after the last command")
     assert "final command" not in log  # killed: no FINAL, the watchdog alone stopped the device

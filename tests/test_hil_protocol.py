@@ -17,8 +17,9 @@ import zlib
 
 import pytest
 
-from escmrac.fmus.models import hil_protocol as proto
-from escmrac.masters.thrusttube_emulator import EmulatorProcess
+from escmrac.fmus.hil import protocol as proto
+from realtime_helpers import realtime_bound
+from escmrac.fmus.hil.emulator import EmulatorProcess
 
 
 def command(seq, t=0.0, u1=0.0, u2=0.0, flags=proto.FLAG_ENABLE, session=7):
@@ -127,9 +128,9 @@ def test_device_sequence_and_session_rules():
 class FakeDevice:
     """A UDP socket in a thread answering each command with `script(cmd) -> [datagrams]`."""
 
-    def __init__(self, script):
+    def __init__(self, script, port=0):
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self.sock.bind(("127.0.0.1", 0))
+        self.sock.bind(("127.0.0.1", port))
         self.sock.settimeout(0.05)
         self.port = self.sock.getsockname()[1]
         self.script = script
@@ -201,6 +202,7 @@ def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones():
         dev.close()
 
 
+@pytest.mark.realtime
 def test_link_times_out_no_later_than_its_timeout():
     dev = FakeDevice(lambda cmd: [])
     link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.03, retry_interval=0.005)
@@ -209,11 +211,14 @@ def test_link_times_out_no_later_than_its_timeout():
         with pytest.raises(proto.LinkLost, match="within 30 ms"):
             link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
         waited = time.monotonic() - t0
-        assert 0.03 <= waited < 0.03 + 0.05  # + the scheduling slack of a loaded 2-core machine
-        assert 1 <= link.counters.retries <= 5 and len(dev.commands) == link.counters.retries + 1
+        assert 0.03 <= waited, waited
+        realtime_bound(waited, 0.03 + 0.05, "exchange() with receive_timeout 30 ms waited")
+        # retry_interval 5 ms within 30 ms: at most 5 retries (fewer when the thread is starved)
+        assert 1 <= link.counters.retries <= 5
     finally:
         link.close()
-        dev.close()
+        dev.close()  # joins the device thread and drains its socket: the last retry may still be there
+    assert len(dev.commands) == link.counters.retries + 1
 
 
 # ---------------------------------------------------------------------------------------------
@@ -244,6 +249,39 @@ def test_adapter_fmu_validates_and_declares_end_of_step_outputs(adapter_fmu):
             "position_max[2]"} <= set(by("parameter"))
 
 
+def test_adapter_fmu_declares_the_documented_defaults_and_ports(adapter_fmu):
+    # docs/hil.md, typed in: force_limit 10 N, receive_timeout 20 ms, retry_interval 2 ms,
+    # connect_timeout 1 s, position limits [-10, 10] mm (normal) and [-20, 80] mm (parallel),
+    # the emulator's default port 50210 on loopback, any local port; protocol v2, the key file
+    # from $ESCMRAC_HIL_KEY_FILE when the parameter is empty
+    from fmpy import read_model_description
+
+    md = read_model_description(str(adapter_fmu))
+    start = {v.name: v.start for v in md.modelVariables if v.causality == "parameter"}
+    unit = {v.name: v.unit for v in md.modelVariables if v.type == "Real"}
+    assert start["key_file"] in ("", None)
+    assert {k: float(v) for k, v in start.items() if k not in ("address", "key_file")} == {
+        "port": 50210.0, "local_port": 0.0, "protocol_version": 2.0, "receive_timeout": 0.02, "retry_interval": 0.002,
+        "connect_timeout": 1.0, "force_limit[1]": 10.0, "force_limit[2]": 10.0,
+        "position_min[1]": -0.01, "position_max[1]": 0.01, "position_min[2]": -0.02, "position_max[2]": 0.08}
+    assert start["address"] == "127.0.0.1"
+    assert md.coSimulation.canHandleVariableCommunicationStepSize is True
+    assert md.coSimulation.canGetAndSetFMUstate is False and md.coSimulation.canSerializeFMUstate is False
+    inputs = {v.name: float(v.start) for v in md.modelVariables if v.causality == "input"}
+    assert inputs == {"u1": 0.0, "u2": 0.0}  # before any command: zero force
+    assert md.coSimulation.modelIdentifier == "ThrustTubeAdapter"
+    outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+    assert outputs == ["x1", "v1", "x2", "v2", "f1", "f2", "status", "rejected", "rejected_malformed",
+                       "rejected_version", "rejected_sequence", "retries", "device_rejected", "rtt"]
+    assert {n: unit[n] for n in ("u1", "u2", "x1", "v1", "x2", "v2", "f1", "f2", "rtt", "receive_timeout",
+                                 "retry_interval", "connect_timeout", "force_limit[1]", "position_min[2]")} == {
+        "u1": "N", "u2": "N", "x1": "m", "v1": "m/s", "x2": "m", "v2": "m/s", "f1": "N", "f2": "N", "rtt": "s",
+        "receive_timeout": "s", "retry_interval": "s", "connect_timeout": "s", "force_limit[1]": "N",
+        "position_min[2]": "m"}
+    types = {v.name: v.type for v in md.modelVariables}
+    assert all(types[n] == "Integer" for n in outputs[6:13]) and types["rtt"] == "Real"
+
+
 class Adapter:
     """The ThrustTubeAdapter FMU through fmpy, addressed by variable name."""
 
@@ -258,6 +296,7 @@ class Adapter:
                              instanceName="adapter")
         self.fmu.instantiate()
         self.fmu.setupExperiment(startTime=0.0)
+        parameters = {"protocol_version": 1, **parameters}  # the hand-made device speaks version 1
         for name, value in parameters.items():
             vr, typ = self.vr[name]
             {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "String": self.fmu.setString}[typ]([vr], [value])
@@ -311,12 +350,15 @@ def test_adapter_fmu_acts_only_on_valid_states(adapter_fmu):
     fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=1.0, retry_interval=0.0, **{"force_limit[1]": 2.0})
     try:
         assert fmu.get("x1") == 1e-6  # the HELLO's answer (seq 1), not the absurd 1.0
+        assert fmu.get("status") == proto.STATUS_ENABLED  # the answer's bits, nothing added
         fmu.fmu.exitInitializationMode()
         for k in range(20):
             fmu.set(u1=5.0 if k % 2 else -0.5, u2=0.25)
             assert fmu.step(k * 1e-3) == 0
             assert fmu.get("x1") == (k + 2) * 1e-6  # exactly the valid answer of this step
-            assert fmu.get("status") & proto.ADAPTER_FAULT_MASK == 0
+            # the device's bits of this answer, plus the clamp bit on the steps that clamped
+            assert fmu.get("status") == proto.STATUS_ENABLED | (proto.ADAPTER_FORCE_CLAMPED if k % 2 else 0)
+            assert 0.0 < fmu.get("rtt") < 1.0
         assert fmu.get("rejected_malformed") == 3 * 21
         assert fmu.get("rejected_version") == 21
         assert fmu.get("rejected_sequence") == 2 * 21 + 20  # session + never sent + replays
@@ -328,15 +370,18 @@ def test_adapter_fmu_acts_only_on_valid_states(adapter_fmu):
         fmu.close()
         dev.close()
     final = dev.commands[-1]
-    assert final.flags & proto.FLAG_FINAL and final.u1 == final.u2 == 0.0  # terminate: zero force
+    assert final.flags == proto.FLAG_FINAL and final.u1 == final.u2 == 0.0  # terminate: zero force
+    hello = dev.commands[0]  # initialization: HELLO at the start time, zero force, nothing else
+    assert (hello.flags, hello.t, hello.u1, hello.u2) == (proto.FLAG_HELLO, 0.0, 0.0, 0.0)
 
 
+@pytest.mark.realtime
 def test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu):
     estop_after = 3
     scripts = {  # state answers: the e-stop pressed at step 3 / no answer from step 14 on
         "estop": lambda cmd: [answer(cmd, status=proto.STATUS_ESTOP if cmd.seq >= estop_after + 2
                                      else proto.STATUS_ENABLED)],
-        "silence": lambda cmd: [] if cmd.seq > 15 else [answer(cmd)],
+        "silence": lambda cmd: [b"noise"] if cmd.seq > 15 else [answer(cmd)],  # garbage, no state
     }
     for case, script in scripts.items():
         dev = FakeDevice(script)
@@ -356,7 +401,9 @@ def test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu):
                 assert k == estop_after and bits & proto.ADAPTER_DEVICE_FAULT and bits & proto.STATUS_ESTOP
             else:
                 assert k == 14 and bits & proto.ADAPTER_LINK_LOST
-                assert time.monotonic() - t0 < 0.03 + 0.05  # the failing step waited its timeout only
+                assert fmu.get("rejected_malformed") == 1  # counted in the failing step too
+                # the failing step waited its timeout only
+                realtime_bound(time.monotonic() - t0, 0.03 + 0.05, "failing step (receive_timeout 30 ms) took")
             assert fmu.step((k + 1) * 1e-3) == 2  # refused from now on
         finally:
             fmu.close(terminate=False)
@@ -367,6 +414,87 @@ def test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu):
         assert all(c.u1 == c.u2 == 0.0 and not c.flags & proto.FLAG_ENABLE for c in after)
 
 
+FAULT_AT = 4  # the step (k) at which the scripted device (or the input) turns bad
+
+
+def scripted_state(cmd, x1=1e-3, x2=2e-2, status=proto.STATUS_ENABLED):
+    return proto.pack_state(proto.State(cmd.session, cmd.seq, cmd.t, x1, 0.0, x2, 0.0, 0.0, 0.0, status, 0))
+
+
+def bad_from(k, **bad):
+    """Script: good states for steps before k (HELLO is seq 1, step k is seq k + 2), then ``bad``."""
+    return lambda cmd: [scripted_state(cmd, **(bad if cmd.seq >= k + 2 else {}))]
+
+
+SAFETY_FAULTS = {  # case: (device script, u at the faulting step, adapter bit, device bit in status)
+    "limit switch 1": (bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_1), 0.5,
+                       proto.ADAPTER_POSITION_LIMIT, proto.STATUS_LIMIT_1),
+    "limit switch 2": (bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_2), 0.5,
+                       proto.ADAPTER_POSITION_LIMIT, proto.STATUS_LIMIT_2),
+    "x1 above position_max[1]": (bad_from(FAULT_AT, x1=0.0101), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
+    "x1 below position_min[1]": (bad_from(FAULT_AT, x1=-0.0101), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
+    "x2 above position_max[2]": (bad_from(FAULT_AT, x2=0.0801), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
+    "x2 below position_min[2]": (bad_from(FAULT_AT, x2=-0.0201), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
+    "device fault": (bad_from(FAULT_AT, status=proto.STATUS_FAULT), 0.5, proto.ADAPTER_DEVICE_FAULT,
+                     proto.STATUS_FAULT),
+    "NaN u": (bad_from(10 ** 6), math.nan, proto.ADAPTER_BAD_INPUT, 0),
+    "inf u": (bad_from(10 ** 6), -math.inf, proto.ADAPTER_BAD_INPUT, 0),
+}
+
+
+@pytest.mark.parametrize("case", list(SAFETY_FAULTS))
+def test_adapter_fmu_safety_faults_discard_set_the_bit_and_command_zero_force(adapter_fmu, case):
+    # docs: "a device limit switch, a device fault, a measured position outside [position_min,
+    # position_max], a non-finite u: a zero-force FAULT command is sent, the status gets the fault
+    # bits, the step returns fmi2Discard; later steps are refused". Default envelope: x1 in
+    # [-0.01, 0.01] m, x2 in [-0.02, 0.08] m; the good states sit inside it.
+    script, bad_u, adapter_bit, device_bit = SAFETY_FAULTS[case]
+    dev = FakeDevice(script)
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0)
+    try:
+        fmu.fmu.exitInitializationMode()
+        for k in range(FAULT_AT):
+            fmu.set(u1=0.5, u2=-0.25)
+            assert fmu.step(k * 1e-3) == 0, (case, k)
+            assert fmu.get("status") & proto.ADAPTER_FAULT_MASK == 0
+        fmu.set(u1=bad_u if case.endswith(" u") else 0.5, u2=-0.25)
+        assert fmu.step(FAULT_AT * 1e-3) == 2  # fmi2Discard
+        status = fmu.get("status")
+        assert status & proto.ADAPTER_FAULT_MASK == adapter_bit, (case, status)
+        assert status & device_bit == device_bit
+        fmu.set(u1=0.5, u2=-0.25)
+        assert fmu.step((FAULT_AT + 1) * 1e-3) == 2  # refused from now on
+    finally:
+        fmu.close(terminate=True)
+        dev.close()
+    enabled = [c for c in dev.commands if c.flags & proto.FLAG_ENABLE]
+    # never a non-finite or non-zero force after the fault: the bad u never reached the device
+    assert [c.u1 for c in enabled] == [0.5] * (FAULT_AT + (0 if case.endswith(" u") else 1))
+    faulted = [c for c in dev.commands if c.flags & proto.FLAG_FAULT]
+    assert faulted and faulted[0].t == FAULT_AT * 1e-3  # in the failing step itself
+    after = dev.commands[dev.commands.index(faulted[0]):]
+    assert all(c.u1 == c.u2 == 0.0 and not c.flags & proto.FLAG_ENABLE for c in after)
+    assert after[-1].flags == proto.FLAG_FINAL | proto.FLAG_FAULT  # terminate closes the session
+
+
+def test_adapter_fmu_freed_without_terminate_sends_final(adapter_fmu):
+    dev = FakeDevice(lambda cmd: [scripted_state(cmd)])
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0)
+    try:
+        fmu.fmu.exitInitializationMode()
+        for k in range(3):
+            fmu.set(u1=1.0, u2=1.0)
+            assert fmu.step(k * 1e-3) == 0
+    finally:
+        fmu.close(terminate=False)  # fmi2FreeInstance only, as after a failed run
+        time.sleep(0.05)
+        dev.close()
+    final = dev.commands[-1]
+    assert final.flags & proto.FLAG_FINAL and final.u1 == final.u2 == 0.0, dev.commands[-2:]
+    assert sum(1 for c in dev.commands if c.flags & proto.FLAG_FINAL) == 1
+
+
+@pytest.mark.realtime
 def test_adapter_fmu_reports_a_missing_device_at_initialization(adapter_fmu):
     free = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     free.bind(("127.0.0.1", 0))
@@ -375,22 +503,129 @@ def test_adapter_fmu_reports_a_missing_device_at_initialization(adapter_fmu):
     fmu = Adapter(adapter_fmu, port=port, connect_timeout=0.05)
     try:
         t0 = time.monotonic()
-        assert fmu.get("status") & proto.ADAPTER_LINK_LOST  # no exception: that would be fmi2Fatal
-        assert time.monotonic() - t0 < 0.05 + 0.05  # waited connect_timeout, no longer
+        assert fmu.get("status") == proto.ADAPTER_LINK_LOST  # no exception: that would be fmi2Fatal
+        realtime_bound(time.monotonic() - t0, 0.05 + 0.05, "initialization (connect_timeout 50 ms) took")
         fmu.fmu.exitInitializationMode()
         assert fmu.step(0.0) == 2  # the first step refuses (fmi2Discard) with the logged reason
     finally:
         fmu.close(terminate=False)
 
 
-def test_adapter_fmu_refuses_bad_parameters_at_the_first_step(adapter_fmu):
-    fmu = Adapter(adapter_fmu, receive_timeout=0.0, **{"position_min[2]": 1.0})
+def test_adapter_fmu_retries_and_reports_them(adapter_fmu):
+    def script(cmd):  # the first step's first command goes unanswered: its retry is answered
+        return [] if cmd.seq == 2 else [answer(cmd)]
+
+    dev = FakeDevice(script)
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.01)
     try:
-        assert fmu.get("status") & proto.ADAPTER_BAD_INPUT  # no exception: that would be fmi2Fatal
+        fmu.fmu.exitInitializationMode()
+        assert fmu.get("retries") == 0
+        for k in range(3):
+            assert fmu.step(k * 1e-3) == 0
+            assert fmu.get("retries") == 1 and fmu.get("x1") == (3 if k == 0 else k + 3) * 1e-6
+    finally:
+        fmu.close()
+        dev.close()
+
+
+def test_adapter_fmu_new_parameters_close_the_old_session_first(adapter_fmu):
+    # reading an output in Initialization Mode connects (HELLO); a parameter set after that
+    # reconnects: the old session must get FINAL (zero force, closed) before the new HELLO,
+    # or a real device would keep it open and refuse the new one
+    dev = FakeDevice(lambda cmd: [answer(cmd)])
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0)
+    try:
+        assert fmu.get("x1") == 1e-6
+        fmu.fmu.setReal([fmu.vr["receive_timeout"][0]], [0.4])
+        assert fmu.get("x1") == 1e-6  # the new session's HELLO answered (seq 1 again)
+        fmu.fmu.exitInitializationMode()
+    finally:
+        fmu.close()
+        dev.close()
+    flags = [(c.session, c.flags) for c in dev.commands[:3]]
+    assert flags[0][1] == proto.FLAG_HELLO and flags[1] == (flags[0][0], proto.FLAG_FINAL)
+    assert flags[2][1] == proto.FLAG_HELLO and flags[2][0] != flags[0][0]
+
+
+def test_adapter_fmu_waits_for_a_device_program_that_is_still_starting(adapter_fmu):
+    # while connecting, "port unreachable" means the program is not up yet: keep trying until
+    # connect_timeout (docs/hil.md), do not give up at the first ICMP answer
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    started = {}
+
+    def late_device():
+        time.sleep(0.3)
+        dev = FakeDevice(lambda cmd: [answer(cmd)], port=port)
+        started["dev"] = dev
+
+    thread = threading.Thread(target=late_device)
+    thread.start()
+    fmu = Adapter(adapter_fmu, port=port, connect_timeout=3.0, retry_interval=0.02)
+    try:
+        assert fmu.get("status") == proto.STATUS_ENABLED, fmu.get("status")
+    finally:
+        fmu.close()
+        thread.join()
+        started["dev"].close()
+
+
+@pytest.mark.parametrize("parameters", [
+    {"receive_timeout": 0.0}, {"connect_timeout": -1.0}, {"position_min[2]": 1.0},
+    {"position_min[1]": 0.01}, {"position_max[2]": math.inf}, {"position_min[1]": -math.inf},
+    {"force_limit[1]": -1.0}, {"force_limit[2]": math.inf}, {"port": 65536}, {"local_port": -1},
+])
+def test_adapter_fmu_refuses_each_bad_parameter_alone(adapter_fmu, parameters):
+    refused_at_the_first_step(adapter_fmu, parameters)
+
+
+def test_adapter_fmu_refuses_bad_parameters_at_the_first_step(adapter_fmu):
+    # (also run on the native adapter by tests/test_native_adapter_fmu.py)
+    refused_at_the_first_step(adapter_fmu, {"receive_timeout": 0.0, "position_min[2]": 1.0})
+
+
+def refused_at_the_first_step(adapter_fmu, parameters):
+    fmu = Adapter(adapter_fmu, **parameters)
+    try:
+        assert fmu.get("status") == proto.ADAPTER_BAD_INPUT  # no exception: that would be fmi2Fatal
         fmu.fmu.exitInitializationMode()
         assert fmu.step(0.0) == 2
     finally:
-        fmu.close(terminate=False)
+        fmu.close(terminate=True)  # terminate without a link: no error
+
+
+def test_adapter_fmu_accepts_the_edges_of_its_parameter_ranges_and_envelope(adapter_fmu):
+    # a zero force limit, the highest port, and measured positions exactly on the envelope's edges
+    # ("outside [position_min, position_max]" faults: the closed interval is safe)
+    edges = [(0.01, 0.0), (-0.01, 0.0), (0.0, 0.08), (0.0, -0.02)]
+    seen = []
+
+    def script(cmd):
+        seen.append(cmd)
+        x1, x2 = edges[(cmd.seq - 2) % 4] if cmd.seq > 1 else (0.0, 0.0)
+        return [proto.pack_state(proto.State(cmd.session, cmd.seq, cmd.t, x1, 0.0, x2, 0.0, 0.0, 0.0,
+                                             proto.STATUS_ENABLED, 7))]
+
+    dev = FakeDevice(script)
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[1]": 0.0})
+    try:
+        fmu.fmu.exitInitializationMode()
+        for k in range(4):
+            fmu.set(u1=1.0, u2=0.5)
+            assert fmu.step(k * 1e-3) == 0, (k, fmu.get("status"))
+            assert fmu.get("status") == proto.STATUS_ENABLED | proto.ADAPTER_FORCE_CLAMPED
+            assert fmu.get("device_rejected") == 7  # the device's own count, passed through
+    finally:
+        fmu.close()
+        dev.close()
+    assert [c.u1 for c in seen[1:5]] == [0.0] * 4 and [c.u2 for c in seen[1:5]] == [0.5] * 4
+    bad = Adapter(adapter_fmu, port=65535, connect_timeout=0.05)  # in range: no device there, not bad input
+    try:
+        assert bad.get("status") == proto.ADAPTER_LINK_LOST
+    finally:
+        bad.close(terminate=False)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -408,7 +643,10 @@ def exchange(sock, data, timeout=0.5):
 
 
 def test_emulator_rejects_and_counts_bad_commands_and_never_acts_on_them():
-    with EmulatorProcess() as emu:
+    # a 2 s watchdog: the session stays active however long this (loaded) machine stalls between
+    # datagrams, so the intruder is refused for the session rule alone and a force, once applied,
+    # stays applied until the next accepted command
+    with EmulatorProcess("--watchdog-ms", "2000") as emu:
         sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         sock.connect(("127.0.0.1", emu.port))
         intruder = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -419,7 +657,7 @@ def test_emulator_rejects_and_counts_bad_commands_and_never_acts_on_them():
             assert exchange(sock, push).seq == 2
             assert exchange(sock, command(3, t=2e-3, u1=0.0)).seq == 3  # back to zero force
             v0 = exchange(sock, command(4, t=3e-3, u1=0.0)).v1
-            # while the session is active (well within the watchdog's 4 ms) another one cannot open
+            # while the session is active another one cannot open
             assert exchange(intruder, command(1, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE, u1=5.0,
                                               session=99), timeout=0.02) is None
             bad = [b"\xff" * 7, b"", b"hello world" * 5,  # garbage
@@ -433,8 +671,9 @@ def test_emulator_rejects_and_counts_bad_commands_and_never_acts_on_them():
             s = exchange(sock, command(5, t=4e-3, u1=0.0))
             assert s is not None and s.seq == 5
             assert s.rejected == len(bad) + len(replays) + 1  # the device reports its count too
-            # 5 N acting even only until the watchdog (4 ms) would have added 0.02 m/s
-            assert abs(s.v1 - v0) < 2e-3
+            # a replayed or forged 5 N would have acted for >= 20 ms (one answer timeout): +0.03 m/s
+            # at least (m = 1 kg, b = 3 N s/m); at zero force the axis only slows down
+            assert s.v1 < v0 + 5e-3, (v0, s.v1)
             exchange(sock, command(6, t=5e-3, flags=proto.FLAG_FINAL))
         finally:
             sock.close()

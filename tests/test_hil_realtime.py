@@ -9,8 +9,9 @@ import sys
 import time
 
 import pytest
+from realtime_helpers import realtime_bound
 
-from escmrac.masters.realtime import RealTimeError, RealTimeTimer, format_statistics
+from escmrac.masters.cosim.realtime import RealTimeError, RealTimeTimer, format_statistics
 
 H = 1e-3
 
@@ -24,6 +25,7 @@ def paced(timer, steps, work=lambda k: None, h=H):
     return time.perf_counter() - t0
 
 
+@pytest.mark.realtime
 def test_steps_never_start_before_their_wall_clock_slot():
     timer = RealTimeTimer()
     wakes = []
@@ -36,7 +38,8 @@ def test_steps_never_start_before_their_wall_clock_slot():
     assert stats["steps"] == 200
     # slot k + 1 is due at (k + 1) h (later if an overrun shifted the schedule), never earlier
     assert all(w >= (k + 1) * H for k, w in enumerate(wakes))
-    assert min(timer.jitter) >= 0.0 and stats["jitter_ms"]["p50"] < 1.0
+    assert min(timer.jitter) >= 0.0
+    realtime_bound(stats["jitter_ms"]["p50"], 1.0, "median wake-up jitter", "ms")
 
 
 def test_real_time_factor_scales_the_schedule():
@@ -103,7 +106,12 @@ def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
     for key in ("latency_ms", "jitter_ms"):
         assert set(rt[key]) == {"mean", "p50", "p99", "max"}
         assert 0.0 <= rt[key]["p50"] <= rt[key]["p99"] <= rt[key]["max"]
-    assert 0 <= rt["deadline_misses"] <= 500 and rt["miss_rate"] == rt["deadline_misses"] / 500
+    assert rt["miss_rate"] == rt["deadline_misses"] / 500
+    assert rt["max_consecutive_misses"] <= rt["deadline_misses"]
+    assert rt["max_consecutive_misses"] < rt["max_consecutive_misses_allowed"]  # the run completed
+    assert len(rt["first_miss_times"]) == min(20, rt["deadline_misses"])
+    # no bound on the miss rate: that measures the machine's load (48 % at load 10.8 on 2 cores),
+    # not this code; benchmarks/realtime_loop.py measures it
     assert meta["wall_time_s"] >= 0.5  # paced: not faster than real time
 
 

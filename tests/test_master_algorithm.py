@@ -1,11 +1,11 @@
-"""Ordering rules of the master (escmrac.masters.algorithm): pure graph logic, plus the real FMUs'
+"""Ordering rules of the master (escmrac.masters.cosim.algorithm): pure graph logic, plus the real FMUs'
 declared dependencies."""
 
 from __future__ import annotations
 
 import pytest
 
-from escmrac.masters.algorithm import (
+from escmrac.masters.cosim.algorithm import (
     AlgebraicLoopError,
     Link,
     gauss_seidel,

@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from escmrac.masters.observers import read_csv
+from escmrac.masters.results.files import read_csv
 
 
 def cli(*args) -> int:
@@ -89,7 +89,11 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
     out, build = tmp_path / "demo", tmp_path / "build"
     assert cli("demo", "-o", out, "--build-dir", build, "-q") == 0
     names = sorted(p.name for p in out.iterdir())
-    assert names == ["fig3.png", "fig5c.png", "mimo.csv", "mimo.json", "mimo.npz", "siso.csv", "siso.json", "siso.npz"]
+    runs = ["experiment_mimo", "experiment_siso", "fig3", "mimo", "siso"]
+    figures = ["estimates.png", "fig3.png", "fig5a.png", "fig5b.png", "fig5c.png", "simulation_mimo_vs_siso.png"]
+    assert names == sorted(figures + [f"{r}.{x}" for r in runs for x in ("csv", "json", "npz")])
+    for f in figures:
+        assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (build / "ssp" / "engraving.ssp").is_file() and (build / "fmus" / "Plant.fmu").is_file()
     mimo = json.loads((out / "mimo.json").read_text())
     siso = json.loads((out / "siso.json").read_text())
@@ -103,3 +107,8 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
          for name, d in (("mimo", m), ("siso", s))}
     assert np.sqrt(np.mean(e["mimo"] ** 2)) < np.sqrt(np.mean(e["siso"] ** 2))
     assert "fig5c.png" in capsys.readouterr().out
+    # every run records the ten estimates; the Fig. 3 run starts 1 mm off and ends below 0.1 mm
+    t3, f3 = read_csv(out / "fig3.csv")
+    assert all(f"EscMracController.a_hat[{j}]" in f3 for j in range(10))
+    e3 = np.abs(np.column_stack([f3["ReferenceModel.x1_ref"] - f3["Plant.x1"], f3["ReferenceModel.x2_ref"] - f3["Plant.x2"]]))
+    assert np.allclose(e3[0], 1e-3) and np.all(e3[t3 >= 15.0] < 1e-4)

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from escmrac.masters.algorithm import AlgebraicLoopError
-from escmrac.masters.execution import SimulationError, run_system
-from escmrac.masters.observers import read_csv, write_results
-from escmrac.masters.ssp import Component, Connection, System
+from escmrac.masters.cosim.algorithm import AlgebraicLoopError
+from escmrac.masters.cosim.execution import SimulationError, run_system
+from escmrac.masters.results.files import read_csv, write_results
+from escmrac.masters.structure.reader import Component, Connection, System
 
 CLOCK = '''
 """Test FMU: integrates u (end-of-step output), counts steps, reports doStep's arguments; can fail."""
@@ -29,17 +29,18 @@ class ToyClock(EscmracSlave):
     def declare(self):
         self.parameter("y_start", 0.0, description="initial y")
         self.parameter("fail_at", -1.0, unit="s", description="refuse doStep(t) for t >= fail_at (if >= 0)")
+        self.parameter("n_start", 0, description="initial step count")
         self.input("u", 0.0, description="rate")
         self.output("y", description="integral of u, end of step", initial=("y_start",))
         self.output("t_last", unit="s", description="current time of the last doStep")
         self.output("h_last", unit="s", description="step size of the last doStep")
-        self.output("n", type="Integer", description="doStep calls")
+        self.output("n", type="Integer", description="doStep calls", initial=("n_start",))
 
     def evaluate(self):
         self.values["y"] = float(self["y_start"])
         self.values["t_last"] = -1.0
         self.values["h_last"] = 0.0
-        self.values["n"] = 0
+        self.values["n"] = int(self["n_start"])
 
     def advance(self, t, h):
         if self["fail_at"] >= 0 and t >= self["fail_at"] - 1e-12:
@@ -195,9 +196,9 @@ def test_initial_outputs_are_exchanged_in_dependency_order(toy_fmus):
     comps = [("G2", "ToyGain", {"k": 10.0}, 1), ("G1", "ToyGain", {"k": 2.0, "b": 1.0}, 1),
              ("A", "ToyClock", {"y_start": 3.0}, 1)]
     conns = [("G1", "y", "G2", "u"), ("A", "y", "G1", "u"), ("G1", "i_out", "G2", "i_in"), ("A", "n", "G1", "i_in")]
-    r = run_system(system(toy_fmus, comps, conns, stop=0.2, step=0.1), start_values={"G1.b": 1.0})
+    r = run_system(system(toy_fmus, comps, conns, stop=0.2, step=0.1), start_values={"G1.b": 1.0, "A.n_start": 3})
     assert r["G1.y"][0] == 7.0 and r["G2.y"][0] == 70.0
-    assert r["G2.i_out"][0] == 0  # integers cross connections too
+    assert r["G1.i_out"][0] == 6 and r["G2.i_out"][0] == 12  # integers cross connections too, in order
 
 
 def test_integer_connections_carry_values(toy_fmus):
@@ -234,7 +235,7 @@ def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results
 def test_fmus_are_extracted_once_per_process_and_removed_by_clear(toy_fmus, tmp_path, monkeypatch):
     import tempfile
 
-    from escmrac.masters import execution
+    from escmrac.masters.cosim import fmu_cache
 
     import subprocess
 
@@ -243,16 +244,16 @@ def test_fmus_are_extracted_once_per_process_and_removed_by_clear(toy_fmus, tmp_
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
                           text=True).stdout.strip()
     (tmp_path / "tmp" / f"escmrac-fmus-{dead}-left").mkdir()  # a killed process's cache
-    execution.clear_fmu_cache()
+    fmu_cache.clear_fmu_cache()
     s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("B", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [], stop=0.2)
     for _ in range(3):
         run_system(s)
     (root,) = list((tmp_path / "tmp").iterdir())
     assert len(list(root.iterdir())) == 2  # one folder per distinct FMU, whatever the runs and instances
-    execution.clear_fmu_cache()
+    fmu_cache.clear_fmu_cache()
     assert list((tmp_path / "tmp").iterdir()) == []
     assert run_system(s).complete  # extracts again after a clear
-    execution.clear_fmu_cache()  # later tests extract into the ordinary temporary folder
+    fmu_cache.clear_fmu_cache()  # later tests extract into the ordinary temporary folder
 
 
 def test_start_value_errors_are_one_clear_value_error(toy_fmus):

@@ -25,11 +25,6 @@ ENV_MO = mb.MODELICA_DIR / "ContactEnvironment.mo"
 
 
 @pytest.fixture(scope="module")
-def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
-    return mb.build_modelica_fmus(tmp_path_factory.mktemp("modelica_fmus"))
-
-
-@pytest.fixture(scope="module")
 def python_fmus(tmp_path_factory) -> dict[str, Path]:
     from escmrac.fmus.build import build_fmus
 
@@ -220,54 +215,52 @@ def test_environment_is_a_sampled_feedthrough(modelica_fmus, python_fmus):
         b.close()
 
 
-_STATE_DRIVER = """
-import json, sys
-import numpy as np
-sys.path.insert(0, sys.argv[2])
-from test_modelica_build import Slave
-s = Slave(sys.argv[1])
-s.fmu.enterInitializationMode()
-s.fmu.exitInitializationMode()
-s.set(u1=1.0)
-for k in range(10):
-    s.fmu.doStep(k * 1e-3, 1e-3)
-state = s.fmu.getFMUstate()
-blob = s.fmu.serializeFMUstate(state)
-for k in range(10, 20):
-    s.fmu.doStep(k * 1e-3, 1e-3)
-after = s.get("x1", "v1", "a1").tolist()
-s.fmu.setFMUstate(state)
-again = []
-for k in range(10, 20):
-    s.fmu.doStep(k * 1e-3, 1e-3)
-again.append(s.get("x1", "v1", "a1").tolist())
-s.fmu.setFMUstate(s.fmu.deSerializeFMUstate(blob))
-for k in range(10, 20):
-    s.fmu.doStep(k * 1e-3, 1e-3)
-again.append(s.get("x1", "v1", "a1").tolist())
-s.fmu.freeFMUstate(state)
-s.close()
-print(json.dumps({"after": after, "again": again}))
-"""
+def test_fmu_state_rolls_back_exactly(modelica_fmus):
+    """Get/set and serialize/deserialize restore the state bit for bit, in this process.
 
-
-def test_fmu_state_rolls_back_exactly(modelica_fmus, tmp_path):
-    """Get/set and serialize/deserialize restore the state bit for bit.
-
-    Run in a child process: in this pytest process the FMU state calls, together with the other
-    tests' FMU instances, crashed the interpreter in its final garbage collection (pythonfmu
-    0.7.0; not reproduced outside pytest, cause not found).
+    This test used to run in a child process because it crashed the pytest process in its final
+    garbage collection. The cause was pythonfmu 0.7.0's ``findClass``, which drops a borrowed
+    reference to the slave module's namespace at every ``fmi2Instantiate``: the generated
+    Modelica slave modules hold about five references, so after the other tests' instances this
+    one freed the namespace under the live module. ``escmrac.fmus.slaves.base`` gives the
+    reference back (``_pin_reexecuted_namespace``, added after this test); test_fmus_memory.py
+    reproduces the crash without it. Here: eight instances of one Modelica FMU in this process,
+    state calls on each, and the namespace's reference count must not fall.
     """
-    import json
-    import subprocess
+    import gc
 
-    script = tmp_path / "state.py"
-    script.write_text(_STATE_DRIVER)
-    proc = subprocess.run([sys.executable, str(script), str(modelica_fmus["PlantModelica"]),
-                           str(Path(__file__).parent)], capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    result = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert result["again"] == [result["after"], result["after"]]
+    module = None
+    counts = []
+    for _ in range(8):  # more instances than the namespace held references
+        s = Slave(modelica_fmus["PlantModelica"])
+        s.fmu.enterInitializationMode()
+        s.fmu.exitInitializationMode()
+        s.set(u1=1.0)
+        for k in range(10):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        state = s.fmu.getFMUstate()
+        blob = s.fmu.serializeFMUstate(state)
+        for k in range(10, 20):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        after = s.get("x1", "v1", "a1").tolist()
+        s.fmu.setFMUstate(state)
+        for k in range(10, 20):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        assert s.get("x1", "v1", "a1").tolist() == after
+        restored = s.fmu.deSerializeFMUstate(blob)
+        s.fmu.setFMUstate(restored)
+        for k in range(10, 20):
+            s.fmu.doStep(k * 1e-3, 1e-3)
+        assert s.get("x1", "v1", "a1").tolist() == after
+        s.fmu.freeFMUstate(restored)
+        s.fmu.freeFMUstate(state)
+        s.close()
+        gc.collect()
+        module = module or next(m for n, m in sys.modules.items()
+                                if n.startswith(mb.module_name("PlantModelica") + "_"))  # + the bundle's hash
+        counts.append(sys.getrefcount(module.__dict__))
+    assert after[0] != 0.0  # the plant moved: the comparison is not between two zeros
+    assert counts[-1] >= counts[0], counts  # findClass's decrements are all given back
 
 
 def test_fmus_are_self_contained(modelica_fmus):
@@ -275,30 +268,23 @@ def test_fmus_are_self_contained(modelica_fmus):
         with zipfile.ZipFile(path) as zf:
             names = set(zf.namelist())
             module = zf.read("resources/slavemodule.txt").decode().strip()
-            assert module == mb.module_name(identifier)
-            for needed in (f"{module}.py", "escmrac/fmus/slaves/modelica_ode.py", "escmrac/fmus/slaves/base.py",
-                           "pythonfmu/fmi2slave.py", f"binaries/linux64/{identifier}.so"):
+            assert module.startswith(mb.module_name(identifier) + "_")  # + the bundle's hash
+            package = "escmrac" + module[len(mb.module_name(identifier)):]
+            for needed in (f"{module}.py", f"{package}/fmus/slaves/modelica_ode.py", f"{package}/fmus/slaves/base.py",
+                           f"{package}/_pythonfmu/fmi2slave.py", f"binaries/linux64/{identifier}.so"):
                 assert needed in names or f"resources/{needed}" in names, needed
-            script = zf.read(f"resources/{module}.py").decode()
+            script = zf.read(f"resources/{package}/_external/{mb.module_name(identifier)}.py").decode()
             assert "casadi" not in script.split('"""', 2)[2]  # code, not the docstring
 
 
 @pytest.mark.slow
-def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, tmp_path):
+def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, minimal_python, tmp_path):
     """Same driver as tests/test_fmus_venv.py: bit-identical outputs there (no escmrac, no CasADi) and here."""
-    import venv
-    import subprocess
-
     sys.path.insert(0, str(Path(__file__).parent))
     from test_fmus_venv import DRIVER, _run
 
     fmu_dir = next(iter(modelica_fmus.values())).parent
-    env_dir = tmp_path / "venv"
-    venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
-    python = env_dir / "bin" / "python"
-    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          "numpy", "fmpy"], capture_output=True, text=True, timeout=900)
-    assert pip.returncode == 0, pip.stderr[-3000:]
+    python = minimal_python
     script = tmp_path / "drive.py"
     script.write_text(DRIVER + "\nimport importlib.util\nassert 'casadi' not in sys.modules\n"
                       "assert sys.argv[2:] == ['project'] or importlib.util.find_spec('casadi') is None\n")

@@ -15,31 +15,32 @@ import pytest
 
 pytest.importorskip("pymoca")
 
-from escmrac.fmus import modelica_build as mb  # noqa: E402
+from escmrac.masters.structure import writer  # noqa: E402
 
 REC = ["Plant.x1", "Plant.x2"]
 
 
 @pytest.fixture(scope="module")
-def ssps(tmp_path_factory):
-    """(engraving.ssp, engraving_modelica.ssp) packed from one folder of Python + Modelica FMUs."""
-    from escmrac.fmus.build import build_fmus
-    from escmrac.masters.ssp_write import build_ssp
+def ssps(built_fmus, modelica_fmus, tmp_path_factory):
+    """(engraving.ssp, engraving_modelica.ssp) packed from one folder of Python + Modelica FMUs
+    (copies of the session's)."""
+    from conftest import copy_fmus
+
+    from escmrac.masters.structure.writer import build_ssp
 
     fmus = tmp_path_factory.mktemp("all_fmus")
-    build_fmus(fmus)
-    mb.build_modelica_fmus(fmus)
+    copy_fmus([*built_fmus.values(), *modelica_fmus.values()], fmus)
     out = tmp_path_factory.mktemp("ssp")
-    return build_ssp(fmus, out / "engraving.ssp"), mb.build_modelica_ssp(fmus, out / "engraving_modelica.ssp")
+    return build_ssp(fmus, out / "engraving.ssp"), writer.build_modelica_ssp(fmus, out / "engraving_modelica.ssp")
 
 
 def test_committed_ssd_is_the_generated_one():
-    assert mb.modelica_ssd_path().read_bytes() == mb.modelica_ssd()
+    assert writer.modelica_ssd_path().read_bytes() == writer.modelica_ssd()
 
 
 @pytest.mark.slow
 def test_closed_loop_reproduces_the_python_fmus(ssps):
-    from escmrac.masters.execution import run_ssp
+    from escmrac.masters.cosim.execution import run_ssp
 
     python, modelica = ssps
     ref = run_ssp(python, "paper-simulation", record=REC)
@@ -88,32 +89,23 @@ def _ecos(ssp: Path, steps: int) -> np.ndarray:
     return np.array(rows)
 
 
-def _in_child(engine: str, ssp: Path, steps: int, tmp_path: Path) -> np.ndarray:
-    """Run the engine in a child process: libcosim's worker threads calling pythonfmu slaves
-    crashed a pytest process that had already run other FMUs (not reproduced in a fresh one)."""
-    import subprocess
-    import sys
-
-    out = tmp_path / f"{engine}.npy"
-    code = (f"import sys, numpy as np; sys.path.insert(0, {str(Path(__file__).parent)!r}); "
-            f"import test_modelica_cosim as t; "
-            f"np.save({str(out)!r}, t._{engine}(__import__('pathlib').Path({str(ssp)!r}), {steps}))")
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=600)
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    return np.load(out)
-
-
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
-def test_closed_loop_runs_in_libcosim_and_ecos(ssps, engine, tmp_path):
+def test_closed_loop_runs_in_libcosim_and_ecos(ssps, engine):
     """Both engines step Jacobi: compare with escmrac's Jacobi run of the same archive."""
-    from escmrac.masters.execution import run_ssp
+    from escmrac.masters.cosim.execution import run_ssp
 
     python, modelica = ssps
     steps = 5000  # 5 s: into the path, the sweep started
     want = run_ssp(modelica, "paper-simulation", record=REC, algorithm="jacobi", stop_time=steps * 1e-3)
     want = np.column_stack([want[k] for k in REC])[1:]  # after step k = 1..steps
-    got = _in_child(engine, modelica, steps, tmp_path)
+    # In this process, after the other tests' FMUs. This used to run in a child process: libcosim's
+    # worker threads calling the pythonfmu slaves crashed a pytest process that had run other FMUs.
+    # The cause was pythonfmu 0.7.0's findClass defect (each fmi2Instantiate drops a borrowed
+    # reference to the slave module's namespace; the Modelica slave modules hold about five), which
+    # escmrac.fmus.slaves.base neutralises since (tests/test_fmus_memory.py; measured: with that
+    # countermeasure removed the in-process Modelica state test segfaults, rc 139).
+    got = {"libcosim": _libcosim, "ecos": _ecos}[engine](modelica, steps)
     assert got.shape == want.shape
     assert float(np.max(np.abs(got - want))) <= 1e-9
     py = run_ssp(python, "paper-simulation", record=REC, algorithm="jacobi", stop_time=steps * 1e-3)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import pytest
 
-from escmrac.masters.ssp import check_system, open_system
+from escmrac.masters.structure.reader import check_system, open_system
 
 
 def problems_of(ssd, parameter_set=None):
@@ -34,9 +34,10 @@ def test_missing_fmu(make_system):
 
 
 def test_connector_that_is_not_an_fmu_variable(make_system):
-    bogus = '<ssd:Connector name="x9" kind="output"><ssc:Real unit="m"/></ssd:Connector>'
+    bogus = ''.join(f'<ssd:Connector name="{n}" kind="output"><ssc:Real unit="m"/></ssd:Connector>' for n in ("x9", "x8"))
     ssd = make_system(lambda t: t.replace('<ssd:Connector name="a1" kind="output">', bogus + '<ssd:Connector name="a1" kind="output">', 1))
-    assert problems_of(ssd) == [f"{ssd}: ssd:Connector Plant.x9: the FMU 'resources/Plant.fmu' has no variable 'x9'"]
+    assert problems_of(ssd) == [f"{ssd}: ssd:Connector Plant.{n}: the FMU 'resources/Plant.fmu' has no variable '{n}'"
+                                for n in ("x9", "x8")]  # every one, in the file's order
 
 
 def test_connection_to_an_undeclared_connector(make_system):
@@ -75,19 +76,32 @@ def test_type_mismatch_on_a_connector_and_a_connection(make_system):
     assert f"{ssd}: ssd:Connector Plant.fe2: declared type Integer but the FMU variable is Real" in problems_of(ssd)
 
 
-def test_connector_unit_must_match_the_fmu(make_system):
+def _x1_in_unit(name: str, base_extra: str = "") -> "Callable[[str], str]":
+    """An .ssd edit: a unit `name` (the metre times `base_extra`'s factor) on ContactEnvironment.x1."""
     def edit(text):
-        text = text.replace("</ssd:Units>", '<ssc:Unit name="mm"><ssc:BaseUnit m="1" factor="0.001"/></ssc:Unit></ssd:Units>')
+        text = text.replace("</ssd:Units>", f'<ssc:Unit name="{name}"><ssc:BaseUnit m="1"{base_extra}/></ssc:Unit></ssd:Units>')
         head, tail = text.split('<ssd:Component name="ContactEnvironment"', 1)
         tail = tail.replace('<ssd:Connector name="x1" kind="input">\n            <ssc:Real unit="m"/>',
-                            '<ssd:Connector name="x1" kind="input">\n            <ssc:Real unit="mm"/>', 1)
+                            f'<ssd:Connector name="x1" kind="input">\n            <ssc:Real unit="{name}"/>', 1)
         return head + '<ssd:Component name="ContactEnvironment"' + tail
+    return edit
 
-    ssd = make_system(edit)
+
+def test_connector_unit_must_match_the_fmu(make_system):
+    ssd = make_system(_x1_in_unit("mm", ' factor="0.001"'))
     with open_system(ssd) as system:
         (conn,) = [c for c in system.connections if str(c) == "Plant.x1 -> ContactEnvironment.x1"]
         assert (conn.factor, conn.offset) == (1000.0, 0.0)  # the SSD converts m -> mm
     assert problems_of(ssd) == [f"{ssd}: ssd:Connector ContactEnvironment.x1: unit 'mm' differs from the FMU variable's unit 'm'"]
+
+
+def test_a_connector_unit_of_another_name_and_the_same_definition_is_no_problem(make_system):
+    # "unit (same name, or same definition)": metre, defined as the SI metre, on the FMU's m
+    ssd = make_system(_x1_in_unit("metre"))
+    with open_system(ssd) as system:
+        (conn,) = [c for c in system.connections if str(c) == "Plant.x1 -> ContactEnvironment.x1"]
+        assert (conn.factor, conn.offset) == (1.0, 0.0)
+    assert problems_of(ssd) == []
 
 
 def test_an_input_connected_twice(make_system):
@@ -151,3 +165,42 @@ def test_unconnected_input_without_a_start_value(make_system):
     (problem,) = problems_of(ssd)
     assert problem.startswith(f"{ssd}: ssd:Component 'ContactEnvironment': resources/ContactEnvironment.fmu: ")
     assert 'Variable "x1"' in problem and "no start value" in problem
+
+
+@pytest.mark.parametrize("kind, value, fits", [
+    ("Real", 1.5, True), ("Real", 2, True), ("Real", True, False), ("Real", "1", False),
+    ("Integer", 3, True), ("Integer", True, False), ("Integer", 3.0, False), ("Enumeration", 2, True),
+    ("Boolean", False, True), ("Boolean", 0, False), ("String", "x", True), ("String", 1, False),
+    ("Binary", b"x", False),
+])
+def test_parameter_values_fit_only_their_fmi_type(kind, value, fits):
+    from escmrac.masters.structure.check import value_fits
+
+    assert value_fits(kind, value) is fits
+
+
+def test_a_variable_without_a_unit_takes_its_declared_types():
+    # FMI 2.0: a variable's unit defaults to its declaredType's (fmpy leaves variable.unit None)
+    from types import SimpleNamespace
+
+    from escmrac.masters.structure.check import variable_unit
+
+    assert variable_unit(SimpleNamespace(unit=None, declaredType=SimpleNamespace(unit="m"))) == "m"
+    assert variable_unit(SimpleNamespace(unit="mm", declaredType=SimpleNamespace(unit="m"))) == "mm"
+    assert variable_unit(SimpleNamespace(unit=None, declaredType=None)) is None
+
+
+@pytest.mark.parametrize("value, start, refused", [
+    (float("nan"), "1.0", True), (float("nan"), "INF", True),  # NaN always
+    (float("inf"), "1.0", True), (-float("inf"), None, True), ("1e999", "0.0", True),  # ±inf, 1e999 reads as inf
+    (float("inf"), "INF", False), (-float("inf"), "-inf", False),  # the FMU's own start is infinite
+    (1e308, "1.0", False), (2.0, None, False), ("abc", "1.0", False),  # finite, or no number at all
+    (float("inf"), "not a number", True),  # a start that is no number gives infinity no meaning
+])
+def test_non_finite_values_are_refused_unless_the_fmu_start_is_infinite(value, start, refused):
+    # check.non_finite_refused's docstring (fmpy gives start values as strings)
+    from types import SimpleNamespace
+
+    from escmrac.masters.structure.check import non_finite_refused
+
+    assert non_finite_refused(SimpleNamespace(start=start), value) is refused

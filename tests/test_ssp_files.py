@@ -17,8 +17,8 @@ from fmpy import read_model_description
 from lxml import etree
 
 from escmrac.controllers import presets
-from escmrac.masters.ssp import SspError, open_system
-from escmrac.masters.ssp_write import SYSTEM_DIR, build_ssp, system_files
+from escmrac.masters.structure.reader import SspError, open_system
+from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp, system_files
 
 SCHEMAS = Path(fmpy.ssp.__file__).parent / "schema"
 NS = {
@@ -49,7 +49,22 @@ def test_committed_files_are_what_the_writer_writes():
     on_disk = {p.relative_to(SYSTEM_DIR).as_posix(): p.read_bytes() for p in committed()}
     # (other systems in ssp/, e.g. the HIL and Modelica variants, are written by hand elsewhere)
     for rel, data in generated.items():
-        assert on_disk.get(rel) == data, f"ssp/{rel} is stale: run python -m escmrac.masters.ssp_write"
+        assert on_disk.get(rel) == data, f"ssp/{rel} is stale: run python -m escmrac.masters.structure.writer"
+
+
+@pytest.mark.parametrize("version", [2, 3])
+def test_committed_native_ssd_is_engraving_with_another_name(version):
+    from escmrac.masters.structure import writer
+
+    assert writer.native_ssd_path(version).read_bytes() == writer.native_ssd(version), \
+        "stale: run python -m escmrac.masters.structure.writer"
+    native = etree.parse(str(writer.native_ssd_path(version))).getroot()
+    python = etree.parse(str(SYSTEM_DIR / "engraving.ssd")).getroot()
+    for root in (native, python):  # all but the names and the description: the same system
+        for el in (root, root.find("ssd:System", NS)):
+            for attr in ("name", "description", "generationTool"):
+                el.attrib.pop(attr, None)
+    assert etree.tostring(native) == etree.tostring(python)
 
 
 @pytest.mark.parametrize("path", committed(), ids=lambda p: p.name)
@@ -165,7 +180,7 @@ def test_archive_layout(built_ssp):
         assert zf.read("SystemStructure.ssd") == (SYSTEM_DIR / "engraving.ssd").read_bytes()
     fmus = [f"resources/{n}.fmu" for n in ("ContactEnvironment", "EscMracController", "Plant", "ReferenceModel", "ReferenceSignal")]
     ssvs = [f"resources/{c}.{s}.ssv" for c in ("ContactEnvironment", "EscMracController", "Plant")
-            for s in ("paper-experiment", "paper-simulation", "siso")]
+            for s in ("paper-experiment", "paper-simulation", "siso", "paper-fig3")]
     assert names == sorted(["SystemStructure.ssd", *fmus, *ssvs])
 
 
@@ -184,13 +199,23 @@ def test_build_is_atomic_and_leaves_no_temporary_files(fmu_dir, tmp_path):
     assert sorted(p.name for p in out.parent.iterdir()) == ["engraving.ssp"]
 
 
-def test_escmrac_build_packs_the_systems(tmp_path):
+def test_escmrac_build_packs_the_systems(tmp_path, capsys):
     from escmrac.cli import main
 
     assert main(["build", "--output", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
     for name in ("engraving", "engraving_unilateral"):
         with open_system(tmp_path / "out" / "ssp" / f"{name}.ssp") as system:
             assert len(system.components) == 5
+    for name, version in (("engraving_native", "2.0"), ("engraving_native_fmi3", "3.0")):
+        path = tmp_path / "out" / "ssp" / f"{name}.ssp"
+        assert f"{name}.ssp: {path}" in printed
+        with open_system(path, "siso") as system:  # the same parameter sets as engraving.ssp
+            assert len(system.components) == 5
+            assert {read_model_description(str(c.fmu_path)).fmiVersion for c in system.components.values()} \
+                == {version}
+    native_plant = tmp_path / "out" / "native" / "fmi3" / "Plant.fmu"
+    assert f"native/fmi3/Plant: {native_plant}" in printed
 
 
 def test_libcosim_loads_the_archive_unmodified(built_ssp):

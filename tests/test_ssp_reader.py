@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-from escmrac.masters.ssp import SspError, open_system
+from escmrac.masters.structure.reader import SspError, open_system
 
 HEAD = (
     '<?xml version="1.0" encoding="UTF-8"?>\n'

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from escmrac.masters.ssp import SspError, check_system, open_system
-from escmrac.masters.ssp_safety import Limits, extract_archive, parse_xml
+from escmrac.masters.structure.reader import SspError, check_system, open_system
+from escmrac.masters.structure.safety import Limits, extract_archive, parse_xml
 
 from test_ssp_reader import tiny  # a small valid .ssd text
 
@@ -67,6 +67,19 @@ def test_symlink_entry_is_refused(tmp_path, private_tmp):
     archive = make_zip(tmp_path / "link.ssp", {"SystemStructure.ssd": tiny().encode()}, {"resources/A.fmu": "/etc/passwd"})
     assert "symbolic links are not allowed" in one_line_error(archive)
     assert list(private_tmp.iterdir()) == []
+
+
+def test_entry_under_a_symlinked_folder_of_the_destination_is_refused(tmp_path):
+    """Defence in depth: a destination that already holds a symlink (not one made by the archive)
+    cannot redirect an entry out of it; nothing is written where the link points."""
+    outside, dest = tmp_path / "outside", tmp_path / "dest"
+    outside.mkdir()
+    dest.mkdir()
+    (dest / "resources").symlink_to(outside)
+    archive = make_zip(tmp_path / "a.ssp", {"SystemStructure.ssd": tiny().encode(), "resources/x.txt": b"owned"})
+    with pytest.raises(SspError, match="'resources/x.txt': escapes the extraction folder"):
+        extract_archive(archive, dest)
+    assert list(outside.iterdir()) == [] and not (dest / "SystemStructure.ssd").exists()
 
 
 def test_duplicate_entry_is_refused(tmp_path):

@@ -19,7 +19,7 @@ def test_clean_archive_and_fmu(capsys, built_ssp, built_fmus):
     status, out, err = run(capsys, built_ssp, built_fmus["EscMracController"])
     assert status == 0 and err == ""
     assert out == [
-        f"{built_ssp}: 5 components, 20 connections, parameter sets: paper-experiment, paper-simulation, siso: OK",
+        f"{built_ssp}: 5 components, 20 connections, parameter sets: paper-experiment, paper-fig3, paper-simulation, siso: OK",
         f"{built_fmus['EscMracController']}: FMU: OK",
     ]
 
@@ -42,7 +42,7 @@ def test_unknown_parameter_set(capsys, built_ssp):
     status, out, _ = run(capsys, built_ssp, "--parameter-set", "paper")
     assert status == 1
     assert out == [f"{built_ssp}/SystemStructure.ssd: parameter set 'paper': not found "
-                   "(available: paper-experiment, paper-simulation, siso)"]
+                   "(available: paper-experiment, paper-fig3, paper-simulation, siso)"]
 
 
 def test_broken_ssd_is_one_line(capsys, tmp_path):

@@ -22,7 +22,8 @@ import pytest
 from sweep_helpers import WINDOWS, assert_row_matches, escmrac_run_alone, fault_spec, simulate_alone
 
 from escmrac import cli
-from escmrac.masters.sweep import read_table
+from escmrac.masters.sweep.runner import read_table, run_sweep
+from escmrac.masters.sweep.spec import load_spec
 
 STOP = 1.5
 
@@ -32,9 +33,13 @@ def _dask() -> str:
     return str(exe) if exe.exists() else "dask"
 
 
-@pytest.fixture
-def dask_cluster(tmp_path):
-    """(address, [worker processes]) of a scheduler + 2 single-thread workers; all stopped after."""
+@pytest.fixture(scope="module")
+def dask_cluster(tmp_path_factory):
+    """(address, [worker processes]) of a scheduler + 2 single-thread workers; all stopped after.
+
+    One cluster for this file (starting one costs ~10 s): the matching sweep first, on workers
+    nobody has used; the killed-worker sweep, which leaves restarted workers behind, last."""
+    tmp_path = tmp_path_factory.mktemp("dask_cluster")
     sched_file = tmp_path / "scheduler.json"
     procs = []
     logs = []
@@ -84,7 +89,7 @@ def dask_cluster(tmp_path):
 def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, capfd):
     address, _ = dask_cluster
     spec = tmp_path / "cluster.toml"
-    # the archive is copied where the workers never look: they get it only as bytes
+    # a copy of the archive that the workers could only reach through the filesystem
     ssp = tmp_path / "client-only" / "engraving.ssp"
     ssp.parent.mkdir()
     ssp.write_bytes(built_ssp.read_bytes())
@@ -98,7 +103,11 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
         "EscMracController.mimo" = [true, false]
         """) + WINDOWS)
     out = tmp_path / "out"
-    assert cli.main(["sweep", str(spec), "--scheduler", address, "--output", str(out)]) == 0
+    loaded = load_spec(spec)  # what `escmrac sweep` does first: the archive is read into bytes here
+    ssp.unlink()  # and gone before any run starts: a worker that looked for it would fail
+    ssp.parent.rmdir()
+    result = run_sweep(loaded, scheduler=address, output=out)
+    assert result.counts == {"ok": 4}, result.counts
     err = capfd.readouterr().err
     assert f"scheduler {address}" in err and "dashboard http://127.0.0.1:" in err
     rows = read_table(out / "results.csv")

@@ -8,8 +8,8 @@ import textwrap
 
 import pytest
 
-from escmrac.masters.sweep import execute_run
-from escmrac.masters.sweep_spec import load_spec
+from escmrac.masters.sweep.runner import execute_run
+from escmrac.masters.sweep.spec import load_spec
 
 METRIC_PREFIXES = ("rms_", "peak_", "settling", "final_J", "u_rms", "u_peak")
 
@@ -28,16 +28,16 @@ def rows(tmp_path, engine, ssp, parameter_set, grid):
     return [execute_run(r, s.ssp_bytes) for r in s.runs()]
 
 
-@pytest.mark.parametrize("system, parameter_set, grid", [
-    ("built_ssp", "siso", '"ContactEnvironment.k_e" = [1.0, 3.0]\n"EscMracController.q[2]" = [0.1]\n'),
-    ("built_ssp", "paper-simulation", '"EscMracController.auto_phi" = [false]\n"EscMracController.phi[0]" = [0.3]\n'),
-    ("built_ssp_unilateral", "paper-simulation", '"ContactEnvironment.depth_scale" = [1e-3, 3e-3]\n'),
+@pytest.mark.parametrize("system, parameter_set, grid, n_runs", [
+    ("built_ssp", "siso", '"ContactEnvironment.k_e" = [1.0, 3.0]\n"EscMracController.q[2]" = [0.1]\n', 2),
+    ("built_ssp", "paper-simulation", '"EscMracController.auto_phi" = [false]\n"EscMracController.phi[0]" = [0.3]\n', 1),
+    ("built_ssp_unilateral", "paper-simulation", '"ContactEnvironment.depth_scale" = [1e-3, 3e-3]\n', 2),
 ])
-def test_monolithic_rows_equal_cosim_rows(tmp_path, request, system, parameter_set, grid):
+def test_monolithic_rows_equal_cosim_rows(tmp_path, request, system, parameter_set, grid, n_runs):
     ssp = request.getfixturevalue(system)
     mono = rows(tmp_path, "monolithic", ssp, parameter_set, grid)
     cosim = rows(tmp_path, "cosim", ssp, parameter_set, grid)
-    assert len(mono) == len(cosim) >= 1
+    assert len(mono) == len(cosim) == n_runs  # the grid's product
     for m, c in zip(mono, cosim):
         assert m["status"] == c["status"] == "ok", (m["error"], c["error"])
         keys = [k for k in m if k.startswith(METRIC_PREFIXES)]

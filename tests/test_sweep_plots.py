@@ -8,8 +8,8 @@ import math
 import numpy as np
 import pytest
 
-from escmrac.masters.sweep import ResultsTable, read_table
-from escmrac.masters.sweep_plots import diverged_share, late_rms_grid, summary_plots
+from escmrac.masters.sweep.runner import ResultsTable, read_table
+from escmrac.masters.sweep.plots import diverged_share, late_rms_grid, summary_plots
 
 K, D, M, G = "ContactEnvironment.k_e", "ContactEnvironment.d_e", "EscMracController.mimo", "EscMracController.g"
 

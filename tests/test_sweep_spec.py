@@ -12,8 +12,8 @@ import pytest
 
 from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
-from escmrac.masters import metrics as base_metrics
-from escmrac.masters.sweep_spec import (MONOLITHIC_TABLE, MetricSettings, Window, build_scenario, load_spec,
+from escmrac.masters.results import metrics as base_metrics
+from escmrac.masters.sweep.spec import (MONOLITHIC_TABLE, MetricSettings, Window, build_scenario, load_spec,
                                         monolithic_namespace)
 
 

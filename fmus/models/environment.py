@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from escmrac.controllers import presets
+from ...controllers import presets
 
 
 class LinearContact:

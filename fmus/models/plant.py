@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from escmrac.controllers import presets
-from escmrac.fmus.models.linear import ZohCache
+from ...controllers import presets
+from .linear import ZohCache
 
 POSITIONS = [0, 2]
 VELOCITIES = [1, 3]

@@ -14,8 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
-from escmrac.controllers import presets
-from escmrac.fmus.models.linear import ZohCache
+from ...controllers import presets
+from .linear import ZohCache
 
 
 class ReferenceModel:

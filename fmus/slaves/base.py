@@ -8,8 +8,9 @@ InitialUnknowns, which pythonfmu does not write), and FMU state get/set/serializ
 
 Declaring a slave (the API other code builds on; keep it stable)
 ----------------------------------------------------------------
-Subclass :class:`EscmracSlave` in a module with a unique name (two FMUs whose slave modules
-share a name cannot live in one process), set the class attributes and implement the hooks::
+Subclass :class:`EscmracSlave` in a module with a name unique within the build (the FMU imports
+it as ``<name>_<bundle hash>``: `escmrac.fmus.bundle`), set the class attributes and implement
+the hooks::
 
     class ContactEnvironment(EscmracSlave):
         model_identifier = "ContactEnvironment"      # modelName, modelIdentifier, .fmu name
@@ -59,7 +60,11 @@ Rules the base class implements:
   ``doStep``).
 * ``advance`` returning ``False`` makes ``fmi2DoStep`` return ``fmi2Discard`` (pythonfmu turns a
   raised exception into ``fmi2Fatal``: the importer must stop); log why with
-  ``self.log(msg, Fmi2Status.error)``.
+  ``self.log(msg, Fmi2Status.error)``. A refusal that leaves the instance usable raises
+  :class:`FmuRefusal`, which the FMI guard (`escmrac.fmus.guard`, the Linux FMUs' entry library)
+  reports as ``fmi2Error``; the guard also refuses calls outside the FMI 2.0 state machine
+  (doStep outside Step Mode, a second terminate, a step size <= 0) and hands out its own
+  FMU-state tokens, so a freed or foreign state is ``fmi2Error``, never a dangling pointer.
 * FMU state = every variable's value + ``model_state()`` + mode and time; JSON only.
 
 Two defects of pythonfmu 0.7.0's C++ library (``PySlaveInstance.cpp``) corrupt the importer's
@@ -114,7 +119,7 @@ from xml.etree.ElementTree import Element, SubElement
 from pythonfmu.enums import Fmi2Status
 from pythonfmu.fmi2slave import Fmi2Slave
 
-from escmrac import __version__
+from ... import __version__
 
 #: Units used by the slaves: name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes).
 UNITS: dict[str, dict[str, int]] = {
@@ -132,6 +137,7 @@ UNITS: dict[str, dict[str, int]] = {
     "N": {"kg": 1, "m": 1, "s": -2},
     "N/m": {"kg": 1, "s": -2},
     "N.s/m": {"kg": 1, "s": -1},
+    "N.s/m2": {"kg": 1, "m": -1, "s": -1},  # plasticine ploughing damping per depth
     # ESC compensator gains g_j: units of a_j per J (m²) per second.
     "N/(m3.s)": {"kg": 1, "m": -2, "s": -3},
     "N/m3": {"kg": 1, "m": -2, "s": -2},
@@ -303,6 +309,13 @@ class FmuFatalError(RuntimeError):
     """An error raised into pythonfmu (reported to the importer as fmi2Fatal), made safe by _fatal."""
 
 
+class FmuRefusal(ValueError):
+    """A refused call that leaves the instance as it was (a set on an output or on a fixed
+    parameter, a value reference of another type, a state of another FMU). Raised into pythonfmu
+    like any exception; the FMI guard in front of pythonfmu's library (`escmrac.fmus.guard`)
+    finds this class's name in the message and reports fmi2Error instead of fmi2Fatal."""
+
+
 class EscmracSlave(Fmi2Slave):
     """Base of every escmrac slave; see the module docstring for how to declare one."""
 
@@ -472,7 +485,7 @@ class EscmracSlave(Fmi2Slave):
         if self._deferred is not None:
             self._run_deferred()
         if not self._vrs_of_type[type_].issuperset(vrs):
-            raise TypeError(f"{self.modelName}: value references {list(vrs)} are not all {type_} variables")
+            raise FmuRefusal(f"{self.modelName}: value references {list(vrs)} are not all {type_} variables")
         names, values = self._names, self.values
         return [values[names[vr]] for vr in vrs]
 
@@ -481,13 +494,13 @@ class EscmracSlave(Fmi2Slave):
         names, types = self._names, self._types
         for vr, value in zip(vrs, new_values):
             if vr >= len(names) or types[vr] != type_:
-                raise TypeError(f"{self.modelName}: value reference {vr} is not a {type_} variable")
+                raise FmuRefusal(f"{self.modelName}: value reference {vr} is not a {type_} variable")
             var = self.variables[vr]
             if var.causality == "output":
-                raise ValueError(f"{self.modelName}: output {var.name!r} cannot be set")
+                raise FmuRefusal(f"{self.modelName}: output {var.name!r} cannot be set")
             if var.causality == "parameter":
                 if self.mode in ("step", "terminated"):
-                    raise ValueError(f"{self.modelName}: parameter {var.name!r} is fixed after initialization")
+                    raise FmuRefusal(f"{self.modelName}: parameter {var.name!r} is fixed after initialization")
                 self._params_changed = True
             values[names[vr]] = _coerce(type_, value)
         if self.mode != "step":
@@ -668,10 +681,10 @@ class EscmracSlave(Fmi2Slave):
 
     def _restore(self, state: dict) -> None:
         if "invalid" in state:
-            raise ValueError(f"{self.modelName}: {state['invalid']}")
-        values = state["values"]
-        if values.keys() != self.values.keys():
-            raise ValueError(f"{self.modelName}: FMU state does not match this FMU's variables")
+            raise FmuRefusal(f"{self.modelName}: {state['invalid']}")
+        values = state.get("values")
+        if not isinstance(values, dict) or values.keys() != self.values.keys():
+            raise FmuRefusal(f"{self.modelName}: FMU state does not match this FMU's variables")
         self._deferred = None  # the saved values are complete (_state ran it)
         self.values.update(values)  # JSON keeps float/int/bool/str: no conversion needed
         self.mode = state["mode"]
@@ -772,5 +785,5 @@ class EscmracSlave(Fmi2Slave):
         return " ".join(str(i) for i in sorted(index[n] for n in names))
 
 
-__all__ = ["ENTRY_POINTS", "EscmracSlave", "Fmi2Status", "FmuFatalError", "UNITS", "Variable", "tick",
+__all__ = ["ENTRY_POINTS", "EscmracSlave", "Fmi2Status", "FmuFatalError", "FmuRefusal", "UNITS", "Variable", "tick",
            "tick_time"]

@@ -40,8 +40,17 @@ _ALARMS = ((ALARM_COST, "J above j_max"), (ALARM_ESTIMATE, "|a_hat_j| reached a_
            (ALARM_SATURATED, "|u_i| clipped at u_max"))
 
 
+#: Decimals kept in the phi[j] start values. The designed phases come out of a LAPACK solve whose
+#: last bits differ between machines (BLAS builds, CPU dispatch); the start values are written into
+#: the modelDescriptions and the native FMUs' generated sources, which must be the same everywhere.
+#: 1e-12 rad is far below anything that matters to the demodulation (auto_phi redesigns them anyway).
+PHASE_START_DECIMALS = 12
+
+
 def designed_phases(beta=presets.BETA_DEFAULT, q=presets.Q_DEFAULT, omega=presets.OMEGA_SIMULATION):
-    return demodulation_phases(np.asarray(beta, float), np.asarray(q, float), np.asarray(omega, float))
+    """The demodulation phases for β, q, ω, rounded to PHASE_START_DECIMALS (start values only)."""
+    phases = demodulation_phases(np.asarray(beta, float), np.asarray(q, float), np.asarray(omega, float))
+    return np.round(phases, PHASE_START_DECIMALS)
 
 
 class EscMracController(EscmracSlave):
@@ -74,6 +83,9 @@ class EscMracController(EscmracSlave):
                            description=f"cost weight q_{k + 1} of eq. (13)")
         self.parameter("auto_phi", True, description="design phi_j from beta, q, omega at initialization "
                        "(phi_j = -(arg H_j(i omega_j) - arg H_j(0))); phi[j] ignored")
+        self.parameter("distinct_loops", bool(defaults.distinct_loops),
+                       description="true: loops sharing a frequency get a quadrature dither (sin for the first, "
+                       "cos for the second) so that they move independently")
         self.parameter("u_max", float(defaults.u_max), unit="N", description="saturation |u_i| <= u_max "
                        "(INF: none)")
         self.parameter("j_max", float(defaults.j_max), unit="m2", description="alarm bound on J")
@@ -116,7 +128,7 @@ class EscMracController(EscmracSlave):
             omega=self._array("omega"), c=self._array("c"), g=self._array("g"), d=self._array("d"),
             phi=None if self["auto_phi"] else self._array("phi"), a_hat_start=self._array("a_hat_start"),
             beta=self._array("beta", 8), q=self._array("q", 4, 1), u_max=self["u_max"], j_max=self["j_max"],
-            a_hat_max=self["a_hat_max"], adapt=bool(self["adapt"]),
+            a_hat_max=self["a_hat_max"], adapt=bool(self["adapt"]), distinct_loops=bool(self["distinct_loops"]),
             pd_kp=tuple(self._array("pd_kp", 2, 1)), pd_kd=tuple(self._array("pd_kd", 2, 1)))
         self.model = EscMrac(settings)
 

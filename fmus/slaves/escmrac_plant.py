@@ -9,11 +9,13 @@ In Initialization Mode x = x_start and ẍ responds to u and f_e.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from escmrac.controllers import presets
 from escmrac.fmus.models.plant import ImpedancePlant
-from escmrac.fmus.slaves.base import EscmracSlave
+from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status
 
 OUTPUTS = ("x1", "v1", "x2", "v2", "a1", "a2")
 MATRICES = {  # symbol: (preset, unit, what)
@@ -79,6 +81,11 @@ class Plant(EscmracSlave):
 
     def advance(self, t, h):
         v = self.values
+        forces = (v["u1"], v["u2"], v["fe1"], v["fe2"])
+        if not all(map(math.isfinite, forces)):  # an infinite force has no meaning: refuse the step
+            bad = ", ".join(f"{n} = {f!r}" for n, f in zip(("u1", "u2", "fe1", "fe2"), forces) if not math.isfinite(f))
+            self.log(f"doStep at t = {t:.9g} s refused: force {bad} is not finite", Fmi2Status.error)
+            return False
         self.model.step((v["u1"], v["u2"]), (v["fe1"], v["fe2"]), h)
         self._publish_state()
         # ẍ(t_{k+1}⁻) depends only on the state and the held force: computed when first read

@@ -3,7 +3,7 @@
 Same outer ports as Plant + ContactEnvironment (u1, u2 in; x1, v1, x2, v2 out), so one SSP
 edit swaps the simulated plant for the device (``ssp/engraving_hil.ssd``); it also outputs the
 measured contact force f1, f2, an Integer ``status`` and link diagnostics. Protocol:
-`escmrac.fmus.models.hil_protocol` (docs/hil.md).
+`escmrac.fmus.hil.protocol` (docs/hil.md).
 
 Step semantics: doStep(t_k, h) sends the command u_k (held by the device until the next one)
 and waits for the device's state answering it; the outputs after the step are that measurement,
@@ -26,8 +26,9 @@ Safety, enforced here whatever the device does:
 from __future__ import annotations
 
 import math
+import os
 
-from escmrac.fmus.models import hil_protocol as proto
+from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status
 
 STATE = ("x1", "v1", "x2", "v2", "f1", "f2")
@@ -38,14 +39,18 @@ _MALFORMED = tuple(r for r in proto.MALFORMED_REASONS if r != "bad_version")
 
 class ThrustTubeAdapter(EscmracSlave):
     model_identifier = "ThrustTubeAdapter"
-    description = ("Hardware-in-the-loop adapter to the ThrustTube 2-DoF haptic device (UDP protocol v1): "
-                   "same ports as Plant + ContactEnvironment")
+    description = ("Hardware-in-the-loop adapter to the ThrustTube 2-DoF haptic device (UDP protocol v2, "
+                   "authenticated; v1 on request): same ports as Plant + ContactEnvironment")
     variable_step = True
 
     def declare(self):
         self.parameter("address", "127.0.0.1", description="device IPv4 address (default loopback: the emulator)")
         self.parameter("port", proto.DEFAULT_PORT, description="device UDP port")
         self.parameter("local_port", 0, description="UDP port of this end (0: any free port)")
+        self.parameter("protocol_version", 2, description="2: authenticated (HMAC-SHA-256, key_file); 1: the "
+                       "unauthenticated version 1, only for device programs that speak nothing else")
+        self.parameter("key_file", "", description=f"pre-shared key file of version 2, the device program's too "
+                       f"(empty: ${proto.KEY_ENV})")
         self.parameter("receive_timeout", 0.02, unit="s",
                        description="longest wait for the state answering a command; then: lost link")
         self.parameter("retry_interval", 0.002, unit="s",
@@ -75,7 +80,7 @@ class ThrustTubeAdapter(EscmracSlave):
                     "1024 position limit, 2048 device fault/e-stop, 4096 bad input (non-finite u, bad parameters)")
         self.output("rejected", type="Integer", description="state datagrams rejected so far (all reasons)")
         self.output("rejected_malformed", type="Integer",
-                    description="rejected: truncated, bad magic, length, checksum, type or non-finite")
+                    description="rejected: truncated, bad magic, length, checksum or tag (MAC), type or non-finite")
         self.output("rejected_version", type="Integer", description="rejected: wrong protocol version")
         self.output("rejected_sequence", type="Integer",
                     description="rejected: foreign session, duplicate, out-of-order or stale sequence number")
@@ -103,6 +108,8 @@ class ThrustTubeAdapter(EscmracSlave):
                      if not self[name] > 0]
         problems += [f"{name} must be 0..65535, got {self[name]}" for name in ("port", "local_port")
                      if not 0 <= self[name] <= 65535]
+        if self["protocol_version"] not in (1, 2):
+            problems.append(f"protocol_version must be 1 or 2, got {self['protocol_version']}")
         if problems:  # refused at the first step, not raised (pythonfmu: an exception is fmi2Fatal)
             self._init_fault("bad parameters: " + "; ".join(problems), proto.ADAPTER_BAD_INPUT)
 
@@ -112,9 +119,19 @@ class ThrustTubeAdapter(EscmracSlave):
         Failing here does not raise (pythonfmu would turn an exception into fmi2Fatal): the
         adapter is left in fault, logs why, and its first doStep refuses with that message.
         """
+        key = None
+        if self["protocol_version"] == 2:
+            path = self["key_file"] or os.environ.get(proto.KEY_ENV, "")
+            if not path:
+                return self._init_fault(f"no HIL key: set key_file (or ${proto.KEY_ENV}) to the device's key file, "
+                                        "or protocol_version = 1 for an unauthenticated device", proto.ADAPTER_BAD_INPUT)
+            try:
+                key = proto.load_key(path)
+            except ValueError as exc:
+                return self._init_fault(str(exc), proto.ADAPTER_BAD_INPUT)
         try:
             self.link = proto.DeviceLink(self["address"], self["port"], self["local_port"],
-                                         self["connect_timeout"], self["retry_interval"])
+                                         self["connect_timeout"], self["retry_interval"], key=key)
         except OSError as exc:
             return self._init_fault(f"cannot open a UDP socket to {self['address']}:{self['port']}: {exc}")
         try:

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import math
 
-from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status
+from .base import EscmracSlave, Fmi2Status
 
 #: Name of the extra parameter: maximum internal RK4 step [s].
 SOLVER_STEP = "solver_step"

@@ -1,0 +1,7 @@
+"""``python -m escmrac``: the same as the ``escmrac`` command."""
+
+import sys
+
+from .cli import main
+
+sys.exit(main())

@@ -1,0 +1,68 @@
+"""The `escmrac` command line, all in this package: one module per subcommand.
+
+Every subcommand module exposes ``add_parser(subparsers)``, which registers its parser and sets
+``func`` to its handler ``_run(args)`` (returns the exit status). A handler turns the parsed
+arguments into plain values, calls one library function of `escmrac.fmus` or `escmrac.masters`
+that does the work, and prints; no argument object is passed into the library. Library modules
+are imported inside the handlers so that `escmrac --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import signal
+import sys
+
+from .. import __version__
+
+#: (module, ...) providing subcommands, in the order shown by --help.
+SUBCOMMAND_MODULES = [
+    "escmrac.cli.build",
+    "escmrac.cli.run",
+    "escmrac.cli.sweep",
+    "escmrac.cli.swap",
+    "escmrac.cli.emulator",
+    "escmrac.cli.validate",
+    "escmrac.cli.design",
+]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="escmrac",
+        description="MIMO ESC-MRAC for constrained robotic motion, as FMI 2.0 co-simulation components.",
+    )
+    parser.add_argument("--version", action="version", version=f"escmrac {__version__}")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in SUBCOMMAND_MODULES:
+        importlib.import_module(name).add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    from ..masters.cosim.interrupts import DeferredInterrupt
+
+    # Loading the subcommands imports numpy & co.: a Ctrl-C inside a C extension's import turns
+    # into an ImportError there, so it waits until the imports are done.
+    with DeferredInterrupt() as intr:
+        parser = build_parser()
+    if intr.pending:
+        print("escmrac: interrupted", file=sys.stderr)
+        return 130
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return int(args.func(args) or 0)
+    except KeyboardInterrupt:
+        print("escmrac: interrupted", file=sys.stderr)
+        return 130
+    except (ValueError, OSError) as exc:  # user-facing problems: one clear line, no traceback
+        print(f"escmrac {args.command}: error: {exc}", file=sys.stderr)
+        return 1
+    finally:
+        if argv is None:  # the process ends: a late Ctrl-C must not cut its cleanup (FMU cache)
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+

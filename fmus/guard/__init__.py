@@ -1,0 +1,40 @@
+"""The FMI 2.0 guard library in front of pythonfmu's (``fmi2_guard.c``: the state machine,
+FMU-state tokens, refusals as fmi2Error). In a Linux FMU the chain is ``<id>.so`` (the loader,
+`escmrac.fmus.python_loader`) → ``libpythonfmu-export.so`` (this guard) →
+``libpythonfmu-export.pythonfmu.so`` (pythonfmu's library): the guard loads the library whose
+name is its own with ``.so`` replaced by :data:`REAL_SUFFIX`. Compiled at build time with the
+loader's compiler (cc, gcc, clang, or ziglang for glibc 2.17). Windows FMUs are unguarded."""
+
+from __future__ import annotations
+
+import functools
+import subprocess
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).resolve().with_name("fmi2_guard.c")
+#: pythonfmu's library beside the guard: the guard's own file name with ``.so`` -> this.
+REAL_SUFFIX = ".pythonfmu.so"
+
+
+def real_name(guard_name: str) -> str:
+    """The file name the guard named ``guard_name`` loads (``x.so`` -> ``x.pythonfmu.so``)."""
+    return guard_name[:-3] + REAL_SUFFIX if guard_name.endswith(".so") else guard_name + REAL_SUFFIX
+
+
+@functools.lru_cache(maxsize=None)
+def guard_binary() -> bytes:
+    """The compiled guard (a Linux shared object), once per process."""
+    from ..python_loader import _compiler
+
+    with tempfile.TemporaryDirectory(prefix="escmrac-guard-") as tmp:
+        out = Path(tmp) / "guard.so"
+        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
+               "-o", str(out), str(SOURCE), "-ldl"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{SOURCE}: compiling the FMI guard failed:\n{proc.stderr.strip()}")
+        return out.read_bytes()
+
+
+__all__ = ["REAL_SUFFIX", "SOURCE", "guard_binary", "real_name"]

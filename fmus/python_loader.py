@@ -1,0 +1,71 @@
+"""Compile the FMUs' Linux binary: the loader of ``python_loader.c`` (finds and starts Python,
+then forwards every FMI function to pythonfmu's library shipped beside it).
+
+The loader records the Python that builds the FMU (its libpython and interpreter) as the first
+place to look; ``ESCMRAC_LIBPYTHON`` / ``ESCMRAC_PYTHON`` override it (docs/fmus.md). It is
+compiled once per process with the system C compiler (``cc``, ``gcc`` or ``clang`` on PATH) or,
+where there is none, with ``python -m ziglang cc`` (the ``ziglang`` package).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib.util
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+SOURCE = Path(__file__).with_name("python_loader.c")
+#: Name of pythonfmu's library inside the FMU (binaries/linux64/), loaded by the loader.
+REAL_LIBRARY = "libpythonfmu-export.so"
+
+
+def recorded_libpython() -> str:
+    """The shared libpython of the running interpreter, or "" (a statically linked Python)."""
+    libdir, soname = sysconfig.get_config_var("LIBDIR"), sysconfig.get_config_var("INSTSONAME")
+    if not (libdir and soname and sysconfig.get_config_var("Py_ENABLE_SHARED")):
+        return ""
+    path = Path(libdir) / soname
+    return str(path) if path.is_file() else ""
+
+
+def _c_string(text: str) -> str:
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
+    return f'"{escaped}"'
+
+
+def _compiler() -> list[str]:
+    for name in ("cc", "gcc", "clang"):
+        found = shutil.which(name)
+        if found:
+            return [found]
+    if importlib.util.find_spec("ziglang") is not None:
+        # glibc 2.17: the oldest the zig toolchain targets, so the FMU loads on old systems too
+        return [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-linux-gnu.2.17"]
+    raise RuntimeError("escmrac build needs a C compiler for the FMUs' loader (python_loader.c): "
+                       "install cc/gcc/clang, or `pip install ziglang`")
+
+
+@functools.lru_cache(maxsize=None)
+def loader_binary(libpython: str | None = None, python: str | None = None) -> bytes:
+    """The compiled loader (a Linux x86-64 shared object) recording libpython and python.
+
+    Defaults: this interpreter's libpython and ``sys.executable``.
+    """
+    libpython = recorded_libpython() if libpython is None else libpython
+    python = sys.executable if python is None else python
+    with tempfile.TemporaryDirectory(prefix="escmrac-loader-") as tmp:
+        folder = Path(tmp)
+        (folder / "config.h").write_text(
+            f"#define ESCMRAC_RECORDED_LIBPYTHON {_c_string(libpython)}\n"
+            f"#define ESCMRAC_RECORDED_PYTHON {_c_string(python)}\n", encoding="utf-8")
+        out = folder / "loader.so"
+        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Werror",
+               f"-I{folder}", "-o", str(out), str(SOURCE), "-ldl", "-lpthread"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{SOURCE}: compiling the FMU loader failed:\n{proc.stderr.strip()}")
+        return out.read_bytes()

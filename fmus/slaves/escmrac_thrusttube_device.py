@@ -1,0 +1,132 @@
+"""ThrustTubeDevice FMU: the simulated 2-DoF ThrustTube engraving plasticine (Sec. IV-B, Fig. 4).
+
+Wraps `escmrac.fmus.hil.device.ThrustTubeDevice` (the emulator's model too, so the pure
+simulation and the HIL runs share the physics). Outer ports of Plant + ContactEnvironment and of
+the HIL ThrustTubeAdapter: inputs u1, u2 [N]; outputs x1, v1, x2, v2 and the force-sensor
+reading f1, f2 [N], so one SSP edit swaps this FMU, the linear pair or the adapter.
+
+Step semantics (as Plant): doStep(t_k, h) holds u_k (clamped to ±force_max) over [t_k, t_k + h)
+and publishes the sensors at t_{k+1}: encoder-quantised positions, noisy velocities and
+contact forces (seeded by ``seed``). No direct feedthrough (Outputs dependencies ""). In
+Initialization Mode the outputs are one measurement of the initial state. Extra outputs:
+``groove`` (plastic depth p [m]) and ``status`` (1, 2: limit switch of axis 1, 2; 64: force
+clamped). A limit switch does not stop the run here: the master's bounds do (docs/choices.md).
+"""
+
+from __future__ import annotations
+
+from escmrac.fmus.hil.device import DeviceParameters, ThrustTubeDevice as DeviceModel
+from escmrac.fmus.models.plasticine import PlasticineParameters
+from escmrac.fmus.slaves.base import EscmracSlave
+
+SENSORS = ("x1", "v1", "x2", "v2", "f1", "f2")
+STATUS_CLAMPED = 64
+AXES = (("1", "axis 1 (normal)"), ("2", "axis 2 (parallel)"))
+PER_AXIS = {  # DeviceParameters field: (unit, description)
+    "mass": ("kg", "moving mass"),
+    "viscous": ("N.s/m", "viscous friction coefficient b"),
+    "coulomb": ("N", "Coulomb (sliding) friction F_c"),
+    "stiction": ("N", "breakaway (stiction) force F_s >= F_c"),
+    "stribeck_velocity": ("m/s", "Stribeck velocity v_s"),
+    "force_max": ("N", "drive force limit: the command is clamped to +-force_max"),
+}
+SCALARS = {
+    "encoder_resolution": ("m", "encoder quantum of the measured positions"),
+    "velocity_noise": ("m/s", "standard deviation of the measured velocities' noise"),
+    "force_noise": ("N", "standard deviation of the force sensor's noise"),
+    "substep": ("s", "integration substep (semi-implicit Euler)"),
+}
+PLASTICINE = {  # PlasticineParameters field: (unit, description)
+    "stiffness": ("N/m", "elastic contact stiffness k"),
+    "damping": ("N.s/m", "contact damping d"),
+    "yield_force": ("N", "flow force at the surface F_y0"),
+    "hardening": ("N/m", "flow-force growth with plastic depth H"),
+    "flow_velocity": ("m/s", "overstress rate v0: flow force F_y (1 + p'/v0)"),
+    "plough_force": ("N/m", "ploughing drag per depth F_p"),
+    "plough_damping": ("N.s/m2", "velocity-dependent drag per depth b_p"),
+    "plough_velocity": ("m/s", "tanh smoothing velocity of the drag v_p"),
+    "tilt": ("rad", "surface tilt against axis 2: depth = x1 + tilt x2"),
+}
+START = (("1", "x1", "m"), ("2", "v1", "m/s"), ("3", "x2", "m"), ("4", "v2", "m/s"))
+
+
+class ThrustTubeDevice(EscmracSlave):
+    model_identifier = "ThrustTubeDevice"
+    description = ("Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force "
+                   "and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter")
+    variable_step = True
+
+    def declare(self):
+        d, c = DeviceParameters(), PlasticineParameters()
+        names = []
+        for name, (unit, what) in PER_AXIS.items():
+            for i, (k, axis) in enumerate(AXES):
+                names.append(self.parameter(f"{name}[{k}]", getattr(d, name)[i], unit=unit,
+                                            description=f"{what}, {axis}").name)
+        for i, (k, axis) in enumerate(AXES):
+            for j, end in enumerate(("min", "max")):
+                names.append(self.parameter(f"travel_{end}[{k}]", d.travel[i][j], unit="m",
+                                            description=f"hard stop ({end}) with limit switch, {axis}").name)
+        for name, (unit, what) in SCALARS.items():
+            names.append(self.parameter(name, getattr(d, name), unit=unit, description=what).name)
+        for name, (unit, what) in PLASTICINE.items():
+            names.append(self.parameter(f"plasticine_{name}", getattr(c, name), unit=unit,
+                                        description=f"plasticine: {what}").name)
+        for k, var, unit in START:
+            names.append(self.parameter(f"x_start[{k}]", 0.0, unit=unit,
+                                        description=f"initial {var} (state [x1, v1, x2, v2])").name)
+        names.append(self.parameter("seed", 0, description="seed of the measurement noise").name)
+        for k, axis in AXES:
+            self.input(f"u{k}", 0.0, unit="N", description=f"commanded drive force, {axis}")
+        for name, unit, what in (("x1", "m", "position (encoder), axis 1"), ("v1", "m/s", "velocity, axis 1"),
+                                 ("x2", "m", "position (encoder), axis 2"), ("v2", "m/s", "velocity, axis 2"),
+                                 ("f1", "N", "contact force (force sensor), axis 1"),
+                                 ("f2", "N", "contact force (force sensor), axis 2")):
+            self.output(name, unit=unit, initial=tuple(names), description=f"measured {what}")
+        self.output("groove", unit="m", initial=tuple(names), description="plastic depth p of the groove under the tool")
+        self.output("status", type="Integer", initial=tuple(names),
+                    description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped")
+
+    def device_parameters(self) -> DeviceParameters:
+        pair = lambda name: (self[f"{name}[1]"], self[f"{name}[2]"])  # noqa: E731
+        return DeviceParameters(
+            **{name: pair(name) for name in PER_AXIS},
+            travel=((self["travel_min[1]"], self["travel_max[1]"]), (self["travel_min[2]"], self["travel_max[2]"])),
+            **{name: self[name] for name in SCALARS},
+            x0=tuple(self[f"x_start[{k}]"] for k, *_ in START),
+            plasticine=PlasticineParameters(**{name: self[f"plasticine_{name}"] for name in PLASTICINE}))
+
+    def build(self):
+        self.model = DeviceModel(self.device_parameters(), int(self["seed"]))
+        self._initial = self.model.measure()
+
+    def _publish(self, sensors):
+        v = self.values
+        v["x1"], v["v1"], v["x2"], v["v2"], v["f1"], v["f2"] = sensors
+        v["groove"] = self.model.contact.plastic_depth
+        v["status"] = int(self.model.limits | (STATUS_CLAMPED if self.model.clamped else 0))
+
+    def evaluate(self):
+        self._publish(self._initial)
+
+    def advance(self, t, h):
+        v = self.values
+        self.model.set_force(v["u1"], v["u2"])
+        self.model.advance(h)
+        self._publish(self.model.measure())
+
+    def model_state(self):
+        m = self.model
+        rng = m.rng.getstate()
+        return {"x": list(m.x), "v": list(m.v), "force": list(m.force), "time": m.time, "limits": m.limits,
+                "clamped": m.clamped, "groove": m.contact.plastic_depth,
+                "rng": [rng[0], list(rng[1]), rng[2]]}
+
+    def restore_model_state(self, state):
+        m = self.model
+        m.x, m.v, m.force = list(state["x"]), list(state["v"]), list(state["force"])
+        m.time, m.limits, m.clamped = state["time"], state["limits"], state["clamped"]
+        m.contact.plastic_depth = state["groove"]
+        r = state["rng"]
+        m.rng.setstate((r[0], tuple(r[1]), r[2]))
+

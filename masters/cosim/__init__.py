@@ -1,0 +1,6 @@
+"""Running a system: the stepping algorithm (`algorithm`: Gauss-Seidel order, Jacobi), the FMUs
+as slaves (`slave`, `fmu_cache`), the execution loop (`execution`), observers (`observers`:
+recording, progress) and the real-time timer (`realtime`).
+
+May import `..structure` (to open an SSP) and `..errors`; never the results, sweep or CLI layers.
+"""

@@ -1,0 +1,836 @@
+"""The execution: FMUs instantiated with fmpy, initialized together, stepped on integer ticks.
+
+One :class:`Execution` owns the FMU instances of one run of a system (libcosim's "execution").
+Life cycle::
+
+    ex = Execution(system, step_size=1e-3, algorithm="gauss-seidel")   # extract, load, prepare
+    ex.initialize()          # setupExperiment, start values, Initialization Mode exchange
+    ex.step()                # one macro step t_k -> t_{k+1}
+    ex.close()               # terminate, free, remove the extracted FMUs
+
+or everything at once with :func:`run_system` / :func:`run_ssp` (the stable API).
+
+Time is an integer tick count k; t_k = t_0 + k h is computed from k (never accumulated), so
+t_20000 is exactly 20000 h. A component with step multiple m is stepped at the ticks k ≡ 0
+(mod m) with step size m h, reading its inputs there (multi-rate). Its sampled-and-held outputs
+(direct feedthrough) are published right after that step (Gauss-Seidel); its end-of-step values,
+which belong to t_k + m h, only when the master reaches t_k + m h, so no reader ever sees a value
+from its future. Jacobi publishes all of a slow component's outputs at the end of its step, as
+libcosim does.
+
+Speed (the per-step cost is what the benchmarks measure): every value that crosses a connection,
+or is recorded, lives in one float64 array. Each FMU gets one batched ``fmi2GetReal`` writing
+straight into its slice of that array (a ctypes view), and one ``fmi2SetReal`` from an input
+buffer filled by ``numpy.take`` with a precomputed index map (the connections), followed by
+``factor * v + offset`` only where a connection has a linear transformation or unit conversion.
+The raw ctypes functions are called directly; statuses are checked inline.
+
+Errors: an FMU returning fmi2Discard/Error/Fatal stops the run with a :class:`SimulationError`
+naming the component, the FMI function, the simulation time and the FMU's last log message.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import math
+import os
+import time as _time
+from dataclasses import dataclass, field
+from typing import Any, Iterable, Mapping, Sequence
+
+import numpy as np
+
+from . import algorithm as alg
+from ..errors import SimulationError  # noqa: F401
+from .interrupts import DeferredInterrupt
+from .fmu_cache import clear_fmu_cache, prepared_fmu  # noqa: F401  (public here since 0.1)
+from .slave import _CTYPE, _STATUS, _TRUE, Slave, _LogSink, log  # noqa: F401
+
+
+#: Variable types the results hold (as numbers); String values are transferred but not recorded.
+RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+
+
+# --- the view of a system this module needs --------------------------------------------------
+# ``escmrac.masters.structure.reader`` (reading/validation) produces `System` objects; the execution reads only
+# these attributes, so systems built in code (tests) work the same.
+
+def _system_components(system):
+    comps = system.components
+    return list(comps.values()) if isinstance(comps, Mapping) else list(comps)
+
+
+def _system_connections(system):
+    return list(system.connections)
+
+
+def _default_experiment(system) -> tuple[float | None, float | None, float | None]:
+    """(start_time, stop_time, step_size) from the system, each None if absent."""
+    de = getattr(system, "default_experiment", None)
+    if de is None:
+        return (getattr(system, "start_time", None), getattr(system, "stop_time", None),
+                getattr(system, "step_size", None))
+    if isinstance(de, Mapping):
+        return de.get("start_time"), de.get("stop_time"), de.get("step_size")
+    return (getattr(de, "start_time", None), getattr(de, "stop_time", None),
+            getattr(de, "step_size", None))
+
+
+def _parameters(component) -> dict[str, Any]:
+    params = getattr(component, "parameters", None) or {}
+    if isinstance(params, Mapping):
+        return dict(params)
+    out = {}
+    for p in params:  # sequence of objects with name/value or (name, value) pairs
+        if isinstance(p, tuple):
+            out[p[0]] = p[1]
+        else:
+            out[p.name] = p.value
+    return out
+
+
+@dataclass
+class _Port:
+    """A prepared batch of one type for one slave."""
+
+    vr: Any  # ctypes array of value references
+    n: int
+    buf: Any  # ctypes array (typed) the FMU reads/writes
+    view: np.ndarray | None  # numpy view of buf (int for Integer/Boolean; None for String)
+    text: bool = False  # String: buf holds bytes, moved through Execution.text, not the value array
+
+
+@dataclass
+class _Plan:
+    slave: Slave
+    mult: int
+    h: float
+    cp: Any = None  # ctypes.c_void_p of the instance (raw functions take ready ctypes arguments)
+    h_c: Any = None  # ctypes.c_double(h)
+    out_nc: Any = None  # ctypes.c_size_t(out_n)
+    in_nc: Any = None
+    # outputs (and recorded variables): Real straight into the global array
+    get_real: Any = None
+    out_vr: Any = None
+    out_n: int = 0
+    out_buf: Any = None
+    out_other: list = field(default_factory=list)  # [(get_fn, _Port, global slice)]
+    # inputs
+    set_real: Any = None
+    in_vr: Any = None
+    in_n: int = 0
+    in_buf: Any = None
+    in_view: np.ndarray | None = None
+    src: np.ndarray | None = None  # indices into the global array for each Real input (stepping)
+    src0: np.ndarray | None = None  # the same, always the current values (initialization)
+    factor: np.ndarray | None = None
+    offset: np.ndarray | None = None
+    in_other: list = field(default_factory=list)  # [(set_fn, _Port, src, src0)]
+    do_step: Any = None
+    # slow components only: end-of-step values published when the master reaches their end time
+    late_real: tuple | None = None  # (raw get_fn, c_size_t n, vr, buf)
+    late_other: list = field(default_factory=list)
+
+
+class Execution:
+    """A running system: see the module docstring."""
+
+    def __init__(self, system, *, step_size: float | None = None, start_time: float | None = None,
+                 stop_time: float | None = None, algorithm: str = alg.GAUSS_SEIDEL,
+                 start_values: Mapping[str, Any] | None = None, record: Sequence[str] | None = None):
+        de_start, de_stop, de_step = _default_experiment(system)
+        self.system = system
+        self.start_time = float(start_time if start_time is not None else (de_start or 0.0))
+        step = step_size if step_size is not None else de_step
+        if step is None:
+            raise ValueError("no step size: give one (--step-size) or a DefaultExperiment stepSize in the SSD")
+        self.step_size = float(step)
+        if not (self.step_size > 0 and math.isfinite(self.step_size)):
+            raise ValueError(f"step size must be positive and finite, got {step}")
+        stop = stop_time if stop_time is not None else de_stop
+        self.stop_time = None if stop is None else float(stop)
+        if not math.isfinite(self.start_time):
+            raise ValueError(f"start time must be finite, got {self.start_time}")
+        if self.stop_time is not None and not math.isfinite(self.stop_time):
+            raise ValueError(f"stop time must be finite, got {self.stop_time}")
+        if self.stop_time is not None and self.stop_time < self.start_time:
+            raise ValueError(f"stop time {self.stop_time} is before the start time {self.start_time}")
+        self.algorithm = algorithm
+        if algorithm not in alg.ALGORITHMS:
+            raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(alg.ALGORITHMS)})")
+        self.k = 0
+        self.state = "created"
+        self._log = _LogSink()
+        self.slaves: dict[str, Slave] = {}
+        try:
+            self._load(start_values or {}, record)
+        except BaseException:
+            self.close()
+            raise
+
+    # -- preparation -------------------------------------------------------------------
+    def _load(self, start_values: Mapping[str, Any], record: Sequence[str] | None) -> None:
+        components = _system_components(self.system)
+        for comp in components:
+            if comp.name in self.slaves:
+                raise ValueError(f"two components named {comp.name!r}")
+            self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, getattr(comp, "step_multiple", 1) or 1)
+        names = list(self.slaves)
+        self.start_values: dict[str, dict[str, Any]] = {n: _parameters(c) for n, c in zip(names, components)}
+        for key, value in start_values.items():
+            comp, var = split_name(key, self.slaves)
+            self.slaves[comp].variable(var)
+            self.start_values[comp][var] = value
+
+        # connections -> links (the algorithm's view) and typed transfers
+        self.connections = []
+        for c in _system_connections(self.system):
+            sc, sv, ec, ev = c.start_component, c.start_connector, c.end_component, c.end_connector
+            for comp, var in ((sc, sv), (ec, ev)):
+                if comp not in self.slaves:
+                    raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: unknown component {comp!r}")
+                self.slaves[comp].variable(var)
+            if self.slaves[ec].variables[ev].causality != "input":
+                raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: {ev} is not an input of {ec}")
+            factor = getattr(c, "factor", 1.0)
+            offset = getattr(c, "offset", 0.0)
+            self.connections.append((sc, sv, ec, ev, 1.0 if factor is None else float(factor),
+                                     0.0 if offset is None else float(offset)))
+        self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
+        self.schedule = alg.schedule(self.algorithm, names, self.links,
+                                     lambda l: self.slaves[l.src].feedthrough(l.output))
+        self.init_order = alg.initialization_order(
+            names, self.links, lambda l: self.slaves[l.src].depends_initially(l.output))
+
+        # the variables fetched after every step: connected sources + recorded variables
+        asked = record is not None
+        if record is None:
+            record = [f"{n}.{o}" for n, s in self.slaves.items() for o in s.outputs]
+        self.recorded: list[str] = []
+        fetch: dict[str, list[str]] = {n: [] for n in names}
+        for sc, sv, *_ in self.connections:
+            if sv not in fetch[sc]:
+                fetch[sc].append(sv)
+        unrecordable = []
+        for key in record:
+            comp, var = split_name(key, self.slaves)
+            v = self.slaves[comp].variable(var)
+            if v.type not in RECORDABLE:
+                if asked:
+                    raise ValueError(f"cannot record {key}: it is a {v.type} variable and results hold "
+                                     f"numbers only ({', '.join(RECORDABLE)})")
+                unrecordable.append(key)
+                continue
+            if var not in fetch[comp]:
+                fetch[comp].append(var)
+            if f"{comp}.{var}" not in self.recorded:
+                self.recorded.append(f"{comp}.{var}")
+        if unrecordable:  # the default recording takes what it can
+            log.warning("not recording %d output(s) that are not numbers: %s", len(unrecordable),
+                        ", ".join(unrecordable))
+        # global index of every fetched variable; Real ones of a slave are contiguous
+        self.index: dict[str, int] = {}
+        self.text_index: dict[str, int] = {}  # String variables: index into self.text
+        order: list[tuple[str, str]] = []
+        # A slow component (step multiple m > 1) stepped at t_j publishes its sampled-and-held
+        # (feedthrough) outputs at once, but its end-of-step values, which belong to t_j + m h,
+        # only when the master reaches t_j + m h (libcosim does the same for all its outputs).
+        self._late: dict[str, set[str]] = {
+            n: {v for v in fetch[n] if not (self.slaves[n].variables[v].causality == "output"
+                                            and self.slaves[n].feedthrough(v))}
+            for n in names if self.slaves[n].step_multiple > 1}
+        for n in names:
+            late = self._late.get(n, set())
+            reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
+            reals = [v for v in reals if v not in late] + [v for v in reals if v in late]
+            others = [v for v in fetch[n] if self.slaves[n].variables[v].type not in ("Real", "String")]
+            for v in reals + others:
+                self.index[f"{n}.{v}"] = len(order)
+                order.append((n, v))
+            for v in fetch[n]:  # Strings pass through unchanged, beside the numbers
+                if self.slaves[n].variables[v].type == "String":
+                    self.text_index[f"{n}.{v}"] = len(self.text_index)
+        self.n_values = len(order)
+        self._fetch = fetch
+        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
+        self.values = np.zeros(2 * max(self.n_values, 1))
+        self.text: list[bytes] = [b""] * (2 * len(self.text_index))
+        self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+
+    def _real_batch(self, name: str, names: Sequence[str]):
+        """(n, value references, ctypes view of their contiguous slice of `values`)."""
+        s = self.slaves[name]
+        first = self.index[f"{name}.{names[0]}"]
+        vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+        return len(names), vr, (ctypes.c_double * len(names)).from_buffer(self.values, first * 8)
+
+    def _prepare_plans(self) -> None:
+        """ctypes arrays and index maps, once (after instantiation: needs the component pointers)."""
+        n = self.n_values
+        base = self.values
+        by_dst: dict[str, list[tuple[int, int]]] = {s: [] for s in self.slaves}
+        for i, (sc, sv, ec, ev, f, o) in enumerate(self.connections):
+            by_dst[ec].append(i)
+        self.plans: dict[str, _Plan] = {}
+        for name, s in self.slaves.items():
+            plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size,
+                         cp=ctypes.c_void_p(s.c))
+            plan.h_c = ctypes.c_double(plan.h)
+            fetch = self._fetch[name]
+            late = self._late.get(name, set())
+            reals = [v for v in fetch if s.variables[v].type == "Real" and v not in late]
+            if reals:
+                plan.get_real = s.raw("fmi2GetReal")
+                plan.out_n, plan.out_vr, plan.out_buf = self._real_batch(name, reals)
+                plan.out_nc = ctypes.c_size_t(plan.out_n)
+            late_reals = [v for v in fetch if s.variables[v].type == "Real" and v in late]
+            if late_reals:
+                n_late, vr, buf = self._real_batch(name, late_reals)
+                plan.late_real = (s.raw("fmi2GetReal"), ctypes.c_size_t(n_late), vr, buf)
+            for typ, fname in (("Integer", "fmi2GetInteger"), ("Enumeration", "fmi2GetInteger"),
+                               ("Boolean", "fmi2GetBoolean"), ("String", "fmi2GetString")):
+                index = self.text_index if typ == "String" else self.index
+                for target, vs in ((plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
+                                   (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late])):
+                    if vs:
+                        port = _typed_port(s, vs, typ)
+                        target.append((s._fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
+            # inputs, by type; a Real input may be fed by only one connection (validated upstream)
+            real_in, real_src, real_src0, fac, off = [], [], [], [], []
+            other: dict[str, tuple[list, list, list]] = {}
+            for i in by_dst[name]:
+                sc, sv, ec, ev, f, o = self.connections[i]
+                typ = s.variables[ev].type
+                text = typ == "String"
+                src0 = (self.text_index if text else self.index)[f"{sc}.{sv}"]
+                # Gauss-Seidel links cut from the order read the start-of-step snapshot; Jacobi
+                # gets the same by setting every input before any doStep.
+                half = len(self.text_index) if text else n
+                src = src0 + (half if self._snapshot and i in self.schedule.delayed else 0)
+                if typ == "Real":
+                    real_in.append(ev)
+                    real_src.append(src)
+                    real_src0.append(src0)
+                    fac.append(f)
+                    off.append(o)
+                else:
+                    lists = other.setdefault(typ, ([], [], []))
+                    lists[0].append(ev)
+                    lists[1].append(src)
+                    lists[2].append(src0)
+            if real_in:
+                # sorted by source, so that inputs fed by one contiguous run of values (and no
+                # transformation) can be passed to fmi2SetReal straight from the value array
+                order = sorted(range(len(real_in)), key=lambda j: real_src[j])
+                real_in, real_src, real_src0, fac, off = ([seq[j] for j in order]
+                                                          for seq in (real_in, real_src, real_src0, fac, off))
+                plan.set_real = s.raw("fmi2SetReal")
+                plan.in_n = len(real_in)
+                plan.in_nc = ctypes.c_size_t(plan.in_n)
+                plan.in_vr = (ctypes.c_uint * len(real_in))(*[s.variables[v].valueReference for v in real_in])
+                fac, off = np.array(fac), np.array(off)
+                contiguous = real_src == list(range(real_src[0], real_src[0] + len(real_src)))
+                if contiguous and real_src == real_src0 and not (np.any(fac != 1.0) or np.any(off != 0.0)):
+                    plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(base, real_src[0] * 8)
+                else:
+                    plan.in_view = np.zeros(len(real_in))
+                    plan.in_buf = (ctypes.c_double * len(real_in)).from_buffer(plan.in_view)
+                    plan.src = np.array(real_src, dtype=np.intp)
+                    plan.src0 = np.array(real_src0, dtype=np.intp)
+                    if np.any(fac != 1.0) or np.any(off != 0.0):
+                        plan.factor, plan.offset = fac, off
+            for typ, (vs, srcs, srcs0) in other.items():
+                fname = {"Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(typ, "fmi2SetInteger")
+                plan.in_other.append((s._fn(fname), _typed_port(s, vs, typ), np.array(srcs, dtype=np.intp),
+                                      np.array(srcs0, dtype=np.intp)))
+            self.plans[name] = plan
+        self._ordered_plans = [self.plans[c] for c in self.schedule.order]
+        for plan in self.plans.values():
+            plan.do_step = plan.slave.raw("fmi2DoStep")
+        # The hot loop iterates flat tuples (no attribute lookups per call).
+        self._hot = [(p.mult, p.cp, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
+                      p.in_buf, p.in_other, p.do_step, p.h_c, p.out_n, p.get_real, p.out_vr, p.out_buf,
+                      p.out_other, p, p.in_nc, p.out_nc) for p in self._ordered_plans]
+        self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
+
+    # -- FMI life cycle ------------------------------------------------------------------
+    def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
+        label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+        when = f" at t = {t:.9g} s" if t is not None else ""
+        detail = self._log.last(slave.name)
+        msg = f"component {slave.name}: {slave.fmi_name(function)} returned {label}{when}"
+        if detail:
+            msg += f": {detail}"
+        self.state = "failed"
+        raise SimulationError(msg)
+
+    def _call(self, slave: Slave, function: str, *args, t=None):
+        from fmpy.fmi1 import FMICallException
+
+        try:  # a Slave method (FMI version aware) or fmpy's
+            return getattr(slave if hasattr(slave, function) else slave.fmu, function)(*args)
+        except FMICallException as exc:
+            self._fail(slave, exc.function, exc.status, t)
+        except SimulationError:
+            raise
+        except Exception as exc:
+            self.state = "failed"
+            raise SimulationError(f"component {slave.name}: {function} failed: {exc}") from None
+
+    def initialize(self) -> None:
+        """Instantiate, set start values, exchange outputs in Initialization Mode, exit it."""
+        if self.state != "created":
+            raise RuntimeError(f"initialize() called in state {self.state}")
+        t0 = self.start_time
+        for s in self.slaves.values():
+            try:
+                s.instantiate(self._log)
+            except Exception as exc:
+                self.state = "failed"
+                detail = self._log.last(s.name)
+                raise SimulationError(f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
+                                      + (f": {detail}" if detail else "")) from None
+            self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
+        for name, s in self.slaves.items():
+            for var, value in self.start_values[name].items():
+                try:
+                    s.set_start(var, value)
+                except ValueError:  # bad value or variable: the caller's input, not an FMU failure
+                    raise
+                except Exception as exc:  # FMI error while setting
+                    self.state = "failed"
+                    raise SimulationError(f"component {name}: setting {var} = {value!r} failed: {exc}") from None
+        for s in self.slaves.values():
+            self._call(s, "enter_initialization_mode", t0, self.stop_time, t=t0)
+        self._prepare_plans()
+        self._exchange_initial_values(t0)
+        for s in self.slaves.values():
+            self._call(s, "exitInitializationMode", t=t0)
+        for plan in self.plans.values():  # outputs as Step Mode reports them at t0
+            self._get(plan, t0)
+        self.state = "initialized"
+
+    def _exchange_initial_values(self, t0: float) -> None:
+        """Iterate set-inputs/get-outputs in dependency order until the values settle.
+
+        With an acyclic initial-dependency graph one pass in ``init_order`` is exact; the next pass
+        verifies it. Cycles (allowed by FMI only if the FMUs resolve them) get up to N + 2 passes.
+        """
+        n = self.n_values
+        for plan in self.plans.values():
+            self._get(plan, t0)
+        ordered = [self.plans[c] for c in self.init_order]
+        limit = len(ordered) + 2
+        for _ in range(limit):
+            before = self.values[:n].copy()
+            text_before = list(self.text)
+            for plan in ordered:
+                self._set(plan, t0, initial=True)
+                self._get(plan, t0)
+            if np.array_equal(before, self.values[:n], equal_nan=True) and text_before == self.text:
+                return
+        changed = [k for k, i in self.index.items() if not (before[i] == self.values[i]
+                                                            or (np.isnan(before[i]) and np.isnan(self.values[i])))]
+        self.state = "failed"
+        raise SimulationError(f"initial values did not settle after {limit} exchanges "
+                              f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}")
+
+    def _get(self, plan: _Plan, t: float, now: bool = True, late: bool = True) -> None:
+        if now and plan.out_n:
+            st = plan.get_real(plan.cp, plan.out_vr, plan.out_nc, plan.out_buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2GetReal", st, t)
+        if now and plan.out_other:
+            self._get_other(plan, t)
+        if late and plan.late_real is not None:
+            fn, nc, vr, buf = plan.late_real
+            st = fn(plan.cp, vr, nc, buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2GetReal", st, t)
+        if late and plan.late_other:
+            self._get_other(plan, t, plan.late_other)
+
+    def _set(self, plan: _Plan, t: float, initial: bool = False) -> None:
+        c = plan.slave.c
+        vals = self.values
+        if plan.in_n:
+            if plan.src is not None:  # else the FMU reads its inputs straight from `values`
+                np.take(vals, plan.src0 if initial else plan.src, out=plan.in_view)
+                if plan.factor is not None:
+                    plan.in_view *= plan.factor
+                    plan.in_view += plan.offset
+            st = plan.set_real(plan.cp, plan.in_vr, plan.in_nc, plan.in_buf)
+            if st > 1:
+                self._fail(plan.slave, "fmi2SetReal", st, t)
+        for fn, port, src, src0 in plan.in_other:
+            if port.text:
+                self._set_text(port, src0 if initial else src)
+            else:
+                port.view[:] = np.rint(vals[src0 if initial else src]).astype(port.view.dtype)
+            st = fn(c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(plan.slave, fn.__name__, st, t)
+
+    # -- stepping ------------------------------------------------------------------------
+    def time_at(self, k: int) -> float:
+        """t_k = t_0 + k h from the integer tick (no accumulation)."""
+        return self.start_time + k * self.step_size
+
+    @property
+    def time(self) -> float:
+        return self.time_at(self.k)
+
+    def step(self) -> None:
+        """One macro step from t_k to t_{k+1}."""
+        if self.state != "initialized":
+            raise RuntimeError(f"step() called in state {self.state}")
+        k = self.k
+        t = self.start_time + k * self.step_size
+        if self.algorithm == alg.GAUSS_SEIDEL:
+            self._step_gauss_seidel(k, t)
+        else:
+            self._step_jacobi(k, t)
+        self.k = k + 1
+
+    def _step_gauss_seidel(self, k: int, t: float) -> None:
+        vals = self.values
+        if self._snapshot:
+            n = self.n_values
+            vals[n:2 * n] = vals[:n]
+            if self.text:
+                n = len(self.text_index)
+                self.text[n:] = self.text[:n]
+        take = vals.take
+        tc = ctypes.c_double(t)
+        one = _TRUE
+        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
+             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in self._hot:
+            if mult != 1:
+                self._step_slow(p, k, t)
+                continue
+            if in_n:
+                if src is not None:
+                    take(src, out=in_view)
+                    if factor is not None:
+                        in_view *= factor
+                        in_view += offset
+                st = set_real(c, in_vr, in_nc, in_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2SetReal", st, t)
+            if in_other:
+                self._set_other(p, t)
+            st = do_step(c, tc, h, one)
+            if st > 1:
+                self._fail(p.slave, "fmi2DoStep", st, t)
+            if out_n:
+                st = get_real(c, out_vr, out_nc, out_buf)
+                if st > 1:
+                    self._fail(p.slave, "fmi2GetReal", st, t + p.h)
+            if out_other:
+                self._get_other(p, t + p.h)
+
+    def _step_slow(self, p: _Plan, k: int, t: float) -> None:
+        """A component with step multiple m > 1 in the Gauss-Seidel order at tick k."""
+        m = p.mult
+        if not k % m:
+            self._set(p, t)
+            st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
+            if st > 1:
+                self._fail(p.slave, "fmi2DoStep", st, t)
+            self._get(p, t + p.h, late=False)
+        if not (k + 1) % m:
+            self._get(p, t + self.step_size, now=False)
+
+    def _step_jacobi(self, k: int, t: float) -> None:
+        # three phases: every input from the values at t_k, then every doStep, then every output
+        plans = self._ordered_plans
+        if self._all_every_tick:
+            due = done = plans
+        else:  # slow components: stepped at k ≡ 0, outputs read when their step ends (mod m)
+            due = [p for p in plans if p.mult == 1 or not k % p.mult]
+            done = [p for p in plans if p.mult == 1 or not (k + 1) % p.mult]
+        for p in due:
+            self._set(p, t)
+        tc = ctypes.c_double(t)
+        for p in due:
+            st = p.do_step(p.cp, tc, p.h_c, _TRUE)
+            if st > 1:
+                self._fail(p.slave, "fmi2DoStep", st, t)
+        t1 = t + self.step_size
+        for p in done:
+            self._get(p, t1)
+
+    def _set_other(self, p: _Plan, t: float) -> None:
+        vals = self.values
+        for fn, port, src, _ in p.in_other:
+            if port.text:
+                self._set_text(port, src)
+            else:
+                port.view[:] = np.rint(vals[src]).astype(port.view.dtype)
+            st = fn(p.slave.c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(p.slave, fn.__name__, st, t)
+
+    def _get_other(self, p: _Plan, t: float, entries=None) -> None:
+        vals = self.values
+        for fn, port, idx in p.out_other if entries is None else entries:
+            st = fn(p.slave.c, port.vr, port.n, port.buf)
+            if st > 1:
+                self._fail(p.slave, fn.__name__, st, t)
+            buf = port.buf
+            if port.text:  # copied out now: the FMU's strings are valid only until its next call
+                text = self.text
+                for j, i in enumerate(idx):
+                    text[i] = buf[j] or b""
+                continue
+            for j, i in enumerate(idx):  # a few discrete values: scalar copies beat numpy here
+                vals[i] = buf[j]
+
+    def _set_text(self, port: _Port, src) -> None:
+        text = self.text
+        for j, i in enumerate(src):
+            port.buf[j] = text[i]
+
+    # -- values ----------------------------------------------------------------------------
+    def value(self, name: str) -> float | str:
+        """Current value of a fetched variable ``Comp.var`` (connected source or recorded)."""
+        i = self.index.get(name)
+        if i is None and name in self.text_index:
+            return self.text[self.text_index[name]].decode("utf-8", "replace")
+        if i is None:
+            raise KeyError(f"{name} is neither connected nor recorded")
+        return float(self.values[i])
+
+    def indices(self, names: Iterable[str]) -> np.ndarray:
+        return np.array([self.index[n] for n in names], dtype=np.intp)
+
+    # -- teardown ----------------------------------------------------------------------------
+    def close(self) -> None:
+        """Terminate and free every instance and unload the libraries. Idempotent. (The extracted
+        FMUs stay in the process's cache for the next run: :func:`prepared_fmu`.)"""
+        errors = []
+        for s in getattr(self, "slaves", {}).values():
+            if s.instantiated:
+                try:
+                    if self.state in ("initialized",):
+                        s.terminate()
+                except Exception as exc:  # keep freeing the others
+                    errors.append(f"{s.name}: terminate: {exc}")
+                try:
+                    s.free_instance()
+                except Exception as exc:
+                    errors.append(f"{s.name}: free: {exc}")
+                s.instantiated = False
+            try:
+                s.fmu.freeLibrary()
+            except Exception:
+                pass
+        if self.state == "initialized":
+            self.state = "closed"
+        if errors:
+            log.warning("while closing: %s", "; ".join(errors))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
+    vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+    if typ == "String":
+        return _Port(vr=vr, n=len(names), buf=(ctypes.c_char_p * len(names))(), view=None, text=True)
+    ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte)
+    buf = (ctype * len(names))()
+    return _Port(vr=vr, n=len(names), buf=buf, view=np.frombuffer(buf, dtype=np.dtype(ctype)))
+
+
+def split_name(key: str, components: Mapping[str, Any]) -> tuple[str, str]:
+    """``"Comp.var[3]"`` -> ("Comp", "var[3]"). SSP allows dots in component names (``Env.A``)
+    and FMI in variable names, so the component is the longest component name followed by a dot."""
+    matches = [c for c in components if key.startswith(f"{c}.") and len(key) > len(c) + 1]
+    if not matches:
+        if "." not in key.strip("."):
+            raise ValueError(f"{key!r}: expected COMPONENT.VARIABLE")
+        comp = key.partition(".")[0]
+        raise ValueError(f"{key!r}: no component {comp!r} (have {', '.join(components)})")
+    comp = max(matches, key=len)
+    return comp, key[len(comp) + 1:]
+
+
+# --- the stable API ----------------------------------------------------------------------------
+
+@dataclass
+class RunResult:
+    """What a run produced: sample times, recorded arrays keyed ``"Comp.var"``, metadata."""
+
+    time: np.ndarray
+    values: dict[str, np.ndarray]
+    metadata: dict
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.values[key]
+
+    @property
+    def complete(self) -> bool:
+        return self.metadata.get("status") == "completed"
+
+
+def run_system(system, *, stop_time: float | None = None, step_size: float | None = None,
+               algorithm: str = alg.GAUSS_SEIDEL, start_values: Mapping[str, Any] | None = None,
+               record: Sequence[str] | None = None, output_interval: float | None = None,
+               observers: Sequence = (), timer=None, start_time: float | None = None,
+               metadata: Mapping[str, Any] | None = None, divergence_bounds: Mapping[str, float] | None = None,
+               guard: bool = True, loop: str | None = None) -> RunResult:
+    """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
+
+    * ``stop_time``, ``step_size``: default to the system's DefaultExperiment.
+    * ``algorithm``: ``"gauss-seidel"`` (default, see `escmrac.masters.cosim.algorithm`) or ``"jacobi"``.
+    * ``start_values``: ``{"Comp.var": value}`` applied after the system's parameter bindings.
+    * ``record``: variables ``"Comp.var"`` to record (default: every output of every component);
+      ``output_interval``: seconds between samples, a multiple of the step (default: every step).
+    * ``observers``: extra `escmrac.masters.cosim.observers.Observer` objects (progress, monitors).
+    * ``timer``: an object with ``start(t0)`` and ``sleep_until(t)``: ``start`` is called once right
+      before the first macro step, ``sleep_until(t_{k+1})`` right after each macro step, so a
+      real-time pacer starts the step from t_k when the wall clock reaches t_k.
+    * ``start_time``: default the DefaultExperiment's (else 0); ``metadata``: extra entries for the
+      run metadata (e.g. the SSP path and parameter set, as `run_ssp` adds).
+    * ``guard`` (default on): divergence is a failed run — a fetched Real output that is not finite
+      or leaves its unit's bound (``divergence_bounds``, default `divergence.BOUNDS`: 1 m, 10 m/s)
+      raises `SimulationError` naming it and the time (`escmrac.masters.cosim.divergence`).
+    * ``loop``: ``"auto"`` (default; ``$ESCMRAC_LOOP`` if set) steps in the compiled kernel
+      (`escmrac.masters.cosim.kernel`) and falls back to the Python loop, saying so once, if no C
+      compiler works; ``"kernel"`` or ``"python"`` force one. Both give bit-identical results. A
+      system with String connections or recorded Strings always steps in Python.
+
+    Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
+    an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
+    the extracted FMUs are cached per process and removed at exit (:func:`prepared_fmu`).
+    """
+    from . import kernel as _kernel
+    from .observers import Recorder, run_metadata
+
+    wall0 = _time.perf_counter()
+    lib = _kernel.choose(loop)
+    with DeferredInterrupt() as intr:  # Ctrl-C: stop at a step boundary, never inside an FMU
+        ex = Execution(system, step_size=step_size, start_time=start_time, stop_time=stop_time,
+                       algorithm=algorithm, start_values=start_values, record=record)
+        recorder = Recorder(ex.recorded, output_interval)
+        observers = [recorder, *observers]
+        if guard:  # after the recorder: the offending sample is among those kept
+            from .divergence import DivergenceGuard
+
+            observers.insert(1, DivergenceGuard(divergence_bounds))
+        # numpy warnings of a diverging FMU (overflow, NaN) would only repeat what the guard reports
+        quiet = np.errstate(all="ignore") if guard else contextlib.nullcontext()
+        error: BaseException | None = None
+        try:
+            if ex.stop_time is None:
+                raise ValueError("no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD")
+            n_steps = steps_between(ex.start_time, ex.stop_time, ex.step_size)
+            for s in ex.slaves.values():
+                if s.step_multiple > max(n_steps, 1):
+                    raise ValueError(f"component {s.name}: step multiple {s.step_multiple} makes its step "
+                                     f"({s.step_multiple * ex.step_size:.6g} s) longer than the run "
+                                     f"({ex.stop_time - ex.start_time:.6g} s): it would never step")
+            recorder.check_size(n_steps, ex.step_size)
+            intr.check()
+            ex.initialize()
+            intr.check()
+            for ob in observers:
+                ob.start(ex, n_steps)
+            due = [(ob, max(1, int(ob.every))) for ob in observers]
+            for ob, every in due:
+                ob.observe(0, ex.start_time)
+            if timer is not None:
+                timer.start(ex.start_time)
+            with quiet:
+                if lib is not None and not ex.text_index:  # String transfers: the Python loop only
+                    _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
+                else:
+                    _python_loop(ex, n_steps, due, timer, intr)
+            intr.check()
+        except BaseException as exc:
+            error = exc
+        finally:
+            status = "completed" if error is None else (
+                "interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
+            for ob in observers:
+                try:
+                    ob.stop(ex, status)
+                except Exception as exc:  # an observer must not hide the run's own error
+                    log.warning("observer %s: %s", type(ob).__name__, exc)
+            ex.close()
+        meta = run_metadata(ex, status=status, wall_time=_time.perf_counter() - wall0,
+                            error=None if error is None else str(error), extra=metadata)
+        meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
+        result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
+        if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
+            error = KeyboardInterrupt()
+        if error is not None:
+            if ex.state != "created" or isinstance(error, SimulationError):
+                try:  # what was recorded before the failure, marked as such
+                    error.result = result
+                except AttributeError:  # pragma: no cover - exceptions without a __dict__
+                    pass
+            raise error
+        return result
+
+
+def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:
+    """The stepping loop in Python (the kernel's twin and fallback): step, observers, pacing."""
+    step = ex._step_gauss_seidel if ex.algorithm == alg.GAUSS_SEIDEL else ex._step_jacobi
+    t0, h = ex.start_time, ex.step_size
+    for k in range(n_steps):
+        step(k, t0 + k * h)
+        k1 = k + 1
+        ex.k = k1
+        t1 = t0 + k1 * h
+        for ob, every in due:
+            if not k1 % every:
+                ob.observe(k1, t1)
+        if timer is not None:
+            timer.sleep_until(t1)
+        if intr.pending:
+            intr.check()
+
+
+#: Most macro steps one run may take (10^9: about 6 h at the FMUs' ~20 µs per step).
+MAX_STEPS = 10**9
+
+
+def steps_between(start: float, stop: float, h: float) -> int:
+    """Number of macro steps N with t_N = stop; stop - start must be a whole number of steps,
+    at most :data:`MAX_STEPS`."""
+    if not (math.isfinite(start) and math.isfinite(stop) and math.isfinite(h) and h > 0):
+        raise ValueError(f"start time {start}, stop time {stop} and step size {h} must be finite (step > 0)")
+    n = (stop - start) / h
+    if not n <= MAX_STEPS:
+        raise ValueError(f"{stop - start:.6g} s in steps of {h:.6g} s is {n:.3g} steps, above the limit of "
+                         f"{MAX_STEPS:.0e} steps per run (a larger step size or a shorter stop time)")
+    k = int(round(n))
+    if abs(n - k) > 1e-9 * max(1.0, abs(n)):
+        raise ValueError(f"stop time {stop} - start time {start} is not a whole number of steps of {h}")
+    return k
+
+
+def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
+    """Open an ``.ssp`` archive or ``.ssd`` file/folder and run it: :func:`run_system` arguments.
+
+    The archive is extracted to a private temporary folder that is removed afterwards.
+    """
+    from ..structure import reader as ssp
+
+    extra = {"ssp": os.path.abspath(os.fspath(path)), "parameter_set": parameter_set,
+             **(kw.pop("metadata", None) or {})}
+    with ssp.open_system(path, parameter_set) as system:
+        problems = ssp.check_system(system)
+        if problems:
+            raise ValueError(f"{path}: " + "; ".join(problems))
+        return run_system(system, metadata=extra, **kw)
+
+
+__all__ = ["MAX_STEPS", "Execution", "RunResult", "SimulationError", "clear_fmu_cache", "prepared_fmu", "run_system", "run_ssp",
+           "split_name", "steps_between"]

@@ -1,0 +1,410 @@
+"""The compiled stepping kernel (``kernel.c``): build, load, and drive it from `run_system`.
+
+The contract with Python. After ``Execution.initialize()`` has prepared the stepping plan (one
+float64 value array, per slave the raw FMI function pointers, value-reference arrays, input
+buffers and the connection index map, `execution._Plan`), :class:`Kernel` hands the same
+pointers and arrays to C. ``kernel.c`` then steps exactly as ``Execution._step_gauss_seidel`` /
+``_step_jacobi`` do (same calls, same order, same arithmetic: results are bit-identical, tested),
+records rows straight into the `Recorder`'s preallocated buffer, paces real time itself when the
+timer is a `RealTimeTimer` (absolute deadlines on CLOCK_MONOTONIC, ``clock_nanosleep`` then a short
+spin, the timer's own latency/jitter/miss rule, statistics kept in C buffers), and returns only
+when Python must act: an observer is due, a buffer is full, the end, a failure, too many missed
+deadlines, or Ctrl-C. Python then raises what the Python loop raises (`SimulationError` naming
+component, FMI function and time; `RealTimeError`; `KeyboardInterrupt`), with the samples so far.
+
+Ctrl-C: while the kernel runs (in the main thread, with Python's default SIGINT handler) a C
+handler only sets a flag; the kernel stops at the next step boundary, so a Python FMU's code is
+never interrupted mid-call (it would report an FMU error) and the run ends "interrupted".
+
+Build: at first use ``kernel.c`` is compiled with ``$ESCMRAC_CC`` if set, else the system ``cc``, else
+``python -m ziglang cc`` (a pip dependency), into ``~/.cache/escmrac/`` (``$XDG_CACHE_HOME``), keyed
+by the hash of source, flags and compiler. If none works the master prints one line and steps in
+Python (`Execution`'s own loop). ``ESCMRAC_LOOP=python`` (or ``run_system(loop="python")``) forces
+the Python loop; ``loop="kernel"`` refuses to fall back.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import importlib.util
+import os
+import shlex
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from ctypes import POINTER, Structure, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SimulationError
+
+SOURCE = Path(__file__).with_name("kernel.c")
+FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math")
+LOOPS = ("auto", "kernel", "python")
+
+DONE, FAILED, REALTIME, INTERRUPTED, FULL, GUARD = range(6)
+# kernel.c's function codes, by FMI version
+FUNCTIONS = {2: ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2SetBoolean",
+                 "fmi2GetInteger", "fmi2GetBoolean"),
+             3: ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3SetInt32", "fmi3SetBoolean",
+                 "fmi3GetInt32", "fmi3GetBoolean")}
+_CODE = {name: i for names in FUNCTIONS.values() for i, name in enumerate(names)}
+TYPED_FMI2, TYPED_INT32, TYPED_BOOL = 0, 1, 2
+RT_BUFFER = 4096  # latency/jitter samples kept in C between two drains
+SAFE_CHUNK = 1000  # steps per call when the kernel cannot own SIGINT (Python handlers run between)
+
+_PD, _PU, _PI = POINTER(c_double), POINTER(c_uint), POINTER(ctypes.c_ssize_t)
+
+
+class _Typed(Structure):
+    _fields_ = [("fn", c_void_p), ("kind", c_int64), ("fcode", c_int64), ("vr", _PU), ("n", c_size_t),
+                ("buf", c_void_p), ("idx", _PI)]
+
+
+class _Slave(Structure):
+    _fields_ = [("c", c_void_p), ("mult", c_int64), ("h", c_double), ("do_step", c_void_p), ("fmi", c_int64),
+                ("set_real", c_void_p), ("in_n", c_size_t), ("in_vr", _PU), ("in_buf", _PD), ("src", _PI),
+                ("factor", _PD), ("offset", _PD),
+                ("get_real", c_void_p), ("out_n", c_size_t), ("out_vr", _PU), ("out_buf", _PD),
+                ("late_n", c_size_t), ("late_vr", _PU), ("late_buf", _PD),
+                ("n_in_other", c_int64), ("n_out_other", c_int64), ("n_late_other", c_int64),
+                ("in_other", POINTER(_Typed)), ("out_other", POINTER(_Typed)), ("late_other", POINTER(_Typed))]
+
+
+class _Kernel(Structure):
+    _fields_ = [("n_slaves", c_int64), ("slaves", POINTER(_Slave)), ("jacobi", c_int64), ("snapshot", c_int64),
+                ("values", _PD), ("n_values", c_int64), ("t0", c_double), ("h", c_double),
+                ("rec_every", c_int64), ("rec_cols", c_int64), ("rec_idx", _PI), ("rec_rows", _PD),
+                ("rec_k", POINTER(c_int64)), ("rec_cap", c_int64), ("rec_n", c_int64),
+                ("rt", c_int64), ("catch_up", c_int64), ("max_consecutive_misses", c_int64),
+                ("factor", c_double), ("tolerance", c_double), ("spin", c_double), ("rt_t0", c_double),
+                ("wall0", c_double), ("wake", c_double), ("t_last", c_double), ("slip", c_double),
+                ("misses", c_int64), ("consecutive", c_int64), ("max_consecutive", c_int64),
+                ("latency", _PD), ("jitter", _PD), ("rt_cap", c_int64), ("rt_n", c_int64),
+                ("miss_times", _PD), ("miss_cap", c_int64), ("miss_n", c_int64),
+                ("fail_slave", c_int64), ("fail_fn", c_int64), ("fail_status", c_int64), ("fail_time", c_double),
+                ("n_bounds", c_int64), ("bound_idx", _PI), ("bound_max", _PD)]
+
+
+# --- build and load ---------------------------------------------------------------------------------
+
+def cache_dir() -> Path:
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return Path(base) / "escmrac"
+
+
+def compilers() -> list[list[str]]:
+    """Compiler commands to try, in order (``$ESCMRAC_CC`` alone when it is set)."""
+    if os.environ.get("ESCMRAC_CC"):
+        return [shlex.split(os.environ["ESCMRAC_CC"])]
+    out = []
+    if shutil.which("cc"):
+        out.append(["cc"])
+    if importlib.util.find_spec("ziglang") is not None:
+        out.append([sys.executable, "-m", "ziglang", "cc"])
+    return out
+
+
+def compile_kernel(source: Path = SOURCE, folder: Path | None = None) -> tuple[Path | None, str]:
+    """(shared library, "") compiled or found in the cache, else (None, why not)."""
+    text = source.read_bytes()
+    folder = folder or cache_dir()
+    problems = []
+    for cc in compilers():
+        key = hashlib.sha256(text + repr((FLAGS, cc[-2:] if len(cc) > 1 else cc)).encode()).hexdigest()[:20]
+        lib = folder / f"kernel-{key}.so"
+        if lib.exists():
+            return lib, ""
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
+            os.close(fd)
+            p = subprocess.run([*cc, *FLAGS, "-o", tmp, str(source), "-lm"], capture_output=True, text=True,
+                               timeout=300)
+            if p.returncode == 0:
+                os.replace(tmp, lib)  # atomic: parallel processes (sweeps) may compile at once
+                return lib, ""
+            os.unlink(tmp)
+            problems.append(f"{' '.join(cc)}: {(p.stderr or p.stdout).strip().splitlines()[-1:] or ['failed']}")
+        except (OSError, subprocess.SubprocessError) as exc:
+            problems.append(f"{' '.join(cc)}: {exc}")
+    return None, "; ".join(problems) or "no C compiler found (cc, python -m ziglang cc)"
+
+
+_lib: ctypes.CDLL | None = None
+_why_not: str | None = None
+
+
+def library() -> ctypes.CDLL | None:
+    """The loaded kernel (compiled at first use), or None; `unavailable()` then says why."""
+    global _lib, _why_not
+    if _lib is None and _why_not is None:
+        path, why = compile_kernel()
+        if path is None:
+            _why_not = why
+        else:
+            try:
+                lib = ctypes.CDLL(str(path))  # CDLL releases the GIL: Python FMUs take it themselves
+            except OSError as exc:
+                _why_not = f"{path}: {exc}"
+            else:
+                lib.escmrac_run.restype = c_int
+                lib.escmrac_run.argtypes = [POINTER(_Kernel), c_int64, c_int64, POINTER(c_int64), c_int]
+                lib.escmrac_floor.restype = c_int
+                lib.escmrac_floor.argtypes = [POINTER(_Kernel), c_int64, c_int64]
+                _lib = lib
+    return _lib
+
+
+def unavailable() -> str | None:
+    return _why_not
+
+
+_told = False
+
+
+def choose(loop: str | None) -> ctypes.CDLL | None:
+    """The kernel library for ``loop`` ("auto", "kernel", "python"; None: $ESCMRAC_LOOP or auto)."""
+    global _told
+    loop = loop or os.environ.get("ESCMRAC_LOOP") or "auto"
+    if loop not in LOOPS:
+        raise ValueError(f"loop must be one of {', '.join(LOOPS)}, got {loop!r}")
+    if loop == "python":
+        return None
+    lib = library()
+    if lib is None:
+        if loop == "kernel":
+            raise RuntimeError(f"the compiled stepping kernel is not available: {_why_not}")
+        if not _told:
+            _told = True
+            print(f"escmrac: no C compiler worked, so the master steps in Python (slower): {_why_not}",
+                  file=sys.stderr)
+    return lib
+
+
+# --- the plan in C structures ----------------------------------------------------------------------
+
+def _addr(obj) -> int:
+    return ctypes.addressof(obj)
+
+
+def _ptr(array: np.ndarray | None, typ):
+    return None if array is None else array.ctypes.data_as(typ)
+
+
+class Kernel:
+    """An initialized `Execution`'s plan as ``kernel.c`` structures (kept alive here)."""
+
+    def __init__(self, lib: ctypes.CDLL, ex):
+        from . import algorithm as alg
+
+        self.lib, self.ex = lib, ex
+        self._keep: list = []
+        plans = ex._ordered_plans
+        self.slaves = (_Slave * len(plans))()
+        for cs, p in zip(self.slaves, plans):
+            self._fill(cs, p)
+        k = self.k = _Kernel()
+        k.n_slaves = len(plans)
+        k.slaves = self.slaves
+        k.jacobi = ex.algorithm != alg.GAUSS_SEIDEL
+        k.snapshot = bool(ex._snapshot)
+        k.values = ex.values.ctypes.data_as(_PD)
+        k.n_values = ex.n_values
+        k.t0, k.h = ex.start_time, ex.step_size
+        self.recorder = self.timer = None
+        self._k_out = c_int64(0)
+
+    def _fill(self, cs: _Slave, p) -> None:
+        s = p.slave
+        fmi = 3 if getattr(s, "fmi_version", 2) == 3 else 2
+        cs.c = p.cp.value
+        cs.mult, cs.h, cs.fmi = p.mult, p.h, fmi
+        cs.do_step = _fn_addr(p.do_step)
+        get_real = p.get_real if p.get_real is not None else (p.late_real[0] if p.late_real else None)
+        cs.get_real = _fn_addr(get_real) if get_real is not None else None
+        if p.in_n:
+            cs.set_real = _fn_addr(p.set_real)
+            cs.in_n = p.in_n
+            cs.in_vr = ctypes.cast(p.in_vr, _PU)
+            cs.in_buf = ctypes.cast(p.in_buf, _PD)
+            cs.src = _ptr(p.src, _PI)
+            cs.factor, cs.offset = _ptr(p.factor, _PD), _ptr(p.offset, _PD)
+        if p.out_n:
+            cs.out_n, cs.out_vr, cs.out_buf = p.out_n, ctypes.cast(p.out_vr, _PU), ctypes.cast(p.out_buf, _PD)
+        if p.late_real is not None:
+            _, nc, vr, buf = p.late_real
+            cs.late_n, cs.late_vr, cs.late_buf = nc.value, ctypes.cast(vr, _PU), ctypes.cast(buf, _PD)
+        ins = [(fn, port, src) for fn, port, src, _ in p.in_other]
+        for field, entries in (("in_other", ins), ("out_other", p.out_other), ("late_other", p.late_other)):
+            if not entries:
+                continue
+            arr = (_Typed * len(entries))()
+            for ct, (fn, port, idx) in zip(arr, entries):
+                idx = np.ascontiguousarray(idx, dtype=np.intp)
+                self._keep.append(idx)
+                ct.fn, ct.fcode = _fn_addr(fn), _CODE[fn.__name__]
+                ct.kind = TYPED_FMI2 if fmi == 2 else (TYPED_BOOL if "Boolean" in fn.__name__ else TYPED_INT32)
+                ct.vr, ct.n, ct.buf = ctypes.cast(port.vr, _PU), port.n, _addr(port.buf)
+                ct.idx = idx.ctypes.data_as(_PI)
+            self._keep.append(arr)
+            setattr(cs, field, arr)
+            setattr(cs, "n_" + field, len(entries))
+
+    # -- recording and real time ----------------------------------------------------------------
+    def record_into(self, recorder) -> None:
+        """Rows go straight into ``recorder``'s preallocated buffers (`Recorder.kernel_buffers`)."""
+        idx, rows, ticks = recorder.kernel_buffers()
+        self.recorder = recorder
+        self._keep += [idx, rows, ticks]
+        k = self.k
+        k.rec_every, k.rec_cols = recorder.every, rows.shape[1]
+        k.rec_idx, k.rec_rows = idx.ctypes.data_as(_PI), rows.ctypes.data_as(_PD)
+        k.rec_k = ticks.ctypes.data_as(POINTER(c_int64))
+        k.rec_cap, k.rec_n = rows.shape[0], recorder._n
+
+    def guard_with(self, guards) -> None:
+        """Guards: observers that act only when a value leaves a bound. Each has
+        ``kernel_bounds() -> (indices into the value array, bounds)``, meaning "call my observe(k, t)
+        after a step that leaves ``not |values[i]| <= bound`` (NaN included) for some i"
+        (`divergence.DivergenceGuard`); the kernel tests that after every step in C."""
+        pairs = [ob.kernel_bounds() for ob in guards]
+        idx = np.ascontiguousarray(np.concatenate([np.asarray(i, np.intp) for i, _ in pairs] or [np.zeros(0, np.intp)]))
+        top = np.ascontiguousarray(np.concatenate([np.asarray(b, float) for _, b in pairs] or [np.zeros(0)]))
+        self._keep += [idx, top]
+        self.k.n_bounds = len(idx)
+        self.k.bound_idx, self.k.bound_max = idx.ctypes.data_as(_PI), top.ctypes.data_as(_PD)
+
+    def pace_with(self, timer) -> None:
+        """Pace in C with a started `RealTimeTimer`'s settings and state (synced back by `drain`)."""
+        self.timer = timer
+        k = self.k
+        k.rt, k.catch_up, k.max_consecutive_misses = 1, timer.catch_up, timer.max_consecutive_misses
+        k.factor, k.tolerance, k.spin, k.rt_t0 = timer.factor, timer.tolerance, timer.spin, timer.t0
+        self._lat, self._jit, self._miss = np.zeros(RT_BUFFER), np.zeros(RT_BUFFER), np.zeros(20)
+        k.latency, k.jitter = self._lat.ctypes.data_as(_PD), self._jit.ctypes.data_as(_PD)
+        k.miss_times, k.rt_cap = self._miss.ctypes.data_as(_PD), RT_BUFFER
+        for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
+            setattr(k, name, getattr(timer, name))
+        k.wake, k.t_last = timer._wake, timer._t_last
+        k.miss_cap = max(0, 20 - len(timer.miss_times))
+
+    def drain(self) -> None:
+        """Hand what the kernel recorded and measured to the recorder and the timer."""
+        k = self.k
+        if self.recorder is not None:
+            self.recorder._n = k.rec_n
+        timer = self.timer
+        if timer is not None:
+            n = k.rt_n
+            timer.latency += self._lat[:n].tolist()
+            timer.jitter += self._jit[:n].tolist()
+            timer.miss_times += self._miss[:k.miss_n].tolist()
+            for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
+                setattr(timer, name, getattr(k, name))
+            timer._wake, timer._t_last = k.wake, k.t_last
+            k.rt_n = k.miss_n = 0
+            k.miss_cap = max(0, 20 - len(timer.miss_times))
+
+    def run(self, k: int, k_end: int, catch_sigint: bool) -> tuple[int, int]:
+        """Steps k .. k_end - 1 (see kernel.c escmrac_run): (code, ticks completed)."""
+        code = self.lib.escmrac_run(ctypes.byref(self.k), k, k_end, ctypes.byref(self._k_out), int(catch_sigint))
+        return code, self._k_out.value
+
+    def floor(self, k: int, k_end: int) -> None:
+        """The benchmark floor: the same FMI calls with no connection logic (escmrac_floor)."""
+        if self.lib.escmrac_floor(ctypes.byref(self.k), k, k_end):
+            raise SimulationError("the floor loop: an FMI call failed")
+
+    def raise_failure(self) -> None:
+        k = self.k
+        plan = self.ex._ordered_plans[k.fail_slave]
+        fmi = 3 if getattr(plan.slave, "fmi_version", 2) == 3 else 2
+        self.ex._fail(plan.slave, FUNCTIONS[fmi][k.fail_fn], k.fail_status, k.fail_time)
+
+
+def _fn_addr(fn) -> int:
+    return ctypes.cast(getattr(fn, "raw", fn), c_void_p).value  # FMI 3.0: slave.Fmi3Call.raw
+
+
+def paces_in_c(timer) -> bool:
+    """True for a `RealTimeTimer` on its default clock (the kernel's CLOCK_MONOTONIC)."""
+    from .realtime import RealTimeTimer
+
+    return type(timer) is RealTimeTimer and timer.clock is time.perf_counter
+
+
+def owns_sigint(intr=None) -> bool:
+    """The kernel may catch SIGINT itself: main thread, and the run's `DeferredInterrupt` (or
+    Python's default handler) handles it."""
+    return threading.current_thread() is threading.main_thread() and (
+        (intr is not None and intr.owned) or signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+
+
+def drive(ex, kern: Kernel, n_steps: int, observers, recorder, timer, intr=None) -> None:
+    """run_system's stepping loop through the kernel (observers at their ticks, then pacing);
+    ``intr``: the run's `DeferredInterrupt` (a Ctrl-C noted between two kernel calls)."""
+    guards = [ob for ob in observers if hasattr(ob, "kernel_bounds")]
+    others = [(ob, max(1, int(ob.every))) for ob in observers if ob is not recorder and ob not in guards]
+    kern.guard_with(guards)
+    kern.record_into(recorder)
+    py_timer = None
+    if timer is not None:
+        if paces_in_c(timer):
+            kern.pace_with(timer)
+        else:
+            py_timer = timer  # any other timer: one step per call, its sleep_until from Python
+    catch = owns_sigint(intr)
+    t0, h = ex.start_time, ex.step_size
+    k = 0
+    while True:
+        stop = n_steps
+        for _, every in others:
+            stop = min(stop, (k // every + 1) * every)
+        if py_timer is not None:
+            stop = min(stop, k + 1)
+        if not catch:
+            stop = min(stop, k + SAFE_CHUNK)
+        k_start = k
+        while True:
+            code, k = kern.run(k, stop, catch)
+            ex.k = k
+            kern.drain()
+            if code != FULL:
+                break
+        if code == FAILED:
+            kern.raise_failure()
+        if code == REALTIME:
+            raise timer.give_up(t0 + k * h, h / timer.factor)
+        if code == INTERRUPTED:
+            raise KeyboardInterrupt
+        if code == GUARD:
+            for ob in guards:
+                ob.observe(k, t0 + k * h)  # the guard that sees its bound crossed raises
+        if intr is not None:
+            intr.check()
+        if k > k_start:
+            t = t0 + k * h
+            for ob, every in others:
+                if not k % every:
+                    ob.observe(k, t)
+            if py_timer is not None:
+                py_timer.sleep_until(t)
+        if k >= n_steps:
+            break
+    if kern.timer is not None:  # the last step's deadline, as the Python loop waits for it too
+        code, _ = kern.run(n_steps, n_steps, catch)
+        kern.drain()
+        if code == REALTIME:
+            raise timer.give_up(t0 + n_steps * h, h / timer.factor)
+        if code == INTERRUPTED:
+            raise KeyboardInterrupt
+
+
+__all__ = ["Kernel", "LOOPS", "choose", "compile_kernel", "drive", "library", "unavailable"]

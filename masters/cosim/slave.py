@@ -1,0 +1,257 @@
+"""One FMU instance as the master drives it (libcosim's "slave"): fmpy's FMU2Slave or FMU3Slave,
+the prepared value-reference arrays, typed start values, and the logger callback that keeps each
+instance's last messages for error reports.
+
+FMI 3.0 co-simulation FMUs are driven like FMI 2.0 ones: their variables carry the FMI 2.0 type
+names the execution uses (Float64 -> Real, Int32 -> Integer; Boolean, String), and their hot
+functions are called with FMI 2.0's arguments through :class:`Fmi3Call` (which adds the value
+counts and fmi3DoStep's out-arguments); the compiled kernel calls the C functions (``.raw``)
+with FMI 3.0's own signatures. Error reports name the FMI 3.0 function."""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+from collections import deque
+
+from . import algorithm as alg
+from ..structure.check import non_finite_refused
+from .fmu_cache import prepared_fmu
+from ..structure.fmi_types import FMI3_TYPES, fmi2_typed
+
+log = logging.getLogger("escmrac.fmu")
+
+#: every logger handed to fmpy's logger proxy, alive for the process (see _LogSink)
+_PROXIED_LOGGERS: list = []
+
+_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+
+
+# --- FMU logging ---------------------------------------------------------------------------------
+
+class _LogSink:
+    """fmi2CallbackLogger: keeps the last messages per instance, forwards to `logging`."""
+
+    def __init__(self):
+        from fmpy import calloc, free
+        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+        self.messages: dict[str, deque] = {}
+        self.callbacks = fmi2CallbackFunctions()
+        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference (GC)
+        self.callbacks.logger = self._logger
+        self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        try:  # formats the variadic arguments natively (fmpy's proxy)
+            from fmpy.logging import addLoggerProxy
+
+            addLoggerProxy(ctypes.byref(self.callbacks))
+            # The proxy has one process-wide slot, which now points at this logger; every FMU on
+            # fmpy's default callbacks logs through it later too. Freed with this sink, it would
+            # leave the slot dangling (a crash at that FMU's next message): keep it for the process.
+            _PROXIED_LOGGERS.append((self._logger, self.callbacks))
+        except Exception:  # pragma: no cover - proxy missing on exotic platforms
+            pass
+
+    def _log(self, env, instance, status, category, message):
+        name = instance.decode("utf-8", "replace") if instance else "?"
+        text = message.decode("utf-8", "replace") if message else ""
+        self.messages.setdefault(name, deque(maxlen=20)).append((status, text))
+        # Errors end up in the SimulationError message (`last`); warnings are worth showing as
+        # they come (e.g. a controller alarm); the rest is debug output.
+        level = logging.WARNING if status in (1, 2) else logging.DEBUG
+        log.log(level, "%s: %s", name, text)
+
+    def fmi3_logger(self, instance: str):
+        """fmi3LogMessageCallback for one instance (FMI 3.0 passes no instance name, and the
+        message comes formatted)."""
+        name = instance.encode("utf-8")
+        return lambda env, status, category, message: self._log(env, name, status, category, message)
+
+    def last(self, instance: str) -> str:
+        msgs = self.messages.get(instance)
+        if not msgs:
+            return ""
+        worst = max(s for s, _ in msgs)
+        for s, text in reversed(msgs):
+            if s == worst:
+                return text.strip().splitlines()[-1] if text.strip() else ""
+        return ""
+
+
+# --- one FMU instance ------------------------------------------------------------------------
+
+_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
+_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
+          "Boolean": ctypes.c_int}
+
+
+#: FMI 2.0 function -> its FMI 3.0 twin.
+FMI3_FUNCTIONS = {f"fmi2{a}": f"fmi3{b}" for a, b in (
+    ("GetReal", "GetFloat64"), ("SetReal", "SetFloat64"), ("GetInteger", "GetInt32"), ("SetInteger", "SetInt32"),
+    ("GetBoolean", "GetBoolean"), ("SetBoolean", "SetBoolean"), ("GetString", "GetString"),
+    ("SetString", "SetString"), ("DoStep", "DoStep"), ("Instantiate", "InstantiateCoSimulation"),
+    ("Terminate", "Terminate"), ("FreeInstance", "FreeInstance"))}
+_CTYPE3 = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
+
+
+class Fmi3Call:
+    """An FMI 3.0 function called with its FMI 2.0 twin's arguments (the Python loop's shape):
+    getters/setters get the value count (= nvr, scalars), fmi3DoStep its four out-arguments.
+    ``raw`` is the C function itself (for the kernel), ``__name__`` its FMI 3.0 name."""
+
+    def __init__(self, fn, name: str):
+        self.raw, self.__name__ = fn, name
+        if name == "fmi3DoStep":
+            flags = [ctypes.c_bool() for _ in range(3)]
+            last = ctypes.c_double()
+            tail = (*(ctypes.byref(f) for f in flags), ctypes.byref(last))
+            yes = ctypes.c_bool(True)
+            self._call = lambda c, t, h, _no_set: fn(c, t, h, yes, *tail)
+        else:
+            self._call = lambda c, vr, n, buf: fn(c, vr, n, buf, n)
+
+    def __call__(self, *args):
+        return self._call(*args)
+
+
+class Slave:
+    """One FMU instance (fmpy ``FMU2Slave`` or ``FMU3Slave``) plus the prepared value-reference arrays."""
+
+    def __init__(self, name: str, fmu_path: str, step_multiple: int = 1):
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        self.name = name
+        self.fmu_path = os.fspath(fmu_path)
+        self.step_multiple = int(step_multiple)
+        if self.step_multiple < 1:
+            raise ValueError(f"component {name}: step multiple must be a positive integer, got {step_multiple}")
+        self.unzipdir, md = prepared_fmu(self.fmu_path, name)
+        self.model_description = md
+        self.fmi_version = 3 if md.fmiVersion.startswith("3") else 2
+        self.variables = {v.name: v for v in md.modelVariables}
+        if self.fmi_version == 3:  # FMI 2.0 type names (copies: fmpy's description stays as read)
+            self.variables = {n: fmi2_typed(v) for n, v in self.variables.items()}
+        self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
+        self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
+        self.step_dependencies = alg.output_dependencies(md)
+        self.initial_dependencies = alg.output_dependencies(md, initial=True)
+        cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
+        self.fmu = cls(guid=md.guid, unzipDirectory=self.unzipdir,
+                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.instantiated = False
+        self.c = None
+
+    def fmi_name(self, function: str) -> str:
+        """The name of FMI 2.0 function ``function`` in this FMU's FMI version."""
+        return FMI3_FUNCTIONS.get(function, function) if self.fmi_version == 3 else function
+
+    # FMI functions with their ctypes signatures as fmpy declared them
+    def _fn(self, name):
+        fn = self.fmu._functions[self.fmi_name(name)]
+        return Fmi3Call(fn, self.fmi_name(name)) if self.fmi_version == 3 else fn
+
+    def raw(self, name):
+        """A fresh pointer to an FMI function (named as in FMI 2.0) without argtypes, for the hot
+        loop: callers pass ready ctypes objects, which saves ~0.5 µs of argument conversion per
+        call. FMI 3.0: the function wrapped in :class:`Fmi3Call`."""
+        fn = self.fmu.dll[self.fmi_name(name)]
+        fn.restype = ctypes.c_int
+        fn.argtypes = None
+        return Fmi3Call(fn, self.fmi_name(name)) if self.fmi_version == 3 else fn
+
+    def ctype(self, typ: str):
+        """The C type of one value of (FMI 2.0 named) type ``typ`` in this FMU's FMI version."""
+        return (_CTYPE3 if self.fmi_version == 3 else _CTYPE)[typ]
+
+    def instantiate(self, sink: _LogSink) -> None:
+        # loggingOn: pythonfmu forwards the slaves' messages only when it is set
+        if self.fmi_version == 3:
+            self.fmu.instantiate(loggingOn=True, logMessage=sink.fmi3_logger(self.name))
+        else:
+            self.fmu.instantiate(callbacks=sink.callbacks, loggingOn=True)
+        self.instantiated = True
+        self.c = self.fmu.component
+
+    def setup_experiment(self, start_time: float, stop_time: float | None) -> None:
+        """FMI 2.0 only (fmi2SetupExperiment); FMI 3.0 takes the times on entering Initialization Mode."""
+        if self.fmi_version == 2:
+            self.fmu.setupExperiment(None, start_time, stop_time)
+
+    def enter_initialization_mode(self, start_time: float, stop_time: float | None) -> None:
+        """FMI 3.0: fmi3EnterInitializationMode(toleranceDefined = false, 0, startTime,
+        stopTimeDefined, stopTime); FMI 2.0: fmi2EnterInitializationMode."""
+        if self.fmi_version == 3:
+            self.fmu.enterInitializationMode(tolerance=None, startTime=start_time, stopTime=stop_time)
+        else:
+            self.fmu.enterInitializationMode()
+
+    def terminate(self) -> None:
+        getattr(self.fmu, self.fmi_name("fmi2Terminate"))(self.c)
+
+    def free_instance(self) -> None:
+        getattr(self.fmu, self.fmi_name("fmi2FreeInstance"))(self.c)
+
+    def variable(self, name: str):
+        v = self.variables.get(name)
+        if v is None:
+            raise ValueError(f"component {self.name}: no variable {name!r} in {os.path.basename(self.fmu_path)}")
+        if self.fmi_version == 3 and v.type not in FMI3_TYPES.values():
+            raise ValueError(f"component {self.name}: {name} is an FMI 3.0 {v.type} variable; the master "
+                             f"transfers {', '.join(FMI3_TYPES)} only")
+        return v
+
+    def feedthrough(self, output: str) -> bool:
+        return alg.has_feedthrough(self.step_dependencies, output, len(self.inputs))
+
+    def depends_initially(self, output: str) -> bool:
+        return alg.has_feedthrough(self.initial_dependencies, output, len(self.inputs))
+
+    def set_start(self, name: str, value) -> None:
+        """Set a start value / parameter before or during initialization, typed by the variable."""
+        v = self.variable(name)
+        if v.causality in ("output", "calculatedParameter", "independent") or v.variability == "constant":
+            raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
+        try:
+            if v.type == "Real" and non_finite_refused(v, value):
+                raise ValueError("not a finite number" + (" (only a variable whose default is infinite "
+                                                          "takes INF)" if str(value).strip().lower() != "nan" else ""))
+            if self.fmi_version == 3:
+                setter = {"Real": ("setFloat64", float), "Integer": ("setInt32", _as_int),
+                          "Boolean": ("setBoolean", _as_bool), "String": ("setString", str)}[v.type]
+                getattr(self.fmu, setter[0])([v.valueReference], [setter[1](value)])
+            elif v.type == "Real":
+                self.fmu.setReal([v.valueReference], [float(value)])
+            elif v.type in ("Integer", "Enumeration"):
+                self.fmu.setInteger([v.valueReference], [_as_int(value)])
+            elif v.type == "Boolean":
+                self.fmu.setBoolean([v.valueReference], [_as_bool(value)])
+            elif v.type == "String":
+                self.fmu.setString([v.valueReference], [str(value)])
+            else:
+                raise ValueError(f"component {self.name}: {name} has unsupported type {v.type}")
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}") from None
+
+
+def _as_int(value) -> int:
+    if isinstance(value, str):
+        return int(value.strip())
+    f = float(value)
+    if f != int(f):
+        raise ValueError("not an integer")
+    return int(f)
+
+
+def _as_bool(value) -> bool:
+    if isinstance(value, str):
+        s = value.strip().lower()
+        if s in ("true", "1"):
+            return True
+        if s in ("false", "0"):
+            return False
+        raise ValueError("not a Boolean (true/false/1/0)")
+    return bool(value)

@@ -1,0 +1,603 @@
+"""Batch runs on Dask distributed: one laptop (a LocalCluster) or a cluster (`dask scheduler`).
+
+Every run of a `SweepSpec` is one Dask task `execute_run(run, ssp_bytes)`, run in a worker
+process with one thread (the FMUs and the numpy loop hold the GIL: processes scale, threads do
+not). The task never raises for a failing run: it returns a result row with status "error" and
+the error text; a run whose worker process dies (segfault, os._exit, out of memory) comes back
+as `KilledWorker` and is recorded with status "killed".
+
+Robustness rules, and why:
+- The SSP archive travels as bytes in one Dask task (not scattered data): when a worker dies,
+  Dask recomputes a task whose result was lost, whereas lost scattered data is gone for good.
+- Each run writes the bytes to a private temporary directory and instantiates its FMUs there,
+  so no shared filesystem is assumed and runs never share FMU state.
+- The local cluster sets ``distributed.scheduler.allowed-failures = 0``: a task that kills its
+  worker is not retried forever. A scheduler started elsewhere keeps its own setting (default 3).
+- A worker that dies also takes the tasks queued on it; those bystanders get KilledWorker too.
+  At most 2 tasks per worker thread are in flight, and every run that saw KilledWorker is rerun
+  alone at the end ("quarantine"): only a run that kills its worker when alone is "killed".
+- The table (results.csv) is rewritten atomically (temporary file + rename) as runs finish, at
+  most every `flush_interval` s (adaptive to the table size) and always at the end or on Ctrl-C;
+  `--resume` keeps rows whose run_id (sha256 of the run's full parameters) is done (ok or
+  diverged) and runs the rest.
+"""
+
+from __future__ import annotations
+
+import csv
+import importlib.metadata
+import io
+import json
+import logging
+import math
+import os
+import sys
+import tempfile
+import time
+import traceback
+import uuid
+import warnings
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .spec import DEFAULT_MAX_RUNS, Run, SweepSpec, build_scenario, check_run_count
+
+TABLE_NAME = "results.csv"
+DONE = ("ok", "diverged")
+HEAD_COLUMNS = ["run_id", "index", "status", "error", "wall_time", "worker"]
+
+#: Outputs the cosim engine records for the metrics (FMU contract names).
+STATE_OUTPUTS = ["Plant.x1", "Plant.v1", "Plant.x2", "Plant.v2"]
+REF_OUTPUTS = ["ReferenceModel.x1_ref", "ReferenceModel.v1_ref", "ReferenceModel.x2_ref", "ReferenceModel.v2_ref"]
+CONTROL_OUTPUTS = ["EscMracController.u1", "EscMracController.u2", "EscMracController.J"]
+RECORD = STATE_OUTPUTS + REF_OUTPUTS + CONTROL_OUTPUTS
+
+#: The components of the engraving system that the monolithic loop implements.
+OUR_COMPONENTS = ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")
+
+
+# --------------------------------------------------------------------------------------------
+# One run (executes in a worker process)
+# --------------------------------------------------------------------------------------------
+
+def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+    """Trace of one run, the same for both engines.
+
+    time (N+1,), state and ref_state (N+1, 4) at t_k, k = 0..N; u (N, 2) and cost (N,): the
+    controller's u_k and J_k for the steps k = 0..N-1, i.e. the force actually held over
+    [t_k, t_k+1). The monolithic loop stores u_k at t_k; the master records outputs after each
+    macro step, where the controller still holds u_k at t_k+1: both give u_0..u_N-1.
+    """
+    if run.engine == "monolithic":
+        from ..monolithic import simulate
+
+        tr = simulate(build_scenario(run.values, run.stop_time, run.step_size, run.contact))
+        return {"time": tr.time, "state": tr.state, "ref_state": tr.ref_state, "u": tr.u[:-1],
+                "cost": tr.cost[:-1]}
+    from ..cosim.execution import run_ssp
+
+    if ssp_bytes is None:
+        raise ValueError("the cosim engine needs the SSP archive bytes")
+    with tempfile.TemporaryDirectory(prefix="escmrac-run-") as tmp:  # private per run
+        path = Path(tmp) / "system.ssp"
+        path.write_bytes(ssp_bytes)
+        res = run_ssp(path, parameter_set=run.parameter_set, stop_time=run.stop_time,
+                      step_size=run.step_size, algorithm=run.algorithm,
+                      start_values=dict(run.values), record=list(RECORD),
+                      guard=False)  # a diverging run is a row with status "diverged" (its metrics say so)
+    if not res.complete:
+        raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
+    col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
+    return {"time": np.asarray(res.time, float), "state": col(STATE_OUTPUTS), "ref_state": col(REF_OUTPUTS),
+            "u": col(CONTROL_OUTPUTS[:2])[1:], "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:]}
+
+
+def _inject_fault(run: Run) -> None:
+    """Test-only hook (spec key `fault_injection`): make this run fail or kill its process."""
+    if run.fault_injection == "raise":
+        raise RuntimeError("fault_injection = \"raise\": deliberate failure of this run")
+    if run.fault_injection == "exit":
+        sys.stderr.flush()
+        os._exit(70)  # the worker process dies here, as after a segfault
+
+
+def _worker_name() -> str:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except (ImportError, ValueError):
+        return f"pid {os.getpid()}"
+
+
+def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+    """The result row of one run. Never raises for a failing run (status "error" instead)."""
+    t0 = time.perf_counter()
+    row = {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display}
+    try:
+        _inject_fault(run)
+        # a diverging run overflows in the loop and in its metrics: that goes into its row (status
+        # "diverged"), never as numpy warnings through the progress bar
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore", RuntimeWarning)
+            trace = simulate_run(run, ssp_bytes)
+            values = run.metrics.evaluate(trace["time"], trace["state"], trace["ref_state"], trace["u"],
+                                          trace["cost"])
+        why = values.pop("_why", "")
+        row.update(values)
+        row["status"] = "diverged" if values["diverged"] else "ok"
+        row["error"] = f"diverged: {why}" if why else ""
+    except Exception as exc:  # noqa: BLE001 - every failure becomes a row; the sweep goes on
+        row["status"] = "error"
+        row["error"] = _error_text(exc)
+    row["wall_time"] = time.perf_counter() - t0
+    return row
+
+
+def _error_text(exc: BaseException) -> str:
+    """`Type: message (at file:line)` of the innermost frame in our code: one line for the table."""
+    where = ""
+    tb = traceback.extract_tb(exc.__traceback__)
+    for frame in reversed(tb):
+        if "escmrac" in frame.filename or "/masters/" in frame.filename or "/controllers/" in frame.filename:
+            where = f" (at {Path(frame.filename).name}:{frame.lineno})"
+            break
+    text = str(exc).strip().replace("\n", " ")
+    return f"{type(exc).__name__}: {text}{where}"
+
+
+try:
+    from distributed.diagnostics.plugin import WorkerPlugin
+except ImportError:  # pragma: no cover - distributed is a dependency
+    WorkerPlugin = object
+
+
+class SspPayload(WorkerPlugin):
+    """The SSP archive's bytes, installed on every worker (also on workers that join or restart).
+
+    A worker plugin rather than a Dask data dependency: the scheduler would place every run on
+    the worker that holds the data (locality), and scattered data dies with its worker.
+    """
+
+    def __init__(self, name: str, data: bytes):
+        self.name = name
+        self.data = data
+
+    def setup(self, worker):  # noqa: D401 - WorkerPlugin hook; the bytes arrive with the plugin
+        pass
+
+
+def _ssp_bytes(name: str | None) -> bytes | None:
+    if name is None:
+        return None
+    from distributed import get_worker
+
+    try:
+        return get_worker().plugins[name].data
+    except KeyError:
+        raise RuntimeError(f"this worker has no SSP payload {name!r} (worker plugin missing)") from None
+
+
+def execute_task(run: Run, payload: str | None = None) -> dict:
+    """The Dask task: `execute_run` with the SSP bytes from this worker's payload plugin."""
+    try:
+        data = _ssp_bytes(payload)
+    except Exception as exc:  # noqa: BLE001
+        return {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display,
+                "status": "error", "error": _error_text(exc), "wall_time": 0.0}
+    return execute_run(run, data)
+
+
+# --------------------------------------------------------------------------------------------
+# Validation of SSP-based specs (called by sweep_spec.load_spec)
+# --------------------------------------------------------------------------------------------
+
+def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
+    """(Namespace, base values, contact model) for a spec whose base is the SSP archive at `path`.
+
+    cosim: the settable names are the parameters of the archive's FMUs. monolithic: the archive
+    must hold only our five components (the contact may be either environment FMU of
+    CONTACT_MODELS), and its parameter values are mapped through MONOLITHIC_TABLE (a value the
+    table cannot map is refused, naming it).
+    """
+    from .spec import (CONTACT_MODELS, MONOLITHIC_ELEMENTS, UNILATERAL_EXTRA, Namespace,
+                                            monolithic_namespace)
+
+    system = _open_system(path, parameter_set)
+    if engine == "cosim":
+        return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}, "linear"
+    comps = system["components"]
+    foreign = [f"{c} ({m})" for c, m in comps.items()
+               if c not in OUR_COMPONENTS or (m != c and not (c == "ContactEnvironment" and m in CONTACT_MODELS))]
+    if foreign or set(comps) != set(OUR_COMPONENTS):
+        missing = sorted(set(OUR_COMPONENTS) - set(comps))
+        raise ValueError(f"the monolithic engine runs only our five components ({', '.join(OUR_COMPONENTS)}); "
+                         f"{path.name} has {', '.join(foreign) or 'no others'}"
+                         f"{' and lacks ' + ', '.join(missing) if missing else ''}: use engine = \"cosim\"")
+    contact = CONTACT_MODELS[comps["ContactEnvironment"]]
+    known = set(MONOLITHIC_ELEMENTS) | (set(UNILATERAL_EXTRA) if contact == "unilateral" else set())
+    base = {}
+    for name, value in system["values"].items():
+        if name not in known:
+            raise ValueError(f"parameter {name!r} of {path.name} has no monolithic equivalent "
+                             f"(MONOLITHIC_TABLE): use engine = \"cosim\"")
+        base[name] = value
+    return monolithic_namespace(contact), base, contact
+
+
+def _open_system(path: Path, parameter_set: str | None) -> dict:
+    """{components: {name: model identifier}, parameters: {Comp.var: type}, values: {Comp.var: value}}.
+
+    Settable names are the FMUs' parameters (causality "parameter"); values are those the SSP
+    binds (inline bindings and the chosen parameter set), as the master would apply them.
+    """
+    from fmpy import read_model_description
+
+    from ..structure.reader import open_system
+
+    out = {"components": {}, "parameters": {}, "values": {}}
+    with open_system(path, parameter_set) as system:
+        for name, comp in system.components.items():
+            try:
+                md = read_model_description(str(comp.fmu_path))
+            except Exception as exc:  # noqa: BLE001 - a broken FMU is a spec problem here
+                raise ValueError(f"component {name}: cannot read {comp.source}: {exc}") from None
+            cs = md.coSimulation
+            out["components"][name] = cs.modelIdentifier if cs is not None else md.modelName
+            for v in md.modelVariables:
+                if v.causality == "parameter" and v.type in ("Real", "Integer", "Boolean"):
+                    out["parameters"][f"{name}.{v.name}"] = v.type
+            for pname, value in comp.parameters.items():
+                out["values"][f"{name}.{pname}"] = value
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# The results table
+# --------------------------------------------------------------------------------------------
+
+def _cell(value) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(value)
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return json.dumps([float(v) if not isinstance(v, bool) else v for v in np.ravel(value)])
+    return str(value)
+
+
+class ResultsTable:
+    """results.csv: one row per run, rewritten atomically (write temp, fsync, rename)."""
+
+    def __init__(self, path: Path, columns: list[str], flush_interval: float = 0.0):
+        self.path = Path(path)
+        self.columns = list(columns)
+        self.rows: dict[str, dict] = {}  # run_id -> row (insertion order = table order)
+        self.flush_interval = flush_interval
+        self._last_flush = -math.inf
+        self._flush_cost = 0.0
+
+    def load(self) -> None:
+        """Rows of an earlier sweep into this table (for --resume); extra columns are kept."""
+        with self.path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            if not reader.fieldnames or "run_id" not in reader.fieldnames or "status" not in reader.fieldnames:
+                raise ValueError(f"{self.path}: not a sweep results table (no run_id/status columns)")
+            for name in reader.fieldnames:
+                if name not in self.columns:
+                    self.columns.append(name)
+            for row in reader:
+                if row.get("run_id"):
+                    self.rows[row["run_id"]] = row
+
+    def done(self) -> set[str]:
+        return {rid for rid, row in self.rows.items() if row.get("status") in DONE}
+
+    def add(self, row: dict) -> None:
+        self.rows.pop(row["run_id"], None)
+        self.rows[row["run_id"]] = row
+        for key in row:
+            if key not in self.columns:
+                self.columns.append(key)
+
+    def flush(self, force: bool = False) -> None:
+        now = time.monotonic()
+        # Adaptive: rewriting costs O(rows); keep it under ~5 % of the wall time.
+        if not force and now - self._last_flush < max(self.flush_interval, 20 * self._flush_cost):
+            return
+        t0 = time.perf_counter()
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(self.columns)
+        for row in sorted(self.rows.values(), key=_index_key):
+            writer.writerow([row[c] if isinstance(row.get(c), str) else _cell(row.get(c)) for c in self.columns])
+        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
+        with tmp.open("w", encoding="utf-8", newline="") as f:
+            f.write(buf.getvalue())
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, self.path)
+        self._flush_cost = time.perf_counter() - t0
+        self._last_flush = time.monotonic()
+
+
+def _index_key(row: dict) -> int:
+    try:
+        return int(row.get("index"))
+    except (TypeError, ValueError):
+        return 1 << 62
+
+
+def read_table(path) -> list[dict]:
+    """Rows of a results.csv with numbers, booleans and lists parsed back."""
+    out = []
+    with Path(path).open(newline="", encoding="utf-8") as f:
+        for row in csv.DictReader(f):
+            out.append({k: parse_cell(v) for k, v in row.items()})
+    return out
+
+
+def parse_cell(text: str):
+    if text in ("true", "false"):
+        return text == "true"
+    if text.startswith("["):
+        try:
+            return json.loads(text)
+        except ValueError:
+            return text
+    try:
+        return int(text) if text.lstrip("-").isdigit() else float(text)
+    except ValueError:
+        return text
+
+
+# --------------------------------------------------------------------------------------------
+# Progress
+# --------------------------------------------------------------------------------------------
+
+class Progress:
+    """A one-line progress bar on a terminal; on a pipe, a line at every 10 % and at the end."""
+
+    def __init__(self, total: int, stream=None, width: int = 30):
+        self.total, self.width = total, width
+        self.stream = stream if stream is not None else sys.stderr
+        self.counts = {"ok": 0, "diverged": 0, "error": 0, "killed": 0}
+        self.done = 0
+        self.t0 = time.monotonic()
+        self._tty = hasattr(self.stream, "isatty") and self.stream.isatty()
+        self._last_decile = -1
+
+    def update(self, status: str) -> None:
+        self.done += 1
+        self.counts[status] = self.counts.get(status, 0) + 1
+        decile = int(10 * self.done / max(self.total, 1))
+        if self._tty or decile != self._last_decile or self.done == self.total:
+            self._last_decile = decile
+            self._draw(final=self.done == self.total)
+
+    def _draw(self, final: bool) -> None:
+        frac = self.done / max(self.total, 1)
+        fill = int(round(self.width * frac))
+        elapsed = time.monotonic() - self.t0
+        rate = self.done / elapsed * 60 if elapsed > 0 else 0.0
+        eta = (self.total - self.done) / (self.done / elapsed) if self.done and elapsed > 0 else math.nan
+        counts = " ".join(f"{k} {v}" for k, v in self.counts.items() if v)
+        line = (f"sweep [{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total}  {counts}  "
+                f"{rate:.1f} runs/min  " + (f"{elapsed:.1f} s" if final else f"ETA {eta:.0f} s"))
+        if self._tty:
+            self.stream.write("\r" + line + ("\n" if final else ""))
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+# --------------------------------------------------------------------------------------------
+# The sweep
+# --------------------------------------------------------------------------------------------
+
+@dataclass
+class SweepResult:
+    table: Path
+    executed: list = field(default_factory=list)  # run_ids run by this invocation
+    skipped: list = field(default_factory=list)  # run_ids already done (--resume)
+    counts: dict = field(default_factory=dict)
+    dashboard: str | None = None
+    wall_time: float = 0.0
+
+    @property
+    def failed(self) -> int:
+        return self.counts.get("error", 0) + self.counts.get("killed", 0)
+
+
+def table_columns(spec: SweepSpec) -> list[str]:
+    return HEAD_COLUMNS + spec.parameter_columns() + spec.metrics.columns()
+
+
+def _killed_row(run: Run, exc: BaseException) -> dict:
+    return {"run_id": run.run_id, "index": run.index, **run.display, "status": "killed",
+            "error": "KilledWorker: the worker process died while running this run, also when rerun alone "
+                     f"(last on {getattr(getattr(exc, 'last_worker', None), 'address', '?')}; see its log)",
+            "wall_time": math.nan, "worker": getattr(getattr(exc, "last_worker", None), "address", "")}
+
+
+def _failed_row(run: Run, exc: BaseException) -> dict:
+    return {"run_id": run.run_id, "index": run.index, **run.display, "status": "error",
+            "error": f"Dask: {_error_text(exc)}", "wall_time": math.nan, "worker": ""}
+
+
+#: Dask settings of the local cluster. allowed-failures 0: a run that kills its worker is not
+#: retried (see the module docstring). The rest slows Dask's own periodic work (profiler 10 ms,
+#: event-loop tick 20 ms, memory monitor 100 ms, system monitor 500 ms by default), which took
+#: ~3 % of a core per worker process and ~3.5 % in the client process (scheduler, nannies);
+#: with these ~1 % each (measured here with psutil CPU times, idle and under a busy task).
+LOCAL_CLUSTER_CONFIG = {
+    "distributed.scheduler.allowed-failures": 0,
+    "distributed.worker.profile.interval": "100ms",
+    "distributed.admin.tick.interval": "200ms",
+    "distributed.worker.memory.monitor-interval": "1s",
+    "distributed.admin.system-monitor.interval": "2s",
+}
+
+
+def start_client(scheduler: str | None, workers: int | None):
+    """A Dask client: connected to `scheduler`, or on a new LocalCluster of `workers` processes."""
+    import dask
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        try:
+            client = Client(scheduler, timeout="20s")
+        except (OSError, TimeoutError) as exc:
+            raise OSError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
+        return client, None
+    n = workers or os.cpu_count() or 1
+    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+        # loopback only, the dashboard too: a Dask scheduler runs whatever a client sends it
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+    return Client(cluster), cluster
+
+
+def _dashboard(client) -> str:
+    """The dashboard URL, or why there is none (distributed serves it only with bokeh)."""
+    try:
+        services = client.scheduler_info().get("services", {})
+        link = client.dashboard_link if "dashboard" in services else None
+    except Exception:  # noqa: BLE001 - informational only
+        link = None
+    return link or "unavailable (the scheduler runs without its dashboard; it needs bokeh)"
+
+
+def check_workers(client) -> None:
+    """Every worker must run this escmrac version (the task function is sent by reference)."""
+    mine = importlib.metadata.version("escmrac")
+    try:
+        versions = client.run(importlib.metadata.version, "escmrac")
+    except importlib.metadata.PackageNotFoundError:
+        raise OSError("a Dask worker has no escmrac installed: install this project on every worker") from None
+    wrong = {w: v for w, v in versions.items() if v != mine}
+    if wrong:
+        raise OSError(f"Dask workers run other escmrac versions than {mine}: {wrong}")
+
+
+def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | None = None,
+              output=None, resume: bool = False, stream=None, client=None,
+              max_runs: int = DEFAULT_MAX_RUNS) -> SweepResult:
+    """Run every run of `spec` not already done; write output/results.csv; return a summary.
+
+    Refuses (ValueError) more than ``max_runs`` runs, and writes nothing until the Dask client is
+    connected (an unreachable scheduler leaves no table behind)."""
+    stream = stream if stream is not None else sys.stderr
+    t_start = time.monotonic()
+    check_run_count(spec, max_runs)
+    output = Path(output) if output is not None else Path.cwd() / f"sweep-{spec.name}"
+    table_path = output / TABLE_NAME
+    if table_path.exists() and not resume:
+        raise ValueError(f"{table_path} exists: pass --resume to continue that sweep, or choose another --output")
+    runs = spec.runs()
+    table = ResultsTable(table_path, table_columns(spec))
+    if table.path.exists():
+        table.load()
+    done = table.done()
+    todo = [r for r in runs if r.run_id not in done]
+    result = SweepResult(table=table.path, skipped=[r.run_id for r in runs if r.run_id in done])
+    print(f"sweep {spec.name}: {len(runs)} runs ({spec.engine}), {len(result.skipped)} already done, "
+          f"{len(todo)} to run -> {table.path}", file=stream)
+    if not todo:
+        result.wall_time = time.monotonic() - t_start
+        return result
+    own_client = client is None
+    cluster = None
+    ssp_ref = None
+    if own_client:  # before anything is written: an unreachable scheduler leaves no table behind
+        client, cluster = start_client(scheduler, workers)
+    try:
+        output.mkdir(parents=True, exist_ok=True)
+        table.flush(force=True)
+        if scheduler or not own_client:
+            check_workers(client)
+        result.dashboard = _dashboard(client)
+        nworkers = len(client.nthreads())
+        print(f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}"
+              + ("  (no workers yet: the runs wait for them)" if nworkers == 0 else ""), file=stream)
+        progress = Progress(len(todo), stream)
+        if spec.engine == "cosim":
+            ssp_ref = f"escmrac-ssp-{spec.ssp_sha256[:16]}-{uuid.uuid4().hex[:8]}"
+            client.register_plugin(SspPayload(ssp_ref, spec.ssp_bytes), name=ssp_ref)
+
+        def record(row):
+            table.add(row)
+            table.flush()
+            result.executed.append(row["run_id"])
+            result.counts[row["status"]] = result.counts.get(row["status"], 0) + 1
+            progress.update(row["status"])
+
+        suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2)
+        for run in suspects:  # quarantine: alone on the cluster, a bystander now completes
+            _run_batch(client, [run], ssp_ref, record, limit_per_thread=1, alone=True)
+    finally:
+        if output.is_dir():
+            table.flush(force=True)
+        if ssp_ref is not None:
+            try:
+                client.unregister_worker_plugin(ssp_ref)  # free the bytes on a shared cluster
+            except Exception:  # noqa: BLE001 - best effort; the workers may be gone
+                pass
+        if own_client:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    result.wall_time = time.monotonic() - t_start
+    return result
+
+
+def _run_batch(client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False) -> list[Run]:
+    """Submit `runs` keeping ≤ limit_per_thread tasks per worker thread in flight; record rows.
+
+    Returns the runs that saw KilledWorker (when `alone`, those are recorded as killed instead).
+    """
+    from distributed import as_completed
+    from distributed.scheduler import KilledWorker
+
+    pending = deque(runs)
+    inflight = {}
+    suspects = []
+    ac = as_completed()
+
+    threads = {"n": 1, "at": -math.inf}
+
+    def refill():
+        if time.monotonic() - threads["at"] > 2.0:  # the cluster may grow or shrink; ask now and then
+            threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
+        while pending and len(inflight) < limit_per_thread * threads["n"]:
+            run = pending.popleft()
+            fut = client.submit(execute_task, run, ssp_ref, key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
+                                pure=False, retries=0)
+            inflight[fut.key] = (run, fut)
+            ac.add(fut)
+
+    refill()
+    for fut in ac:
+        run, _ = inflight.pop(fut.key)
+        try:
+            row = fut.result()
+        except KilledWorker as exc:
+            if alone:
+                record(_killed_row(run, exc))
+            else:
+                suspects.append(run)
+            row = None
+        except Exception as exc:  # noqa: BLE001 - e.g. the run could not be (un)pickled
+            if client.status not in ("running", "connecting"):
+                raise OSError(f"lost the Dask scheduler ({exc}); rerun with --resume to continue") from None
+            row = _failed_row(run, exc)
+        if row is not None:
+            record(row)
+        fut.release()
+        refill()
+    return suspects

@@ -1,0 +1,66 @@
+"""The experiment of Sec. IV-B on the ThrustTube device model through the master (engraving_device.ssp):
+the issue's acceptance figures, and the FMU run against the pure device loop (masters/experiment.py)."""
+
+import numpy as np
+import pytest
+
+from escmrac.masters import experiment
+from escmrac.masters.cosim.execution import run_ssp
+from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+
+
+@pytest.fixture(scope="module")
+def device_ssp(fmu_dir, tmp_path_factory):
+    return build_ssp(fmu_dir, tmp_path_factory.mktemp("ssp") / "engraving_device.ssp",
+                     SYSTEM_DIR / "engraving_device.ssd")
+
+
+@pytest.mark.slow
+def test_paper_experiment_on_the_device_meets_the_issue_targets(device_ssp):
+    figures = {}
+    for pset in ("paper-experiment", "paper-experiment-siso"):
+        res = run_ssp(device_ssp, parameter_set=pset, stop_time=20.0, step_size=1e-3)
+        t = res.time
+        e = np.column_stack([res["ThrustTubeDevice.x1"] - res["ReferenceModel.x1_ref"],
+                             res["ThrustTubeDevice.x2"] - res["ReferenceModel.x2_ref"]])
+        assert np.all(np.isfinite(e)) and len(t) == 20001
+        late = t >= 15.0
+        figures[pset] = (np.max(np.abs(e), axis=0), np.sqrt(np.mean(e[late] ** 2, axis=0)))
+    peak, late_mimo = figures["paper-experiment"]
+    _, late_siso = figures["paper-experiment-siso"]
+    print(f"\npaper-experiment peak |e| {peak} m, late RMS MIMO {late_mimo} m, SISO {late_siso} m")
+    assert np.all(peak <= 5e-4)
+    assert np.all(late_mimo < late_siso)
+
+
+def test_device_fmu_run_is_the_pure_device_simulation(device_ssp):
+    # the master with the three FMUs reproduces the one-process loop the gain search used
+    res = run_ssp(device_ssp, parameter_set="paper-experiment", stop_time=2.0, step_size=1e-3)
+    pure = experiment.run(True, stop_time=2.0)
+    state = np.column_stack([res[f"ThrustTubeDevice.{n}"] for n in ("x1", "v1", "x2", "v2")])
+    np.testing.assert_allclose(state, pure["state"], rtol=1e-9, atol=1e-12)
+
+
+def test_paper_fig3_starts_at_1_mm_and_falls_below_0_1_mm(built_ssp):
+    res = run_ssp(built_ssp, parameter_set="paper-fig3", stop_time=20.0, step_size=1e-3)
+    e = np.abs(np.column_stack([res["Plant.x1"] - res["ReferenceModel.x1_ref"],
+                                res["Plant.x2"] - res["ReferenceModel.x2_ref"]]))
+    np.testing.assert_allclose(e[0], 1e-3)
+    late = res.time >= 15.0
+    assert np.all(e[late] < 1e-4)
+    assert all(f"EscMracController.a_hat[{j}]" in res.values for j in range(10))  # every run records â
+
+
+@pytest.mark.slow
+def test_shipped_siso_gains_are_the_documented_search_optimum():
+    # the search of masters/experiment.py rerun (seeded: deterministic): its best is what ships
+    from escmrac.controllers.experiment import G_SEARCH_RESULT
+
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+
+    # the 16 seeded runs are independent: two processes use both cores (spawned: no fork of this
+    # process's threads); map keeps the order, so the rows are those of the serial search
+    with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
+        best, rows = experiment.search(False, map=pool.map)
+    assert best == G_SEARCH_RESULT["siso"] and len(rows) == len(experiment.G_GRID) ** 2

@@ -1,0 +1,134 @@
+"""ThrustTube device and plasticine models (fmus/hil/device.py, fmus/models/plasticine.py)
+against closed forms: Coulomb deceleration, stiction, force limits, permanent indentation."""
+
+import math
+
+import pytest
+
+from escmrac.fmus.hil.device import DeviceParameters, ThrustTubeDevice
+from escmrac.fmus.models.plasticine import Plasticine, PlasticineParameters
+
+FAR = PlasticineParameters(tilt=0.0)  # the tool never touches: x1 stays < 0 in these tests
+
+
+def bare_axis(**kw):
+    """Device with pure Coulomb friction (F_s = F_c, b = 0), out of contact, noise-free."""
+    base = dict(mass=(2.0, 3.0), viscous=(0.0, 0.0), coulomb=(1.0, 1.5), stiction=(1.0, 1.5),
+                velocity_noise=0.0, force_noise=0.0, substep=1e-5, x0=(-0.01, 0.0, 0.0, 0.0),
+                plasticine=FAR)
+    base.update(kw)
+    return ThrustTubeDevice(DeviceParameters(**base))
+
+
+def test_free_deceleration_under_coulomb_friction_matches_the_closed_form():
+    # m v̇ = −F_c sign(v): v(t) = v0 − F_c t/m, stops at t* = m v0/F_c after m v0²/(2 F_c).
+    v0 = -0.05  # moving away from the material (x1 more negative)
+    dev = bare_axis(x0=(-0.005, v0, 0.0, 0.2))
+    m1, fc1, m2, fc2 = 2.0, 1.0, 3.0, 1.5
+    t_half = 0.5 * m1 * abs(v0) / fc1
+    dev.advance(t_half)
+    assert dev.v[0] == pytest.approx(v0 / 2, rel=1e-3)
+    assert dev.v[1] == pytest.approx(0.2 - fc2 * t_half / m2, rel=1e-3)
+    dev.advance(2.0)  # long after both stopped
+    assert dev.v == [0.0, 0.0]
+    assert dev.x[0] - (-0.005) == pytest.approx(-m1 * v0**2 / (2 * fc1), rel=1e-3)
+    assert dev.x[1] == pytest.approx(m2 * 0.2**2 / (2 * fc2), rel=1e-3)
+
+
+def test_stuck_axis_stays_put_below_breakaway_and_moves_above():
+    p = dict(coulomb=(1.0, 1.5), stiction=(1.4, 2.1), viscous=(8.0, 12.0))
+    dev = bare_axis(**p)
+    dev.set_force(-1.39, 2.09)  # just below F_s on both axes
+    dev.advance(1.0)
+    assert dev.state == (-0.01, 0.0, 0.0, 0.0)
+    dev.set_force(-1.45, 2.2)  # above: breaks away against F_s, then slides
+    dev.advance(0.01)
+    assert dev.v[0] < 0 and dev.v[1] > 0
+    # right after breakaway the acceleration is (|u| − F_s)/m (Stribeck: friction still ≈ F_s)
+    dev = bare_axis(**p)
+    dev.set_force(-1.45, 0.0)
+    dev.advance(1e-4)
+    assert dev.v[0] == pytest.approx(-(1.45 - 1.4) / 2.0 * 1e-4, rel=2e-2)
+
+
+def test_force_limits_clamp_the_command():
+    dev = bare_axis(force_max=(5.0, 8.0))
+    dev.set_force(-100.0, 100.0)
+    assert dev.clamped and dev.force == [-5.0, 8.0]
+    dev.advance(0.01)
+    assert dev.v[0] == pytest.approx(-(5.0 - 1.0) / 2.0 * 0.01, rel=1e-3)
+    assert dev.v[1] == pytest.approx((8.0 - 1.5) / 3.0 * 0.01, rel=1e-3)
+    dev.set_force(4.0, -7.0)
+    assert not dev.clamped
+
+
+def test_travel_limits_are_hard_stops_with_switches():
+    dev = bare_axis(travel=((-0.0101, 0.02), (-0.1, 0.1)))
+    dev.set_force(-10.0, 0.0)
+    dev.advance(0.1)
+    assert dev.x[0] == -0.0101 and dev.v[0] == 0.0 and dev.limits == 1
+
+
+def test_measurement_noise_is_seeded_and_encoder_quantised():
+    p = DeviceParameters(x0=(-1.2345678e-3, 0.0, 0.0, 0.0))
+    a, b = ThrustTubeDevice(p, seed=3), ThrustTubeDevice(p, seed=3)
+    ya, yb = a.measure(), b.measure()
+    assert ya == yb and ya != ThrustTubeDevice(p, seed=4).measure()
+    assert ya[0] == pytest.approx(-1.235e-3, abs=1e-12)
+
+
+def test_permanent_indentation_after_unloading_matches_the_closed_form():
+    # Held at depth X the flow stops where k(X − p) = F_y0 + H p: p = (k X − F_y0)/(k + H);
+    # unloading is elastic, so p stays (and the force is zero once the tool leaves the groove).
+    par = PlasticineParameters(tilt=0.0)
+    mat = Plasticine(par)
+    depth = 3e-3
+    for _ in range(5000):  # 5 s at 1 ms
+        mat.flow(depth, 0.0, 1e-3)
+    expected = (par.stiffness * depth - par.yield_force) / (par.stiffness + par.hardening)
+    assert mat.plastic_depth == pytest.approx(expected, rel=1e-6)
+    for x in (2e-3, 1e-3, 0.0, -1e-3):  # unload
+        mat.flow(x, 0.0, 1e-3)
+    assert mat.plastic_depth == pytest.approx(expected, rel=1e-6)
+    assert mat.force(1e-3, 0.0, 0.0, 0.0) == (0.0, pytest.approx(1e-3 * 0.0))
+    f1, _ = mat.force(expected + 1e-4, 0.0, 0.0, 0.0)  # reloading: elastic again from the groove floor
+    assert f1 == pytest.approx(par.stiffness * 1e-4)
+
+
+def test_flow_stress_rises_with_the_indentation_rate():
+    # Steady flow at rate V (H = 0): the elastic force settles at F_y0 (1 + V/v0).
+    for rate in (1e-3, 4e-3):
+        par = PlasticineParameters(tilt=0.0, hardening=0.0)
+        mat = Plasticine(par)
+        h, x = 1e-4, 0.0
+        for _ in range(20000):  # 2 s at constant indentation speed
+            x += rate * h
+            mat.flow(x, 0.0, h)
+        elastic = par.stiffness * (x - mat.plastic_depth)
+        assert elastic == pytest.approx(par.yield_force * (1 + rate / par.flow_velocity), rel=2e-2)
+
+
+def test_contact_is_unilateral_and_drag_grows_with_depth():
+    mat = Plasticine(PlasticineParameters(tilt=0.0))
+    assert mat.force(-1e-3, -0.1, 0.0, 0.05) == (0.0, 0.0)  # out of contact: nothing, not even drag
+    assert mat.force(1e-4, -10.0, 0.0, 0.0)[0] == 0.0  # a fast retraction never pulls
+    _, d1 = mat.force(1e-3, 0.0, 0.0, 5e-3)
+    _, d2 = mat.force(2e-3, 0.0, 0.0, 5e-3)
+    assert d1 > 0 and d2 == pytest.approx(2 * d1)
+    tilted = Plasticine(PlasticineParameters(tilt=0.01))
+    assert tilted.depth(1e-3, 0.05) == pytest.approx(1.5e-3)
+
+
+def test_device_engraves_a_groove_it_keeps():
+    dev = ThrustTubeDevice(DeviceParameters(velocity_noise=0.0, force_noise=0.0,
+                                            plasticine=PlasticineParameters(tilt=0.0)))
+    dev.set_force(8.0, 0.0)  # push the tool into the material
+    dev.advance(2.0)
+    groove = dev.contact.plastic_depth
+    assert groove > 1e-4
+    dev.set_force(-5.0, 0.0)  # retract (the moving tool still flows the material a little)
+    dev.advance(1.0)
+    groove = dev.contact.plastic_depth
+    dev.advance(1.0)
+    assert dev.x[0] < 0 and dev.contact.plastic_depth == groove
+    assert math.isfinite(dev.x[0]) and dev.contact_force() == (0.0, 0.0)

@@ -1,0 +1,54 @@
+"""Divergence is a failed run (masters/cosim/divergence.py): clear message (quantity, time), samples
+kept, non-zero exit, and plotting a failed run never crashes."""
+
+import math
+
+import numpy as np
+import pytest
+
+from escmrac.cli import main
+from escmrac.masters.cosim.divergence import DivergenceGuard
+from escmrac.masters.cosim.execution import RunResult, run_ssp
+from escmrac.masters.errors import SimulationError
+from escmrac.masters.results.plots import figure3, figure5c
+
+
+def test_sec_iv_b_gains_on_the_sec_iv_a_plant_stop_with_the_quantity_and_time(built_ssp, tmp_path, capsys):
+    out = tmp_path / "run"
+    rc = main(["run", str(built_ssp), "-p", "paper-experiment", "-o", str(out), "--plot", "-q"])
+    err = capsys.readouterr().err
+    assert rc == 1 and "Traceback" not in err
+    line = next(ln for ln in err.splitlines() if ln.startswith("escmrac run: error: divergence: "))
+    assert "Plant." in line and "left the bound" in line and " at t = " in line
+    assert (out / "results.partial.csv").is_file() and (out / "fig3.partial.png").is_file()
+    data = np.load(out / "results.partial.npz")
+    t_fail = float(line.split(" at t = ")[1].split(" s")[0])
+    assert data["time"][-1] == pytest.approx(t_fail) and 0 < t_fail < 20  # every sample up to the failure
+
+
+def test_a_state_beyond_its_bound_at_the_start_fails_at_t0(built_ssp):
+    with pytest.raises(SimulationError, match=r"divergence: Plant\.x1 = 2 m left the bound \|x1\| <= 1 m at t = 0 s") as info:
+        run_ssp(built_ssp, "paper-simulation", stop_time=0.01, start_values={"Plant.x_start[1]": 2.0})
+    assert len(info.value.result.time) == 1  # the offending sample is kept
+
+
+def test_non_finite_value_is_named():
+    guard = DivergenceGuard()
+    guard._names, guard._units = ["Plant.v2"], {"Plant.v2": "m/s"}
+    guard._idx, guard._limits, guard._vals = np.array([0]), np.array([10.0]), np.array([math.nan])
+    with pytest.raises(SimulationError, match=r"divergence: Plant\.v2 = nan m/s is not finite at t = 0\.5 s"):
+        guard.check(500, 0.5)
+
+
+def test_plotting_a_diverged_run_never_crashes(tmp_path):
+    t = np.linspace(0, 1, 101)
+    values = {}
+    for d in "12":
+        for q in ("x", "v"):
+            v = np.sin(t)
+            v[-3:] = (1e307, np.inf, np.nan)
+            values[f"Plant.{q}{d}"] = v
+            values[f"ReferenceModel.{q}{d}_ref"] = np.zeros_like(t)
+    run = RunResult(time=t, values=values, metadata={"status": "failed"})
+    assert figure3(run, tmp_path / "f3.png") and (tmp_path / "f3.png").stat().st_size > 0
+    assert figure5c(run, run, tmp_path / "f5c.png") and (tmp_path / "f5c.png").stat().st_size > 0

@@ -1,0 +1,188 @@
+"""Interrupted and killed runs (issue 13): Ctrl-C during `escmrac run` / `escmrac demo` ends as
+"interrupted", exit 130, samples kept; a result set is written as a whole and a reader tells a
+complete set from one a kill interrupted; the output folder is checked before running; a sweep
+with an unreachable scheduler leaves no table; a huge grid needs --max-runs. Real processes,
+real signals, real FMUs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+
+import numpy as np
+import pytest
+from signal_helpers import default_sigint
+
+from escmrac.masters.results.files import read_csv, result_set_status, write_results
+
+CLI = [sys.executable, "-m", "escmrac.cli"]
+
+
+def interrupt_after(args, seconds: float, tmp_path) -> tuple[subprocess.CompletedProcess, float]:
+    """Run the command, send it SIGINT after `seconds` of wall time, wait for it."""
+    proc = subprocess.Popen([*CLI, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint)
+    time.sleep(seconds)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
+@pytest.mark.parametrize("delay", [2.0, 2.7, 3.4, 4.1])
+def test_ctrl_c_during_run_is_interrupted_with_samples(built_ssp, tmp_path, delay):
+    out = tmp_path / "o"
+    p = interrupt_after(["run", built_ssp, "-p", "paper-simulation", "--stop-time", "200", "-q", "-o", out],
+                        delay, tmp_path)
+    assert p.returncode == 130, p.stderr[-2000:]
+    assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
+    assert "escmrac run: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
+    meta = json.loads((out / "results.partial.json").read_text())
+    assert meta["status"] == "interrupted"
+    t, cols = read_csv(out / "results.partial.csv")
+    assert len(t) == meta["samples"] > 1 and np.all(np.isfinite(cols["Plant.x1"]))
+    assert result_set_status(out, "results.partial") == "complete"
+
+
+def interrupt_after_line(args, marker: str, seconds: float) -> subprocess.CompletedProcess:
+    """Run the command, send it SIGINT `seconds` after its stdout first shows `marker`, wait for it.
+    The moment is a phase of the command (not a wall time from its start, which a loaded machine
+    spends still building), so the outcome does not depend on the machine's load."""
+    proc = subprocess.Popen([*CLI, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=default_sigint, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    seen = []
+    for line in proc.stdout:
+        seen.append(line)
+        if marker in line:
+            break
+    time.sleep(seconds)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + out, err)
+
+
+def test_ctrl_c_during_demo_is_interrupted_with_samples(tmp_path):
+    out = tmp_path / "demo"
+    # 3 s after the build: inside the first run (200 s of simulated time), past its initialization
+    p = interrupt_after_line(["demo", "--output", out, "--build-dir", tmp_path / "build", "--stop-time", "200", "-q"],
+                             "built ", 3.0)
+    assert p.returncode == 130, p.stderr[-2000:]
+    assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
+    assert "escmrac demo: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
+    assert json.loads((out / "mimo.partial.json").read_text())["status"] == "interrupted"
+
+
+def _result(n=50, status="completed"):
+    from escmrac.masters.cosim.execution import RunResult
+
+    t = np.arange(n) * 1e-3
+    return RunResult(time=t, values={"Plant.x1": np.sin(t), "Plant.x2": np.cos(t)},
+                     metadata={"status": status})
+
+
+def test_result_set_is_complete_only_as_a_whole(tmp_path):
+    paths = write_results(_result(), tmp_path)
+    assert result_set_status(tmp_path) == "complete"
+    meta = json.loads(open(paths["json"]).read())
+    assert set(meta["sha256"]) == {"csv", "npz"}
+    # a new CSV beside the old JSON (what a kill between the renames used to leave): incomplete
+    write_results(_result(80), tmp_path / "other")
+    os.replace(tmp_path / "other" / "results.csv", paths["csv"])
+    assert result_set_status(tmp_path) == "incomplete"
+    os.unlink(paths["json"])
+    assert result_set_status(tmp_path) == "incomplete"
+    assert result_set_status(tmp_path / "nothing-here") == "missing"
+
+
+def test_a_writer_killed_mid_write_leaves_an_old_complete_set_or_an_incomplete_one(tmp_path):
+    out = tmp_path / "o"
+    write_results(_result(10), out)  # the old, complete set
+    script = textwrap.dedent(f"""
+        import os, signal, numpy as np
+        from escmrac.masters.results import files
+        from escmrac.masters.cosim.execution import RunResult
+        real = os.replace
+        calls = []
+        def replace(src, dst):
+            calls.append(dst)
+            if len(calls) == int(os.environ["KILL_AT"]):
+                os.kill(os.getpid(), signal.SIGKILL)  # killed between two renames
+            real(src, dst)
+        os.replace = replace
+        t = np.arange(2000) * 1e-3
+        files.write_results(RunResult(time=t, values={{"Plant.x1": t}}, metadata={{"status": "completed"}}), {str(out)!r})
+    """)
+    seen = set()
+    for kill_at in (1, 2, 3):
+        p = subprocess.run([sys.executable, "-c", script], env={**os.environ, "KILL_AT": str(kill_at)})
+        assert p.returncode == -signal.SIGKILL
+        status = result_set_status(out)
+        seen.add(status)
+        if status == "complete":  # then it is the old set, whole
+            assert len(read_csv(out / "results.csv")[0]) == 10
+    assert "incomplete" in seen
+    leftovers = [n for n in os.listdir(out) if n.endswith(".tmp")]
+    assert leftovers  # the killed writers' temporary files ...
+    write_results(_result(20), out)
+    assert not [n for n in os.listdir(out) if n.endswith(".tmp")]  # ... removed by the next writer
+    assert result_set_status(out) == "complete"
+
+
+def test_output_folder_is_checked_before_running(built_ssp, tmp_path):
+    blocker = tmp_path / "a-file"
+    blocker.write_text("x")  # results would go into a folder below a file: cannot be created
+    p = subprocess.run([*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", blocker / "res"],
+                       capture_output=True, text=True)
+    assert p.returncode == 1 and "cannot write results there" in p.stderr and "nothing was run" in p.stderr
+    assert "steps to t" not in p.stdout
+
+
+def test_output_that_is_a_file_is_refused_before_running(built_ssp, tmp_path):
+    target = tmp_path / "file"
+    target.write_text("x")
+    p = subprocess.run([*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", target], capture_output=True, text=True)
+    assert p.returncode == 1 and "is not a folder" in p.stderr and "steps to t" not in p.stdout
+
+
+SPEC = """
+[sweep]
+engine = "monolithic"
+stop_time = 0.01
+[grid]
+"ContactEnvironment.k_e" = {{ start = 1.0, stop = 3.0, num = {n} }}
+"ContactEnvironment.d_e" = {{ start = 0.5, stop = 1.5, num = {n} }}
+"""
+
+
+@pytest.mark.slow  # the client gives the scheduler 20 s
+def test_unreachable_scheduler_leaves_no_table(tmp_path):
+    import socket
+
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.format(n=2))
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    out = tmp_path / "out"
+    p = subprocess.run([*CLI, "sweep", spec, "--scheduler", f"tcp://127.0.0.1:{port}", "--output", out],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1 and "cannot connect to the Dask scheduler" in p.stderr
+    assert not (out / "results.csv").exists()
+
+
+def test_a_huge_grid_needs_max_runs(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text(SPEC.format(n=1000))  # 10^6 runs
+    out = tmp_path / "out"
+    p = subprocess.run([*CLI, "sweep", spec, "--output", out], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 1, p.stderr
+    assert "the sweep has 1000000 runs, more than --max-runs 10000" in p.stderr and "--max-runs 1000000" in p.stderr
+    assert not out.exists()
+    small = tmp_path / "small.toml"
+    small.write_text(SPEC.format(n=3))  # 9 runs: allowed with --max-runs 9, refused with 8
+    p = subprocess.run([*CLI, "sweep", small, "--output", out, "--max-runs", "8"], capture_output=True, text=True)
+    assert p.returncode == 1 and "9 runs, more than --max-runs 8" in p.stderr

@@ -1,0 +1,62 @@
+"""`escmrac build`'s library function writes the native FMUs beside the Python ones; the build's
+binary cache and its fallback to the system cc."""
+
+from __future__ import annotations
+
+import shutil
+import sys
+import zipfile
+
+import pytest
+
+from escmrac.fmus import native_build
+from escmrac.fmus.build import FMUS, build_fmus, native_fmu_paths
+from escmrac.fmus.native_codegen import MODELS
+
+
+def test_full_build_writes_the_native_fmus_beside_the_python_ones(tmp_path):
+    python = build_fmus(tmp_path)
+    assert set(python) == set(FMUS)  # the return value lists the Python FMUs only
+    native = native_fmu_paths(tmp_path)
+    assert set(native) == {f"native/fmi{v}/{n}" for n in MODELS for v in (2, 3)}
+    for key, path in native.items():
+        assert path == tmp_path / f"{key}.fmu"
+        with zipfile.ZipFile(path) as zf:
+            assert f'fmiVersion="{key[10]}.0"' in zf.read("modelDescription.xml").decode()
+
+
+def test_partial_build_writes_native_twins_only_on_request(tmp_path):
+    build_fmus(tmp_path / "a", ["Plant"])
+    assert native_fmu_paths(tmp_path / "a") == {}
+    build_fmus(tmp_path / "b", ["Plant", "EscMracController"], native=True)
+    assert set(native_fmu_paths(tmp_path / "b")) == {f"native/fmi{v}/{n}" for n in ("Plant", "EscMracController")
+                                                      for v in (2, 3)}  # the requested ones, not the other five
+
+
+def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch):
+    cache = tmp_path / "cache"
+    monkeypatch.setattr(native_build, "_compiler_identity", lambda compiler: "fixed")
+    first = native_build.build_native_fmus(tmp_path / "one", ["ContactEnvironment"], cache_dir=cache)
+    stamps = {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")}
+    assert len(stamps) == 7  # 3 FMI 2 + 4 FMI 3 platforms
+
+    def no_compiler(*args, **kwargs):
+        raise AssertionError("compiled again although nothing changed")
+
+    monkeypatch.setattr(native_build.subprocess, "run", no_compiler)
+    second = native_build.build_native_fmus(tmp_path / "two", ["ContactEnvironment"], cache_dir=cache)
+    assert {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")} == stamps
+    for key in first:
+        with zipfile.ZipFile(first[key]) as a, zipfile.ZipFile(second[key]) as b:
+            assert {n: a.read(n) for n in a.namelist()} == {n: b.read(n) for n in b.namelist()}
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("cc") is None,
+                    reason="the fallback is the system cc on Linux")
+def test_without_zig_the_system_cc_builds_the_linux_binary(tmp_path, monkeypatch):
+    monkeypatch.setattr(native_build, "zig_command", lambda: None)
+    paths = native_build.build_native_fmus(tmp_path, ["ContactEnvironment"], cache_dir=tmp_path / "cache")
+    for (name, version), path in paths.items():
+        with zipfile.ZipFile(path) as zf:
+            binaries = [n for n in zf.namelist() if n.startswith("binaries/")]
+        assert binaries == [f"binaries/{'linux64' if version == 2 else 'x86_64-linux'}/{name}.so"]

@@ -75,20 +75,21 @@ def copy_fmus(paths, folder: Path) -> dict[str, Path]:
 def make_system(fmu_dir, tmp_path):
     """Factory: a system folder made from a committed .ssd, optionally edited, with its FMUs and .ssv.
 
-    ``make_system(edit=None, name="engraving")`` writes ``<tmp>/system/SystemStructure.ssd`` (the
-    text of ``ssp/<name>.ssd`` passed through ``edit(text) -> text``), ``resources/*.fmu`` (copies
-    of the built FMUs) and ``resources/*.ssv``; returns the .ssd path (open it with open_system).
+    ``make_system(edit=None, name="engraving", fmus=None)`` writes ``<tmp>/system/SystemStructure.ssd``
+    (the text of ``ssp/<name>.ssd`` passed through ``edit(text) -> text``), ``resources/*.fmu``
+    (copies of the FMUs in the folder ``fmus``, by default the built Python FMUs) and
+    ``resources/*.ssv``; returns the .ssd path (open it with open_system).
     """
     import shutil
 
     from escmrac.masters.structure.writer import SYSTEM_DIR
 
-    def make(edit=None, name: str = "engraving") -> Path:
+    def make(edit=None, name: str = "engraving", fmus: Path | None = None) -> Path:
         folder = tmp_path / "system"
         if folder.exists():
             shutil.rmtree(folder)
         shutil.copytree(SYSTEM_DIR / "resources", folder / "resources")
-        for fmu in fmu_dir.glob("*.fmu"):
+        for fmu in (fmus or fmu_dir).glob("*.fmu"):
             shutil.copy(fmu, folder / "resources" / fmu.name)
         text = (SYSTEM_DIR / f"{name}.ssd").read_text(encoding="utf-8")
         ssd = folder / "SystemStructure.ssd"

@@ -104,11 +104,98 @@ def test_a_connector_unit_of_another_name_and_the_same_definition_is_no_problem(
     assert problems_of(ssd) == []
 
 
+def test_a_connector_unit_on_an_fmu_variable_without_one_is_no_problem(make_system):
+    # the FMU says nothing against the connector's unit: it is taken as the variable's
+    ssd = make_system()
+    edit_model_description(ssd.parent / "resources" / "Plant.fmu", _variable_edit("x1", 'unit="m" ', ""))
+    assert problems_of(ssd) == []
+
+
+def test_an_fmi3_system_is_checked_in_fmi2_types(make_system, native_fmus):
+    # FMI 3.0 Float64 is the SSP's ssc:Real, Int32 (the alarm) its ssc:Integer
+    fmi3 = native_fmus[("Plant", 3)].parent
+    assert problems_of(make_system(name="engraving_native_fmi3", fmus=fmi3)) == []
+    ssd = make_system(lambda t: t.replace('<ssd:Connector name="fe2" kind="input">\n            <ssc:Real unit="N"/>',
+                                          '<ssd:Connector name="fe2" kind="input">\n            <ssc:Integer/>'),
+                      name="engraving_native_fmi3", fmus=fmi3)
+    assert f"{ssd}: ssd:Connector Plant.fe2: declared type Integer but the FMU variable is Real" in problems_of(ssd)
+
+
 def test_an_input_connected_twice(make_system):
     extra = '<ssd:Connection startElement="EscMracController" startConnector="u1" endElement="Plant" endConnector="fe1"/>'
     ssd = make_system(lambda t: t.replace("</ssd:Connections>", extra + "</ssd:Connections>"))
     (problem,) = problems_of(ssd)
     assert "ssd:Connection EscMracController.u1 -> Plant.fe1: input Plant.fe1 is connected more than once" in problem
+
+
+MISMATCHED = '<ssd:Connection startElement="EscMracController" startConnector="alarm" endElement="Plant" endConnector="u2"/>'
+
+
+def _connections_first(*connections: str):
+    """An .ssd edit: ``connections`` before the others, and Plant.u2 fed by the controller's Integer alarm."""
+    def edit(text):
+        text = text.replace('<ssd:Connection startElement="EscMracController" startConnector="u2" endElement="Plant" endConnector="u2"/>', "")
+        return text.replace("<ssd:Connections>", "<ssd:Connections>" + "".join(connections) + MISMATCHED, 1)
+    return edit
+
+
+@pytest.mark.parametrize("first, reported", [
+    ('<ssd:Connection startElement="Nobody" startConnector="u1" endElement="Plant" endConnector="fe1"/>',
+     "no component named 'Nobody'"),
+    ('<ssd:Connection startElement="EscMracController" startConnector="u1" endElement="Nobody" endConnector="fe1"/>',
+     "no component named 'Nobody'"),
+    ('<ssd:Connection startElement="EscMracController" startConnector="u9" endElement="Plant" endConnector="fe1"/>',
+     "declares no connector 'u9'"),
+])
+def test_a_connection_the_reader_refused_does_not_end_the_checks(make_system, first, reported):
+    ssd = make_system(_connections_first(first))
+    problems = problems_of(ssd)
+    assert len(problems) == 2 and reported in problems[0]
+    assert problems[1] == f"{ssd}: ssd:Connection EscMracController.alarm -> Plant.u2: type mismatch: Integer -> Real"
+
+
+def test_a_connection_from_a_connector_the_fmu_lacks_does_not_end_the_checks(make_system):
+    def edit(text):
+        text = text.replace('<ssd:Connector name="a1" kind="output">',
+                            '<ssd:Connector name="x9" kind="output"><ssc:Real unit="m"/></ssd:Connector>'
+                            '<ssd:Connector name="a1" kind="output">', 1)
+        return _connections_first('<ssd:Connection startElement="Plant" startConnector="x9" '
+                                  'endElement="ContactEnvironment" endConnector="x1"/>')(
+            text.replace('<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>', ""))
+
+    ssd = make_system(edit)
+    assert problems_of(ssd) == [f"{ssd}: ssd:Connector Plant.x9: the FMU 'resources/Plant.fmu' has no variable 'x9'",
+                                f"{ssd}: ssd:Connection EscMracController.alarm -> Plant.u2: type mismatch: Integer -> Real"]
+
+
+def _integer_link(transformation: str):
+    """An .ssd edit: the controller's Integer alarm, its connector typeless, to an Integer input
+    ``mode`` of the Plant (added to its FMU below), through ``transformation``."""
+    def edit(text):
+        text = text.replace('<ssd:Connector name="alarm" kind="output">\n            <ssc:Integer/>\n          </ssd:Connector>',
+                            '<ssd:Connector name="alarm" kind="output"/>')
+        text = text.replace('<ssd:Connector name="a1" kind="output">', '<ssd:Connector name="mode" kind="input"/>'
+                            '<ssd:Connector name="a1" kind="output">', 1)
+        link = (f'<ssd:Connection startElement="EscMracController" startConnector="alarm" endElement="Plant" '
+                f'endConnector="mode">{transformation}</ssd:Connection>')
+        return text.replace("</ssd:Connections>", link + "</ssd:Connections>")
+    return edit
+
+
+@pytest.mark.parametrize("transformation, refused", [
+    ('<ssc:LinearTransformation factor="2"/>', True),
+    ('<ssc:LinearTransformation offset="1"/>', True),
+    ('<ssc:LinearTransformation factor="1" offset="0"/>', False),  # the identity is no transformation
+    ("", False),
+])
+def test_a_linear_transformation_only_on_real(make_system, transformation, refused):
+    # the connectors declare no type (so the reader cannot tell): the FMUs' variable types decide
+    ssd = make_system(_integer_link(transformation))
+    edit_model_description(ssd.parent / "resources" / "Plant.fmu", lambda md: md.replace(
+        "</ModelVariables>", '<ScalarVariable name="mode" valueReference="999" causality="input" variability="discrete">'
+        '<Integer start="0"/></ScalarVariable></ModelVariables>'))
+    expected = [f"{ssd}: ssd:Connection EscMracController.alarm -> Plant.mode: a linear transformation on a connection of type Integer"]
+    assert problems_of(ssd) == (expected if refused else [])
 
 
 @pytest.mark.parametrize(
@@ -147,24 +234,106 @@ def test_inline_binding_of_an_unknown_parameter(make_system):
     assert problems_of(ssd) == [f"{ssd}: ssd:Component 'ReferenceSignal': parameter binding: 'gain': the FMU has no such variable"]
 
 
-def test_unconnected_input_without_a_start_value(make_system):
+def edit_model_description(fmu, edit) -> None:
+    """Rewrite ``fmu``'s modelDescription.xml through ``edit(text) -> text`` (the rest of the archive kept)."""
     import zipfile
 
-    ssd = make_system(lambda t: t.replace(
-        '<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>', ""))
-    fmu = ssd.parent / "resources" / "ContactEnvironment.fmu"
     with zipfile.ZipFile(fmu) as zf:
         entries = {i.filename: zf.read(i) for i in zf.infolist()}
-    md = entries["modelDescription.xml"].decode()
-    at = md.index('<ScalarVariable name="x1"')
-    entries["modelDescription.xml"] = (md[:at] + md[at:].replace('<Real unit="m" start="0.0" />', '<Real unit="m" />', 1)).encode()
+    entries["modelDescription.xml"] = edit(entries["modelDescription.xml"].decode()).encode()
     with zipfile.ZipFile(fmu, "w") as zf:
         for name, data in entries.items():
             zf.writestr(name, data)
-    # FMI 2.0 requires a start value on every input, so fmpy's schema-level reading already refuses the FMU.
+
+
+def _variable_edit(name: str, old: str, new: str):
+    """A modelDescription edit: ``old`` → ``new`` once, inside the ScalarVariable ``name``."""
+    def edit(md):
+        at = md.index(f'<ScalarVariable name="{name}"')
+        assert old in md[at:md.index("</ScalarVariable>", at)], (name, old)
+        return md[:at] + md[at:].replace(old, new, 1)
+    return edit
+
+
+def test_unconnected_input_without_a_start_value(make_system):
+    ssd = make_system(lambda t: t.replace(
+        '<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>', ""))
+    edit_model_description(ssd.parent / "resources" / "ContactEnvironment.fmu",
+                           _variable_edit("x1", '<Real unit="m" start="0.0" />', '<Real unit="m" />'))
+    # FMI 2.0 (and 3.0) require a start value on every input, so fmpy's reading refuses the FMU:
+    # this is the check of "every FMU input is connected, has a start value, or is bound".
     (problem,) = problems_of(ssd)
     assert problem.startswith(f"{ssd}: ssd:Component 'ContactEnvironment': resources/ContactEnvironment.fmu: ")
     assert 'Variable "x1"' in problem and "no start value" in problem
+
+
+def _add_parameters(ssv, parameters: str, at_start: bool) -> None:
+    text = ssv.read_text()
+    if at_start:
+        text = text.replace("<ssv:Parameters>", "<ssv:Parameters>" + parameters, 1)
+    else:
+        text = text.replace("</ssv:Parameters>", parameters + "</ssv:Parameters>", 1)
+    ssv.write_text(text)
+
+
+@pytest.mark.parametrize("set_name", ["paper-experiment", "paper-fig3", "paper-simulation", "siso"])
+def test_a_bad_binding_after_repeated_values_is_reported(make_system, set_name):
+    # the later sets repeat values of the earlier ones (k_e, d_e): a repeat is skipped, not the rest
+    ssd = make_system()
+    _add_parameters(ssd.parent / "resources" / f"ContactEnvironment.{set_name}.ssv",
+                    '<ssv:Parameter name="k_x"><ssv:Real value="1"/></ssv:Parameter>', at_start=False)
+    assert problems_of(ssd) == [
+        f"{ssd}: ssd:Component 'ContactEnvironment': parameter set {set_name!r}: 'k_x': the FMU has no such variable"]
+
+
+@pytest.mark.parametrize("names, expected", [
+    (("k_x", "k_y"), "the FMU has no such variable"),
+    (("fe1", "fe2"), "not a parameter (causality 'output', variability 'continuous')"),
+])
+def test_every_bad_binding_of_a_set_is_reported(make_system, names, expected):
+    ssd = make_system()
+    _add_parameters(ssd.parent / "resources" / "ContactEnvironment.siso.ssv",
+                    "".join(f'<ssv:Parameter name="{n}"><ssv:Real value="1"/></ssv:Parameter>' for n in names),
+                    at_start=True)
+    assert problems_of(ssd) == [f"{ssd}: ssd:Component 'ContactEnvironment': parameter set 'siso': {n!r}: {expected}"
+                                for n in names]
+
+
+def _bind_set_file(component: str, ssv_name: str):
+    """An .ssd edit: ``component`` binds the parameter set file ``resources/<ssv_name>``."""
+    binding = f'<ssd:ParameterBinding source="resources/{ssv_name}"/>'
+
+    def edit(text):
+        head, tail = text.split(f'<ssd:Component name="{component}"', 1)
+        first, rest = tail.split("</ssd:Connectors>", 1)
+        if 0 <= rest.find("<ssd:ParameterBindings>") < rest.index("</ssd:Component>"):  # add to its bindings
+            rest = rest.replace("<ssd:ParameterBindings>", "<ssd:ParameterBindings>" + binding, 1)
+        else:
+            rest = "<ssd:ParameterBindings>" + binding + "</ssd:ParameterBindings>" + rest
+        return head + f'<ssd:Component name="{component}"' + first + "</ssd:Connectors>" + rest
+    return edit
+
+
+def _parameter_set(name: str, parameters: str) -> str:
+    return (f'<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+            f'version="1.0" name="{name}"><ssv:Parameters>{parameters}</ssv:Parameters></ssv:ParameterSet>')
+
+
+def test_only_real_values_are_checked_for_finiteness(make_system):
+    # a String parameter reading "nan" is a file name like any other (csv_file)
+    ssd = make_system(_bind_set_file("ReferenceSignal", "ReferenceSignal.nan.ssv"))
+    (ssd.parent / "resources" / "ReferenceSignal.nan.ssv").write_text(_parameter_set(
+        "nan", '<ssv:Parameter name="csv_file"><ssv:String value="nan"/></ssv:Parameter>'))
+    assert problems_of(ssd) == []
+
+
+def test_a_bound_parameter_in_another_unit_is_reported(make_system):
+    # an inline binding (always applied) gives k_e in s; the FMU's k_e is in N/m
+    ssd = make_system(_bind_set_file("ContactEnvironment", "ContactEnvironment.unit.ssv"))
+    (ssd.parent / "resources" / "ContactEnvironment.unit.ssv").write_text(_parameter_set(
+        "unit", '<ssv:Parameter name="k_e"><ssv:Real value="1" unit="s"/></ssv:Parameter>'))
+    problems = problems_of(ssd, "unit")
+    assert f"{ssd}: ssd:Component 'ContactEnvironment': parameter set 'unit': 'k_e': unit 's' differs from the FMU variable's unit 'N/m'" in problems
 
 
 @pytest.mark.parametrize("kind, value, fits", [

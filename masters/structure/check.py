@@ -1,15 +1,18 @@
 """Checking a :class:`~escmrac.masters.structure.reader.System` against its FMUs, before anything is instantiated.
 
 Each FMU's ``modelDescription.xml`` is read with ``fmpy.read_model_description`` (after our own
-hardened parse of it: size limit, no DOCTYPE/entities, see :mod:`.ssp_safety`) and compared with
+hardened parse of it: size limit, no DOCTYPE/entities, see :mod:`.safety`) and compared with
 the system:
 
-* the FMU file exists, is FMI 2.0 and supports co-simulation;
+* the FMU file exists, is FMI 2.0 or 3.0 and supports co-simulation (FMI 3.0 types read as FMI
+  2.0's: the SSP 1.0 connector types are FMI 2.0's);
 * every declared connector is a variable of the FMU with the matching causality
-  (input/output/parameter/calculatedParameter), type, and unit (same name, or same definition);
+  (input/output/parameter/calculatedParameter), type, and unit (same name, or same definition;
+  a variable without a unit takes the connector's);
 * every connection runs from an output to an input, between variables of the same type, with at
   most one connection per input; a LinearTransformation only on Real;
-* every FMU input is connected, has a start value, or is given a value by a parameter binding;
+* every FMU input has a start value (FMI 2.0 and 3.0 require one: fmpy's reading refuses an FMU
+  whose input has none), so an unconnected input is never undefined;
 * every bound parameter (in every parameter set, not only the chosen one) is a variable of the
   FMU with causality parameter or input, not constant, and a value of its type.
 
@@ -132,7 +135,6 @@ class _Checker:
         for comp in self.system.components.values():
             models[comp.name] = self.check_component(comp)
         self.check_connections(models)
-        self.check_inputs(models)
         return self.problems
 
     def check_component(self, comp):
@@ -230,21 +232,7 @@ class _Checker:
             if va.type != vb.type:
                 self.problem(where, f"type mismatch: {va.type} -> {vb.type}")
             elif va.type != "Real" and (conn.factor != 1.0 or conn.offset != 0.0):
-                self.problem(where, f"a linear transformation on a {va.type} connection")
-
-    def check_inputs(self, models) -> None:
-        connected = {(c.end_component, c.end_connector) for c in self.system.connections}
-        for comp in self.system.components.values():
-            variables = models.get(comp.name)
-            if not variables:
-                continue
-            for v in variables.values():
-                if v.causality != "input" or (comp.name, v.name) in connected:
-                    continue
-                if v.start is None and v.name not in comp.parameters:
-                    self.problem(
-                        f"ssd:Component {comp.name!r}", f"input {v.name!r} is neither connected nor has a start value"
-                    )
+                self.problem(where, f"a linear transformation on a connection of type {va.type}")
 
 
 def check(system) -> list[str]:

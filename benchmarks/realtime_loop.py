@@ -83,12 +83,21 @@ def main(argv=None) -> int:
     ap.add_argument("--build-dir", type=Path, default=None, help="where to build the FMUs/SSP (default: temp)")
     ap.add_argument("--ssp", help="the HIL system to run (default: engraving_hil.ssp built from the Python "
                     "FMUs; e.g. one with the native FMUs and adapter swapped in by `escmrac swap`)")
+    ap.add_argument("--native", action="store_true",
+                    help="run engraving_hil.ssp with the native FMI 2.0 adapter, controller and reference FMUs "
+                         "swapped in (escmrac swap)")
+    ap.add_argument("--emulator-spin-ms", type=float, default=0.0,
+                    help="the emulator's --spin-ms: poll for the next command instead of sleeping (default 0)")
+    ap.add_argument("--emulator-catch-up-ms", type=float, default=0.25, help="the emulator's --catch-up-ms")
     args = ap.parse_args(argv)
 
     build_dir = args.build_dir or Path(tempfile.mkdtemp(prefix="escmrac-bench-"))
+    if args.native:
+        args.ssp = str(native_hil_ssp(build_dir))
     if not os.environ.get(proto.KEY_ENV):  # protocol version 2 on both ends, as a real set-up runs it
         os.environ[proto.KEY_ENV] = proto.make_key(Path(tempfile.mkdtemp(prefix="escmrac-key-")) / "hil.key")
     emu_args = ["--rt-priority", str(args.rt_priority + 1)] if args.rt_priority > 0 else []
+    emu_args += ["--spin-ms", str(args.emulator_spin_ms), "--catch-up-ms", str(args.emulator_catch_up_ms)]
     sched = set_realtime_priority(args.rt_priority)
     load_before = os.getloadavg()
     modes = ["loop-only"] if args.loop_only else ["system", "loop-only"]
@@ -115,7 +124,8 @@ def main(argv=None) -> int:
            "rtt_p99_ms": extra["rtt_ms_p99"], "mode": modes[0], "loop": extra.get("loop"),
            "scheduling": sched, "load_average": load_before[0],
            "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None,
-           "completed": error is None, "error": error}
+           "completed": error is None, "error": error, "native": args.native, "ssp": args.ssp,
+           "emulator_spin_ms": args.emulator_spin_ms, "emulator_catch_up_ms": args.emulator_catch_up_ms}
     if "loop-only" in measured and modes[0] != "loop-only":
         bare = measured["loop-only"][0]
         out.update({"bare_miss_rate": bare["miss_rate"], "bare_p99_jitter_ms": bare["jitter_ms"]["p99"],
@@ -123,6 +133,19 @@ def main(argv=None) -> int:
                     "miss_rate_to_bare": (stats["miss_rate"] / bare["miss_rate"]) if bare["miss_rate"] else None})
     print(json.dumps(out))
     return 0
+
+
+def native_hil_ssp(build_dir: Path) -> Path:
+    """engraving_hil.ssp with the native FMI 2.0 twins of its four components swapped in."""
+    from escmrac.fmus.native_build import build_native_fmus
+    from escmrac.masters.structure.swap import swap
+
+    names = ("ThrustTubeAdapter", "EscMracController", "ReferenceModel", "ReferenceSignal")
+    native = build_native_fmus(build_dir / "native-build", names)
+    ssp = build_hil_ssp(build_dir / "fmus", build_dir / "engraving_hil_native.ssp")
+    for name in names:
+        swap(ssp, name, native[(name, 2)])
+    return ssp
 
 
 def measure(mode: str, args, emu_args, build_dir: Path):

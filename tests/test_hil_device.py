@@ -232,6 +232,42 @@ def test_watchdog_measurement_sees_a_50_ms_watchdog():
     assert 0.045 <= hold <= 0.049 + 0.03, hold  # + slack for a stalled emulator on a loaded machine
 
 
+QUIET_ARGS = ("--velocity-noise", "0", "--force-noise", "0", "--encoder-resolution", "1e-12")
+
+
+@pytest.mark.parametrize("answering, caught_up", [
+    (("--catch-up-ms", "0"), False),  # integrate on arrival only
+    (("--catch-up-ms", "0.25"), True),  # the default: integrated up to 0.25 ms before each command is due
+    (("--spin-ms", "0.5"), True),  # and then polled for it
+])
+def test_a_quick_answer_is_the_same_physics(answering, caught_up):
+    # however the emulator splits the integration between datagrams, the device is the model
+    # integrated with the held force: 0.2 s of a constant push, against one advance from the
+    # push's answered state to the last answer's device time
+    push = (-1.5, 2.5)  # N: away from the material (no contact), above breakaway on both axes
+    # a watchdog of 1 s: a stall of this process (a loaded machine) must not zero the push
+    with EmulatorProcess(*QUIET_ARGS, "--watchdog-ms", "1000", *answering) as emu:
+        c = Client(emu.port)
+        try:
+            c.send(0.0, flags=proto.FLAG_HELLO)
+            first = c.send(1e-3, *push)
+            t0, k = time.perf_counter(), 1
+            while time.perf_counter() - t0 < 0.2:
+                k += 1
+                last = c.send(k * 1e-3, *push)
+                time.sleep(0.001)
+            c.send((k + 1) * 1e-3, flags=proto.FLAG_FINAL)
+        finally:
+            c.close()
+        summary = emu.stop()
+    assert (summary["catch_ups"] > 0) is caught_up and summary["watchdog_trips"] == 0, summary
+    dev = ThrustTubeDevice(DeviceParameters(**QUIET, x0=(first.x1, first.v1, first.x2, first.v2)))
+    dev.set_force(*push)
+    dev.advance(last.device_time - first.device_time)
+    # semi-implicit Euler on another substep grid: the difference is of order h² a/2 per substep
+    assert (last.x1, last.v1, last.x2, last.v2) == pytest.approx(dev.state, rel=1e-3, abs=1e-7)
+
+
 def test_fault_injection_is_survived_by_the_link_and_counted():
     args = ["--seed", "3", "--drop", "0.1", "--duplicate", "0.1", "--corrupt", "0.1", "--delay", "0.05",
             "--delay-ms", "3"]

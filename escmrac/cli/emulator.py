@@ -52,6 +52,12 @@ def add_parser(subparsers) -> None:
                    help="zero force at most this long after the last valid command (default 5)")
     p.add_argument("--watchdog-lead-ms", type=float, default=1.0,
                    help="arm the watchdog this much earlier to absorb the process's wake-up latency")
+    p.add_argument("--catch-up-ms", type=float, default=0.25,
+                   help="integrate the device up to this long before the next command is due, so the answer "
+                        "is quick (default 0.25; 0 = integrate only on arrival)")
+    p.add_argument("--spin-ms", type=float, default=0.0,
+                   help="after that, poll the socket without sleeping for up to this long past the due time "
+                        "(no wake-up latency; costs a core while it polls; default 0 = off)")
     p.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
     p.add_argument("--log", default=None, help="append the event log here (default stderr)")
     p.add_argument("--rt-priority", type=int, default=0,
@@ -98,7 +104,8 @@ def _run(args) -> int:
                             corrupt=args.corrupt, delay=args.delay, delay_ms=args.delay_ms,
                             estop_at=args.estop_at, fault_at=args.fault_at)
     log = open(args.log, "a", buffering=1) if args.log else None
-    emu = Emulator((host, port), params, args.seed, args.watchdog_ms, args.watchdog_lead_ms, faults, log, key)
+    emu = Emulator((host, port), params, args.seed, args.watchdog_ms, args.watchdog_lead_ms, faults, log, key,
+                   catch_up_ms=args.catch_up_ms, spin_ms=args.spin_ms)
     sched = set_realtime_priority(args.rt_priority)
 
     def stop(signum, frame):

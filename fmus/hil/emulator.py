@@ -56,15 +56,32 @@ class FaultInjection:
             raise ValueError("delay_ms must be ≥ 0")
 
 
+#: Commands further apart than this [s of the master's time] are no period to expect the next by.
+MAX_PERIOD = 0.1
+
+
 class Emulator:
     """The device process: UDP server, device model, watchdog, fault injection, log."""
 
     def __init__(self, bind=("127.0.0.1", proto.DEFAULT_PORT), params: DeviceParameters | None = None,
                  seed: int = 0, watchdog_ms: float = 5.0, watchdog_lead_ms: float = 1.0,
-                 faults: FaultInjection | None = None, log=None, key: bytes | None = None):
+                 faults: FaultInjection | None = None, log=None, key: bytes | None = None,
+                 catch_up_ms: float = 0.25, spin_ms: float = 0.0):
         if not watchdog_ms > 0 or not 0 <= watchdog_lead_ms < watchdog_ms:
             raise ValueError(f"need watchdog_ms > 0 and 0 ≤ watchdog_lead_ms < watchdog_ms, got "
                              f"{watchdog_ms!r}, {watchdog_lead_ms!r}")
+        if not (0 <= catch_up_ms and 0 <= spin_ms):
+            raise ValueError(f"need catch_up_ms ≥ 0 and spin_ms ≥ 0, got {catch_up_ms!r}, {spin_ms!r}")
+        # Answering fast: catch_up_ms before the next command is due (the last one's arrival plus
+        # the master's step, from the commands' t), the device is integrated up to that moment, so
+        # the answer integrates at most that much; for spin_ms after that moment the socket is
+        # polled instead of slept on (no wake-up latency; costs a core). 0 turns either off.
+        self.catch_up = catch_up_ms / 1e3
+        self.spin = spin_ms / 1e3
+        self._due = None  # monotonic time the next command is expected
+        self._caught_up = True
+        self._last_t = None  # the last accepted command's t
+        self.catch_ups = 0
         self.device = ThrustTubeDevice(params, seed)
         self.faults = faults or FaultInjection()
         self.fault_rng = random.Random(seed + 1)
@@ -151,6 +168,9 @@ class Emulator:
         self.counters.accepted += 1
         self._advance_to(now)
         self.last_command = now
+        period = None if self._last_t is None else cmd.t - self._last_t
+        self._due = now + period if period is not None and 0.0 < period <= MAX_PERIOD else None
+        self._caught_up, self._last_t = False, cmd.t
         self.watchdog_seen, self.tripped = self.tripped, False
         stop = cmd.flags & (proto.FLAG_FAULT | proto.FLAG_FINAL)
         if stop or not cmd.flags & proto.FLAG_ENABLE or self.latched:
@@ -165,7 +185,7 @@ class Emulator:
         self._reply(cmd, peer, now)
         if cmd.flags & proto.FLAG_FINAL:
             self.filter.close()
-            self.last_command = None
+            self.last_command = self._due = self._last_t = None
             self.log(f"session {cmd.session:#010x} closed", now)
 
     def _reply(self, cmd: proto.Command, peer, now: float) -> None:
@@ -210,9 +230,17 @@ class Emulator:
                 wake.append(self.last_command + self.watchdog_wake)
             if self._pending:
                 wake.append(self._pending[0][0])
+            catch_up = self.catch_up > 0 and self._due is not None and not self._caught_up and not self.tripped
+            if catch_up:
+                wake.append(self._due - self.catch_up)
             timeout = None if not wake else max(0.0, min(wake) - now)
             ready, _, _ = select.select([self.sock], [], [], timeout)
             now = time.monotonic()
+            if not ready and catch_up and now >= self._due - self.catch_up:
+                self._advance_to(now)  # the held force up to now: the answer has little left to integrate
+                self._caught_up = True
+                self.catch_ups += 1
+                ready = self._poll(self._due + self.spin)
             while self._pending and self._pending[0][0] <= now:
                 self._send(*heapq.heappop(self._pending)[2:])
             if ready:
@@ -228,9 +256,16 @@ class Emulator:
             if end is not None and time.monotonic() >= end:
                 return
 
+    def _poll(self, until: float) -> bool:
+        """Poll the socket without sleeping until a datagram is there or ``until`` (monotonic) passed."""
+        while time.monotonic() < until:
+            if select.select([self.sock], [], [], 0)[0]:
+                return True
+        return False
+
     def summary(self) -> dict:
         return {"address": f"{self.address[0]}:{self.address[1]}", "watchdog_trips": self.trips,
-                "device_time": self.device.time, **self.counters.as_dict()}
+                "device_time": self.device.time, "catch_ups": self.catch_ups, **self.counters.as_dict()}
 
     def close(self) -> None:
         self.sock.close()

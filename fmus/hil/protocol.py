@@ -33,7 +33,7 @@ device program and the adapter use only when asked explicitly (``--insecure-v1``
 
 from __future__ import annotations
 
-import hashlib
+import functools
 import hmac
 import math
 import os
@@ -163,10 +163,22 @@ def make_key(path) -> str:
     return path
 
 
+@functools.lru_cache(maxsize=8)
+def _keyed(key: bytes):
+    """HMAC-SHA-256 with ``key`` set up once: copying it costs a third of keying a new one per datagram."""
+    return hmac.new(key, digestmod="sha256")
+
+
+def _tag(key: bytes, body: bytes) -> bytes:
+    mac = _keyed(key).copy()
+    mac.update(body)
+    return mac.digest()[:TAG_SIZE]
+
+
 def _seal(body: bytes, key: bytes | None) -> bytes:
     if key is None:
         return body + CRC.pack(zlib.crc32(body))
-    return body + hmac.new(key, body, hashlib.sha256).digest()[:TAG_SIZE]
+    return body + _tag(key, body)
 
 
 def pack_command(c: Command, key: bytes | None = None) -> bytes:
@@ -207,8 +219,7 @@ def parse(data: bytes, expected_type: int, key: bytes | None = None):
         (crc,) = CRC.unpack_from(data, n - CRC.size)
         if zlib.crc32(data[:n - CRC.size]) != crc:
             raise ProtocolError("bad_checksum")
-    elif not hmac.compare_digest(hmac.new(key, data[:n - TAG_SIZE], hashlib.sha256).digest()[:TAG_SIZE],
-                                 data[n - TAG_SIZE:]):
+    elif not hmac.compare_digest(_tag(key, data[:n - TAG_SIZE]), data[n - TAG_SIZE:]):
         raise ProtocolError("bad_mac")
     if ptype != expected_type:
         raise ProtocolError("bad_type", f"type {ptype}, expected {expected_type}")

@@ -52,6 +52,9 @@ def test_run_prints_metrics_with_their_meaning_and_stores_them(built_ssp, tmp_pa
     assert values["rms_error_last"] == pytest.approx(np.sqrt(np.mean(norm[late] ** 2)), rel=1e-12)
     assert "norm of the error vector" in meta["metrics"]["definitions"]["peak_error"]
     assert f"{values['peak_error'] * 1e3:.4f} mm" in p.stdout
+    # a 1.5 s run has no last 5 s: the late window is the whole run, and the labels say so
+    assert "RMS |e| last 1.5 s" in p.stdout and "last 5 s" not in p.stdout
+    assert "over the last 1.5 s" in meta["metrics"]["definitions"]["rms_error_last"]
 
 
 def test_fig3_title_names_siso_for_a_siso_run(built_ssp):

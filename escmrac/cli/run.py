@@ -92,7 +92,7 @@ def _run(args) -> int:
     from ..masters.cosim.execution import SimulationError, run_system
     from ..masters.cosim.interrupts import DeferredInterrupt
     from ..masters.results.files import write_results
-    from ..masters.results.metrics import format_summary, metrics_record, run_summary
+    from ..masters.results.metrics import format_summary, metrics_record, run_summary, window
     from ..masters.results.plots import PLOT_VARIABLES, figure3
 
     start_values = parse_start_values(args.start_value)
@@ -160,10 +160,11 @@ def _run(args) -> int:
             print(realtime.format_statistics(stats))
         summ = run_summary(result)
         if summ is not None:  # the engraving task's tracking figures, printed and in results.json
-            result.metadata["metrics"] = metrics_record(summ)
+            late = window(result.time)  # 5 s, or the whole of a shorter run
+            result.metadata["metrics"] = metrics_record(summ, late)
         paths = write_results(result, out)
         if summ is not None:
-            print(format_summary(summ))
+            print(format_summary(summ, late))
         print(f"{result.metadata['steps_completed']} steps to t = {result.metadata['time_reached']:.6g} s "
               f"in {result.metadata['wall_time_s']:.2f} s ({args.algorithm}); wrote {paths['csv']}, "
               f"{paths['npz']}, {paths['json']}")

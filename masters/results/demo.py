@@ -27,7 +27,7 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
     from ..cosim.interrupts import DeferredInterrupt
     from ..structure.writer import SYSTEM_DIR, build_ssp, build_variant_fmus
     from .files import write_results
-    from .metrics import format_summary, metrics_record, run_summary
+    from .metrics import format_summary, metrics_record, run_summary, window
     from .plots import figure3, figure5ab, figure5c, figure_estimates, measured_component
 
     output, build_dir = Path(output), Path(build_dir)
@@ -47,12 +47,13 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
             raise
         results[label] = r
         summ[label] = run_summary(r, plant=measured_component(r))
-        r.metadata["metrics"] = metrics_record(summ[label])  # the printed figures, in results.json too
+        late = window(r.time)
+        r.metadata["metrics"] = metrics_record(summ[label], late)  # the printed figures, in results.json too
         with DeferredInterrupt() as intr:  # a finished run's files are written whole, Ctrl-C or not
             files += list(write_results(r, output, label).values())
         intr.check()
         log(f"{label} ({pset}): {r.metadata['steps_completed']} steps in {r.metadata['wall_time_s']:.2f} s; "
-            + format_summary(summ[label]))
+            + format_summary(summ[label], late))
     figures = {
         "fig3.png": lambda p: figure3(results["fig3"], p, "MIMO ESC-MRAC, Sec. IV-A, 1 mm initial error: state tracking"),
         "simulation_mimo_vs_siso.png": lambda p: figure5c(results["mimo"], results["siso"], p,

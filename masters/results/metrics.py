@@ -41,7 +41,16 @@ _LABELS = {"peak_error": "peak |e|", "rms_error_last": "RMS |e| last {last:g} s"
            "rms_error_last_1": "RMS e1 last {last:g} s", "rms_error_last_2": "RMS e2 last {last:g} s"}
 
 
-def summary(time, state, ref_state, last: float = 5.0) -> dict:
+#: The late window [s] of the RMS figures (the last 5 s of a run, as in the README's table).
+LAST = 5.0
+
+
+def window(time, last: float = LAST) -> float:
+    """The late window a run of these sample times has: ``last``, or the whole run if it is shorter."""
+    return min(last, float(time[-1]) - float(time[0]))
+
+
+def summary(time, state, ref_state, last: float = LAST) -> dict:
     e = position_errors(state, ref_state)
     t_end = float(time[-1])
     return {
@@ -52,7 +61,7 @@ def summary(time, state, ref_state, last: float = 5.0) -> dict:
     }
 
 
-def run_summary(result, last: float = 5.0, plant: str = "Plant", reference: str = "ReferenceModel"):
+def run_summary(result, last: float = LAST, plant: str = "Plant", reference: str = "ReferenceModel"):
     """:func:`summary` of a recorded run, or None when it did not record the Plant and
     ReferenceModel states (another system)."""
     names = [f"{c}.{q}{d}{suffix}" for c, suffix in ((plant, ""), (reference, "_ref"))
@@ -63,12 +72,12 @@ def run_summary(result, last: float = 5.0, plant: str = "Plant", reference: str 
     return summary(result.time, np.column_stack(cols[:4]), np.column_stack(cols[4:]), last=last)
 
 
-def metrics_record(summ: dict, last: float = 5.0) -> dict:
+def metrics_record(summ: dict, last: float = LAST) -> dict:
     """The results.json entry: {"values": summ [m], "definitions": {key: meaning}}."""
     return {"values": dict(summ), "definitions": {k: DEFINITIONS[k].format(last=last) for k in summ}}
 
 
-def format_summary(summ: dict, last: float = 5.0) -> str:
+def format_summary(summ: dict, last: float = LAST) -> str:
     """One line of the figures in mm, saying what |e| is."""
     figures = ", ".join(f"{_LABELS[k].format(last=last)} {v * 1e3:.4f} mm" for k, v in summ.items())
     return f"{figures} (|e| = norm of the error vector [e1, e2])"

@@ -5,6 +5,8 @@
 * `escmrac.masters.results` — result files, metrics, figures, the demonstration job;
 * `escmrac.masters.sweep` — batch runs on Dask;
 * `escmrac.masters.monolithic` — the plain numpy loop the co-simulation is checked against;
+* `escmrac.masters.experiment` — the Sec. IV-B device experiment's gain search (reruns the shipped choice);
+* `escmrac.masters.design_check` — the paper's tuning check (Sec. III-B-3) for an SSP's parameter sets;
 * `escmrac.masters.errors` — every error the master raises.
 
 Imports go one way: sweep → results → cosim → structure → errors (monolithic is a leaf); the

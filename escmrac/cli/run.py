@@ -4,12 +4,13 @@
 [--step-size H] [--algorithm gauss-seidel|jacobi] [--output DIR] [--plot]`` validates the system
 (`escmrac.masters.structure.reader.check_system`: every problem printed, nothing instantiated if any), runs it
 with `escmrac.masters.cosim.execution.run_system`, and writes ``DIR/results.csv|.npz|.json`` (see
-`escmrac.masters.cosim.observers.write_results`) and with ``--plot`` ``DIR/fig3.png``.
+`escmrac.masters.results.files.write_results`) and with ``--plot`` ``DIR/fig3.png``.
 
-``escmrac demo [--output results/demo]`` builds the five FMUs and ``engraving.ssp``, runs the
-paper's Sec. IV-A scenario with MIMO ESC-MRAC (parameter set ``paper-simulation``) and the SISO
-baseline (``siso``), and writes ``mimo.*``, ``siso.*``, ``fig3.png`` (MIMO state tracking) and
-``fig5c.png`` (MIMO vs SISO position error).
+``escmrac demo [--output results/demo]`` builds the FMUs, ``engraving.ssp`` and
+``engraving_device.ssp`` and runs the paper's two scenarios (`escmrac.masters.results.demo`): Sec. IV-A
+with MIMO ESC-MRAC and the SISO baseline (``mimo.*``, ``siso.*``, ``fig3.*``, ``fig3.png``,
+``simulation_mimo_vs_siso.png``) and Sec. IV-B on the ThrustTube device model (``experiment_mimo.*``,
+``experiment_siso.*``, ``fig5a.png``, ``fig5b.png``, ``fig5c.png``, ``estimates.png``).
 
 Exit status: 0 success, 1 bad input or a failed run (one line on stderr each problem; a failed
 run's samples so far are kept as ``results.partial.*``), 2 usage errors, 130 interrupted.
@@ -53,9 +54,10 @@ def add_parser(subparsers) -> None:
 
     d = subparsers.add_parser(
         "demo", help="build everything, run MIMO and SISO ESC-MRAC on the paper scenario, plot",
-        description="Build the FMUs and engraving.ssp, run the Sec. IV-A scenario with MIMO ESC-MRAC "
-        "and the SISO baseline (Gauss-Seidel), and write results and the figures "
-        "fig3.png and fig5c.png.")
+        description="Build the FMUs, engraving.ssp and engraving_device.ssp; run the paper's Sec. IV-A "
+        "scenario (MIMO ESC-MRAC and the SISO baseline) and its Sec. IV-B experiment on the ThrustTube device "
+        "model (Gauss-Seidel); write the results and the figures fig3.png, simulation_mimo_vs_siso.png, "
+        "fig5a.png, fig5b.png, fig5c.png and estimates.png.")
     d.add_argument("--output", "-o", type=Path, default=DEFAULT_DEMO_OUTPUT, metavar="DIR",
                    help=f"results folder (default: {DEFAULT_DEMO_OUTPUT})")
     d.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",

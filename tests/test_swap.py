@@ -19,6 +19,7 @@ pytest.importorskip("pymoca")
 
 from escmrac import cli  # noqa: E402
 from escmrac.fmus import modelica_build as mb  # noqa: E402
+from escmrac.masters.cosim.execution import run_ssp  # noqa: E402
 from escmrac.masters.structure.swap import SwapError, swap  # noqa: E402
 from fmu_build_cache import cached_build  # noqa: E402
 
@@ -82,8 +83,6 @@ def test_accepts_the_modelica_components(swapped):
 
 
 def test_the_swapped_system_runs_as_the_original(engraving, swapped):
-    from escmrac.masters.cosim.execution import run_ssp
-
     rec = ["Plant.x1", "Plant.x2"]
     a = run_ssp(engraving, "paper-simulation", record=rec, stop_time=2.0)
     b = run_ssp(swapped[1], "paper-simulation", record=rec, stop_time=2.0)
@@ -242,11 +241,32 @@ def test_refuses_what_the_module_doc_excludes(fmus, engraving, tmp_path, case):
     assert not (tmp_path / "new.ssp").exists()
 
 
-def test_refuses_an_fmi3_fmu(engraving, native_fmus, tmp_path):
-    # "it is an FMI 2.0 co-simulation FMU": the native FMI 3.0 twin of the same component is refused
-    with pytest.raises(SwapError) as err:
-        swap(engraving, "ContactEnvironment", native_fmus[("ContactEnvironment", 3)], tmp_path / "new.ssp")
-    assert any("FMI version 3.0, the system needs FMI 2.0" in p for p in err.value.problems), err.value.problems
+def test_fmi3_twins_swap_in_beside_fmi2_components_and_run_as_before(engraving, native_fmus, tmp_path):
+    """FMI 3.0 types are compared under their FMI 2.0 names (Float64 is Real): the native FMI 3.0
+    Plant and ContactEnvironment replace the Python FMUs of the FMI 2.0 system, and the mixed
+    system (Python FMI 2.0 controller and references beside them) runs to the states of the
+    all-Python one (native vs Python twins: round-off)."""
+    mixed = tmp_path / "mixed.ssp"
+    shutil.copy(engraving, mixed)
+    for name in ("Plant", "ContactEnvironment"):
+        report = swap(mixed, name, native_fmus[(name, 3)])
+        assert report.problems == [] and report.unit_changes == {}, report
+    with zipfile.ZipFile(mixed) as z:
+        versions = {name: re.search(r'fmiVersion="([^"]+)"', _member_text(z, f"resources/{name}.fmu")).group(1)
+                    for name in ("Plant", "ContactEnvironment", "EscMracController")}
+    assert versions == {"Plant": "3.0", "ContactEnvironment": "3.0", "EscMracController": "2.0"}
+    python, swapped = (run_ssp(path, "paper-simulation", stop_time=2.0) for path in (engraving, mixed))
+    for v in ("x1", "v1", "x2", "v2"):
+        assert np.max(np.abs(swapped[f"Plant.{v}"] - python[f"Plant.{v}"])) <= 1e-12, v
+    assert np.max(np.abs(python["Plant.x1"])) > 1e-4  # the loop moved: the comparison is not of zeros
+
+
+def _member_text(archive: zipfile.ZipFile, fmu_member: str) -> str:
+    """modelDescription.xml of an FMU stored in an SSP archive."""
+    import io
+
+    with zipfile.ZipFile(io.BytesIO(archive.read(fmu_member))) as fmu:
+        return fmu.read("modelDescription.xml").decode()
 
 
 def test_a_port_without_a_unit_is_accepted_with_a_note(fmus, engraving, tmp_path):

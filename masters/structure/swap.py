@@ -5,7 +5,9 @@ OpenModelica or Dymola) is an SSP edit: the component's ``source`` points at the
 module makes the edit safe. Before anything is written it checks the new FMU against the
 system:
 
-* it is an FMI 2.0 co-simulation FMU with a readable modelDescription;
+* it is an FMI 2.0 or 3.0 co-simulation FMU with a readable modelDescription (FMI 3.0 types
+  compared under their FMI 2.0 names, `fmi_types`: Float64 is Real, Int32 Integer; the master
+  steps FMI 2.0 and 3.0 components side by side);
 * every *connected* port of the component exists in the new FMU with the same causality
   (input/output) and type as in the old FMU, and a unit convertible to the connector's unit
   (same SI base-unit exponents; a unit without a ``BaseUnit`` definition must have the same
@@ -38,6 +40,7 @@ from lxml import etree
 from .reader import NS, NS_SSC, NS_SSD, SSD_FILE, check_system, open_system
 from .check import read_model_description, value_fits, variable_unit
 from .safety import DEFAULT_LIMITS, extract_archive, parse_xml, read_limited, remove_tree
+from .fmi_types import fmi2_typed
 from .units import EXPONENTS, Unit, unit_from_fmpy
 from ..errors import SwapError  # noqa: F401
 from ...fmus.build import write_atomic
@@ -81,13 +84,13 @@ def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
     new_md = read_model_description(new_fmu, str(new_fmu))
     report = SwapReport(component, comp.source, str(new_fmu))
     where = f"{label}: component {component!r}: {new_fmu.name}"
-    if str(new_md.fmiVersion) != "2.0":
-        report.problems.append(f"{where}: FMI version {new_md.fmiVersion}, the system needs FMI 2.0")
+    if str(new_md.fmiVersion) not in ("2.0", "3.0"):
+        report.problems.append(f"{where}: FMI version {new_md.fmiVersion}, the master takes FMI 2.0 and 3.0")
     if new_md.coSimulation is None:
         report.problems.append(f"{where}: not a co-simulation FMU (no CoSimulation element)")
     old_md = read_model_description(comp.fmu_path, f"{label}: {comp.source}") if comp.fmu_path.is_file() else None
-    new_vars = {v.name: v for v in new_md.modelVariables}
-    old_vars = {v.name: v for v in old_md.modelVariables} if old_md else {}
+    new_vars = {v.name: fmi2_typed(v) for v in new_md.modelVariables}
+    old_vars = {v.name: fmi2_typed(v) for v in old_md.modelVariables} if old_md else {}
     new_units, old_units = _units_of(new_md), (_units_of(old_md) if old_md else {})
     system_units = dict(system.units)
 

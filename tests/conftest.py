@@ -128,7 +128,8 @@ def _pinned(package: str) -> str:
     import tomllib
 
     project = tomllib.loads((Path(__file__).resolve().parents[1] / "pyproject.toml").read_text())["project"]
-    for spec in project["dependencies"]:
+    extras = [spec for specs in project.get("optional-dependencies", {}).values() for spec in specs]
+    for spec in [*project["dependencies"], *extras]:
         if re.match(rf"{package}\b(?![-\w])", spec):
             return spec.split(";")[0].strip()
     raise LookupError(f"pyproject.toml: no dependency {package}")
@@ -138,14 +139,24 @@ def _pinned(package: str) -> str:
 def minimal_python(tmp_path_factory) -> Path:
     """The python of a fresh virtual environment with only numpy and fmpy (pyproject's versions):
     what an FMU user has. Shared by the tests that run FMUs in a child process of their own."""
+    return _fresh_venv(tmp_path_factory.mktemp("minimal-venv"), "numpy", "fmpy")
+
+
+@pytest.fixture(scope="session")
+def engine_python(tmp_path_factory) -> Path:
+    """The python of a fresh virtual environment with only numpy, libcosimpy and ecospy (pyproject's
+    versions): a libcosim or ecos user's, with nothing of this project (the FMUs bring their code)."""
+    return _fresh_venv(tmp_path_factory.mktemp("engine-venv"), "numpy", "libcosimpy", "ecospy")
+
+
+def _fresh_venv(env_dir: Path, *packages: str) -> Path:
     import subprocess
     import venv
 
-    env_dir = tmp_path_factory.mktemp("minimal-venv")
     venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
     python = env_dir / "bin" / "python"
     pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          _pinned("numpy"), _pinned("fmpy")], capture_output=True, text=True, timeout=900)
+                          *map(_pinned, packages)], capture_output=True, text=True, timeout=900)
     assert pip.returncode == 0, pip.stderr[-3000:]
     return python
 

@@ -1,9 +1,9 @@
 """Every FMU runs the code it carries, in any host, in any order, beside any other Python code.
 
-Each scenario runs in a fresh child process (tests/isolation_driver.py) with only numpy and fmpy
-installed (the session's minimal venv; libcosim and ecos run with the project's interpreter,
-which has them, and the driver never imports escmrac), and must give exactly what a fresh
-process running one FMU (or SSP) alone gives. fmuCheck, a plain C host, must load and run every
+Each scenario runs in a fresh child process (tests/isolation_driver.py) of a fresh venv with only
+numpy and fmpy installed (libcosim and ecos: numpy, libcosimpy and ecospy; the driver never
+imports escmrac, and none of these venvs has it), and must give exactly what a fresh process
+running one FMU (or SSP) alone gives. fmuCheck, a plain C host, must load and run every
 Python FMU with no Python preloaded.
 """
 
@@ -108,14 +108,13 @@ def test_simulate_ssp_of_two_systems_one_after_the_other(fmu_set, minimal_python
 
 @pytest.mark.slow
 @pytest.mark.parametrize("engine", ["libcosim", "ecos"])
-def test_two_executions_one_after_the_other(fmu_set, engine):
-    pytest.importorskip({"libcosim": "libcosimpy", "ecos": "ecospy"}[engine])
+def test_two_executions_one_after_the_other(fmu_set, engine, engine_python):
     _, _, python_ssp, modelica_ssp = fmu_set
-    first = drive(sys.executable, engine, python_ssp)
-    second = drive(sys.executable, engine, modelica_ssp)["results"][0]
-    both = drive(sys.executable, engine, python_ssp, modelica_ssp)
+    first = drive(engine_python, engine, python_ssp)
+    second = drive(engine_python, engine, modelica_ssp)["results"][0]
+    both = drive(engine_python, engine, python_ssp, modelica_ssp)
     assert both["results"] == [first["results"][0], second]
-    again = drive(sys.executable, engine, python_ssp, python_ssp)["results"]  # the same FMUs twice
+    again = drive(engine_python, engine, python_ssp, python_ssp)["results"]  # the same FMUs twice
     assert again == [first["results"][0]] * 2
     assert both["escmrac"] is None and first["escmrac"] is None  # the installed project stayed out
 

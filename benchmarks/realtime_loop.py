@@ -16,8 +16,13 @@ the machine disturb it; ``--rt-priority P`` runs master and emulator with SCHED_
 
     python benchmarks/realtime_loop.py [--duration 20] [--rt-priority 0] [--loop-only]
 
+Last, the machine's floor: the same paced loop and round trip all in C, against a C echo process
+(benchmarks/udp_floor.c, compiled with the system's cc; keys c_floor_*): what no master and no
+device program of this machine can beat.
+
 The last line is JSON with keys miss_rate, bare_miss_rate, p99_jitter_ms, p99_latency_ms (the
-master's; bare_p99_jitter_ms, bare_p99_latency_ms the bare loop's), p50_jitter_ms, ... (+ more).
+master's; bare_p99_jitter_ms, bare_p99_latency_ms the bare loop's), p50_jitter_ms, ...,
+c_floor_rtt_p50_ms, c_floor_rtt_p99_ms, c_floor_p99_jitter_ms, c_floor_miss_rate (+ more).
 """
 
 from __future__ import annotations
@@ -102,6 +107,7 @@ def main(argv=None) -> int:
     load_before = os.getloadavg()
     modes = ["loop-only"] if args.loop_only else ["system", "loop-only"]
     measured = {mode: measure(mode, args, emu_args, build_dir) for mode in modes}
+    floor = c_floor(args.duration, args.step, args.spin_us, args.rt_priority, build_dir)
     print(f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
     for mode, (stats, extra, wall, error, emu_summary) in measured.items():
         print(f"-- {'engraving_hil.ssp through the master' if mode == 'system' else 'bare loop: one UDP round trip per step, no FMUs'}")
@@ -115,6 +121,11 @@ def main(argv=None) -> int:
         if emu_summary:
             print(f"emulator: accepted {emu_summary['accepted']}, rejected {emu_summary['rejected']}, "
                   f"watchdog trips {emu_summary['watchdog_trips']}")
+    if floor:
+        print("-- the machine's floor: the same loop in C against a C echo process (benchmarks/udp_floor.c)")
+        print(f"round trip ms: p50 {floor['c_floor_rtt_p50_ms']:.3f}  p99 {floor['c_floor_rtt_p99_ms']:.3f}  "
+              f"max {floor['c_floor_rtt_max_ms']:.3f}; start jitter ms p99 {floor['c_floor_p99_jitter_ms']:.3f}; "
+              f"misses {100 * floor['c_floor_miss_rate']:.3f} %")
     stats, extra, wall, error, emu_summary = measured[modes[0]]
     jit = stats["jitter_ms"]
     out = {"p50_jitter_ms": jit["p50"], "p99_jitter_ms": jit["p99"], "max_jitter_ms": jit["max"],
@@ -131,8 +142,25 @@ def main(argv=None) -> int:
         out.update({"bare_miss_rate": bare["miss_rate"], "bare_p99_jitter_ms": bare["jitter_ms"]["p99"],
                     "bare_p99_latency_ms": bare["latency_ms"]["p99"],
                     "miss_rate_to_bare": (stats["miss_rate"] / bare["miss_rate"]) if bare["miss_rate"] else None})
+    out.update(floor)
     print(json.dumps(out))
     return 0
+
+
+def c_floor(duration: float, step: float, spin_us: float, priority: int, build_dir: Path) -> dict:
+    """benchmarks/udp_floor.c compiled with the system's cc and run for the same steps: {} without cc."""
+    import shutil
+    import subprocess
+
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        print("no C compiler: the C floor is not measured")
+        return {}
+    exe = build_dir / "udp_floor"
+    subprocess.run([cc, "-O2", "-o", str(exe), str(Path(__file__).with_name("udp_floor.c")), "-lm"], check=True)
+    run = subprocess.run([str(exe), str(int(round(duration / step))), str(step * 1e6), str(spin_us), str(priority)],
+                         capture_output=True, text=True, check=True)
+    return json.loads(run.stdout.strip().splitlines()[-1])
 
 
 def native_hil_ssp(build_dir: Path) -> Path:

@@ -76,6 +76,26 @@ def test_native_engraving_is_bit_identical(built_ssp, native_fmus, tmp_path, alg
     assert np.ptp(a["Plant.x2"]) > 1e-4
 
 
+@pytest.mark.parametrize("parameter_set", ["paper-experiment", "paper-experiment-siso"])
+def test_engraving_device_is_bit_identical(fmu_dir, tmp_path, parameter_set):
+    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+
+    ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
+    a, b = both(run_ssp, ssp, parameter_set, stop_time=3.0)
+    assert_identical(a, b)
+    assert "ThrustTubeDevice" in a.metadata["components"] and np.ptp(a["ThrustTubeDevice.x1"]) > 1e-4  # x2 starts later
+
+
+def test_native_fmi3_engraving_is_bit_identical(built_native_ssp):
+    a, b = both(run_ssp, built_native_ssp[3], "paper-simulation", stop_time=3.0)
+    assert_identical(a, b)
+    assert np.ptp(a["Plant.x2"]) > 1e-4
+
+
+# engraving_hil.ssp is the one shipped system not compared here: its device answers depend on
+# wall-clock time (a real device or the emulator process), so no two runs are alike.
+
+
 # --- the toy FMUs: every feature of the plan --------------------------------------------------------
 
 TOYS = {

@@ -103,8 +103,9 @@ class PerturbationEsc:
     def advance(self, xi, bound: float = np.inf) -> bool:
         """η_{k+1} = η_k − g h ξ_k, clipped to ±bound, and k → k + 1.
 
-        Returns True when the bound was reached. A non-finite update (overflowing J) never
-        reaches the estimates: η is kept.
+        Returns True when an entry went beyond ±bound and was clipped (one landing exactly on
+        the bound is within it: strict, as the cost alarm's J > j_max). A non-finite update
+        (overflowing J) never reaches the estimates: η is kept.
         """
         with np.errstate(over="ignore", invalid="ignore"):
             eta = self.eta - self._gh * xi

@@ -314,6 +314,40 @@ def test_pesc_loop_is_eqs_10_to_12_by_hand():
     assert esc.advance(np.array([np.inf, 0.0]), bound=2.0) is False and np.array_equal(esc.eta, kept)
 
 
+def test_the_estimate_bound_clips_each_entry_to_its_own_side_and_only_beyond_it():
+    from escmrac.controllers.esc import PerturbationEsc
+
+    def esc(a_hat_start):
+        return PerturbationEsc([3.0, 7.0, 11.0], np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), a_hat_start, h=1.0)
+
+    e = esc([0.5, -0.5, 1.0])  # η − g h ξ = [3.5, −3.5, 1.0]: beyond +2, beyond −2, within
+    assert e.advance(np.array([-3.0, 3.0, 0.0]), bound=2.0) is True
+    assert np.array_equal(e.eta, [2.0, -2.0, 1.0])
+    e = esc([1.0, -1.0, 0.0])  # lands exactly on ±2: within the bound, kept, not reported
+    assert e.advance(np.array([-1.0, 1.0, 0.0]), bound=2.0) is False
+    assert np.array_equal(e.eta, [2.0, -2.0, 0.0])
+
+
+def test_demodulation_carries_the_quadrature_offset():
+    # distinct loops: dither c sin(ω t + θ), demodulation sin(ω t + θ − φ) (Fig. 2(b) with θ)
+    from escmrac.controllers.esc import PerturbationEsc
+
+    omega, c, phi, theta = np.array([8.0, 8.0]), np.array([0.5, 0.25]), np.array([0.3, 0.7]), np.array([0.0, np.pi / 2])
+    e = PerturbationEsc(omega, c, np.ones(2), np.zeros(2), phi, np.zeros(2), h=1e-3, theta=theta)
+    e.k = 123
+    t = 0.123
+    assert e.dither() == pytest.approx(c * np.sin(omega * t + theta), rel=1e-12)
+    assert e.demodulated(2.0) == pytest.approx(2.0 * np.sin(omega * t + theta - phi), rel=1e-12)
+
+
+def test_a_third_loop_on_one_frequency_is_refused():
+    from escmrac.controllers.esc import quadrature_offsets
+
+    assert np.array_equal(quadrature_offsets([8.0, 14.0, 8.0]), [0.0, 0.0, np.pi / 2])
+    with pytest.raises(ValueError, match=r"omega = 8 rad/s is shared by more than two loops"):
+        quadrature_offsets([8.0, 8.0, 14.0, 8.0])
+
+
 def test_compensator_zero_reaches_the_controller_and_its_estimate_bound():
     # with d != 0 the controller outputs â = η − g d ξ (not η), clipped to a_hat_max with the alarm
     kw = dict(g=np.full(10, 1e3), d=np.full(10, 0.5), a_hat_max=1e3, j_max=np.inf)

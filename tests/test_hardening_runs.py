@@ -158,7 +158,6 @@ stop_time = 0.01
 """
 
 
-@pytest.mark.slow  # the client gives the scheduler 20 s
 def test_unreachable_scheduler_leaves_no_table(tmp_path):
     import socket
 
@@ -168,10 +167,17 @@ def test_unreachable_scheduler_leaves_no_table(tmp_path):
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
     out = tmp_path / "out"
-    p = subprocess.run([*CLI, "sweep", spec, "--scheduler", f"tcp://127.0.0.1:{port}", "--output", out],
-                       capture_output=True, text=True, timeout=120)
-    assert p.returncode == 1 and "cannot connect to the Dask scheduler" in p.stderr
+    t0 = time.monotonic()
+    p = subprocess.run([*CLI, "sweep", spec, "--scheduler", f"tcp://127.0.0.1:{port}", "--output", out,
+                        "--connect-timeout", "2"], capture_output=True, text=True, timeout=120)
+    waited = time.monotonic() - t0
+    assert p.returncode == 1 and f"cannot connect to the Dask scheduler at tcp://127.0.0.1:{port}" in p.stderr
     assert not (out / "results.csv").exists()
+    assert waited < 20, waited  # the 2 s asked for, not the default 20 s (+ the interpreter's start)
+    for bad in ("0", "-1", "nan", "inf"):
+        p = subprocess.run([*CLI, "sweep", spec, "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", bad,
+                            "--output", out], capture_output=True, text=True, timeout=120)
+        assert p.returncode == 1 and "--connect-timeout must be a finite number of seconds > 0" in p.stderr, p.stderr
 
 
 def test_a_huge_grid_needs_max_runs(tmp_path):

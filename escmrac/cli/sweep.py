@@ -1,4 +1,4 @@
-"""`escmrac sweep SPEC [--scheduler ADDRESS] [--workers N] [--output DIR] [--resume] [--plots]`.
+"""`escmrac sweep SPEC [--scheduler ADDRESS [--connect-timeout S]] [--workers N] [--output DIR] [--resume] [--plots]`.
 
 Exit status: 0 when every run finished (ok or diverged), 3 when some runs failed (error or
 killed; they are in the table with their error, and `--resume` retries only them), 1 for a bad
@@ -23,6 +23,8 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--scheduler", metavar="ADDRESS",
                    help="address of a running `dask scheduler` (e.g. tcp://10.0.0.5:8786); "
                         "default: start a local cluster")
+    p.add_argument("--connect-timeout", type=float, default=None, metavar="S",
+                   help="with --scheduler: how long to wait for it before giving up [s] (default 20)")
     p.add_argument("--workers", type=int, metavar="N",
                    help="worker processes of the local cluster (default: the number of cores)")
     p.add_argument("--output", type=Path, metavar="DIR",
@@ -37,7 +39,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 
 def _run(args) -> int:
-    from ..masters.sweep.runner import run_sweep
+    from ..masters.sweep.runner import DEFAULT_CONNECT_TIMEOUT, run_sweep
     from ..masters.sweep.spec import DEFAULT_MAX_RUNS, load_spec
 
     if args.workers is not None and args.workers < 1:
@@ -45,9 +47,12 @@ def _run(args) -> int:
     if args.workers is not None and args.scheduler:
         raise ValueError("--workers sizes the local cluster; with --scheduler the cluster has its own workers")
     max_runs = args.max_runs or DEFAULT_MAX_RUNS
+    timeout = DEFAULT_CONNECT_TIMEOUT if args.connect_timeout is None else args.connect_timeout
+    if not timeout > 0 or timeout == float("inf"):
+        raise ValueError(f"--connect-timeout must be a finite number of seconds > 0, got {args.connect_timeout!r}")
     spec = load_spec(args.spec, max_runs=max_runs)
     result = run_sweep(spec, scheduler=args.scheduler, workers=args.workers, output=args.output,
-                       resume=args.resume, max_runs=max_runs)
+                       resume=args.resume, max_runs=max_runs, connect_timeout=timeout)
     counts = ", ".join(f"{v} {k}" for k, v in sorted(result.counts.items())) or "nothing to run"
     print(f"sweep {spec.name}: {counts} in {result.wall_time:.1f} s; table {result.table}", file=sys.stderr)
     if args.plots:

@@ -444,14 +444,19 @@ LOCAL_CLUSTER_CONFIG = {
 }
 
 
-def start_client(scheduler: str | None, workers: int | None):
-    """A Dask client: connected to `scheduler`, or on a new LocalCluster of `workers` processes."""
+#: How long a client waits for a running scheduler [s] (`escmrac sweep --connect-timeout`).
+DEFAULT_CONNECT_TIMEOUT = 20.0
+
+
+def start_client(scheduler: str | None, workers: int | None, connect_timeout: float = DEFAULT_CONNECT_TIMEOUT):
+    """A Dask client: connected to `scheduler` (waiting at most `connect_timeout` s for it), or on a
+    new LocalCluster of `workers` processes."""
     import dask
     from distributed import Client, LocalCluster
 
     if scheduler:
         try:
-            client = Client(scheduler, timeout="20s")
+            client = Client(scheduler, timeout=f"{connect_timeout}s")
         except (OSError, TimeoutError) as exc:
             raise OSError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
         return client, None
@@ -487,7 +492,7 @@ def check_workers(client) -> None:
 
 def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | None = None,
               output=None, resume: bool = False, stream=None, client=None,
-              max_runs: int = DEFAULT_MAX_RUNS) -> SweepResult:
+              max_runs: int = DEFAULT_MAX_RUNS, connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> SweepResult:
     """Run every run of `spec` not already done; write output/results.csv; return a summary.
 
     Refuses (ValueError) more than ``max_runs`` runs, and writes nothing until the Dask client is
@@ -515,7 +520,7 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
     cluster = None
     ssp_ref = None
     if own_client:  # before anything is written: an unreachable scheduler leaves no table behind
-        client, cluster = start_client(scheduler, workers)
+        client, cluster = start_client(scheduler, workers, connect_timeout)
     try:
         output.mkdir(parents=True, exist_ok=True)
         table.flush(force=True)

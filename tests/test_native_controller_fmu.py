@@ -168,6 +168,29 @@ def test_new_alarms_are_logged_as_warnings_as_the_python_fmu(open_fmu):
     assert len(logged["native"]) == 2 and "alarm 9: J above j_max; |u_i| clipped at u_max" in logged["native"][0]
 
 
+def test_a_toggling_alarm_is_logged_once_a_second_as_the_python_fmu(open_fmu):
+    # u at the clip every second step (x1 = 1 cm, then the reference state): bits 1 and 8 rise 1250
+    # times in 2.5 s; each is logged when raised at least ALARM_LOG_INTERVAL = 1 s after its last log
+    from escmrac.fmus.slaves.escmrac_controller import ALARM_LOG_INTERVAL
+
+    assert ALARM_LOG_INTERVAL == 1.0
+    logged, alarms = {}, {}
+    for kind in ("python", "native"):
+        f = open_fmu(kind, parameters={"u_max": 1e-4, "j_max": 1e-6}, logging=True)
+        f.slave.exitInitializationMode()
+        seen = []
+        for k in range(2500):
+            f.set_real(CTRL_IN, [1e-2 if k % 2 == 0 else 0.0, 0, 0, 0, 0, 0, 0, 0, 0, 0])
+            f.slave.doStep(k * 1e-3, 1e-3)
+            seen.append(f.get_int("alarm"))
+        alarms[kind] = seen
+        logged[kind] = [m.split(": ", 1)[1] for s, m in f.messages if s == 1]
+    assert alarms["native"] == alarms["python"] and alarms["native"][:4] == [9, 0, 9, 0]
+    assert logged["native"] == logged["python"]
+    assert [m.split(" s:")[0] for m in logged["native"]] == ["t = 0", "t = 1", "t = 2"], logged["native"]
+    assert all("alarm 9: J above j_max; |u_i| clipped at u_max" in m for m in logged["native"])
+
+
 def status_of(call):
     try:
         call()

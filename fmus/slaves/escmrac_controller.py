@@ -35,6 +35,11 @@ LOOP_ARRAYS = ("omega", "c", "g", "d", "phi", "a_hat_start")
 _A_UNIT = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
 _G_UNIT = {"N/m": "N/(m3.s)", "N.s/m": "N/m3", "kg": "kg/(m2.s)"}
 _REGRESSOR = ("x1", "dx1/dt", "z1", "x2", "dx2/dt", "x2", "dx2/dt", "z2", "x1", "dx1/dt")
+#: A raised alarm bit is logged unless the same bit was logged less than this long before
+#: (simulated time, [s]): a bit toggling every few steps (u at the clip) logs once a second, not
+#: every few ms, which in a real-time run would put the importer's logger in the loop. (The
+#: native twin: fmus/native/EscMracController/model.c, the same rule.)
+ALARM_LOG_INTERVAL = 1.0
 _ALARMS = ((ALARM_COST, "J above j_max"), (ALARM_ESTIMATE, "|a_hat_j| reached a_hat_max (clipped)"),
            (ALARM_INPUT, "non-finite measurement: adaptation frozen, last u held"),
            (ALARM_SATURATED, "|u_i| clipped at u_max"))
@@ -117,7 +122,8 @@ class EscMracController(EscmracSlave):
         self.output("alarm", type="Integer", description="bitwise OR: 1 J > j_max, 2 |a_hat| at a_hat_max, "
                     "4 non-finite input, 8 u saturated", **deps)
         self.h = None  # communication step size, fixed by the first doStep
-        self._alarm_logged = 0
+        self._alarm_logged = 0  # the alarm bits of the last step
+        self._alarm_logged_at = [None] * len(_ALARMS)  # when each bit was last logged [s]
 
     def _array(self, name, n=10, first=0):
         return np.array([self[f"{name}[{j}]"] for j in range(first, first + n)], float)
@@ -156,12 +162,19 @@ class EscMracController(EscmracSlave):
         out = model.step(*self._measurements())
         self._publish(out)
         if out.alarm != self._alarm_logged:
-            new = out.alarm & ~self._alarm_logged
-            if new:
-                reasons = "; ".join(text for bit, text in _ALARMS if new & bit)
-                self.log(f"{self.instance_name}: t = {t:.6g} s: alarm {out.alarm}: {reasons}", Fmi2Status.warning)
-            self._alarm_logged = out.alarm
+            self._log_new_alarms(t, out.alarm)
         return True
+
+    def _log_new_alarms(self, t: float, alarm: int) -> None:
+        new, self._alarm_logged = alarm & ~self._alarm_logged, alarm
+        reasons = []
+        for i, (bit, text) in enumerate(_ALARMS):
+            last = self._alarm_logged_at[i]
+            if new & bit and (last is None or t - last >= ALARM_LOG_INTERVAL):
+                reasons.append(text)
+                self._alarm_logged_at[i] = t
+        if reasons:
+            self.log(f"{self.instance_name}: t = {t:.6g} s: alarm {alarm}: {'; '.join(reasons)}", Fmi2Status.warning)
 
     def _accept_step(self, h) -> bool:
         """Fix the sampling step at the first doStep; refuse (log) a different one later."""
@@ -180,7 +193,8 @@ class EscMracController(EscmracSlave):
     def model_state(self):
         m = self.model
         return {"eta": m.esc.eta.tolist(), "k": int(m.esc.k), "last_u": np.asarray(m._last_u, float).tolist(),
-                "alarm": int(m.alarm), "h": self.h, "alarm_logged": self._alarm_logged}
+                "alarm": int(m.alarm), "h": self.h, "alarm_logged": self._alarm_logged,
+                "alarm_logged_at": list(self._alarm_logged_at)}
 
     def restore_model_state(self, state):
         if state["h"] != self.h:
@@ -192,3 +206,4 @@ class EscMracController(EscmracSlave):
         m._last_u = np.array(state["last_u"], float)
         m.alarm = int(state["alarm"])
         self._alarm_logged = int(state["alarm_logged"])
+        self._alarm_logged_at = list(state.get("alarm_logged_at", [None] * len(_ALARMS)))

@@ -7,15 +7,23 @@
  * [t_k, t_k + h). In Initialization Mode the outputs are those of the tick of the start time,
  * without advancing. Non-finite inputs are accepted (ACCEPT_NONFINITE_INPUTS): they raise the
  * alarm bit 4, freeze the adaptation and hold the last u, as the Python controller. */
+#include <math.h>
 #include <stdio.h>
 #include <string.h>
 
 #include "escmrac_core.h"
 #include "model.h"
 
+/* A raised alarm bit is logged unless the same bit was logged less than this long before (simulated
+ * time): a bit that toggles every few steps (u at the clip) logs once a second, not every few ms,
+ * which in a real-time run would put the importer's logger (a Python callback in fmpy) in the loop.
+ * The Python twin: fmus/slaves/escmrac_controller.py ALARM_LOG_INTERVAL. */
+#define ALARM_LOG_INTERVAL 1.0 /* s */
+
 typedef struct {
     EscCore core;
-    int alarmLogged; /* alarm bits already reported in the log */
+    int alarmLogged;           /* the alarm bits of the last step */
+    double alarmLoggedAt[4];   /* when each bit was last logged [s]; -INFINITY: never */
 } Internal;
 
 const size_t modelInternalSize = sizeof(Internal);
@@ -48,6 +56,7 @@ static Status buildCore(ModelInstance *comp, double h) {
         return Error;
     }
     in->alarmLogged = 0;
+    for (int bit = 0; bit < 4; bit++) in->alarmLoggedAt[bit] = -INFINITY;
     return OK;
 }
 
@@ -92,17 +101,18 @@ static void logNewAlarms(ModelInstance *comp, double t, int alarm) {
                                            "|u_i| clipped at u_max"};
     Internal *in = INTERNAL(comp, Internal);
     int fresh = alarm & ~in->alarmLogged, bit;
+    char text[320] = "";
+    size_t used = 0;
     if (alarm == in->alarmLogged) return;
-    if (fresh) {
-        char text[320] = "";
-        size_t used = 0;
-        for (bit = 0; bit < 4; bit++)
-            if (fresh & (1 << bit))
-                used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", used ? "; " : "", reasons[bit]);
-        modelLog(comp, Warning, "logStatusWarning", "%s: t = %.6g s: alarm %d: %s", comp->instanceName, t,
-                   alarm, text);
-    }
     in->alarmLogged = alarm;
+    for (bit = 0; bit < 4; bit++)
+        if ((fresh & (1 << bit)) && t - in->alarmLoggedAt[bit] >= ALARM_LOG_INTERVAL) {
+            used += (size_t)snprintf(text + used, sizeof text - used, "%s%s", used ? "; " : "", reasons[bit]);
+            in->alarmLoggedAt[bit] = t;
+        }
+    if (used)
+        modelLog(comp, Warning, "logStatusWarning", "%s: t = %.6g s: alarm %d: %s", comp->instanceName, t,
+                 alarm, text);
 }
 
 Status modelStep(ModelInstance *comp, double t, double h) {

@@ -1,11 +1,11 @@
 """Real-time HIL loop: 20 s at 1 kHz against the ThrustTube emulator (a separate process, UDP loopback).
 
-Runs ``ssp/engraving_hil.ssd`` (parameter set ``hil``) through the master with
-`escmrac.masters.cosim.realtime.RealTimeTimer` and prints the per-step start jitter (how late each step
-starts against its wall-clock slot), the step latency (the step's work: four FMUs and one UDP
-round trip) and the deadline-miss rate; then, in the same invocation, a bare 1 kHz loop making one
-UDP round trip per step (`hil_protocol.DeviceLink`, no FMUs; ``--loop-only``: that alone), which
-separates the transport and the machine from the master. The master steps and paces in the
+First a bare 1 kHz loop making one UDP round trip per step (`escmrac.fmus.hil.protocol.DeviceLink`,
+no FMUs; ``--loop-only``: that alone), which separates the transport and the machine from the
+master; then, in the same invocation, ``ssp/engraving_hil.ssd`` (parameter set ``hil``) through
+the master with `escmrac.masters.cosim.realtime.RealTimeTimer`: the per-step start jitter (how
+late each step starts against its wall-clock slot), the step latency (the step's work: four FMUs
+and one UDP round trip) and the deadline-miss rate. The master steps and paces in the
 compiled kernel (`escmrac.masters.cosim.kernel`) where a C compiler is available.
 
 Targets (issue 10, with ``--rt-priority 20``): p99 start jitter ≤ 0.1 ms, step latency p99
@@ -105,8 +105,11 @@ def main(argv=None) -> int:
     emu_args += ["--spin-ms", str(args.emulator_spin_ms), "--catch-up-ms", str(args.emulator_catch_up_ms)]
     sched = set_realtime_priority(args.rt_priority)
     load_before = os.getloadavg()
-    modes = ["loop-only"] if args.loop_only else ["system", "loop-only"]
+    # the bare loop first: on this virtual machine sustained real-time load is throttled after
+    # ~20-40 s (later periods stall more), so the master is measured in the later, harder period
+    modes = ["loop-only"] if args.loop_only else ["loop-only", "system"]
     measured = {mode: measure(mode, args, emu_args, build_dir) for mode in modes}
+    main_mode = modes[-1]
     floor = c_floor(args.duration, args.step, args.spin_us, args.rt_priority, build_dir)
     print(f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}")
     for mode, (stats, extra, wall, error, emu_summary) in measured.items():
@@ -126,18 +129,18 @@ def main(argv=None) -> int:
         print(f"round trip ms: p50 {floor['c_floor_rtt_p50_ms']:.3f}  p99 {floor['c_floor_rtt_p99_ms']:.3f}  "
               f"max {floor['c_floor_rtt_max_ms']:.3f}; start jitter ms p99 {floor['c_floor_p99_jitter_ms']:.3f}; "
               f"misses {100 * floor['c_floor_miss_rate']:.3f} %")
-    stats, extra, wall, error, emu_summary = measured[modes[0]]
+    stats, extra, wall, error, emu_summary = measured[main_mode]
     jit = stats["jitter_ms"]
     out = {"p50_jitter_ms": jit["p50"], "p99_jitter_ms": jit["p99"], "max_jitter_ms": jit["max"],
            "miss_rate": stats["miss_rate"], "deadline_misses": stats["deadline_misses"], "steps": stats["steps"],
            "p50_latency_ms": stats["latency_ms"]["p50"], "p99_latency_ms": stats["latency_ms"]["p99"],
            "max_latency_ms": stats["latency_ms"]["max"], "rtt_p50_ms": extra["rtt_ms_p50"],
-           "rtt_p99_ms": extra["rtt_ms_p99"], "mode": modes[0], "loop": extra.get("loop"),
+           "rtt_p99_ms": extra["rtt_ms_p99"], "mode": main_mode, "loop": extra.get("loop"),
            "scheduling": sched, "load_average": load_before[0],
            "watchdog_trips": emu_summary["watchdog_trips"] if emu_summary else None,
            "completed": error is None, "error": error, "native": args.native, "ssp": args.ssp,
            "emulator_spin_ms": args.emulator_spin_ms, "emulator_catch_up_ms": args.emulator_catch_up_ms}
-    if "loop-only" in measured and modes[0] != "loop-only":
+    if main_mode != "loop-only":
         bare = measured["loop-only"][0]
         out.update({"bare_miss_rate": bare["miss_rate"], "bare_p99_jitter_ms": bare["jitter_ms"]["p99"],
                     "bare_p99_latency_ms": bare["latency_ms"]["p99"],

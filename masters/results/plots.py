@@ -163,15 +163,8 @@ def figure5c(mimo, siso, path, title: str = "Position error: MIMO vs SISO ESC-MR
         ax.plot(a["time"], a[f"e{d}"], "r-", lw=1, label="MIMO ESC-MRAC")
         ax.plot(b["time"], b[f"e{d}"], "g--", lw=1, label="SISO ESC-MRAC")
         ax.axhline(0.0, color="0.7", lw=0.5)
-        ax.set_ylabel(f"$x_{d}^* - x_{d}$ [m]")
-        ax.set_title(_DIRECTIONS[row], fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
-    axes[-1].set_xlabel("time [s]")
-    fig.suptitle(title)
-    fig.tight_layout()
-    return _save(fig, path)
+        _direction_panel(ax, row, f"$x_{d}^* - x_{d}$ [m]")
+    return _finish_directions(fig, axes, title, path)
 
 
 def figure5ab(result, path, title: str) -> str:
@@ -188,11 +181,20 @@ def figure5ab(result, path, title: str) -> str:
             ax.plot(t, _series(result, key), "k:", lw=1.2, label=f"$r_{d}$ (reference signal)")
         ax.plot(t, s[f"x{d}_ref"], "b--", lw=1, label=f"$x_{d}^*$ (reference position)")
         ax.plot(t, s[f"x{d}"], "r-", lw=0.8, label=f"$x_{d}$ (measured position)")
-        ax.set_ylabel("position [m]")
-        ax.set_title(_DIRECTIONS[row], fontsize=10)
-        ax.grid(True, alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+        _direction_panel(ax, row, "position [m]")
+    return _finish_directions(fig, axes, title, path)
+
+
+def _direction_panel(ax, row: int, ylabel: str) -> None:
+    """One direction's panel of Fig. 5: label, title, grid, legend, one y notation."""
+    ax.set_ylabel(ylabel)
+    ax.set_title(_DIRECTIONS[row], fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.ticklabel_format(axis="y", style="sci", scilimits=(-3, 3))
+
+
+def _finish_directions(fig, axes, title: str, path) -> str:
     axes[-1].set_xlabel("time [s]")
     fig.suptitle(title)
     fig.tight_layout()

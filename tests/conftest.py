@@ -6,6 +6,19 @@ from pathlib import Path
 
 import pytest
 
+#: Tries of a test with a wall-clock bound (marker ``realtime``). This virtual machine has periods
+#: in which its host stalls it for several to tens of ms (benchmarks/udp_floor.c, the same loop in
+#: C, then misses 4-48 % of 1 kHz deadlines; docs/master.md): one such stall fails a bound that a
+#: regression fails every time. So a realtime test fails only when all its tries fail, and the
+#: summary counts the reruns ("R"; pytest-rerunfailures).
+REALTIME_TRIES = 3
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.get_closest_marker("realtime") is not None and item.get_closest_marker("flaky") is None:
+            item.add_marker(pytest.mark.flaky(reruns=REALTIME_TRIES - 1, reruns_delay=2))
+
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict[str, Path]:

@@ -48,21 +48,25 @@ def test_no_device_answering_is_one_clear_line(native_hil_ssp, tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
 @pytest.mark.parametrize("pset", ["paper-experiment", "paper-experiment-siso"])
 def test_hil_run_at_1khz_tracks_like_the_pure_simulation(native_hil_ssp, tmp_path, pset):
     scenarios.test_hil_run_at_1khz_tracks_like_the_pure_simulation(native_hil_ssp, tmp_path, pset)
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
 def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(native_hil_ssp, tmp_path):
     scenarios.test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(native_hil_ssp, tmp_path)
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
 def test_frozen_device_gets_the_zero_force_command(native_hil_ssp, tmp_path):
     scenarios.test_frozen_device_gets_the_zero_force_command(native_hil_ssp, tmp_path)
 
 
 @pytest.mark.slow
+@pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
 def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(native_hil_ssp, tmp_path):
     scenarios.test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(native_hil_ssp, tmp_path)

@@ -83,6 +83,40 @@ def test_every_pair_of_fmus_one_after_the_other_in_simulate_fmu(fmu_set, alone, 
 
 
 @pytest.mark.slow
+def test_two_builds_of_one_fmu_run_their_own_code_in_one_process(fmu_set, alone, minimal_python, tmp_path,
+                                                                   monkeypatch):
+    """A second build of ReferenceModel from changed code (its ZOH input term doubled), loaded in
+    one process before, after and between the first build's: each runs the code it carries."""
+    from escmrac.fmus import bundle
+    from escmrac.fmus.build import build_fmu
+
+    real_sources = bundle._package_sources
+    line = "self.state = phi @ self.state + gamma @ self.r"
+
+    def changed_sources():
+        out = []
+        for src, rel in real_sources():
+            if rel == "fmus/models/reference.py":
+                text = src.read_text()
+                assert text.count(line) == 1
+                src = tmp_path / "reference.py"
+                src.write_text(text.replace(line, "self.state = phi @ self.state + 2.0 * (gamma @ self.r)"))
+            out.append((src, rel))
+        return out
+
+    monkeypatch.setattr(bundle, "_package_sources", changed_sources)
+    other = build_fmu("escmrac.fmus.slaves.escmrac_reference_model", tmp_path / "other-build")
+    monkeypatch.setattr(bundle, "_package_sources", real_sources)
+    _, fmus, _, _ = fmu_set
+    ours = fmus["ReferenceModel"]
+    other_alone = drive(minimal_python, "fmus", other)["results"][0]
+    assert other_alone != alone["ReferenceModel"]  # the change shows in the outputs
+    report = drive(minimal_python, "fmus", ours, other, ours, other)
+    assert report["results"] == [alone["ReferenceModel"], other_alone] * 2
+    assert len(report["bundles"]) == 2 and report["escmrac"] is None  # two bundles, side by side
+
+
+@pytest.mark.slow
 def test_fmus_run_their_own_code_after_an_unrelated_escmrac(fmu_set, alone, minimal_python, tmp_path):
     _, fmus, _, _ = fmu_set
     impostor = tmp_path / "impostor" / "escmrac"

@@ -1,6 +1,8 @@
 """The experiment of Sec. IV-B on the ThrustTube device model through the master (engraving_device.ssp):
 the issue's acceptance figures, and the FMU run against the pure device loop (masters/experiment.py)."""
 
+import json
+
 import numpy as np
 import pytest
 
@@ -64,3 +66,23 @@ def test_shipped_siso_gains_are_the_documented_search_optimum():
     with ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn")) as pool:
         best, rows = experiment.search(False, map=pool.map)
     assert best == G_SEARCH_RESULT["siso"] and len(rows) == len(experiment.G_GRID) ** 2
+
+
+def test_escmrac_run_of_the_device_system_prints_and_stores_the_tracking_figures(device_ssp, tmp_path, capsys):
+    # the measured side is ThrustTubeDevice here, not Plant: the figures are still the documented ones
+    from escmrac.cli import main
+
+    out = tmp_path / "run"
+    assert main(["run", str(device_ssp), "-p", "paper-experiment", "--stop-time", "6", "-q", "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "peak |e|" in printed and "RMS |e| last 5 s" in printed
+    metrics = json.loads((out / "results.json").read_text())["metrics"]["values"]
+    data = np.load(out / "results.npz")
+    t = data["time"]
+    e1 = data["ReferenceModel.x1_ref"] - data["ThrustTubeDevice.x1"]
+    e2 = data["ReferenceModel.x2_ref"] - data["ThrustTubeDevice.x2"]
+    late = t >= t[-1] - 5.0 - 1e-9
+    assert metrics["peak_error"] == pytest.approx(np.max(np.hypot(e1, e2)), rel=1e-12)
+    assert metrics["rms_error_last"] == pytest.approx(np.sqrt(np.mean(e1[late] ** 2 + e2[late] ** 2)), rel=1e-12)
+    assert metrics["rms_error_last_1"] == pytest.approx(np.sqrt(np.mean(e1[late] ** 2)), rel=1e-12)
+    assert np.max(np.abs(e1)) > 1e-5  # a run that moved

@@ -61,9 +61,16 @@ def summary(time, state, ref_state, last: float = LAST) -> dict:
     }
 
 
-def run_summary(result, last: float = LAST, plant: str = "Plant", reference: str = "ReferenceModel"):
-    """:func:`summary` of a recorded run, or None when it did not record the Plant and
-    ReferenceModel states (another system)."""
+#: The components whose x1, v1, x2, v2 are the measured state, in the order looked for: the
+#: simulated plant, the device model, the HIL adapter (the device's sensors).
+MEASURED = ("Plant", "ThrustTubeDevice", "ThrustTubeAdapter")
+
+
+def run_summary(result, last: float = LAST, plant: str | None = None, reference: str = "ReferenceModel"):
+    """:func:`summary` of a recorded run, or None when it did not record the measured states
+    (of ``plant``; default: the first of `MEASURED` recorded) and the ReferenceModel's."""
+    if plant is None:
+        plant = next((m for m in MEASURED if f"{m}.x1" in result.values), MEASURED[0])
     names = [f"{c}.{q}{d}{suffix}" for c, suffix in ((plant, ""), (reference, "_ref"))
              for d in "12" for q in ("x", "v")]
     if not all(n in result.values for n in names) or len(result.time) == 0:

@@ -27,6 +27,8 @@ import os
 
 import numpy as np
 
+from .metrics import MEASURED  # the measured side of the loop, in the order looked for
+
 #: The recorded variables the figures need (connector names of the port contract, DESIGN.md).
 PLANT = "Plant"
 REFERENCE = "ReferenceModel"
@@ -36,8 +38,6 @@ PLOT_VARIABLES = (
 )
 
 _DIRECTIONS = ("direction 1 (normal)", "direction 2 (parallel)")
-#: The measured side of the loop, in the order looked for.
-MEASURED = ("Plant", "ThrustTubeDevice", "ThrustTubeAdapter")
 #: Samples with a larger magnitude are not drawn (a diverged run's last samples).
 PLOT_LIMIT = 1e6
 

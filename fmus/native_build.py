@@ -114,9 +114,9 @@ def _compiler_identity(compiler: list[str]) -> str:
     return _identity(tuple(compiler))
 
 
-def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: list[str],
-             files: dict[str, bytes], cache: Path) -> Path:
-    """Compile one binary (platform None: the system cc for this Linux); returns the cached file."""
+def _cached_binary(name: str, platform: Platform | None, compiler: list[str], files: dict[str, bytes],
+                   cache: Path) -> Path:
+    """Where the binary of these sources, target and compiler is (or will be) cached."""
     key = hashlib.sha256()
     for fname in sorted(files):
         key.update(fname.encode() + b"\0" + files[fname] + b"\0")
@@ -124,9 +124,17 @@ def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: l
     key.update(" ".join([*compiler[-1:], target, *CFLAGS, _compiler_identity(compiler),
                          *MODELS[name].link_flags(_os_of(platform))]).encode())
     extension = platform.extension if platform else ".so"
-    cached = cache / key.hexdigest()[:32] / f"{name}{extension}"
+    return cache / key.hexdigest()[:32] / f"{name}{extension}"
+
+
+def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: list[str],
+             files: dict[str, bytes], cache: Path) -> Path:
+    """Compile one binary (platform None: the system cc for this Linux); returns the cached file."""
+    cached = _cached_binary(name, platform, compiler, files, cache)
     if cached.is_file():
         return cached
+    target = platform.zig_target if platform else "host-cc"
+    extension = platform.extension if platform else ".so"
     with tempfile.TemporaryDirectory(prefix=f"escmrac-native-{name}-") as tmp:
         work = Path(tmp)
         for fname, data in files.items():
@@ -229,6 +237,11 @@ def build_native_fmus(output_dir: str | os.PathLike, names=None, jobs: int = 2,
                 if platform is not None and version not in platform.folder:
                     continue
                 jobs_list.append((name, version, platform, files))
+    to_compile = sum(not _cached_binary(n, pf, compiler, f, cache).is_file() for n, _, pf, f in jobs_list)
+    if to_compile:  # a cold cache takes minutes (zig builds its C libraries per target first): say so
+        print(f"escmrac: compiling {to_compile} native FMU binaries ({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
+              f"{len(platforms)} platform(s)) into {cache}; the first build takes a few minutes, later "
+              "ones reuse them", file=sys.stderr, flush=True)
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         binaries = list(pool.map(lambda j: _compile(j[0], j[1], j[2], compiler, j[3], cache), jobs_list))
     per_fmu: dict[tuple[str, int], list[tuple[Path, str]]] = {}

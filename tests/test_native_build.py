@@ -33,12 +33,15 @@ def test_partial_build_writes_native_twins_only_on_request(tmp_path):
                                                       for v in (2, 3)}  # the requested ones, not the other five
 
 
-def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch):
+def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, capsys):
     cache = tmp_path / "cache"
     monkeypatch.setattr(native_build, "_compiler_identity", lambda compiler: "fixed")
     first = native_build.build_native_fmus(tmp_path / "one", ["ContactEnvironment"], cache_dir=cache)
     stamps = {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")}
     assert len(stamps) == 7  # 3 FMI 2 + 4 FMI 3 platforms
+    # a cold cache is said before the minutes it may take; a warm one says nothing
+    assert f"escmrac: compiling 7 native FMU binaries (1 FMU, FMI 2.0 and 3.0, 4 platform(s)) into {cache}" \
+        in capsys.readouterr().err
 
     def no_compiler(*args, **kwargs):
         raise AssertionError("compiled again although nothing changed")
@@ -46,6 +49,7 @@ def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch):
     monkeypatch.setattr(native_build.subprocess, "run", no_compiler)
     second = native_build.build_native_fmus(tmp_path / "two", ["ContactEnvironment"], cache_dir=cache)
     assert {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")} == stamps
+    assert "compiling" not in capsys.readouterr().err
     for key in first:
         with zipfile.ZipFile(first[key]) as a, zipfile.ZipFile(second[key]) as b:
             assert {n: a.read(n) for n in a.namelist()} == {n: b.read(n) for n in b.namelist()}

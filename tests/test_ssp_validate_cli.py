@@ -76,3 +76,16 @@ def test_not_a_system(capsys, tmp_path, built_fmus):
     assert status == 1 and out == [f"{other}: not an .ssp, .ssd or .fmu file"]
     status, out, _ = run(capsys, tmp_path / "missing.fmu")
     assert status == 1 and out == [f"{tmp_path / 'missing.fmu'}: no such file"]
+
+
+def test_a_shipped_source_ssd_says_once_where_its_fmus_come_from(capsys, make_system):
+    from escmrac.masters.structure.writer import SYSTEM_DIR
+
+    status, out, err = run(capsys, SYSTEM_DIR / "engraving.ssd")  # the source: no FMUs beside it
+    missing = [ln for ln in out + err.splitlines() if "not found" in ln]
+    assert status == 1 and len(missing) == 5, missing
+    assert sum("`escmrac build` packs each with its FMUs into build/ssp/<name>.ssp" in ln for ln in missing) == 1
+    # a user's own .ssd with a missing FMU gets the plain message
+    ssd = make_system(lambda text: text.replace('source="resources/Plant.fmu"', 'source="resources/Gone.fmu"'))
+    status, out, err = run(capsys, ssd)
+    assert status == 1 and not any("escmrac build" in ln for ln in out + err.splitlines())

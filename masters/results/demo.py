@@ -22,7 +22,7 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
 
     Returns {"mimo": RunResult, "siso": RunResult, "files": [paths], "summary": {...}}.
     """
-    from ...fmus.build import build_fmus
+    from ...fmus.build import build_fmus, native_fmu_paths
     from ..cosim.execution import run_ssp
     from ..cosim.interrupts import DeferredInterrupt
     from ..structure.writer import SYSTEM_DIR, build_ssp, build_variant_fmus
@@ -35,7 +35,7 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
     fmus = {**build_fmus(fmu_dir), **build_variant_fmus(fmu_dir)}
     ssp_path = build_ssp(fmu_dir, build_dir / "ssp" / "engraving.ssp")
     device_ssp = build_ssp(fmu_dir, build_dir / "ssp" / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
-    log(f"built {len(fmus)} FMUs, {ssp_path} and {device_ssp}")
+    log(f"built {len(fmus)} Python FMUs, {len(native_fmu_paths(fmu_dir))} native ones, {ssp_path} and {device_ssp}")
     results, files, summ = {}, [], {}
     runs = (("mimo", ssp_path, "paper-simulation"), ("siso", ssp_path, "siso"), ("fig3", ssp_path, "paper-fig3"),
             ("experiment_mimo", device_ssp, "paper-experiment"), ("experiment_siso", device_ssp, "paper-experiment-siso"))

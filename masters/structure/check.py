@@ -113,11 +113,20 @@ def _kind_of(value) -> str:
     return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), type(value).__name__)
 
 
+def _a_shipped_source(source) -> bool:
+    """Whether ``source`` is one of this project's ``ssp/*.ssd`` files (sources, without FMUs beside them)."""
+    from .writer import SYSTEM_DIR
+
+    source = Path(source)
+    return source.suffix.lower() == ".ssd" and source.resolve().parent == SYSTEM_DIR.resolve()
+
+
 class _Checker:
     def __init__(self, system):
         self.system = system
         self.label = system.label or str(system.source)
         self.problems: list[str] = list(system.problems)
+        self._said_where_fmus_are = False
 
     def problem(self, element: str, message: str) -> None:
         self.problems.append(f"{self.label}: {element}: {message}")
@@ -140,7 +149,13 @@ class _Checker:
     def check_component(self, comp):
         where = f"ssd:Component {comp.name!r}"
         if not comp.fmu_path.is_file():
-            self.problem(where, f"FMU {comp.source!r} not found")
+            hint = ""
+            if not self._said_where_fmus_are and _a_shipped_source(self.system.source):
+                # the .ssd files of the project's ssp/ folder are sources: their FMUs come with the build
+                hint = (" (the .ssd files in ssp/ are sources, their FMUs come with the build: `escmrac build` packs "
+                        "each with its FMUs into build/ssp/<name>.ssp, which runs)")
+                self._said_where_fmus_are = True
+            self.problem(where, f"FMU {comp.source!r} not found{hint}")
             return None
         try:
             md = read_model_description(comp.fmu_path, f"{self.label}: {where}: {comp.source}")

@@ -72,4 +72,9 @@ def design_reports(path, parameter_set: str | None = None) -> list[SetReport]:
 
 def summary_line(reports: list[SetReport]) -> str:
     ok = [r.parameter_set for r in reports if r.check.satisfied()]
-    return f"condition (28) satisfied by: {', '.join(ok) if ok else 'none'} (of {len(reports)} set(s))"
+    line = f"condition (28) satisfied by: {', '.join(ok) if ok else 'none'} (of {len(reports)} set(s))"
+    if len(ok) < len(reports):  # what a reader of the check needs next
+        line += ("\n(28) is a condition of the paper's analysis (Sec. III-B-3), checked here as the set gives it; "
+                 "whether a set tracks is what `escmrac run` measures (the README's results are of sets that "
+                 "do not meet it: their d_j = 0 makes its right side zero, docs/choices.md)")
+    return line

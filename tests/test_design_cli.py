@@ -12,6 +12,19 @@ def test_design_prints_the_check_for_every_set_and_which_satisfy_it(built_ssp, c
     for name in ("paper-simulation", "paper-experiment", "siso", "paper-fig3"):
         assert f"parameter set {name!r}" in out
     assert "E Hurwitz: yes" in out and "condition (28) satisfied by: none (of 4 set(s))" in out
+    assert "whether a set tracks is what `escmrac run` measures" in out  # what the "none" means
+
+
+def test_the_reading_note_is_only_for_sets_that_miss_28():
+    from types import SimpleNamespace
+
+    from escmrac.masters.design_check import summary_line
+
+    def report(name, ok):
+        return SimpleNamespace(parameter_set=name, check=SimpleNamespace(satisfied=lambda: ok))
+
+    assert summary_line([report("a", True)]) == "condition (28) satisfied by: a (of 1 set(s))"
+    assert "escmrac run" in summary_line([report("a", True), report("b", False)])
 
 
 def test_design_report_uses_the_sets_values(built_ssp):

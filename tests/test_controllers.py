@@ -275,6 +275,27 @@ def test_metrics_are_the_documented_definitions():
     assert metrics.peak_error(t, errors, start=0.5) == pytest.approx(np.hypot(e1[2], e2[2]), rel=1e-14)  # t ≥ start
 
 
+def test_metrics_window_summary_and_the_printed_line_at_their_edges():
+    from types import SimpleNamespace
+
+    from escmrac.masters.results import metrics
+
+    # the late window: the last 5 s, or the whole of a shorter run, whatever time it starts at
+    assert metrics.window(np.array([0.0, 10.0])) == 5.0
+    assert metrics.window(np.array([2.0, 3.5, 5.0])) == 3.0
+    # a run that recorded no measured state has no figures; one sample (stop time 0) has them
+    names = [f"{c}.{q}{d}{sfx}" for c, sfx in (("Plant", ""), ("ReferenceModel", "_ref")) for d in "12" for q in "xv"]
+    values = {n: np.array([0.0]) for n in names}
+    values["ReferenceModel.x1_ref"], values["ReferenceModel.x2_ref"] = np.array([3e-3]), np.array([4e-3])
+    one = metrics.run_summary(SimpleNamespace(time=np.array([0.0]), values=values), last=0.0)
+    assert one["peak_error"] == pytest.approx(5e-3, rel=1e-14)
+    toy = SimpleNamespace(time=np.array([0.0, 1.0]), values={"A.y": np.array([1.0, 2.0])})
+    assert metrics.run_summary(toy) is None
+    # the printed figures are in mm, four decimals
+    line = metrics.format_summary({"peak_error": 1.0, "rms_error_last": 2.5e-4}, 5.0)
+    assert line == "peak |e| 1000.0000 mm, RMS |e| last 5 s 0.2500 mm (|e| = norm of the error vector [e1, e2])"
+
+
 def test_positional_pd_is_minus_kp_e_minus_kd_edot_per_direction():
     # Sec. IV-B: u_pd = −K_p e_pos − K_d e_vel, diagonal gains; none by default
     e = np.array([1e-3, -2e-3, 3e-3, 4e-3])

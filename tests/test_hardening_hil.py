@@ -194,7 +194,8 @@ def adapter_fmu(tmp_path_factory):
     return build_fmu("escmrac.fmus.slaves.escmrac_thrusttube_adapter", tmp_path_factory.mktemp("adapter"))
 
 
-def _adapter_messages(adapter_fmu, port, monkeypatch, **parameters):
+def _adapter_messages(adapter_fmu, port, monkeypatch, steps=1, **parameters):
+    """(the last doStep's status, the log messages, fmi2Discard) of ``steps`` doSteps of 1 ms."""
     from hardening_fmu import DISCARD, OK, RawFmu
 
     f = RawFmu(adapter_fmu, "adapter")
@@ -215,7 +216,8 @@ def _adapter_messages(adapter_fmu, port, monkeypatch, **parameters):
         for name, value in parameters.items():
             assert set_value(name, value) == OK
         assert f.exit() == OK
-        status = f.do_step(0.0, 1e-3)
+        for k in range(steps):
+            status = f.do_step(k * 1e-3, 1e-3)
         return status, [m for _, m in f.messages], DISCARD
     finally:
         f.close()
@@ -233,3 +235,25 @@ def test_adapter_with_the_key_file_runs_against_the_emulator(adapter_fmu, key_fi
         status, messages, _ = _adapter_messages(adapter_fmu, emu.port, monkeypatch, key_file=str(key_file))
         assert status == 0, messages
         assert "protocol version 2" in emu.log() and "opened by" in emu.log()
+
+
+@pytest.mark.parametrize("bad, reason", [
+    ({"x1": 0.0101}, "measured x1 = 0.0101 m outside [position_min[1], position_max[1]] = [-0.01, 0.01] m"),
+    ({"x2": -0.0201}, "measured x2 = -0.0201 m outside [position_min[2], position_max[2]] = [-0.02, 0.08] m"),
+    ({"status": proto.STATUS_ESTOP}, "device reports emergency stop (status 8)"),
+    ({"status": proto.STATUS_FAULT}, "device reports fault (status 4)"),
+])
+def test_adapter_fault_messages_name_what_and_where_and_later_steps_repeat_them(adapter_fmu, monkeypatch, bad,
+                                                                                reason):
+    # docs/hil.md: the reason is logged as an error; later steps are refused, saying why
+    from test_hil_protocol import FakeDevice, scripted_state
+
+    dev = FakeDevice(lambda cmd: [scripted_state(cmd, **(bad if cmd.seq >= 2 else {}))])  # seq 1: the HELLO
+    try:
+        status, messages, discard = _adapter_messages(adapter_fmu, dev.port, monkeypatch, steps=2,
+                                                      protocol_version=1)
+    finally:
+        dev.close()
+    assert status == discard
+    assert any(f"t = 0 s: {reason}; zero force commanded, run stopped" in m for m in messages), messages
+    assert any(f"t = 0.001 s: step refused, adapter in fault: {reason}" in m for m in messages), messages

@@ -477,6 +477,24 @@ def test_adapter_fmu_safety_faults_discard_set_the_bit_and_command_zero_force(ad
     assert after[-1].flags == proto.FLAG_FINAL | proto.FLAG_FAULT  # terminate closes the session
 
 
+def test_adapter_fmu_clamps_only_beyond_the_force_limit(adapter_fmu):
+    # "u is clamped to ±force_limit[i] (status bit 512)": a force exactly at the limit is not clamped
+    dev = FakeDevice(lambda cmd: [scripted_state(cmd)])
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[2]": 2.0})
+    try:
+        fmu.fmu.exitInitializationMode()
+        clamped = []
+        for k, u2 in enumerate((2.0, -2.0, 2.0000001, -2.5)):
+            fmu.set(u1=0.0, u2=u2)
+            assert fmu.step(k * 1e-3) == 0
+            clamped.append(bool(fmu.get("status") & proto.ADAPTER_FORCE_CLAMPED))
+    finally:
+        fmu.close()
+        dev.close()
+    assert clamped == [False, False, True, True]
+    assert [c.u2 for c in dev.commands if c.flags & proto.FLAG_ENABLE] == [2.0, -2.0, 2.0, -2.0]
+
+
 def test_adapter_fmu_freed_without_terminate_sends_final(adapter_fmu):
     dev = FakeDevice(lambda cmd: [scripted_state(cmd)])
     fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0)

@@ -31,9 +31,6 @@ import os
 from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status
 
-STATE = ("x1", "v1", "x2", "v2", "f1", "f2")
-COUNTERS = ("rejected", "rejected_malformed", "rejected_version", "rejected_sequence", "retries",
-            "device_rejected")
 _MALFORMED = tuple(r for r in proto.MALFORMED_REASONS if r != "bad_version")
 
 
@@ -90,7 +87,6 @@ class ThrustTubeAdapter(EscmracSlave):
         self.link = None
         self.faulted = 0
         self.fault_message = ""
-        self.last_state = None
 
     # -- parameters -> link ---------------------------------------------------------------
     def build(self):
@@ -190,7 +186,6 @@ class ThrustTubeAdapter(EscmracSlave):
         return True
 
     def _publish(self, state, bits):
-        self.last_state = state
         v = self.values
         v["x1"], v["v1"], v["x2"], v["v2"], v["f1"], v["f2"] = state.values()
         v["status"] = int(state.status) | bits | self.faulted

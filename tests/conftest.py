@@ -15,6 +15,8 @@ REALTIME_TRIES = 3
 
 
 def pytest_collection_modifyitems(config, items):
+    if not config.pluginmanager.hasplugin("rerunfailures"):  # -p no:rerunfailures (.ci/mutation): one try
+        return
     for item in items:
         if item.get_closest_marker("realtime") is not None and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=REALTIME_TRIES - 1, reruns_delay=2))

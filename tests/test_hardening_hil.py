@@ -227,6 +227,8 @@ def test_adapter_without_a_key_refuses_with_a_clear_message(adapter_fmu, monkeyp
     monkeypatch.delenv(proto.KEY_ENV, raising=False)
     status, messages, discard = _adapter_messages(adapter_fmu, 9, monkeypatch)
     assert status == discard and any("no HIL key: set key_file" in m for m in messages), messages
+    # the first step is refused with the same reason (the message the master shows)
+    assert any("step refused, adapter in fault: no HIL key: set key_file" in m for m in messages), messages
 
 
 def test_adapter_with_the_key_file_runs_against_the_emulator(adapter_fmu, key_file, monkeypatch):

@@ -105,8 +105,8 @@ def main(argv=None) -> int:
     emu_args += ["--spin-ms", str(args.emulator_spin_ms), "--catch-up-ms", str(args.emulator_catch_up_ms)]
     sched = set_realtime_priority(args.rt_priority)
     load_before = os.getloadavg()
-    # the bare loop first: on this virtual machine sustained real-time load is throttled after
-    # ~20-40 s (later periods stall more), so the master is measured in the later, harder period
+    # the bare loop first, the master second: this virtual machine has noisy periods (its host's),
+    # and a run is only as good as its period; the master is not given the first one (docs/master.md)
     modes = ["loop-only"] if args.loop_only else ["loop-only", "system"]
     measured = {mode: measure(mode, args, emu_args, build_dir) for mode in modes}
     main_mode = modes[-1]

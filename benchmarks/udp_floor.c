@@ -8,7 +8,7 @@
  *
  *     cc -O2 -o udp_floor benchmarks/udp_floor.c -lm && ./udp_floor [steps] [period_us] [spin_us] [rt_priority]
  *
- * benchmarks/udp_floor.py compiles and runs it beside the emulator's bare loop.
+ * benchmarks/realtime_loop.py compiles and runs it after the emulator's bare loop and the master.
  */
 #define _GNU_SOURCE
 #include <arpa/inet.h>

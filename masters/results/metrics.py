@@ -69,8 +69,9 @@ MEASURED = ("Plant", "ThrustTubeDevice", "ThrustTubeAdapter")
 def run_summary(result, last: float = LAST, plant: str | None = None, reference: str = "ReferenceModel"):
     """:func:`summary` of a recorded run, or None when it did not record the measured states
     (of ``plant``; default: the first of `MEASURED` recorded) and the ReferenceModel's."""
+    plant = plant or next((m for m in MEASURED if f"{m}.x1" in result.values), None)
     if plant is None:
-        plant = next((m for m in MEASURED if f"{m}.x1" in result.values), MEASURED[0])
+        return None
     names = [f"{c}.{q}{d}{suffix}" for c, suffix in ((plant, ""), (reference, "_ref"))
              for d in "12" for q in ("x", "v")]
     if not all(n in result.values for n in names) or len(result.time) == 0:

@@ -34,6 +34,12 @@ EMU_RT = ("--rt-priority", "30")
 # ends a real-time run; deadline misses only measure the machine (docs/testing.md), so the tests that
 # check tracking or time how soon a lost link is noticed let the run go on through them.
 STALLS_DO_NOT_STOP = ("--max-misses", "100000")
+# The same stalls can silence the emulator longer than the adapter's 20 ms receive timeout (CI of
+# 2026-12-20: a tracking run lost its link at t = 0.029 s, in all three tries). The tests whose
+# subject is not that timeout let the link wait through a stall; the frozen-device test, whose
+# subject it is, takes 50 ms (still well inside its 100 ms bound).
+LINK_WAITS_THROUGH_STALLS = ("-s", "ThrustTubeAdapter.receive_timeout=0.5")
+FROZEN_LINK_TIMEOUT_MS = 50
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -162,7 +168,7 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset
     stop = 5.0
     with EmulatorProcess(*EMU_RT) as emu:
         r = subprocess.run(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", str(stop), *STALLS_DO_NOT_STOP,
-                                    pset=pset),
+                                    *LINK_WAITS_THROUGH_STALLS, pset=pset),
                            capture_output=True, text=True, timeout=120)
         summary = emu.stop()
     assert r.returncode == 0, r.stderr
@@ -203,7 +209,8 @@ def x_in_contact(state):
 @pytest.mark.realtime
 def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP))
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
+                                      *LINK_WAITS_THROUGH_STALLS))
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)  # stepping in real time now
         assert run.proc.poll() is None, run.lines
@@ -230,7 +237,8 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
     """The device program hangs (SIGSTOP): the adapter times out, commands zero force and stops the
     run; once the program resumes it finds the FAULT command in its queue and zeroes the force."""
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP))
+        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
+                                      "-s", f"ThrustTubeAdapter.receive_timeout={FROZEN_LINK_TIMEOUT_MS / 1e3}"))
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)
         os.kill(emu.pid, signal.SIGSTOP)
@@ -243,7 +251,7 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
     t_err, line = run.first("^escmrac run: error: ")
     assert rc == 1 and t_err is not None, run.lines
     realtime_bound(t_err - frozen, 0.1, "error line after the device froze:")
-    assert "lost link: no valid state from 127.0.0.1" in line and "within 20 ms" in line
+    assert "lost link: no valid state from 127.0.0.1" in line and f"within {FROZEN_LINK_TIMEOUT_MS} ms" in line
     fault = re.findall(r"fault command seq (\d+) t=([\d.]+): force zeroed", log)
     assert fault, log[-2000:]
     partial = json.loads((tmp_path / "results.partial.json").read_text())
@@ -254,7 +262,8 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
 @pytest.mark.realtime
 def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP),
+        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
+                                        *LINK_WAITS_THROUGH_STALLS),
                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)

@@ -14,7 +14,61 @@ import pytest
 REALTIME_TRIES = 3
 
 
+#: The quick tier (``python -m pytest -q``) leaves out the tests marked ``slow``: the long
+#: end-to-end runs and the further cases of a test whose first case is quick. ``--full`` (CI,
+#: the README's test command), a ``-m`` expression or a test named by its id selects them.
+QUICK_DESELECTED = pytest.StashKey[int]()
+FULL_HELP = "the whole suite: also the tests marked slow (CI and the README's test command run it)"
+
+
+def pytest_addoption(parser):
+    parser.addoption("--full", action="store_true", help=FULL_HELP)
+
+
+def _quick_tier(config) -> bool:
+    return not config.getoption("full") and not config.getoption("markexpr")
+
+
+def _names(arg: str, nodeid: str) -> bool:
+    """Whether a command-line test id (from the root or from tests/, with or without its case) names ``nodeid``."""
+    return any(n == arg or n.endswith("/" + arg) for n in (nodeid, nodeid.split("[")[0]))
+
+
+def pytest_report_header(config):
+    if _quick_tier(config):
+        return "quick tier: the tests marked slow are deselected; --full runs the whole suite (CI does)"
+    return None
+
+
+def pytest_terminal_summary(terminalreporter, config):
+    if config.stash.get(QUICK_DESELECTED, 0):
+        terminalreporter.write_line(f"quick tier: {config.stash[QUICK_DESELECTED]} tests marked slow were deselected; "
+                                    "--full runs the whole suite (CI does)")
+
+
+def _mark_further_cases_slow(items) -> None:
+    """A test marked ``one_case_quick`` keeps its first case in the quick tier; the others are slow."""
+    seen = set()
+    for item in items:
+        if item.get_closest_marker("one_case_quick") is None:
+            continue
+        function = (item.nodeid.split("::")[0], getattr(item, "originalname", item.name))
+        if function in seen:
+            item.add_marker(pytest.mark.slow)
+        seen.add(function)
+
+
 def pytest_collection_modifyitems(config, items):
+    _mark_further_cases_slow(items)
+    if _quick_tier(config):
+        named = [arg.replace("\\", "/") for arg in config.args if "::" in arg]
+        slow = [item for item in items if item.get_closest_marker("slow") is not None
+                and not any(_names(arg, item.nodeid) for arg in named)]
+        config.stash[QUICK_DESELECTED] = len(slow)
+        if slow:
+            config.hook.pytest_deselected(items=slow)
+            dropped = set(map(id, slow))
+            items[:] = [item for item in items if id(item) not in dropped]
     if not config.pluginmanager.hasplugin("rerunfailures"):  # -p no:rerunfailures (.ci/mutation): one try
         return
     for item in items:

@@ -43,6 +43,7 @@ def test_device_fmu_run_is_the_pure_device_simulation(device_ssp):
     np.testing.assert_allclose(state, pure["state"], rtol=1e-9, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_paper_fig3_starts_at_1_mm_and_falls_below_0_1_mm(built_ssp):
     res = run_ssp(built_ssp, parameter_set="paper-fig3", stop_time=20.0, step_size=1e-3)
     e = np.abs(np.column_stack([res["Plant.x1"] - res["ReferenceModel.x1_ref"],

@@ -34,6 +34,7 @@ def runs():
     return out
 
 
+@pytest.mark.slow
 def test_shared_frequencies_make_two_pairs_of_estimates_move_as_one(runs):
     a = runs[False].a_hat
     assert np.array_equal(a[:, 1], a[:, 6]) and np.array_equal(a[:, 2], a[:, 7])

@@ -13,6 +13,7 @@ from escmrac.masters.errors import SimulationError
 from escmrac.masters.results.plots import figure3, figure5c
 
 
+@pytest.mark.slow
 def test_sec_iv_b_gains_on_the_sec_iv_a_plant_stop_with_the_quantity_and_time(built_ssp, tmp_path, capsys):
     out = tmp_path / "run"
     rc = main(["run", str(built_ssp), "-p", "paper-experiment", "-o", str(out), "--plot", "-q"])

@@ -165,6 +165,7 @@ def jacobi_reference(stop):
             "EscMracController::a_hat[0]": out.a_hat[0], "ReferenceModel::x2_ref": ref.state[2]}
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("engine", ENGINES)
 def test_closed_loop_in_engine_matches_jacobi_reference(fmus, engine):
     stop = 3.0  # through the first depth change and into the sweep

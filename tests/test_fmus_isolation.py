@@ -236,6 +236,7 @@ def _system_python() -> tuple[Path, Path] | None:
     return None
 
 
+@pytest.mark.slow  # its fresh venv (minimal_python) takes ~20 s to make
 @needs_fmucheck
 @pytest.mark.skipif(_system_python() is None, reason="no distribution libpython of this Python version")
 def test_escmrac_python_picks_the_interpreter_whose_numpy_is_used(fmu_set, minimal_python, tmp_path):

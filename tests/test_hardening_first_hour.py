@@ -25,6 +25,7 @@ def escmrac(*args, cwd=None) -> subprocess.CompletedProcess:
                           text=True, cwd=cwd, timeout=600)
 
 
+@pytest.mark.slow
 def test_build_lists_every_fmu_and_ssp_it_writes(tmp_path):
     out = tmp_path / "fmus"
     p = escmrac("build", "--output", out)
@@ -66,6 +67,7 @@ def test_fig3_title_names_siso_for_a_siso_run(built_ssp):
     assert controller_label(siso) == "SISO ESC-MRAC" and controller_label(mimo) == "MIMO ESC-MRAC"
 
 
+@pytest.mark.slow
 def test_fig3_panels_one_unit_per_quantity_and_a_labelled_initial_marker(built_ssp, tmp_path, monkeypatch):
     import matplotlib.pyplot as plt
 
@@ -97,6 +99,7 @@ def test_emulator_help_shows_the_default_address_once():
     assert f"(default 127.0.0.1:{protocol.DEFAULT_PORT};" in text and "127.0.0.1:127.0.0.1" not in text
 
 
+@pytest.mark.slow
 def test_local_sweep_cluster_listens_on_loopback_only():
     from escmrac.masters.sweep.runner import start_client
 

@@ -75,6 +75,7 @@ def fmu_with(src: Path, dest: Path, members: dict[str, bytes]) -> Path:
 
 # -- archives -------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_zip_bomb_inside_an_fmu_of_the_archive_is_refused(built_ssp, built_fmus, tmp_path):
     bomb = tmp_path / "Plant.fmu"
     shutil.copy(built_fmus["Plant"], bomb)

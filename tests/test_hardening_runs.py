@@ -33,6 +33,7 @@ def interrupt_after(args, seconds: float, tmp_path) -> tuple[subprocess.Complete
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("delay", [2.0, 2.7, 3.4, 4.1])
 def test_ctrl_c_during_run_is_interrupted_with_samples(built_ssp, tmp_path, delay):
     out = tmp_path / "o"
@@ -65,6 +66,7 @@ def interrupt_after_line(args, marker: str, seconds: float) -> subprocess.Comple
     return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + out, err)
 
 
+@pytest.mark.slow
 def test_ctrl_c_during_demo_is_interrupted_with_samples(tmp_path):
     out = tmp_path / "demo"
     # 3 s after the build: inside the first run (200 s of simulated time), past its initialization
@@ -158,6 +160,7 @@ stop_time = 0.01
 """
 
 
+@pytest.mark.slow
 def test_unreachable_scheduler_leaves_no_table(tmp_path):
     import socket
 

@@ -66,6 +66,7 @@ def test_bad_start_value_names_component_and_variable(built_ssp, tmp_path, capsy
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_start_value_changes_the_run(built_ssp, tmp_path):
     # a stiffer environment pushes the tool out of the surface: x1 ends smaller
     base, stiff = tmp_path / "base", tmp_path / "stiff"

@@ -13,6 +13,7 @@ N = int(round(STOP / H))
 X = ["Plant.x1", "Plant.x2"]
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("parameter_set,run", [("paper-simulation", "mimo"), ("siso", "siso")])
 def test_gauss_seidel_reproduces_the_monolithic_loop(gauss_seidel_run, monolithic_run, parameter_set, run):
     # Claimed exact (README: 0.0 m difference): the same float operations in the same order.

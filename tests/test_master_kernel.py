@@ -36,15 +36,17 @@ def both(run, *args, **kw):
     return run(*args, loop="kernel", **kw), run(*args, loop="python", **kw)
 
 
-@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
-@pytest.mark.parametrize("parameter_set", ["paper-simulation", "siso"])
-def test_engraving_is_bit_identical(built_ssp, algorithm, parameter_set):
-    stop = 20.0 if (algorithm, parameter_set) == ("gauss-seidel", "paper-simulation") else 4.0
+@pytest.mark.one_case_quick
+@pytest.mark.parametrize("algorithm,parameter_set,stop", [
+    ("gauss-seidel", "paper-simulation", 4.0), ("gauss-seidel", "paper-simulation", 20.0),
+    ("jacobi", "paper-simulation", 4.0), ("gauss-seidel", "siso", 4.0), ("jacobi", "siso", 4.0)])
+def test_engraving_is_bit_identical(built_ssp, algorithm, parameter_set, stop):
     a, b = both(run_ssp, built_ssp, parameter_set, algorithm=algorithm, stop_time=stop)
     assert_identical(a, b)
     assert len(a.time) == int(round(stop / 1e-3)) + 1 and np.ptp(a["Plant.x2"]) > 1e-4  # it moved
 
 
+@pytest.mark.slow
 def test_engraving_unilateral_is_bit_identical(built_ssp_unilateral):
     assert_identical(*both(run_ssp, built_ssp_unilateral, "paper-simulation", stop_time=5.0))
 
@@ -76,6 +78,7 @@ def test_native_engraving_is_bit_identical(built_ssp, native_fmus, tmp_path, alg
     assert np.ptp(a["Plant.x2"]) > 1e-4
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("parameter_set", ["paper-experiment", "paper-experiment-siso"])
 def test_engraving_device_is_bit_identical(fmu_dir, tmp_path, parameter_set):
     from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp

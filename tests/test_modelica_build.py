@@ -215,6 +215,7 @@ def test_environment_is_a_sampled_feedthrough(modelica_fmus, python_fmus):
         b.close()
 
 
+@pytest.mark.slow
 def test_fmu_state_rolls_back_exactly(modelica_fmus):
     """Get/set and serialize/deserialize restore the state bit for bit, in this process.
 

@@ -189,7 +189,12 @@ def test_link_works_with_a_descriptor_above_fd_setsize(lib):
         link = NativeLink(lib, port=dev.port, receive_timeout=0.5)
         try:
             for k in range(20):
-                assert link.exchange(k * 1e-3, 0.0, 0.0, proto.FLAG_HELLO if k == 0 else proto.FLAG_ENABLE).seq == k + 1
+                # a retry (a stalled machine) takes the next sequence number: the answer is to one of
+                # this step's commands, the first (k + 1 + earlier retries) or a retry of it
+                before = link.counters["retries"]
+                state = link.exchange(k * 1e-3, 0.0, 0.0, proto.FLAG_HELLO if k == 0 else proto.FLAG_ENABLE)
+                assert state.device_time == k * 1e-3
+                assert k + 1 + before <= state.seq <= k + 1 + link.counters["retries"], (k, state.seq, link.counters)
         finally:
             link.close()
     finally:

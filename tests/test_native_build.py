@@ -33,6 +33,7 @@ def test_partial_build_writes_native_twins_only_on_request(tmp_path):
                                                       for v in (2, 3)}  # the requested ones, not the other five
 
 
+@pytest.mark.slow
 def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, capsys):
     cache = tmp_path / "cache"
     monkeypatch.setattr(native_build, "_compiler_identity", lambda compiler: "fixed")

@@ -86,6 +86,7 @@ def test_designed_phases_equal_python(lib):
         assert np.max(np.abs(np.array(phi[:]) - demodulation_phases(beta, q, omega))) <= 1e-13
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("name", ["paper-simulation", "siso", "hil", "paper-fig3", "device-paper-experiment",
                                   "device-paper-experiment-siso"])
 def test_parameter_sets_closed_loop_equal(lib, name):
@@ -111,6 +112,7 @@ def test_fixed_law_pd_saturation_and_compensator_zero(lib):
     assert any(a & 2 for a in alarms) and any(a & 1 for a in alarms)
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("mimo", [True, False])
 def test_distinct_loops_and_designed_phases_with_the_pd(lib, mimo):
     """Quadrature dithers for the loops sharing ω (8 and 14 rad/s), and φ designed for β with the

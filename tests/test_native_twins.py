@@ -52,7 +52,7 @@ def python_fmus(built_fmus):
     return built_fmus
 
 
-@pytest.mark.parametrize("version", [2, 3])
+@pytest.mark.parametrize("version", [2, pytest.param(3, marks=pytest.mark.slow)])  # FMI 3.0 in the full tier
 @pytest.mark.parametrize("case", list(CASES))
 def test_native_equals_python_twin(case, version, native_fmus, python_fmus):
     name, stop, start_values, scale = CASES[case]

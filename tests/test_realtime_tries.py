@@ -6,6 +6,8 @@ from __future__ import annotations
 import shutil
 from pathlib import Path
 
+import pytest
+
 pytest_plugins = ["pytester"]
 
 CONFTEST = Path(__file__).with_name("conftest.py")
@@ -18,6 +20,7 @@ def run_inner(pytester, body: str):
     return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider")
 
 
+@pytest.mark.slow
 def test_a_realtime_test_passing_on_its_last_try_passes(pytester):
     from conftest import REALTIME_TRIES
 
@@ -25,6 +28,8 @@ def test_a_realtime_test_passing_on_its_last_try_passes(pytester):
     result = run_inner(pytester, f'''
 import pytest
 from pathlib import Path
+
+import pytest
 
 @pytest.mark.realtime
 def test_stalls_then_passes():
@@ -39,6 +44,7 @@ def test_stalls_then_passes():
     assert counter.read_text() == str(REALTIME_TRIES)
 
 
+@pytest.mark.slow
 def test_a_realtime_test_failing_every_try_fails_and_others_get_one_try(pytester):
     from conftest import REALTIME_TRIES
 

@@ -86,6 +86,7 @@ def dask_cluster(tmp_path_factory):
             log.close()
 
 
+@pytest.mark.slow
 def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, capfd):
     address, _ = dask_cluster
     spec = tmp_path / "cluster.toml"

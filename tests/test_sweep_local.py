@@ -28,6 +28,7 @@ def rows_by_id(table):
     return {r["run_id"]: r for r in read_table(table)}
 
 
+@pytest.mark.slow
 def test_local_default_monolithic_matches_simulate_alone(tmp_path, capfd):
     spec = tmp_path / "mono.toml"
     spec.write_text(textwrap.dedent(f"""
@@ -54,6 +55,7 @@ def test_local_default_monolithic_matches_simulate_alone(tmp_path, capfd):
     assert not [p for p in out.iterdir() if p.name.startswith(".")]  # no temporary table left behind
 
 
+@pytest.mark.slow
 def test_local_cosim_matches_escmrac_run_alone(tmp_path, built_ssp, sweep_client):
     spec = tmp_path / "cosim.toml"
     spec.write_text(textwrap.dedent(f"""
@@ -75,6 +77,7 @@ def test_local_cosim_matches_escmrac_run_alone(tmp_path, built_ssp, sweep_client
         assert_row_matches(row, expected)
 
 
+@pytest.mark.slow
 def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_path):
     spec = fault_spec(tmp_path, STOP)
     out = tmp_path / "out"

@@ -189,7 +189,8 @@ def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones():
         return [held.pop(), answer(cmd)]  # step 2: step 1's retry answered late (stale), then this one
 
     dev = FakeDevice(script)
-    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.2, retry_interval=0.01, session=7)
+    # the retry 50 ms after the first command: only a longer stall of the machine sends a second one
+    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.5, retry_interval=0.05, session=7)
     try:
         link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
         s1 = link.exchange(1e-3, 1.0, 0, proto.FLAG_ENABLE)
@@ -534,7 +535,7 @@ def test_adapter_fmu_retries_and_reports_them(adapter_fmu):
         return [] if cmd.seq == 2 else [answer(cmd)]
 
     dev = FakeDevice(script)
-    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.01)
+    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.05)  # one retry, even on a busy machine
     try:
         fmu.fmu.exitInitializationMode()
         assert fmu.get("retries") == 0

@@ -30,10 +30,12 @@ def test_acts_only_on_valid_states(adapter_fmu):
     scenarios.test_adapter_fmu_acts_only_on_valid_states(adapter_fmu)
 
 
+@pytest.mark.realtime  # the scenario has a wall-clock bound
 def test_faults_on_device_estop_and_on_silence(adapter_fmu):
     scenarios.test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu)
 
 
+@pytest.mark.realtime  # the scenario has a wall-clock bound
 def test_reports_a_missing_device_at_initialization(adapter_fmu):
     scenarios.test_adapter_fmu_reports_a_missing_device_at_initialization(adapter_fmu)
 

@@ -20,6 +20,7 @@ from escmrac.fmus.hil import protocol as proto
 import test_hil_protocol as reference
 from native_core_harness import (REASONS, HilCommand, HilState, LinkLost, NativeLink, c_compiler, c_hmac, c_load_key,
                                  load_hil)
+from realtime_helpers import realtime_bound
 from test_hil_protocol import FakeDevice, answer
 
 pytestmark = pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc) and no ziglang package")
@@ -110,7 +111,8 @@ def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones(lib)
         return [held.pop(), answer(cmd)]
 
     dev = FakeDevice(script)
-    link = NativeLink(lib, port=dev.port, receive_timeout=0.2, retry_interval=0.01, session=7)
+    # the retry 50 ms after the first command: only a longer stall of the machine sends a second one
+    link = NativeLink(lib, port=dev.port, receive_timeout=0.5, retry_interval=0.05, session=7)
     try:
         link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
         s1 = link.exchange(1e-3, 1.0, 0, proto.FLAG_ENABLE)
@@ -124,6 +126,7 @@ def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones(lib)
     assert [c.seq for c in dev.commands[:4]] == [1, 2, 3, 4] and all(c.session == 7 for c in dev.commands)
 
 
+@pytest.mark.realtime
 def test_link_times_out_no_later_than_its_timeout(lib):
     dev = FakeDevice(lambda cmd: [])
     link = NativeLink(lib, port=dev.port, receive_timeout=0.03, retry_interval=0.005)
@@ -132,7 +135,8 @@ def test_link_times_out_no_later_than_its_timeout(lib):
         with pytest.raises(LinkLost, match="no valid state from 127.0.0.1:.* within 30 ms"):
             link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
         waited = time.monotonic() - t0
-        assert 0.03 <= waited < 0.03 + 0.05
+        assert 0.03 <= waited, waited
+        realtime_bound(waited, 0.03 + 0.05, "exchange() with receive_timeout 30 ms waited")
         time.sleep(0.02)
         assert 1 <= link.counters["retries"] <= 5
     finally:

@@ -18,11 +18,11 @@ REALTIME_TRIES = 3
 #: end-to-end runs and the further cases of a test whose first case is quick. ``--full`` (CI,
 #: the README's test command), a ``-m`` expression or a test named by its id selects them.
 QUICK_DESELECTED = pytest.StashKey[int]()
-FULL_HELP = "the whole suite: also the tests marked slow (CI and the README's test command run it)"
 
 
 def pytest_addoption(parser):
-    parser.addoption("--full", action="store_true", help=FULL_HELP)
+    parser.addoption("--full", action="store_true",
+                     help="the whole suite: also the tests marked slow (CI and the README's test command run it)")
 
 
 def _quick_tier(config) -> bool:
@@ -32,12 +32,6 @@ def _quick_tier(config) -> bool:
 def _names(arg: str, nodeid: str) -> bool:
     """Whether a command-line test id (from the root or from tests/, with or without its case) names ``nodeid``."""
     return any(n == arg or n.endswith("/" + arg) for n in (nodeid, nodeid.split("[")[0]))
-
-
-def pytest_report_header(config):
-    if _quick_tier(config):
-        return "quick tier: the tests marked slow are deselected; --full runs the whole suite (CI does)"
-    return None
 
 
 def pytest_terminal_summary(terminalreporter, config):

@@ -13,11 +13,12 @@ pytest_plugins = ["pytester"]
 CONFTEST = Path(__file__).with_name("conftest.py")
 
 
-def run_inner(pytester, body: str):
+def run_inner(pytester, body: str, *args: str):
+    """``body`` as test_inner.py beside a copy of tests/conftest.py, run by pytest in a subprocess."""
     shutil.copy(CONFTEST, pytester.path / "conftest.py")
-    pytester.makeini("[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n")
+    pytester.makeini("[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n")
     pytester.makepyfile(test_inner=body)
-    return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider")
+    return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider", *args)
 
 
 @pytest.mark.slow

@@ -4,12 +4,10 @@ named by its id runs them."""
 
 from __future__ import annotations
 
-import shutil
-from pathlib import Path
+from test_realtime_tries import run_inner
 
 pytest_plugins = ["pytester"]
 
-CONFTEST = Path(__file__).with_name("conftest.py")
 BODY = '''
 import pytest
 
@@ -32,10 +30,7 @@ def test_one_quick(case):
 
 
 def run(pytester, *args):
-    shutil.copy(CONFTEST, pytester.path / "conftest.py")
-    pytester.makeini("[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n")
-    pytester.makepyfile(test_inner=BODY)
-    return pytester.runpytest_subprocess("-p", "no:cacheprovider", "-v", *args)
+    return run_inner(pytester, BODY, "-vv", *args)  # after run_inner's -q: one line per test
 
 
 def passed(result) -> set[str]:

@@ -46,11 +46,16 @@ class Slave:
         md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         self.inputs = [v.valueReference for v in md.modelVariables if v.causality == "input"]
-        self.outputs = [v.valueReference for v in md.modelVariables
-                        if v.causality == "output" and v.type == "Real"]
+        self.outputs = [
+            v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"
+        ]
         self.dir = extract(str(path))
-        self.s = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier=md.coSimulation.modelIdentifier,
-                           instanceName=name)
+        self.s = FMU2Slave(
+            guid=md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.s.instantiate()
         self.s.setupExperiment(startTime=0.0)
         self.s.enterInitializationMode()
@@ -99,8 +104,10 @@ def fmpy_loop_us_per_step(paths: dict[str, Path], seconds: float) -> float:
     """The five FMUs in the Gauss-Seidel order (controller, environment, plant, reference model,
     signal), through fmpy: the cost a Python master pays per communication step."""
     f = {n: Slave(p, n) for n, p in paths.items()}
-    sig, ref, plant, env, ctrl = (f[n] for n in ("ReferenceSignal", "ReferenceModel", "Plant",
-                                                "ContactEnvironment", "EscMracController"))
+    sig, ref, plant, env, ctrl = (
+        f[n]
+        for n in ("ReferenceSignal", "ReferenceModel", "Plant", "ContactEnvironment", "EscMracController")
+    )
     vr = lambda s, names: [s.vr[n] for n in names]  # noqa: E731
     pos, refs = ["x1", "v1", "x2", "v2"], ["x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref"]
     p_out, r_out, c_in_pos, c_in_ref = vr(plant, pos), vr(ref, refs), vr(ctrl, pos), vr(ctrl, refs)
@@ -145,8 +152,20 @@ def _native_driver(folder: Path) -> Path | None:
     compiler = [cc] if cc else ([*zig_command(), "cc"] if zig_command() else None)
     if compiler is None:
         return None
-    subprocess.run([*compiler, "-O2", "-std=c99", f"-I{NATIVE_DIR / 'include'}", str(source), "-o", str(exe),
-                    "-ldl", "-lm"], check=True)
+    subprocess.run(
+        [
+            *compiler,
+            "-O2",
+            "-std=c99",
+            f"-I{NATIVE_DIR / 'include'}",
+            str(source),
+            "-o",
+            str(exe),
+            "-ldl",
+            "-lm",
+        ],
+        check=True,
+    )
     return exe
 
 
@@ -161,8 +180,12 @@ def native_raw_us_per_step(driver: Path, path: Path, steps: int, runs: int) -> f
     folder = Path(extract(str(path)))
     try:
         lib = folder / "binaries" / "linux64" / f"{md.coSimulation.modelIdentifier}.so"
-        out = subprocess.run([str(driver), str(lib), md.guid, str(steps), str(runs), *inputs],
-                             capture_output=True, text=True, check=True)
+        out = subprocess.run(
+            [str(driver), str(lib), md.guid, str(steps), str(runs), *inputs],
+            capture_output=True,
+            text=True,
+            check=True,
+        )
         return float(out.stdout) * 1e-3
     finally:
         shutil.rmtree(folder, ignore_errors=True)
@@ -188,32 +211,48 @@ def main(argv=None) -> int:
         step_us, get_us, state_us = {}, {}, {}
         for name, path in paths.items():
             step_us[name], get_us[name], state_us[name] = fmu_figures(path, name, args.fmu_steps, runs)
-            print(f"{name:>20}: {step_us[name]:6.1f} us per setReal(inputs) + doStep, "
-                  f"{get_us[name]:5.1f} us per getReal(outputs), {state_us[name]:5.1f} us per "
-                  "FMU state get + set (fmpy)")
+            print(
+                f"{name:>20}: {step_us[name]:6.1f} us per setReal(inputs) + doStep, "
+                f"{get_us[name]:5.1f} us per getReal(outputs), {state_us[name]:5.1f} us per "
+                "FMU state get + set (fmpy)"
+            )
         loop = fmpy_loop_us_per_step(paths, args.loop_seconds)
         print(f"Gauss-Seidel loop of the 5 FMUs through fmpy: {loop:.1f} us/step")
         from escmrac.fmus.build import native_fmu_paths
 
         # the HIL adapter's step is a network round trip to a device (docs/hil.md has its figures)
-        native = {k.rsplit("/", 1)[1]: p for k, p in native_fmu_paths(Path(tmp)).items()
-                  if k.startswith("native/fmi2/") and not k.endswith("/ThrustTubeAdapter")}
+        native = {
+            k.rsplit("/", 1)[1]: p
+            for k, p in native_fmu_paths(Path(tmp)).items()
+            if k.startswith("native/fmi2/") and not k.endswith("/ThrustTubeAdapter")
+        }
         driver = _native_driver(Path(tmp))
         native_raw, native_fmpy = {}, {}
         for name, path in native.items():
             native_fmpy[name] = fmu_figures(path, f"{name}_native", args.fmu_steps, runs)[0]
             if driver is not None:
-                native_raw[name] = native_raw_us_per_step(driver, path, 10 * args.fmu_steps, max(15, runs))  # cheap: more runs, steadier median
+                native_raw[name] = native_raw_us_per_step(
+                    driver, path, 10 * args.fmu_steps, max(15, runs)
+                )  # cheap: more runs, steadier median
             raw = f"{native_raw[name]:6.3f} us raw from C, " if name in native_raw else ""
-            print(f"{name + ' (native)':>30}: {raw}{native_fmpy[name]:6.2f} us through fmpy "
-                  "per setReal(inputs) + doStep")
-    print(json.dumps({"monolithic_us_per_step": round(mono, 2),
-                      "fmu_us_per_step": {k: round(v, 2) for k, v in step_us.items()},
-                      "fmu_get_outputs_us": {k: round(v, 2) for k, v in get_us.items()},
-                      "fmu_state_get_set_us": {k: round(v, 2) for k, v in state_us.items()},
-                      "fmpy_loop_us_per_step": round(loop, 2), "build_seconds": round(build_s, 2),
-                      "native_fmu_us_per_step": {k: round(v, 3) for k, v in native_raw.items()},
-                      "native_fmu_us_per_step_fmpy": {k: round(v, 2) for k, v in native_fmpy.items()}}))
+            print(
+                f"{name + ' (native)':>30}: {raw}{native_fmpy[name]:6.2f} us through fmpy "
+                "per setReal(inputs) + doStep"
+            )
+    print(
+        json.dumps(
+            {
+                "monolithic_us_per_step": round(mono, 2),
+                "fmu_us_per_step": {k: round(v, 2) for k, v in step_us.items()},
+                "fmu_get_outputs_us": {k: round(v, 2) for k, v in get_us.items()},
+                "fmu_state_get_set_us": {k: round(v, 2) for k, v in state_us.items()},
+                "fmpy_loop_us_per_step": round(loop, 2),
+                "build_seconds": round(build_s, 2),
+                "native_fmu_us_per_step": {k: round(v, 3) for k, v in native_raw.items()},
+                "native_fmu_us_per_step_fmpy": {k: round(v, 2) for k, v in native_fmpy.items()},
+            }
+        )
+    )
     return 0
 
 

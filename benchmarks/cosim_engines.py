@@ -40,7 +40,16 @@ import time
 
 H = 1e-3
 PARAMETER_SET = "paper-simulation"
-ENGINES = ("master-gs", "master-jacobi", "master-gs-python", "floor", "fmpy", "libcosim", "ecos", "monolithic")
+ENGINES = (
+    "master-gs",
+    "master-jacobi",
+    "master-gs-python",
+    "floor",
+    "fmpy",
+    "libcosim",
+    "ecos",
+    "monolithic",
+)
 # engines also run on the native FMUs' system (--native-ssp), as "native:<engine>"
 NATIVE_ENGINES = ("master-gs", "floor", "fmpy", "libcosim", "ecos")
 MARK = "@@RESULT@@ "
@@ -48,6 +57,7 @@ NOTES: list[str] = []  # why an engine stopped early (no exception raised)
 
 
 # --- one engine, one run (inside the worker process) ---------------------------------------------
+
 
 def run_master(ssp: str, stop: float, algorithm: str, loop: str = "kernel") -> float:
     from escmrac.masters.cosim.execution import run_ssp
@@ -96,7 +106,9 @@ def run_libcosim(ssp: str, stop: float) -> float:
     if not ex.simulate_until(int(round(stop * 1e9))):
         from libcosimpy._internal import get_last_error_message
 
-        NOTES.append("libcosim: " + (get_last_error_message() or "simulate_until failed").splitlines()[0][:200])
+        NOTES.append(
+            "libcosim: " + (get_last_error_message() or "simulate_until failed").splitlines()[0][:200]
+        )
     reached = ex.status().current_time * 1e-9
     del ex
     return reached
@@ -128,8 +140,13 @@ def run_engine(engine: str, ssp: str, stop: float) -> float:
         return run_master(ssp, stop, "jacobi")
     if engine == "master-gs-python":
         return run_master(ssp, stop, "gauss-seidel", loop="python")
-    return {"fmpy": run_fmpy, "libcosim": run_libcosim, "ecos": run_ecos, "monolithic": run_monolithic,
-            "floor": run_floor}[engine](ssp, stop)
+    return {
+        "fmpy": run_fmpy,
+        "libcosim": run_libcosim,
+        "ecos": run_ecos,
+        "monolithic": run_monolithic,
+        "floor": run_floor,
+    }[engine](ssp, stop)
 
 
 def worker(engine: str, ssp: str, stop: float, repeat: int) -> None:
@@ -152,9 +169,20 @@ def worker(engine: str, ssp: str, stop: float, repeat: int) -> None:
 
 # --- the driver ----------------------------------------------------------------------------------
 
+
 def spawn(engine: str, ssp: str, stop: float, repeat: int, pinned: bool, timeout: float) -> dict:
-    cmd = [sys.executable, os.path.abspath(__file__), "--worker", engine, "--ssp", ssp,
-           "--stop-time", repr(stop), "--repeat", str(repeat)]
+    cmd = [
+        sys.executable,
+        os.path.abspath(__file__),
+        "--worker",
+        engine,
+        "--ssp",
+        ssp,
+        "--stop-time",
+        repr(stop),
+        "--repeat",
+        str(repeat),
+    ]
     if pinned:
         cmd = ["taskset", "-c", "0", *cmd]
     try:
@@ -163,7 +191,7 @@ def spawn(engine: str, ssp: str, stop: float, repeat: int, pinned: bool, timeout
         return {"engine": engine, "runs": [], "reached": [], "error": f"timed out after {timeout:.0f} s"}
     for line in reversed(p.stdout.splitlines()):
         if line.startswith(MARK):
-            return json.loads(line[len(MARK):])
+            return json.loads(line[len(MARK) :])
     tail = (p.stderr or p.stdout).strip().splitlines()[-1:] or ["no output"]
     return {"engine": engine, "runs": [], "reached": [], "error": f"exit {p.returncode}: {tail[0][:300]}"}
 
@@ -171,15 +199,28 @@ def spawn(engine: str, ssp: str, stop: float, repeat: int, pinned: bool, timeout
 def summarize(res: dict, stop: float) -> dict:
     runs = res["runs"]
     if not runs:
-        return {"median_s": None, "min_s": None, "n": 0, "reached_s": None, "extrapolated": False,
-                "error": res["error"]}
+        return {
+            "median_s": None,
+            "min_s": None,
+            "n": 0,
+            "reached_s": None,
+            "extrapolated": False,
+            "error": res["error"],
+        }
     reached = [r for r in res["reached"] if r == r]  # drop NaN
     reached_s = min(reached) if reached else 0.0
     med = statistics.median(runs)
     extrapolated = bool(res["error"]) or reached_s < stop - 1e-6
     full = med * stop / reached_s if extrapolated and reached_s > 0 else (None if extrapolated else med)
-    return {"median_s": med, "min_s": min(runs), "n": len(runs), "reached_s": reached_s,
-            "full_run_s": full, "extrapolated": extrapolated, "error": res["error"]}
+    return {
+        "median_s": med,
+        "min_s": min(runs),
+        "n": len(runs),
+        "reached_s": reached_s,
+        "full_run_s": full,
+        "extrapolated": extrapolated,
+        "error": res["error"],
+    }
 
 
 def build_ssp(folder: str) -> tuple[str, str]:
@@ -198,8 +239,12 @@ def main(argv=None) -> int:
     ap.add_argument("--ssp", help="engraving.ssp to run (default: build one into a temporary folder)")
     ap.add_argument("--repeat", type=int, default=5, help="timed runs per engine and pinning (default 5)")
     ap.add_argument("--stop-time", type=float, default=20.0, help="simulated seconds (default 20)")
-    ap.add_argument("--native-ssp", help="engraving_native.ssp (the native FMUs): also run "
-                    + ", ".join(NATIVE_ENGINES) + " on it (default: build/ssp/engraving_native.ssp if present)")
+    ap.add_argument(
+        "--native-ssp",
+        help="engraving_native.ssp (the native FMUs): also run "
+        + ", ".join(NATIVE_ENGINES)
+        + " on it (default: build/ssp/engraving_native.ssp if present)",
+    )
     ap.add_argument("--engines", nargs="+", choices=ENGINES, default=list(ENGINES))
     ap.add_argument("--timeout", type=float, default=1800.0, help="per engine subprocess [s]")
     ap.add_argument("--worker", help=argparse.SUPPRESS)
@@ -212,22 +257,31 @@ def main(argv=None) -> int:
     if ssp is None:
         tmp = tempfile.mkdtemp(prefix="escmrac-bench-")
         ssp, built_native = build_ssp(tmp)
-    native = args.native_ssp or built_native or (
-        "build/ssp/engraving_native.ssp" if os.path.exists("build/ssp/engraving_native.ssp") else None)
-    jobs = [(e, ssp) for e in args.engines] + ([(f"native:{e}", native) for e in NATIVE_ENGINES] if native else [])
+    native = (
+        args.native_ssp
+        or built_native
+        or ("build/ssp/engraving_native.ssp" if os.path.exists("build/ssp/engraving_native.ssp") else None)
+    )
+    jobs = [(e, ssp) for e in args.engines] + (
+        [(f"native:{e}", native) for e in NATIVE_ENGINES] if native else []
+    )
     load0 = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     pin_ok = shutil.which("taskset") is not None
     pinnings = (True, False) if pin_ok else (False,)
     # Rounds interleave the engines (one timed run per subprocess and round), so that a change of
     # the machine's load during the benchmark spreads over all engines instead of biasing one.
-    raw: dict[tuple[str, bool], dict] = {(e, p): {"engine": e, "runs": [], "reached": [], "error": None}
-                                         for e, _ in jobs for p in pinnings}
+    raw: dict[tuple[str, bool], dict] = {
+        (e, p): {"engine": e, "runs": [], "reached": [], "error": None} for e, _ in jobs for p in pinnings
+    }
     try:
         for rnd in range(args.repeat):
             for engine, path in jobs:
                 for pinned in pinnings:
-                    print(f"  round {rnd + 1}/{args.repeat}: {engine:14s} {'pinned' if pinned else 'unpinned'}",
-                          file=sys.stderr, flush=True)
+                    print(
+                        f"  round {rnd + 1}/{args.repeat}: {engine:14s} {'pinned' if pinned else 'unpinned'}",
+                        file=sys.stderr,
+                        flush=True,
+                    )
                     res = spawn(engine, path, args.stop_time, 1, pinned, args.timeout)
                     acc = raw[(engine, pinned)]
                     acc["runs"] += res["runs"]
@@ -238,20 +292,27 @@ def main(argv=None) -> int:
             shutil.rmtree(tmp, ignore_errors=True)
     table: dict[str, dict[str, dict]] = {
         e: {("pinned" if p else "unpinned"): summarize(raw[(e, p)], args.stop_time) for p in pinnings}
-        for e, _ in jobs}
+        for e, _ in jobs
+    }
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
-    print(f"engraving.ssp, {args.stop_time:g} s at {H * 1e3:g} ms ({int(round(args.stop_time / H))} steps), "
-          f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}, "
-          f"load average {load0:.2f} at the start, {load:.2f} at the end")
+    print(
+        f"engraving.ssp, {args.stop_time:g} s at {H * 1e3:g} ms ({int(round(args.stop_time / H))} steps), "
+        f"median of {args.repeat} runs per cell [s]; cpu count {os.cpu_count()}, "
+        f"load average {load0:.2f} at the start, {load:.2f} at the end"
+    )
     print(f"{'engine':22s}{'pinned (taskset -c 0)':>24s}{'unpinned':>14s}   note")
     for engine, cells in table.items():
+
         def cell(c):
             if not c or c["median_s"] is None:
                 return "failed"
             return f"{c['median_s']:.3f}" + ("*" if c["extrapolated"] else "")
+
         notes = {c["error"] for c in cells.values() if c and c["error"]}
-        reached = {c["reached_s"] for c in cells.values() if c and c["extrapolated"] and c["reached_s"] is not None}
+        reached = {
+            c["reached_s"] for c in cells.values() if c and c["extrapolated"] and c["reached_s"] is not None
+        }
         note = "; ".join(sorted(notes))
         if reached:
             note = f"* stopped at t = {min(reached):.3f} s: " + note
@@ -266,19 +327,23 @@ def main(argv=None) -> int:
         return (x / y) if x and y else None
 
     # master-gs steps in the compiled kernel; master-gs-python is the Python loop (the fallback)
-    out = {"ratio_to_ecos_pinned": ratio("master-gs", "ecos"),
-           "ratio_to_libcosim_pinned": ratio("master-gs", "libcosim"),
-           "ratio_to_monolithic": ratio("master-gs", "monolithic"),
-           "ratio_to_floor": ratio("master-gs", "floor"),
-           "python_loop_ratio_to_ecos_pinned": ratio("master-gs-python", "ecos"),
-           "native_ratio_to_ecos_pinned": ratio("native:master-gs", "native:ecos"),
-           "native_ratio_to_libcosim_pinned": ratio("native:master-gs", "native:libcosim"),
-           "native_ratio_to_floor": ratio("native:master-gs", "native:floor"),
-           "native_master_us_per_step": (full("native:master-gs") / round(args.stop_time / H) * 1e6
-                                         if full("native:master-gs") else None),
-           "native_ssp": native}
-    out["extrapolated"] = sorted(e for e, cells in table.items()
-                                 if any(c and c.get("extrapolated") for c in cells.values()))
+    out = {
+        "ratio_to_ecos_pinned": ratio("master-gs", "ecos"),
+        "ratio_to_libcosim_pinned": ratio("master-gs", "libcosim"),
+        "ratio_to_monolithic": ratio("master-gs", "monolithic"),
+        "ratio_to_floor": ratio("master-gs", "floor"),
+        "python_loop_ratio_to_ecos_pinned": ratio("master-gs-python", "ecos"),
+        "native_ratio_to_ecos_pinned": ratio("native:master-gs", "native:ecos"),
+        "native_ratio_to_libcosim_pinned": ratio("native:master-gs", "native:libcosim"),
+        "native_ratio_to_floor": ratio("native:master-gs", "native:floor"),
+        "native_master_us_per_step": (
+            full("native:master-gs") / round(args.stop_time / H) * 1e6 if full("native:master-gs") else None
+        ),
+        "native_ssp": native,
+    }
+    out["extrapolated"] = sorted(
+        e for e, cells in table.items() if any(c and c.get("extrapolated") for c in cells.values())
+    )
     out["medians_s"] = {e: {k: c["median_s"] for k, c in cells.items()} for e, cells in table.items()}
     out["stop_time_s"] = args.stop_time
     out["repeat"] = args.repeat

@@ -80,17 +80,30 @@ def main(argv=None) -> int:
             ex.close()
             floor_ex.close()
     n_fmus = len(ex.slaves)
-    print(f"engraving.ssp, {n_fmus} FMUs, {len(ex.recorded)} recorded variables; per macro step [µs] over "
-          f"{args.chunks} chunks of {CHUNK} steps each:")
+    print(
+        f"engraving.ssp, {n_fmus} FMUs, {len(ex.recorded)} recorded variables; per macro step [µs] over "
+        f"{args.chunks} chunks of {CHUNK} steps each:"
+    )
     print(f"{'':34s}{'min':>9s}{'median':>9s}")
-    labels = {"floor": "FMI calls only (floor, C)", "kernel": "kernel (connections + recording)",
-              "python": "Python loop (+ recorder)"}
+    labels = {
+        "floor": "FMI calls only (floor, C)",
+        "kernel": "kernel (connections + recording)",
+        "python": "Python loop (+ recorder)",
+    }
     for v, label in labels.items():
         print(f"{label:34s}{min(times[v]):9.2f}{statistics.median(times[v]):9.2f}")
     lo = {v: min(t) for v, t in times.items()}
-    print(json.dumps({"floor_us": lo["floor"], "kernel_us": lo["kernel"], "python_loop_us": lo["python"],
-                      "kernel_over_floor_us": lo["kernel"] - lo["floor"],
-                      "python_over_kernel_us": lo["python"] - lo["kernel"]}))
+    print(
+        json.dumps(
+            {
+                "floor_us": lo["floor"],
+                "kernel_us": lo["kernel"],
+                "python_loop_us": lo["python"],
+                "kernel_over_floor_us": lo["kernel"] - lo["floor"],
+                "python_over_kernel_us": lo["python"] - lo["kernel"],
+            }
+        )
+    )
     return 0
 
 

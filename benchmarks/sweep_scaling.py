@@ -35,11 +35,15 @@ from escmrac.masters.sweep.spec import load_spec
 def make_spec(folder: Path, runs: int, stop_time: float, engine: str, ssp: Path | None) -> Path:
     head = f'engine = "{engine}"\nstop_time = {stop_time}\n' + (f'ssp = "{ssp}"\n' if ssp else "")
     spec = folder / "bench.toml"
-    spec.write_text("[sweep]\n" + head + textwrap.dedent(f"""
+    spec.write_text(
+        "[sweep]\n"
+        + head
+        + textwrap.dedent(f"""
         [grid]
         "ContactEnvironment.k_e" = {{ start = 1.0, stop = 3.0, num = {runs // 2} }}
         "EscMracController.mimo" = [true, false]
-        """))
+        """)
+    )
     return spec
 
 
@@ -105,8 +109,10 @@ def main(argv=None) -> int:
         spec = load_spec(make_spec(tmp, args.runs, args.stop_time, args.engine, ssp))
         runs = spec.runs()
         load0 = os.getloadavg()[0]
-        print(f"{len(runs)} runs, {args.engine}, stop_time {args.stop_time} s, step {spec.step_size} s; "
-              f"{os.cpu_count()} cores; load average {load0:.2f}; best of {args.repeats}")
+        print(
+            f"{len(runs)} runs, {args.engine}, stop_time {args.stop_time} s, step {spec.step_size} s; "
+            f"{os.cpu_count()} cores; load average {load0:.2f}; best of {args.repeats}"
+        )
         execute_run(runs[0], spec.ssp_bytes)  # warm this process too (imports, caches)
         clusters = {w: Cluster(w) for w in (1, 2)}
         times = {"loop": [], 1: [], 2: []}
@@ -121,34 +127,49 @@ def main(argv=None) -> int:
         best = {k: min(t for t, _ in v) for k, v in times.items()}
         cpu = {k: min(c for _, c in v) for k, v in times.items()}
         n = len(runs)
-        print(f"plain loop : {best['loop']:7.2f} s  {n / best['loop'] * 60:7.1f} runs/min  "
-              f"({best['loop'] / n * 1e3:.1f} ms/run; CPU {cpu['loop']:.2f} s)   "
-              f"all: {', '.join(f'{t:.2f}' for t, _ in times['loop'])}")
+        print(
+            f"plain loop : {best['loop']:7.2f} s  {n / best['loop'] * 60:7.1f} runs/min  "
+            f"({best['loop'] / n * 1e3:.1f} ms/run; CPU {cpu['loop']:.2f} s)   "
+            f"all: {', '.join(f'{t:.2f}' for t, _ in times['loop'])}"
+        )
         for w in (1, 2):
-            print(f"{w} worker{'s' if w > 1 else ' '}  : {best[w]:7.2f} s  {n / best[w] * 60:7.1f} runs/min  "
-                  f"(CPU {cpu[w]:.2f} s; start-up {clusters[w].startup:.2f} s, not included)   "
-                  f"all: {', '.join(f'{t:.2f}' for t, _ in times[w])}")
+            print(
+                f"{w} worker{'s' if w > 1 else ' '}  : {best[w]:7.2f} s  {n / best[w] * 60:7.1f} runs/min  "
+                f"(CPU {cpu[w]:.2f} s; start-up {clusters[w].startup:.2f} s, not included)   "
+                f"all: {', '.join(f'{t:.2f}' for t, _ in times[w])}"
+            )
         speedup = best[1] / best[2]
         overhead = (best[1] - best["loop"]) / best["loop"]
         per_run_ms = (best[1] - best["loop"]) / n * 1e3
         cpu_overhead = (cpu[1] - cpu["loop"]) / cpu["loop"]  # insensitive to other load on the machine
         load1 = os.getloadavg()[0]
         print(f"speedup 1 -> 2 workers: {speedup:.3f} (target >= 1.85)")
-        print(f"overhead of 1 worker vs the loop: {overhead * 100:.2f} % = {per_run_ms:.2f} ms/run (target <= 5 %)")
-        print(f"CPU overhead of 1 worker (client + scheduler + worker processes) vs the loop: {cpu_overhead * 100:.2f} %")
+        print(
+            f"overhead of 1 worker vs the loop: {overhead * 100:.2f} % = {per_run_ms:.2f} ms/run (target <= 5 %)"
+        )
+        print(
+            f"CPU overhead of 1 worker (client + scheduler + worker processes) vs the loop: {cpu_overhead * 100:.2f} %"
+        )
         print(f"load average before/after: {load0:.2f}/{load1:.2f} (above ~1 other jobs share the 2 cores)")
-        print(json.dumps({
-            "speedup_2_workers": round(speedup, 4),
-            "overhead_fraction": round(overhead, 4),
-            "runs": n, "engine": args.engine, "stop_time": args.stop_time, "repeats": args.repeats,
-            "loop_runs_per_min": round(n / best["loop"] * 60, 2),
-            "runs_per_min_1_worker": round(n / best[1] * 60, 2),
-            "runs_per_min_2_workers": round(n / best[2] * 60, 2),
-            "overhead_ms_per_run": round(per_run_ms, 3),
-            "cpu_overhead_fraction": round(cpu_overhead, 4),
-            "startup_s_2_workers": round(clusters[2].startup, 3),
-            "load_average": [round(load0, 2), round(load1, 2)],
-        }))
+        print(
+            json.dumps(
+                {
+                    "speedup_2_workers": round(speedup, 4),
+                    "overhead_fraction": round(overhead, 4),
+                    "runs": n,
+                    "engine": args.engine,
+                    "stop_time": args.stop_time,
+                    "repeats": args.repeats,
+                    "loop_runs_per_min": round(n / best["loop"] * 60, 2),
+                    "runs_per_min_1_worker": round(n / best[1] * 60, 2),
+                    "runs_per_min_2_workers": round(n / best[2] * 60, 2),
+                    "overhead_ms_per_run": round(per_run_ms, 3),
+                    "cpu_overhead_fraction": round(cpu_overhead, 4),
+                    "startup_s_2_workers": round(clusters[2].startup, 3),
+                    "load_average": [round(load0, 2), round(load1, 2)],
+                }
+            )
+        )
     return 0
 
 

@@ -40,8 +40,10 @@ def quadrature_offsets(omega) -> np.ndarray:
     for j, w in enumerate(omega):
         earlier = int(np.sum(omega[:j] == w))
         if earlier > 1:
-            raise ValueError(f"distinct loops: omega = {w:g} rad/s is shared by more than two loops; "
-                             "quadrature separates two per frequency")
+            raise ValueError(
+                f"distinct loops: omega = {w:g} rad/s is shared by more than two loops; "
+                "quadrature separates two per frequency"
+            )
         theta[j] = 0.5 * math.pi * earlier
     return theta
 

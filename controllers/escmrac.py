@@ -39,6 +39,7 @@ COUPLING_INDICES = np.array([3, 4, 8, 9])
 def _floats(values) -> list[float]:
     return values.tolist() if isinstance(values, np.ndarray) else [float(v) for v in values]
 
+
 CROSS_BETA = np.array([2, 3, 6, 7])
 
 

@@ -24,7 +24,13 @@ def settings(mimo: bool, g=None) -> EscMracSettings:
     """The controller of the device experiment: Sec. IV-B q, c, ω verbatim + the shipped choices."""
     g = gains(*G_SEARCH_RESULT["mimo" if mimo else "siso"]) if g is None else np.asarray(g, float)
     return EscMracSettings(
-        mimo=mimo, omega=presets.OMEGA_EXPERIMENT.copy(), c=presets.C_EXPERIMENT.copy(),
-        q=presets.Q_EXPERIMENT.copy(), g=g, beta=presets.BETA_EXPERIMENT.copy(),
-        a_hat_start=presets.A_HAT_START_EXPERIMENT.copy(), pd_kp=presets.PD_KP_EXPERIMENT,
-        pd_kd=presets.PD_KD_EXPERIMENT)
+        mimo=mimo,
+        omega=presets.OMEGA_EXPERIMENT.copy(),
+        c=presets.C_EXPERIMENT.copy(),
+        q=presets.Q_EXPERIMENT.copy(),
+        g=g,
+        beta=presets.BETA_EXPERIMENT.copy(),
+        a_hat_start=presets.A_HAT_START_EXPERIMENT.copy(),
+        pd_kp=presets.PD_KP_EXPERIMENT,
+        pd_kd=presets.PD_KD_EXPERIMENT,
+    )

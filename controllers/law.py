@@ -50,12 +50,14 @@ def control(a_check, v) -> np.ndarray:
 def error_matrix(beta) -> np.ndarray:
     """E of eq. (17): the tracking-error dynamics with exact parameters."""
     b = np.asarray(beta, float)
-    return np.array([
-        [0.0, 1.0, 0.0, 0.0],
-        [-b[0], -b[1], -b[2], -b[3]],
-        [0.0, 0.0, 0.0, 1.0],
-        [-b[6], -b[7], -b[4], -b[5]],
-    ])
+    return np.array(
+        [
+            [0.0, 1.0, 0.0, 0.0],
+            [-b[0], -b[1], -b[2], -b[3]],
+            [0.0, 0.0, 0.0, 1.0],
+            [-b[6], -b[7], -b[4], -b[5]],
+        ]
+    )
 
 
 class FixedComputedTorque:

@@ -90,8 +90,7 @@ def true_parameters(m_d, k_d, k_p, k_e, d_e) -> np.ndarray:
     kp = np.asarray(k_p, float) + k_e * np.eye(2)
     kd = np.asarray(k_d, float) + d_e * np.eye(2)
     return np.array(
-        [kp[0, 0], kd[0, 0], m_d[0, 0], kp[0, 1], kd[0, 1],
-         kp[1, 1], kd[1, 1], m_d[1, 1], kp[1, 0], kd[1, 0]]
+        [kp[0, 0], kd[0, 0], m_d[0, 0], kp[0, 1], kd[0, 1], kp[1, 1], kd[1, 1], m_d[1, 1], kp[1, 0], kd[1, 0]]
     )
 
 
@@ -105,6 +104,7 @@ def reference_prefilter(a_star, b_star) -> np.ndarray:
     static_gain = -positions @ np.linalg.solve(np.asarray(a_star, float), np.asarray(b_star, float))
     return np.linalg.inv(static_gain)
 
+
 # ---------------------------------------------------------------------------------------------
 # The device experiment (Sec. IV-B) on the ThrustTube model (escmrac.fmus.hil.device); choices
 # where the paper gives no value are in docs/choices.md ("Device experiment").
@@ -116,9 +116,9 @@ _WN_EXPERIMENT = 10.0
 A_STAR_EXPERIMENT = np.array(
     [
         [0.0, 1.0, 0.0, 0.0],
-        [-_WN_EXPERIMENT**2, -2 * _WN_EXPERIMENT, 0.0, 0.0],
+        [-(_WN_EXPERIMENT**2), -2 * _WN_EXPERIMENT, 0.0, 0.0],
         [0.0, 0.0, 0.0, 1.0],
-        [0.0, 0.0, -_WN_EXPERIMENT**2, -2 * _WN_EXPERIMENT],
+        [0.0, 0.0, -(_WN_EXPERIMENT**2), -2 * _WN_EXPERIMENT],
     ]
 )
 #: β of (9) for the experiment: a double pole at −10 rad/s per direction (with ǎ2 ≈ m).

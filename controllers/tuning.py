@@ -72,7 +72,9 @@ def average_f_p(omega, c, g, d, phi, w2, p2, theta=None) -> np.ndarray:
     """AVG(f P) (2×6) with f = w2 P2 m_g, exact for sinusoids (module docstring)."""
     omega, c, g, d, phi = (np.asarray(v, float) for v in (omega, c, g, d, phi))
     theta = np.zeros(len(omega)) if theta is None else np.asarray(theta, float)
-    weights = (np.asarray(w2, float) @ np.asarray(p2, float)) * g * d  # coefficient of sin(ω_i t + θ_i − φ_i) in f
+    weights = (
+        (np.asarray(w2, float) @ np.asarray(p2, float)) * g * d
+    )  # coefficient of sin(ω_i t + θ_i − φ_i) in f
     out = np.zeros((2, 6))
     for j, (row, col) in enumerate(P_LAYOUT):
         same = omega == omega[j]
@@ -118,15 +120,18 @@ class Condition28:
             f"(28) right 2 w1 AVG(f Q*)^T   = {fmt(self.rhs)}",
             f"(28) residual {fmt(self.residual)}, |residual| = {self.residual_norm:.6g}, "
             f"relative {self.relative_residual:.6g}",
-            (f"(iv) best scalar P2 -> s P2: s = {self.best_p2_scale:.6g}, relative residual {self.best_residual:.6g}"
-             if np.isfinite(self.best_p2_scale) else
-             "(iv) the right side is zero for any P2 (d_j = 0: m = 0): (28) needs w2 A_s^T B_e^T P1 = 0"),
+            (
+                f"(iv) best scalar P2 -> s P2: s = {self.best_p2_scale:.6g}, relative residual {self.best_residual:.6g}"
+                if np.isfinite(self.best_p2_scale)
+                else "(iv) the right side is zero for any P2 (d_j = 0: m = 0): (28) needs w2 A_s^T B_e^T P1 = 0"
+            ),
             f"condition (28) {'SATISFIED' if self.satisfied() else 'NOT satisfied'}",
         ]
 
 
-def condition_28(beta, q, omega, c, g, d, phi, a2: float = 1.0, a7: float = 1.0, w2=None, p2=None,
-                 theta=None, l=None) -> Condition28:
+def condition_28(
+    beta, q, omega, c, g, d, phi, a2: float = 1.0, a7: float = 1.0, w2=None, p2=None, theta=None, l=None
+) -> Condition28:
     """Evaluate steps (i), (ii) and (28) for one parameter set (a2, a7: inertias in B_e)."""
     e = error_matrix(beta)
     eig = np.linalg.eigvals(e)

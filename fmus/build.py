@@ -58,9 +58,14 @@ def slave_class(module_name: str):
     from .slaves.base import EscmracSlave
 
     module = importlib.import_module(module_name)
-    classes = [obj for obj in vars(module).values()
-               if inspect.isclass(obj) and issubclass(obj, EscmracSlave) and obj is not EscmracSlave
-               and obj.__module__ == module.__name__]
+    classes = [
+        obj
+        for obj in vars(module).values()
+        if inspect.isclass(obj)
+        and issubclass(obj, EscmracSlave)
+        and obj is not EscmracSlave
+        and obj.__module__ == module.__name__
+    ]
     if len(classes) != 1:
         raise ValueError(f"{module_name}: expected exactly one EscmracSlave subclass, found {len(classes)}")
     return module, classes[0]
@@ -119,8 +124,11 @@ def write_atomic(dest: Path, write, suffix: str = ".tmp") -> None:
         raise
 
 
-def build_fmu(module_name: str, output_dir: str | os.PathLike = DEFAULT_OUTPUT,
-              extra_resources: dict[str, Path] | None = None) -> Path:
+def build_fmu(
+    module_name: str,
+    output_dir: str | os.PathLike = DEFAULT_OUTPUT,
+    extra_resources: dict[str, Path] | None = None,
+) -> Path:
     """Build the FMU of one slave module; returns the path of `<modelIdentifier>.fmu`.
 
     ``extra_resources`` maps archive names under ``resources/`` to additional files to bundle.
@@ -157,8 +165,9 @@ def build_fmu(module_name: str, output_dir: str | os.PathLike = DEFAULT_OUTPUT,
     return dest
 
 
-def build_fmus(output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None,
-               native: bool | None = None) -> dict[str, Path]:
+def build_fmus(
+    output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None, native: bool | None = None
+) -> dict[str, Path]:
     """Build the five component FMUs (or those in `names`); returns {FMU name: path}.
 
     With ``native`` (default: when every FMU is built) the native twins are written beside them
@@ -184,4 +193,6 @@ def build_fmus(output_dir: str | os.PathLike = DEFAULT_OUTPUT, names=None,
 def native_fmu_paths(output_dir: str | os.PathLike = DEFAULT_OUTPUT) -> dict[str, Path]:
     """{"native/fmi<v>/<Name>": path} of the native FMUs :func:`build_fmus` wrote into output_dir."""
     root = Path(output_dir) / "native"
-    return {p.relative_to(root.parent).with_suffix("").as_posix(): p for p in sorted(root.glob("fmi[23]/*.fmu"))}
+    return {
+        p.relative_to(root.parent).with_suffix("").as_posix(): p for p in sorted(root.glob("fmi[23]/*.fmu"))
+    }

@@ -36,7 +36,11 @@ BUNDLED_PACKAGES: dict[str, tuple[str, ...] | None] = {
     "escmrac.controllers": None,
     "escmrac.fmus": ("__init__",),
     "escmrac.fmus.models": None,
-    "escmrac.fmus.hil": ("__init__", "protocol", "device"),  # the adapter's link; the device model (ThrustTubeDevice FMU)
+    "escmrac.fmus.hil": (
+        "__init__",
+        "protocol",
+        "device",
+    ),  # the adapter's link; the device model (ThrustTubeDevice FMU)
     "escmrac.fmus.slaves": None,
 }
 
@@ -75,8 +79,10 @@ def rewrite_imports(source: str, package: str, origin: str) -> str:
             tops = [node.module]
         for name in tops:
             if name.split(".")[0] in names:
-                raise BundleError(f"{origin}, line {node.lineno}: `import {name}` cannot be bundled; "
-                                  f"use `from {name} import ...` or a relative import")
+                raise BundleError(
+                    f"{origin}, line {node.lineno}: `import {name}` cannot be bundled; "
+                    f"use `from {name} import ...` or a relative import"
+                )
     return text
 
 
@@ -113,8 +119,10 @@ def make_bundle(module_name: str, module_file: Path) -> Bundle:
     if module_name.startswith(ROOT + "."):
         slave_rel = "/".join(module_name.split(".")[1:]) + ".py"
         if slave_rel not in sources:
-            raise BundleError(f"{module_file}: {module_name} is not among the bundled packages "
-                              f"({', '.join(BUNDLED_PACKAGES)})")
+            raise BundleError(
+                f"{module_file}: {module_name} is not among the bundled packages "
+                f"({', '.join(BUNDLED_PACKAGES)})"
+            )
         inner = module_name.split(".", 1)[1]
     else:  # a slave module outside the package: bundled with its imports rewritten
         sources["_external/__init__.py"] = ""
@@ -122,8 +130,12 @@ def make_bundle(module_name: str, module_file: Path) -> Bundle:
         inner = f"_external.{module_name}"
     # The name depends on the content; rewriting depends on the name: hash the sources as written.
     package = f"{ROOT}_{_digest({k: v.encode() for k, v in sources.items()})}"
-    files = {f"{package}/{rel}": rewrite_imports(text, package, f"{module_file if rel.startswith('_external/') else rel}")
-             .encode("utf-8") for rel, text in sources.items()}
+    files = {
+        f"{package}/{rel}": rewrite_imports(
+            text, package, f"{module_file if rel.startswith('_external/') else rel}"
+        ).encode("utf-8")
+        for rel, text in sources.items()
+    }
     return Bundle(package, files, f"{package}.{inner}")
 
 
@@ -157,6 +169,7 @@ class {cls}(_BundledSlave):
 def stub_module(bundle: Bundle, cls_name: str, identifier: str) -> tuple[str, str]:
     """(module name, source) of the top-level slave module pythonfmu imports."""
     base = bundle.slave_import.rsplit(".", 1)[-1]
-    source = STUB.format(identifier=identifier, package=bundle.package, slave_import=bundle.slave_import,
-                         cls=cls_name)
-    return f"{base}_{bundle.package[len(ROOT) + 1:]}", source
+    source = STUB.format(
+        identifier=identifier, package=bundle.package, slave_import=bundle.slave_import, cls=cls_name
+    )
+    return f"{base}_{bundle.package[len(ROOT) + 1 :]}", source

@@ -108,7 +108,8 @@ def require_compiler():
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ModelicaBuildError(
             f"the Modelica build needs pymoca=={COMPILER['pymoca']} and casadi=={COMPILER['casadi']} "
-            f"(pip install 'escmrac[modelica]'): {exc}") from None
+            f"(pip install 'escmrac[modelica]'): {exc}"
+        ) from None
     return ca, parser, generate_model
 
 
@@ -130,7 +131,8 @@ def _numeric(value, shape, what: str, src: str):
     except (TypeError, ValueError):
         raise ModelicaBuildError(
             f"{src}: {what} is bound to an expression ({value}); the builder needs literal values "
-            "(write the number, or make it a parameter of its own)") from None
+            "(write the number, or make it a parameter of its own)"
+        ) from None
     if arr.size == 1:
         arr = np.full(shape, float(arr.reshape(-1)[0]))
     if arr.shape != shape:
@@ -165,7 +167,9 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     try:
         m = generate_model(tree, model, {"cache": False, "check_balanced": False})
     except Exception as exc:
-        raise ModelicaBuildError(f"{src}: pymoca cannot flatten {model!r}: {type(exc).__name__}: {exc}") from None
+        raise ModelicaBuildError(
+            f"{src}: pymoca cannot flatten {model!r}: {type(exc).__name__}: {exc}"
+        ) from None
     if m.delay_states:
         raise ModelicaBuildError(f"{src}: {model}: delay() is not supported")
 
@@ -190,21 +194,30 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     consts = [(v, sx_like(v)) for v in m.constants]
     for v, _ in states + ders + algs + inputs:
         if shape(v.symbol) != (1, 1):
-            raise ModelicaBuildError(f"{src}: {model}: array variable {v.symbol.name()!r}: only "
-                                     "scalar states, inputs, outputs and algebraic variables are supported")
+            raise ModelicaBuildError(
+                f"{src}: {model}: array variable {v.symbol.name()!r}: only "
+                "scalar states, inputs, outputs and algebraic variables are supported"
+            )
     residual_mx = ca.vertcat(*m.equations) if m.equations else ca.MX(0, 1)
     t_mx = m.time
     to_sx = ca.Function("r", [t_mx] + mx_syms, [residual_mx], {"allow_free": False})
     t_sx = ca.SX.sym("time")
     residual = to_sx(t_sx, *sx_syms)
     if ca.depends_on(residual, t_sx):
-        raise ModelicaBuildError(f"{src}: {model}: equations depend on `time`; only autonomous "
-                                 "models (time enters through inputs) are supported")
+        raise ModelicaBuildError(
+            f"{src}: {model}: equations depend on `time`; only autonomous "
+            "models (time enters through inputs) are supported"
+        )
     # Constants: their values.
-    const_vals = [ca.DM(_numeric(v.value, shape(v.symbol), f"constant {v.symbol.name()}", src)) for v, _ in consts]
+    const_vals = [
+        ca.DM(_numeric(v.value, shape(v.symbol), f"constant {v.symbol.name()}", src)) for v, _ in consts
+    ]
     if consts:
-        residual = ca.substitute(residual, ca.vertcat(*[ca.vec(s) for _, s in consts]),
-                                 ca.vertcat(*[ca.vec(c) for c in const_vals]))
+        residual = ca.substitute(
+            residual,
+            ca.vertcat(*[ca.vec(s) for _, s in consts]),
+            ca.vertcat(*[ca.vec(c) for c in const_vals]),
+        )
 
     # Parameters: one scalar per array element, FMI structured names.
     p_scalars, p_info = [], []
@@ -216,7 +229,9 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
         for elem_name, (i, j) in _element_names(name, shp):
             s = ca.SX.sym(elem_name)
             p_scalars.append(s)
-            p_info.append(Scalar(elem_name, _unit(v, i * shp[1] + j), comments.get(name, ""), float(values[i, j])))
+            p_info.append(
+                Scalar(elem_name, _unit(v, i * shp[1] + j), comments.get(name, ""), float(values[i, j]))
+            )
             p_subst_from.append(sx[i, j])
             p_subst_to.append(s)
     if p_subst_from:
@@ -228,8 +243,10 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     unknown_names = [f"der({v.symbol.name()})" for v, _ in states] + [v.symbol.name() for v, _ in algs]
     w = ca.vertcat(*unknown_syms) if unknown_syms else ca.SX(0, 1)
     if residual.numel() != w.numel():
-        raise ModelicaBuildError(f"{src}: {model} is not balanced: {residual.numel()} equations for "
-                                 f"{w.numel()} unknowns ({', '.join(unknown_names)})")
+        raise ModelicaBuildError(
+            f"{src}: {model} is not balanced: {residual.numel()} equations for "
+            f"{w.numel()} unknowns ({', '.join(unknown_names)})"
+        )
     solution = _solve_blocks(ca, residual, w, unknown_names, f"{src}: {model}")
     n_x = len(states)
     xdot = solution[:n_x]
@@ -255,7 +272,11 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     input_info = []
     for v, _ in inputs:
         start = v.start
-        value = 0.0 if start is None or isinstance(start, (ca.MX, ca.SX)) or math.isnan(float(start)) else float(start)
+        value = (
+            0.0
+            if start is None or isinstance(start, (ca.MX, ca.SX)) or math.isnan(float(start))
+            else float(start)
+        )
         input_info.append(Scalar(v.symbol.name(), _unit(v), comments.get(v.symbol.name(), ""), value))
     # Structural dependencies of each output on the inputs (in stepping), and on the inputs and
     # parameters in Initialization Mode (y = g(x0(p), u, p)).
@@ -263,10 +284,23 @@ def compile_modelica(mo_file: str | os.PathLike, model: str) -> OdeModel:
     y0 = g(x0(p), u, p)
     for k, o in enumerate(out_info):
         deps[o.name] = [i.name for j, i in enumerate(input_info) if ca.depends_on(y[k], u[j])]
-        initial_deps[o.name] = ([i.name for j, i in enumerate(input_info) if ca.depends_on(y0[k], u[j])]
-                                + [q.name for j, q in enumerate(p_info) if ca.depends_on(y0[k], p[j])])
-    return OdeModel(model, klass.comment or "", src, state_info, input_info, out_info, p_info,
-                    f, g, x0, deps, initial_deps)
+        initial_deps[o.name] = [i.name for j, i in enumerate(input_info) if ca.depends_on(y0[k], u[j])] + [
+            q.name for j, q in enumerate(p_info) if ca.depends_on(y0[k], p[j])
+        ]
+    return OdeModel(
+        model,
+        klass.comment or "",
+        src,
+        state_info,
+        input_info,
+        out_info,
+        p_info,
+        f,
+        g,
+        x0,
+        deps,
+        initial_deps,
+    )
 
 
 def _unit(var, element: int = 0) -> str | None:
@@ -294,18 +328,23 @@ def _initial_state(ca, m, states, mx_syms, sx_syms, p, p_subst, x, where: str):
                 if start.numel() != 1:  # pymoca 0.12.0 turns start = x0[k] into the whole array x0
                     raise ModelicaBuildError(
                         f"{where}: start of {v.symbol.name()} is not a scalar ({start}); pymoca drops "
-                        "subscripts in start bindings: use an initial equation instead")
+                        "subscripts in start bindings: use an initial equation instead"
+                    )
                 known[k] = to_sx(start)
             else:
-                value = 0.0 if start is None or (isinstance(start, float) and math.isnan(start)) else float(start)
+                value = (
+                    0.0 if start is None or (isinstance(start, float) and math.isnan(start)) else float(start)
+                )
                 known[k] = ca.SX(value)
         else:
             free.append(k)
     init = [to_sx(e) for e in m.initial_equations]
     if len(init) != len(free):
         names = [states[k][0].symbol.name() for k in free]
-        raise ModelicaBuildError(f"{where}: {len(init)} initial equation(s) for {len(free)} state(s) without "
-                                 f"fixed = true ({', '.join(names) or 'none'})")
+        raise ModelicaBuildError(
+            f"{where}: {len(init)} initial equation(s) for {len(free)} state(s) without "
+            f"fixed = true ({', '.join(names) or 'none'})"
+        )
     if free:
         r0 = ca.vertcat(*init)
         if known:
@@ -315,10 +354,16 @@ def _initial_state(ca, m, states, mx_syms, sx_syms, p, p_subst, x, where: str):
         try:  # CasADi refuses free symbols: anything but the free states and the parameters
             ca.Function("init", [xf, p], [r0])
         except RuntimeError:
-            raise ModelicaBuildError(f"{where}: initial equations may involve only states and parameters") from None
-        sol = _solve_blocks(ca, r0, xf, [states[k][0].symbol.name() for k in free], where + " (initial equations)")
+            raise ModelicaBuildError(
+                f"{where}: initial equations may involve only states and parameters"
+            ) from None
+        sol = _solve_blocks(
+            ca, r0, xf, [states[k][0].symbol.name() for k in free], where + " (initial equations)"
+        )
         known.update(zip(free, sol))
-    return ca.Function("x0", [p], [ca.vertcat(*[known[k] for k in range(len(states))]) if states else ca.SX(0, 1)])
+    return ca.Function(
+        "x0", [p], [ca.vertcat(*[known[k] for k in range(len(states))]) if states else ca.SX(0, 1)]
+    )
 
 
 def _solve_blocks(ca, residual, w, names, where: str):
@@ -329,13 +374,15 @@ def _solve_blocks(ca, residual, w, names, where: str):
     jac = ca.jacobian(residual, w)
     sp = jac.sparsity()
     if ca.sprank(sp) < n:
-        raise ModelicaBuildError(f"{where}: the equations are structurally singular in "
-                                 f"{', '.join(names)} (some unknown is not determined)")
+        raise ModelicaBuildError(
+            f"{where}: the equations are structurally singular in "
+            f"{', '.join(names)} (some unknown is not determined)"
+        )
     nb, rowperm, colperm, rowblock, colblock, _, _ = sp.btf()
     solved: dict[int, object] = {}
     for b in range(nb):
-        rows = rowperm[rowblock[b]:rowblock[b + 1]]
-        cols = colperm[colblock[b]:colblock[b + 1]]
+        rows = rowperm[rowblock[b] : rowblock[b + 1]]
+        cols = colperm[colblock[b] : colblock[b + 1]]
         block_names = [names[c] for c in cols]
         rb = ca.vertcat(*[residual[r] for r in rows])
         if solved:
@@ -347,13 +394,17 @@ def _solve_blocks(ca, residual, w, names, where: str):
             raise ModelicaBuildError(f"{where}: internal error: block ordering of {block_names}")
         jb = ca.jacobian(rb, wb)
         if ca.depends_on(jb, wb):
-            raise ModelicaBuildError(f"{where}: the equations for {', '.join(block_names)} are nonlinear "
-                                     "in these unknowns; the builder solves linear systems only "
-                                     "(write them explicitly, e.g. der(v) = ...)")
+            raise ModelicaBuildError(
+                f"{where}: the equations for {', '.join(block_names)} are nonlinear "
+                "in these unknowns; the builder solves linear systems only "
+                "(write them explicitly, e.g. der(v) = ...)"
+            )
         k = len(cols)
         if k > MAX_BLOCK:
-            raise ModelicaBuildError(f"{where}: {k} simultaneous equations in {', '.join(block_names)}; "
-                                     f"at most {MAX_BLOCK} are supported")
+            raise ModelicaBuildError(
+                f"{where}: {k} simultaneous equations in {', '.join(block_names)}; "
+                f"at most {MAX_BLOCK} are supported"
+            )
         b0 = -ca.substitute(rb, wb, ca.SX.zeros(k))  # rb = jb wb − b0
         jb = ca.densify(jb)
         if k == 1:
@@ -376,24 +427,55 @@ def _solve_blocks(ca, residual, w, names, where: str):
 def _op_table(ca) -> dict[int, tuple[int, str]]:
     """CasADi op code -> (arity, Python format with {a}, {b})."""
     binary = {
-        "OP_ADD": "{a} + {b}", "OP_SUB": "{a} - {b}", "OP_MUL": "{a} * {b}", "OP_DIV": "{a} / {b}",
-        "OP_POW": "_pow({a}, {b})", "OP_CONSTPOW": "_pow({a}, {b})", "OP_FMIN": "min({a}, {b})",
-        "OP_FMAX": "max({a}, {b})", "OP_ATAN2": "_m.atan2({a}, {b})", "OP_HYPOT": "_m.hypot({a}, {b})",
-        "OP_FMOD": "_m.fmod({a}, {b})", "OP_COPYSIGN": "_m.copysign({a}, {b})",
-        "OP_LT": "float({a} < {b})", "OP_LE": "float({a} <= {b})", "OP_EQ": "float({a} == {b})",
-        "OP_NE": "float({a} != {b})", "OP_AND": "float({a} != 0.0 and {b} != 0.0)",
-        "OP_OR": "float({a} != 0.0 or {b} != 0.0)", "OP_IF_ELSE_ZERO": "({b} if {a} != 0.0 else 0.0)",
+        "OP_ADD": "{a} + {b}",
+        "OP_SUB": "{a} - {b}",
+        "OP_MUL": "{a} * {b}",
+        "OP_DIV": "{a} / {b}",
+        "OP_POW": "_pow({a}, {b})",
+        "OP_CONSTPOW": "_pow({a}, {b})",
+        "OP_FMIN": "min({a}, {b})",
+        "OP_FMAX": "max({a}, {b})",
+        "OP_ATAN2": "_m.atan2({a}, {b})",
+        "OP_HYPOT": "_m.hypot({a}, {b})",
+        "OP_FMOD": "_m.fmod({a}, {b})",
+        "OP_COPYSIGN": "_m.copysign({a}, {b})",
+        "OP_LT": "float({a} < {b})",
+        "OP_LE": "float({a} <= {b})",
+        "OP_EQ": "float({a} == {b})",
+        "OP_NE": "float({a} != {b})",
+        "OP_AND": "float({a} != 0.0 and {b} != 0.0)",
+        "OP_OR": "float({a} != 0.0 or {b} != 0.0)",
+        "OP_IF_ELSE_ZERO": "({b} if {a} != 0.0 else 0.0)",
     }
     unary = {
-        "OP_NEG": "-{a}", "OP_SQ": "{a} * {a}", "OP_TWICE": "2.0 * {a}", "OP_INV": "1.0 / {a}",
-        "OP_ASSIGN": "{a}", "OP_SQRT": "_m.sqrt({a})", "OP_EXP": "_m.exp({a})", "OP_LOG": "_m.log({a})",
-        "OP_SIN": "_m.sin({a})", "OP_COS": "_m.cos({a})", "OP_TAN": "_m.tan({a})",
-        "OP_ASIN": "_m.asin({a})", "OP_ACOS": "_m.acos({a})", "OP_ATAN": "_m.atan({a})",
-        "OP_SINH": "_m.sinh({a})", "OP_COSH": "_m.cosh({a})", "OP_TANH": "_m.tanh({a})",
-        "OP_ASINH": "_m.asinh({a})", "OP_ACOSH": "_m.acosh({a})", "OP_ATANH": "_m.atanh({a})",
-        "OP_FABS": "abs({a})", "OP_SIGN": "float(({a} > 0.0) - ({a} < 0.0))",
-        "OP_FLOOR": "float(_m.floor({a}))", "OP_CEIL": "float(_m.ceil({a}))", "OP_ERF": "_m.erf({a})",
-        "OP_LOG1P": "_m.log1p({a})", "OP_EXPM1": "_m.expm1({a})", "OP_NOT": "float({a} == 0.0)",
+        "OP_NEG": "-{a}",
+        "OP_SQ": "{a} * {a}",
+        "OP_TWICE": "2.0 * {a}",
+        "OP_INV": "1.0 / {a}",
+        "OP_ASSIGN": "{a}",
+        "OP_SQRT": "_m.sqrt({a})",
+        "OP_EXP": "_m.exp({a})",
+        "OP_LOG": "_m.log({a})",
+        "OP_SIN": "_m.sin({a})",
+        "OP_COS": "_m.cos({a})",
+        "OP_TAN": "_m.tan({a})",
+        "OP_ASIN": "_m.asin({a})",
+        "OP_ACOS": "_m.acos({a})",
+        "OP_ATAN": "_m.atan({a})",
+        "OP_SINH": "_m.sinh({a})",
+        "OP_COSH": "_m.cosh({a})",
+        "OP_TANH": "_m.tanh({a})",
+        "OP_ASINH": "_m.asinh({a})",
+        "OP_ACOSH": "_m.acosh({a})",
+        "OP_ATANH": "_m.atanh({a})",
+        "OP_FABS": "abs({a})",
+        "OP_SIGN": "float(({a} > 0.0) - ({a} < 0.0))",
+        "OP_FLOOR": "float(_m.floor({a}))",
+        "OP_CEIL": "float(_m.ceil({a}))",
+        "OP_ERF": "_m.erf({a})",
+        "OP_LOG1P": "_m.log1p({a})",
+        "OP_EXPM1": "_m.expm1({a})",
+        "OP_NOT": "float({a} == 0.0)",
     }
     table = {}
     for name, fmt in binary.items():
@@ -425,7 +507,9 @@ def python_function(fn, name: str, arg_names: list[str], scalar_args: tuple[str,
         ins, outk = fn.instruction_input(k), fn.instruction_output(k)
         if op == ca.OP_INPUT:
             arg = arg_names[ins[0]]
-            lines.append(f"    w{outk[0]} = {arg}" if arg in scalar_args else f"    w{outk[0]} = {arg}[{ins[1]}]")
+            lines.append(
+                f"    w{outk[0]} = {arg}" if arg in scalar_args else f"    w{outk[0]} = {arg}[{ins[1]}]"
+            )
         elif op == ca.OP_OUTPUT:
             lines.append(f"    {outs[outk[0]]}[{outk[1]}] = w{ins[0]}")
         elif op == ca.OP_CONST:
@@ -472,7 +556,9 @@ def _check_generated(code: str, functions: dict, n_trials: int = 20) -> None:
             args = [[rng.uniform(0.5, 2.0) for _ in range(fn.size1_in(i))] for i in range(fn.n_in())]
             want = [float(v) for v in ca.DM(fn(*[ca.DM(a) for a in args])).full().reshape(-1, order="F")]
             got = env[name](*[a[0] if i in scalars else a for i, a in enumerate(args)])
-            if len(got) != len(want) or any(abs(a - b) > CODEGEN_RTOL * max(1.0, abs(b)) for a, b in zip(got, want)):
+            if len(got) != len(want) or any(
+                abs(a - b) > CODEGEN_RTOL * max(1.0, abs(b)) for a, b in zip(got, want)
+            ):
                 raise ModelicaBuildError(f"generated {name} disagrees with CasADi: {got} vs {want}")
 
 
@@ -528,34 +614,55 @@ def slave_script(ode: OdeModel, identifier: str, solver_step: float = DEFAULT_SO
 
     for var in ode.parameters + ode.inputs + ode.outputs:
         if var.unit is not None and var.unit not in UNITS:
-            raise ModelicaBuildError(f"{ode.source}: {ode.name}: unit {var.unit!r} of {var.name!r} is not one "
-                                     f"the FMUs define ({', '.join(sorted(UNITS))})")
+            raise ModelicaBuildError(
+                f"{ode.source}: {ode.name}: unit {var.unit!r} of {var.name!r} is not one "
+                f"the FMUs define ({', '.join(sorted(UNITS))})"
+            )
     rk4 = rk4_function(ode)
     functions = {"rk4": (rk4, {3}), "outputs": (ode.g, set()), "start": (ode.x0, set())}
-    code = (python_function(rk4, "rk4", ["x", "u", "p", "dt"], ("dt",)) + "\n\n"
-            + python_function(ode.g, "outputs", ["x", "u", "p"]) + "\n\n"
-            + python_function(ode.x0, "start", ["p"]))
+    code = (
+        python_function(rk4, "rk4", ["x", "u", "p", "dt"], ("dt",))
+        + "\n\n"
+        + python_function(ode.g, "outputs", ["x", "u", "p"])
+        + "\n\n"
+        + python_function(ode.x0, "start", ["p"])
+    )
     _check_generated(code, functions)
     stateless = not ode.states
     spec = {
         "states": [s.name for s in ode.states],
         "inputs": [(s.name, s.start, s.unit, s.description) for s in ode.inputs],
-        "outputs": [(s.name, s.unit, s.description, tuple(ode.output_inputs.get(s.name, ())),
-                     tuple(ode.initial_dependencies.get(s.name, ()))) for s in ode.outputs],
+        "outputs": [
+            (
+                s.name,
+                s.unit,
+                s.description,
+                tuple(ode.output_inputs.get(s.name, ())),
+                tuple(ode.initial_dependencies.get(s.name, ())),
+            )
+            for s in ode.outputs
+        ],
         "parameters": [(s.name, s.start, s.unit, s.description) for s in ode.parameters],
         "sampled_feedthrough": stateless,
         "solver_step": solver_step,
     }
-    description = (f"{ode.description} (Modelica model {ode.name}, built by escmrac from "
-                   f"{Path(ode.source).name}; RK4, inputs held over the step)")
+    description = (
+        f"{ode.description} (Modelica model {ode.name}, built by escmrac from "
+        f"{Path(ode.source).name}; RK4, inputs held over the step)"
+    )
     import pprint
 
     return _SCRIPT.format(
         title=f"{identifier}: FMU slave generated from the Modelica model {ode.name}.",
-        version=__version__, source=Path(ode.source).name,
+        version=__version__,
+        source=Path(ode.source).name,
         compiler=", ".join(f"{k} {v}" for k, v in COMPILER.items()),
-        functions=code, spec=pprint.pformat(spec, width=100, sort_dicts=False),
-        cls=re.sub(r"\W", "_", identifier), identifier=identifier, description=description)
+        functions=code,
+        spec=pprint.pformat(spec, width=100, sort_dicts=False),
+        cls=re.sub(r"\W", "_", identifier),
+        identifier=identifier,
+        description=description,
+    )
 
 
 def module_name(identifier: str) -> str:
@@ -563,8 +670,13 @@ def module_name(identifier: str) -> str:
     return "escmrac_modelica_" + re.sub(r"\W", "_", identifier).lower()
 
 
-def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str | os.PathLike,
-                       identifier: str | None = None, solver_step: float = DEFAULT_SOLVER_STEP) -> Path:
+def build_modelica_fmu(
+    mo_file: str | os.PathLike,
+    model: str,
+    output_dir: str | os.PathLike,
+    identifier: str | None = None,
+    solver_step: float = DEFAULT_SOLVER_STEP,
+) -> Path:
     """Compile ``model`` from ``mo_file`` and write ``<identifier>.fmu`` into ``output_dir``.
 
     The FMU bundles the generated slave script, the generic slave and the escmrac base class
@@ -587,34 +699,48 @@ def build_modelica_fmu(mo_file: str | os.PathLike, model: str, output_dir: str |
         sys.path.insert(0, tmp)
         try:
             # the generic slave (escmrac/fmus/slaves/modelica_ode.py) is in every FMU's bundle
-            return fmu_build.build_fmu(name, output_dir, extra_resources={
-                f"modelica/{Path(mo_file).name}": Path(mo_file),
-            })
+            return fmu_build.build_fmu(
+                name,
+                output_dir,
+                extra_resources={
+                    f"modelica/{Path(mo_file).name}": Path(mo_file),
+                },
+            )
         finally:
             sys.path.remove(tmp)
             sys.modules.pop(name, None)
 
 
-def build_modelica_fmus(output_dir: str | os.PathLike, solver_step: float = DEFAULT_SOLVER_STEP) -> dict[str, Path]:
+def build_modelica_fmus(
+    output_dir: str | os.PathLike, solver_step: float = DEFAULT_SOLVER_STEP
+) -> dict[str, Path]:
     """The project's Modelica FMUs (PlantModelica, ContactEnvironmentModelica): {identifier: path}."""
     out = {}
     for model, filename in PROJECT_MODELS:
         identifier = model + FMU_SUFFIX
-        out[identifier] = build_modelica_fmu(MODELICA_DIR / filename, model, output_dir, identifier, solver_step)
+        out[identifier] = build_modelica_fmu(
+            MODELICA_DIR / filename, model, output_dir, identifier, solver_step
+        )
     return out
 
 
 def main(argv: list[str] | None = None) -> int:
     """``python -m escmrac.fmus.modelica_build FILE.mo --model NAME [--output DIR]``: any model."""
-    parser = argparse.ArgumentParser(prog="python -m escmrac.fmus.modelica_build",
-                                     description="Compile a Modelica model into an FMI 2.0 co-simulation FMU "
-                                                 "(pymoca + generated Python, RK4 with inputs held).")
+    parser = argparse.ArgumentParser(
+        prog="python -m escmrac.fmus.modelica_build",
+        description="Compile a Modelica model into an FMI 2.0 co-simulation FMU "
+        "(pymoca + generated Python, RK4 with inputs held).",
+    )
     parser.add_argument("mo_file", type=Path)
     parser.add_argument("--model", required=True, help="model (class) name in the file")
     parser.add_argument("--identifier", help="FMU model identifier (default: MODEL + 'Modelica')")
     parser.add_argument("--output", "-o", type=Path, default=Path("build") / "fmus")
-    parser.add_argument("--solver-step", type=float, default=DEFAULT_SOLVER_STEP,
-                        help=f"default maximum internal RK4 step [s] (default {DEFAULT_SOLVER_STEP})")
+    parser.add_argument(
+        "--solver-step",
+        type=float,
+        default=DEFAULT_SOLVER_STEP,
+        help=f"default maximum internal RK4 step [s] (default {DEFAULT_SOLVER_STEP})",
+    )
     args = parser.parse_args(argv)
     try:
         path = build_modelica_fmu(args.mo_file, args.model, args.output, args.identifier, args.solver_step)

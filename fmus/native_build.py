@@ -54,14 +54,23 @@ PLATFORMS = (
     Platform("aarch64-macos", ".dylib", {3: "aarch64-darwin"}),
 )
 
-CFLAGS = ("-std=c99", "-O2", "-g0", "-ffp-contract=off", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
-          "-Wno-unused-parameter")
+CFLAGS = (
+    "-std=c99",
+    "-O2",
+    "-g0",
+    "-ffp-contract=off",
+    "-fvisibility=hidden",
+    "-Wall",
+    "-Wextra",
+    "-Werror",
+    "-Wno-unused-parameter",
+)
 #: The documented rebuild command per platform (docs/fmus.md), run in the unzipped FMU's folder.
 REBUILD_COMMANDS = {
     "linux": "cc -std=c99 -O2 -ffp-contract=off -shared -fPIC -fvisibility=hidden -o {id}.so sources/*.c -lm",
     "darwin": "cc -std=c99 -O2 -ffp-contract=off -dynamiclib -fvisibility=hidden -o {id}.dylib sources/*.c",
     "windows": "python -m ziglang cc -target x86_64-windows-gnu -std=c99 -O2 -ffp-contract=off -shared "
-               "-o {id}.dll sources/*.c",
+    "-o {id}.dll sources/*.c",
 }
 
 
@@ -104,8 +113,9 @@ def source_files(name: str, fmi_version: int) -> dict[str, bytes]:
 
 @functools.lru_cache(maxsize=None)
 def _identity(compiler: tuple[str, ...]) -> str:
-    out = subprocess.run([*compiler, "version" if compiler[-1] == "ziglang" else "--version"],
-                         capture_output=True, text=True)
+    out = subprocess.run(
+        [*compiler, "version" if compiler[-1] == "ziglang" else "--version"], capture_output=True, text=True
+    )
     return out.stdout.strip().splitlines()[0] if out.stdout.strip() else " ".join(compiler)
 
 
@@ -114,21 +124,37 @@ def _compiler_identity(compiler: list[str]) -> str:
     return _identity(tuple(compiler))
 
 
-def _cached_binary(name: str, platform: Platform | None, compiler: list[str], files: dict[str, bytes],
-                   cache: Path) -> Path:
+def _cached_binary(
+    name: str, platform: Platform | None, compiler: list[str], files: dict[str, bytes], cache: Path
+) -> Path:
     """Where the binary of these sources, target and compiler is (or will be) cached."""
     key = hashlib.sha256()
     for fname in sorted(files):
         key.update(fname.encode() + b"\0" + files[fname] + b"\0")
     target = platform.zig_target if platform else "host-cc"
-    key.update(" ".join([*compiler[-1:], target, *CFLAGS, _compiler_identity(compiler),
-                         *MODELS[name].link_flags(_os_of(platform))]).encode())
+    key.update(
+        " ".join(
+            [
+                *compiler[-1:],
+                target,
+                *CFLAGS,
+                _compiler_identity(compiler),
+                *MODELS[name].link_flags(_os_of(platform)),
+            ]
+        ).encode()
+    )
     extension = platform.extension if platform else ".so"
     return cache / key.hexdigest()[:32] / f"{name}{extension}"
 
 
-def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: list[str],
-             files: dict[str, bytes], cache: Path) -> Path:
+def _compile(
+    name: str,
+    fmi_version: int,
+    platform: Platform | None,
+    compiler: list[str],
+    files: dict[str, bytes],
+    cache: Path,
+) -> Path:
     """Compile one binary (platform None: the system cc for this Linux); returns the cached file."""
     cached = _cached_binary(name, platform, compiler, files, cache)
     if cached.is_file():
@@ -158,8 +184,10 @@ def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: l
         env.setdefault("ZIG_LOCAL_CACHE_DIR", str(_cache_root() / "zig"))
         result = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
         if result.returncode != 0 or not out.is_file():
-            raise NativeBuildError(f"{name} (FMI {fmi_version}, {target}): compilation failed:\n"
-                                   f"{' '.join(cmd)}\n{result.stdout}{result.stderr}")
+            raise NativeBuildError(
+                f"{name} (FMI {fmi_version}, {target}): compilation failed:\n"
+                f"{' '.join(cmd)}\n{result.stdout}{result.stderr}"
+            )
         cached.parent.mkdir(parents=True, exist_ok=True)
         tmp_dest = cached.with_suffix(cached.suffix + f".{os.getpid()}.tmp")
         shutil.copyfile(out, tmp_dest)
@@ -168,7 +196,7 @@ def _compile(name: str, fmi_version: int, platform: Platform | None, compiler: l
 
 
 def _os_of(platform: Platform | None) -> str:
-    """"linux", "windows" or "darwin" (None: the system cc on Linux)."""
+    """ "linux", "windows" or "darwin" (None: the system cc on Linux)."""
     if platform is None or "linux" in platform.zig_target:
         return "linux"
     return "windows" if "windows" in platform.zig_target else "darwin"
@@ -181,18 +209,26 @@ def rebuild_command(name: str, os_name: str) -> str:
 
 def build_description(name: str) -> bytes:
     sources = "\n".join(f'      <SourceFile name="{s}"/>' for s in model_sources(name, 3))
-    return (f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
-            f'  <BuildConfiguration modelIdentifier="{name}">\n'
-            f'    <SourceFileSet language="C99" compilerOptions="-O2 -ffp-contract=off -fvisibility=hidden">\n'
-            f'{sources}\n    </SourceFileSet>\n'
-            f'    <Library name="m" description="libm (Linux; part of libc elsewhere)"/>\n'
-            + "".join(f'    <Library name="{lib}" description="{os_name} only"/>\n'
-                      for os_name, libs in sorted(MODELS[name].libraries.items()) for lib in libs) +
-            '  </BuildConfiguration>\n</fmiBuildDescription>\n').encode()
+    return (
+        f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+        f'  <BuildConfiguration modelIdentifier="{name}">\n'
+        f'    <SourceFileSet language="C99" compilerOptions="-O2 -ffp-contract=off -fvisibility=hidden">\n'
+        f"{sources}\n    </SourceFileSet>\n"
+        f'    <Library name="m" description="libm (Linux; part of libc elsewhere)"/>\n'
+        + "".join(
+            f'    <Library name="{lib}" description="{os_name} only"/>\n'
+            for os_name, libs in sorted(MODELS[name].libraries.items())
+            for lib in libs
+        )
+        + "  </BuildConfiguration>\n</fmiBuildDescription>\n"
+    ).encode()
 
 
 def _readme(name: str) -> bytes:
-    lines = [f"{name}: native escmrac FMU. Rebuild the binary from this FMU alone (in its unzipped folder):", ""]
+    lines = [
+        f"{name}: native escmrac FMU. Rebuild the binary from this FMU alone (in its unzipped folder):",
+        "",
+    ]
     lines += [f"  {os_name}: {rebuild_command(name, os_name)}" for os_name in REBUILD_COMMANDS]
     lines += ["", "and put it under binaries/<platform>/. See docs/fmus.md of escmrac.", ""]
     return "\n".join(lines).encode()
@@ -205,8 +241,9 @@ def _check_generated(names) -> None:
             raise NativeBuildError(f"fmus/native/{rel} is stale: run python -m escmrac.fmus.native_codegen")
 
 
-def build_native_fmus(output_dir: str | os.PathLike, names=None, jobs: int = 2,
-                      cache_dir: str | os.PathLike | None = None) -> dict[tuple[str, int], Path]:
+def build_native_fmus(
+    output_dir: str | os.PathLike, names=None, jobs: int = 2, cache_dir: str | os.PathLike | None = None
+) -> dict[tuple[str, int], Path]:
     """Write ``output_dir/native/fmi2/<Name>.fmu`` and ``output_dir/native/fmi3/<Name>.fmu``.
 
     Returns {(name, FMI version): path}. With zig every platform of :data:`PLATFORMS` is built,
@@ -227,7 +264,9 @@ def build_native_fmus(output_dir: str | os.PathLike, names=None, jobs: int = 2,
         cc = _system_cc()
         if cc is None or not sys.platform.startswith("linux"):
             raise NativeBuildError("no compiler: pip install ziglang (or install cc on Linux)")
-        print("escmrac: ziglang not installed: native FMUs get a Linux binary only (system cc)", file=sys.stderr)
+        print(
+            "escmrac: ziglang not installed: native FMUs get a Linux binary only (system cc)", file=sys.stderr
+        )
         compiler, platforms = [cc], [None]
     jobs_list = []
     for name in names:
@@ -239,9 +278,13 @@ def build_native_fmus(output_dir: str | os.PathLike, names=None, jobs: int = 2,
                 jobs_list.append((name, version, platform, files))
     to_compile = sum(not _cached_binary(n, pf, compiler, f, cache).is_file() for n, _, pf, f in jobs_list)
     if to_compile:  # a cold cache takes minutes (zig builds its C libraries per target first): say so
-        print(f"escmrac: compiling {to_compile} native FMU binaries ({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
-              f"{len(platforms)} platform(s)) into {cache}; the first build takes a few minutes, later "
-              "ones reuse them", file=sys.stderr, flush=True)
+        print(
+            f"escmrac: compiling {to_compile} native FMU binaries ({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
+            f"{len(platforms)} platform(s)) into {cache}; the first build takes a few minutes, later "
+            "ones reuse them",
+            file=sys.stderr,
+            flush=True,
+        )
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
         binaries = list(pool.map(lambda j: _compile(j[0], j[1], j[2], compiler, j[3], cache), jobs_list))
     per_fmu: dict[tuple[str, int], list[tuple[Path, str]]] = {}

@@ -39,8 +39,10 @@ class NativeModel:
 
     slave_module: str
     accept_nonfinite_inputs: bool = False  # e.g. a controller that raises an alarm on NaN
-    extra_sources: tuple[str, ...] = ()    # more .c files (fmus/native/src/ or the model folder), beside model.c
-    extra_headers: tuple[str, ...] = ()    # the headers those need (same places)
+    extra_sources: tuple[
+        str, ...
+    ] = ()  # more .c files (fmus/native/src/ or the model folder), beside model.c
+    extra_headers: tuple[str, ...] = ()  # the headers those need (same places)
     #: libraries to link per OS ("linux", "windows", "darwin"), e.g. {"windows": ("ws2_32",)} for Winsock
     libraries: dict[str, tuple[str, ...]] = field(default_factory=dict)
 
@@ -56,20 +58,29 @@ MODELS: dict[str, NativeModel] = {
     "ContactEnvironment": NativeModel("escmrac.fmus.slaves.escmrac_contact_environment"),
     "UnilateralContactEnvironment": NativeModel("escmrac.fmus.slaves.escmrac_unilateral_contact"),
     # NaN/inf measurements raise alarm bit 4 and hold the last u (controllers/escmrac.py)
-    "EscMracController": NativeModel("escmrac.fmus.slaves.escmrac_controller", accept_nonfinite_inputs=True,
-                                     extra_sources=("escmrac_core.c",), extra_headers=("escmrac_core.h",)),
+    "EscMracController": NativeModel(
+        "escmrac.fmus.slaves.escmrac_controller",
+        accept_nonfinite_inputs=True,
+        extra_sources=("escmrac_core.c",),
+        extra_headers=("escmrac_core.h",),
+    ),
     # a non-finite u commands zero force and faults (fmus/slaves/escmrac_thrusttube_adapter.py)
-    "ThrustTubeAdapter": NativeModel("escmrac.fmus.slaves.escmrac_thrusttube_adapter", accept_nonfinite_inputs=True,
-                                     extra_sources=("hil_sha256.c", "hil_protocol.c", "hil_link.c"),
-                                     extra_headers=("hil_sha256.h", "hil_protocol.h", "hil_link.h"),
-                                     libraries={"windows": ("ws2_32",)}),
+    "ThrustTubeAdapter": NativeModel(
+        "escmrac.fmus.slaves.escmrac_thrusttube_adapter",
+        accept_nonfinite_inputs=True,
+        extra_sources=("hil_sha256.c", "hil_protocol.c", "hil_link.c"),
+        extra_headers=("hil_sha256.h", "hil_protocol.h", "hil_link.h"),
+        libraries={"windows": ("ws2_32",)},
+    ),
 }
 
 #: Shared sources (fmus/native/src/) compiled into every FMU, beside fmi2Functions.c or fmi3Functions.c.
 COMMON_SOURCES = ("cosimulation.c", "zoh.c")
 HEADERS = ("model.h", "zoh.h")
-FMI_HEADERS = {2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
-               3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h")}
+FMI_HEADERS = {
+    2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
+    3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
+}
 STRING_CAPACITY = 4096  # bytes of a String variable in ModelData (a longer set is refused)
 
 _C_TYPE = {"Real": "double", "Integer": "int32_t", "Boolean": "int", "String": "char"}
@@ -105,7 +116,9 @@ def c_fields(variables) -> tuple[list[str], dict[str, str]]:
     for v in variables:
         m = _INDEXED.match(v.name)
         if m:
-            groups.setdefault(m.group(1), []).append((v, tuple(int(g) for g in m.groups()[1:] if g is not None)))
+            groups.setdefault(m.group(1), []).append(
+                (v, tuple(int(g) for g in m.groups()[1:] if g is not None))
+            )
     arrays: dict[str, tuple[str, int]] = {}  # base -> (dims, lowest index)
     scalars = {_sanitize(v.name) for v in variables if not _INDEXED.match(v.name)}
     for base, members in groups.items():
@@ -138,7 +151,9 @@ def c_fields(variables) -> tuple[list[str], dict[str, str]]:
             access[v.name] = base + "".join(f"[{int(g) - lo}]" for g in m.groups()[1:] if g is not None)
             continue
         member = _sanitize(v.name)
-        decls.append(f"char {member}[STRING_CAPACITY];" if v.type == "String" else f"{_C_TYPE[v.type]} {member};")
+        decls.append(
+            f"char {member}[STRING_CAPACITY];" if v.type == "String" else f"{_C_TYPE[v.type]} {member};"
+        )
         access[v.name] = member
     return decls, access
 
@@ -184,13 +199,18 @@ def config_h(name: str) -> str:
     lines += [f"    vr_{_sanitize(v.name)} = {v.value_reference}," for v in variables]
     lines += ["} ValueReference;", "", "typedef struct {"]
     lines += [f"    {d}" for d in decls]
-    lines += ["} ModelData;", "",
-              "/* X(value reference, name, causality, ModelData member, start value), one macro per type. */",
-              "#define MODEL_VARIABLES(REAL, INTEGER, BOOLEAN, STRING) \\"]
+    lines += [
+        "} ModelData;",
+        "",
+        "/* X(value reference, name, causality, ModelData member, start value), one macro per type. */",
+        "#define MODEL_VARIABLES(REAL, INTEGER, BOOLEAN, STRING) \\",
+    ]
     macro = {"Real": "REAL", "Integer": "INTEGER", "Boolean": "BOOLEAN", "String": "STRING"}
     for v in variables:
-        lines.append(f'    {macro[v.type]}({v.value_reference}, "{v.name}", CAUSALITY_{v.causality.upper()}, '
-                     f"{access[v.name]}, {_c_literal(v.type, v.start)}) \\")
+        lines.append(
+            f'    {macro[v.type]}({v.value_reference}, "{v.name}", CAUSALITY_{v.causality.upper()}, '
+            f"{access[v.name]}, {_c_literal(v.type, v.start)}) \\"
+        )
     lines += ["", "#endif", ""]
     return "\n".join(lines)
 
@@ -224,24 +244,42 @@ def fmi3_xml(name: str) -> bytes:
 
     slave = slave_instance(name)
     variables = slave.variables
-    root = Element("fmiModelDescription", {
-        "fmiVersion": "3.0", "modelName": name, "instantiationToken": _guid(slave),
-        "description": slave.description, "author": slave.author, "version": slave.version,
-        "license": slave.license, "generationTool": f"escmrac {__version__} (native C)",
-        "variableNamingConvention": "structured",
-    })
-    SubElement(root, "CoSimulation", {
-        "modelIdentifier": name, "needsExecutionTool": "false",
-        "canBeInstantiatedOnlyOncePerProcess": "false",
-        # as the Python twin (the HIL adapter: a device cannot be rolled back)
-        "canGetAndSetFMUState": slave.to_xml().find("CoSimulation").get("canGetAndSetFMUstate"),
-        "canSerializeFMUState": slave.to_xml().find("CoSimulation").get("canSerializeFMUstate"), "providesDirectionalDerivatives": "false",
-        "providesAdjointDerivatives": "false", "providesPerElementDependencies": "false",
-        "canHandleVariableCommunicationStepSize": "false", "maxOutputDerivativeOrder": "0",
-        "providesIntermediateUpdate": "false", "mightReturnEarlyFromDoStep": "false",
-        "canReturnEarlyAfterIntermediateUpdate": "false", "hasEventMode": "false",
-        "providesEvaluateDiscreteStates": "false",
-    })
+    root = Element(
+        "fmiModelDescription",
+        {
+            "fmiVersion": "3.0",
+            "modelName": name,
+            "instantiationToken": _guid(slave),
+            "description": slave.description,
+            "author": slave.author,
+            "version": slave.version,
+            "license": slave.license,
+            "generationTool": f"escmrac {__version__} (native C)",
+            "variableNamingConvention": "structured",
+        },
+    )
+    SubElement(
+        root,
+        "CoSimulation",
+        {
+            "modelIdentifier": name,
+            "needsExecutionTool": "false",
+            "canBeInstantiatedOnlyOncePerProcess": "false",
+            # as the Python twin (the HIL adapter: a device cannot be rolled back)
+            "canGetAndSetFMUState": slave.to_xml().find("CoSimulation").get("canGetAndSetFMUstate"),
+            "canSerializeFMUState": slave.to_xml().find("CoSimulation").get("canSerializeFMUstate"),
+            "providesDirectionalDerivatives": "false",
+            "providesAdjointDerivatives": "false",
+            "providesPerElementDependencies": "false",
+            "canHandleVariableCommunicationStepSize": "false",
+            "maxOutputDerivativeOrder": "0",
+            "providesIntermediateUpdate": "false",
+            "mightReturnEarlyFromDoStep": "false",
+            "canReturnEarlyAfterIntermediateUpdate": "false",
+            "hasEventMode": "false",
+            "providesEvaluateDiscreteStates": "false",
+        },
+    )
     used = sorted({v.unit for v in variables if v.unit is not None} | {"s"})
     units = SubElement(root, "UnitDefinitions")
     for unit_name in used:
@@ -251,12 +289,24 @@ def fmi3_xml(name: str) -> bytes:
     cats = SubElement(root, "LogCategories")
     for cat, text in slave.log_categories.items():
         SubElement(cats, "Category", {"name": cat, "description": text.replace("fmi2", "fmi3")})
-    SubElement(root, "DefaultExperiment", {"startTime": "0.0", "stopTime": repr(float(slave.default_stop)),
-                                           "stepSize": repr(float(slave.default_step))})
+    SubElement(
+        root,
+        "DefaultExperiment",
+        {
+            "startTime": "0.0",
+            "stopTime": repr(float(slave.default_stop)),
+            "stepSize": repr(float(slave.default_step)),
+        },
+    )
     mv = SubElement(root, "ModelVariables")
     for v in variables:
-        attrib = {"name": v.name, "valueReference": str(v.value_reference), "description": v.description,
-                  "causality": v.causality, "variability": v.variability}
+        attrib = {
+            "name": v.name,
+            "valueReference": str(v.value_reference),
+            "description": v.description,
+            "causality": v.causality,
+            "variability": v.variability,
+        }
         if v.causality == "parameter":
             attrib["initial"] = "exact"
         elif v.causality == "output":
@@ -268,19 +318,34 @@ def fmi3_xml(name: str) -> bytes:
         node = SubElement(mv, _FMI3_TYPE[v.type], attrib)
         if v.causality != "output" and v.type == "String":
             SubElement(node, "Start", {"value": str(v.start)})
-    SubElement(mv, "Float64", {"name": "time", "valueReference": str(len(variables)),
-                               "causality": "independent", "variability": "continuous", "unit": "s",
-                               "description": "simulation time"})
+    SubElement(
+        mv,
+        "Float64",
+        {
+            "name": "time",
+            "valueReference": str(len(variables)),
+            "causality": "independent",
+            "variability": "continuous",
+            "unit": "s",
+            "description": "simulation time",
+        },
+    )
     structure = SubElement(root, "ModelStructure")
     by_name = {v.name: v for v in variables}
     outputs = [v for v in variables if v.causality == "output"]
     for v in outputs:
-        SubElement(structure, "Output", {"valueReference": str(v.value_reference),
-                                         "dependencies": _vrs(v.feedthrough, by_name)})
+        SubElement(
+            structure,
+            "Output",
+            {"valueReference": str(v.value_reference), "dependencies": _vrs(v.feedthrough, by_name)},
+        )
     for v in outputs:
         deps = v.feedthrough if v.initial_dependencies is None else v.initial_dependencies
-        SubElement(structure, "InitialUnknown", {"valueReference": str(v.value_reference),
-                                                 "dependencies": _vrs(deps, by_name)})
+        SubElement(
+            structure,
+            "InitialUnknown",
+            {"valueReference": str(v.value_reference), "dependencies": _vrs(deps, by_name)},
+        )
     return _tostring(root)
 
 
@@ -291,7 +356,7 @@ def _vrs(names, by_name) -> str:
 def generated_files(names=None) -> dict[str, bytes]:
     """{path relative to fmus/native/: content} of every generated file."""
     out = {}
-    for name in (MODELS if names is None else names):
+    for name in MODELS if names is None else names:
         out[f"{name}/config.h"] = config_h(name).encode()
         out[f"{name}/FMI2.xml"] = fmi2_xml(name)
         out[f"{name}/FMI3.xml"] = fmi3_xml(name)

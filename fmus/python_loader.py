@@ -45,8 +45,10 @@ def _compiler() -> list[str]:
     if importlib.util.find_spec("ziglang") is not None:
         # glibc 2.17: the oldest the zig toolchain targets, so the FMU loads on old systems too
         return [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-linux-gnu.2.17"]
-    raise RuntimeError("escmrac build needs a C compiler for the FMUs' loader (python_loader.c): "
-                       "install cc/gcc/clang, or `pip install ziglang`")
+    raise RuntimeError(
+        "escmrac build needs a C compiler for the FMUs' loader (python_loader.c): "
+        "install cc/gcc/clang, or `pip install ziglang`"
+    )
 
 
 @functools.lru_cache(maxsize=None)
@@ -61,10 +63,25 @@ def loader_binary(libpython: str | None = None, python: str | None = None) -> by
         folder = Path(tmp)
         (folder / "config.h").write_text(
             f"#define ESCMRAC_RECORDED_LIBPYTHON {_c_string(libpython)}\n"
-            f"#define ESCMRAC_RECORDED_PYTHON {_c_string(python)}\n", encoding="utf-8")
+            f"#define ESCMRAC_RECORDED_PYTHON {_c_string(python)}\n",
+            encoding="utf-8",
+        )
         out = folder / "loader.so"
-        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Werror",
-               f"-I{folder}", "-o", str(out), str(SOURCE), "-ldl", "-lpthread"]
+        cmd = [
+            *_compiler(),
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-fvisibility=hidden",
+            "-Wall",
+            "-Werror",
+            f"-I{folder}",
+            "-o",
+            str(out),
+            str(SOURCE),
+            "-ldl",
+            "-lpthread",
+        ]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"{SOURCE}: compiling the FMU loader failed:\n{proc.stderr.strip()}")

@@ -27,8 +27,10 @@ class SetReport:
     inertias: tuple[float, float]
 
     def lines(self) -> list[str]:
-        head = (f"parameter set {self.parameter_set!r} ({'MIMO' if self.mimo else 'SISO'}; B_e with a2 = "
-                f"{self.inertias[0]:g}, a7 = {self.inertias[1]:g}; w2 = 1, P2 = I):")
+        head = (
+            f"parameter set {self.parameter_set!r} ({'MIMO' if self.mimo else 'SISO'}; B_e with a2 = "
+            f"{self.inertias[0]:g}, a7 = {self.inertias[1]:g}; w2 = 1, P2 = I):"
+        )
         return [head, *("  " + line for line in self.check.lines())]
 
 
@@ -51,7 +53,9 @@ def set_report(parameter_set: str, parameters: dict) -> SetReport:
     esc = ctrl.esc
     a0 = np.asarray(settings.a_hat_start, float)
     inertias = tuple(float(a0[j]) if a0[j] > 0 else 1.0 for j in (2, 7))
-    check = condition_28(ctrl.beta, ctrl.q, esc.omega, esc.c, esc.g, esc.d, esc.phi, *inertias, theta=esc.theta)
+    check = condition_28(
+        ctrl.beta, ctrl.q, esc.omega, esc.c, esc.g, esc.d, esc.phi, *inertias, theta=esc.theta
+    )
     return SetReport(parameter_set, ctrl.mimo, check, inertias)
 
 
@@ -74,7 +78,9 @@ def summary_line(reports: list[SetReport]) -> str:
     ok = [r.parameter_set for r in reports if r.check.satisfied()]
     line = f"condition (28) satisfied by: {', '.join(ok) if ok else 'none'} (of {len(reports)} set(s))"
     if len(ok) < len(reports):  # what a reader of the check needs next
-        line += ("\n(28) is a condition of the paper's analysis (Sec. III-B-3), checked here as the set gives it; "
-                 "whether a set tracks is what `escmrac run` measures (the README's results are of sets that "
-                 "do not meet it: their d_j = 0 makes its right side zero, docs/choices.md)")
+        line += (
+            "\n(28) is a condition of the paper's analysis (Sec. III-B-3), checked here as the set gives it; "
+            "whether a set tracks is what `escmrac run` measures (the README's results are of sets that "
+            "do not meet it: their d_j = 0 makes its right side zero, docs/choices.md)"
+        )
     return line

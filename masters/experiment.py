@@ -32,14 +32,19 @@ def run(mimo: bool, g=None, stop_time: float = STOP_TIME, seed: int = 0) -> dict
     """One pure device-simulation run (1 ms) of the experiment."""
     from ..fmus.hil.emulator import simulate_device_loop
 
-    return simulate_device_loop(settings(mimo, g), stop_time, 1e-3, seed=seed, a_star=presets.A_STAR_EXPERIMENT)
+    return simulate_device_loop(
+        settings(mimo, g), stop_time, 1e-3, seed=seed, a_star=presets.A_STAR_EXPERIMENT
+    )
 
 
 def scores(out: dict, late: float = LATE) -> dict:
     """Peak |e_i| and late RMS e_i per direction [m] of one run (e = measured − reference position)."""
     e = out["state"][:, [0, 2]] - out["ref_state"][:, [0, 2]]
     sel = out["time"] >= out["time"][-1] - late
-    return {"peak": np.max(np.abs(e), axis=0).tolist(), "late_rms": np.sqrt(np.mean(e[sel] ** 2, axis=0)).tolist()}
+    return {
+        "peak": np.max(np.abs(e), axis=0).tolist(),
+        "late_rms": np.sqrt(np.mean(e[sel] ** 2, axis=0)).tolist(),
+    }
 
 
 def _row(mimo: bool, g1: float, g2: float) -> dict:

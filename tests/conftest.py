@@ -21,8 +21,11 @@ QUICK_DESELECTED = pytest.StashKey[int]()
 
 
 def pytest_addoption(parser):
-    parser.addoption("--full", action="store_true",
-                     help="the whole suite: also the tests marked slow (CI and the README's test command run it)")
+    parser.addoption(
+        "--full",
+        action="store_true",
+        help="the whole suite: also the tests marked slow (CI and the README's test command run it)",
+    )
 
 
 def _quick_tier(config) -> bool:
@@ -36,8 +39,10 @@ def _names(arg: str, nodeid: str) -> bool:
 
 def pytest_terminal_summary(terminalreporter, config):
     if config.stash.get(QUICK_DESELECTED, 0):
-        terminalreporter.write_line(f"quick tier: {config.stash[QUICK_DESELECTED]} tests marked slow were deselected; "
-                                    "--full runs the whole suite (CI does)")
+        terminalreporter.write_line(
+            f"quick tier: {config.stash[QUICK_DESELECTED]} tests marked slow were deselected; "
+            "--full runs the whole suite (CI does)"
+        )
 
 
 def _mark_further_cases_slow(items) -> None:
@@ -56,8 +61,12 @@ def pytest_collection_modifyitems(config, items):
     _mark_further_cases_slow(items)
     if _quick_tier(config):
         named = [arg.replace("\\", "/") for arg in config.args if "::" in arg]
-        slow = [item for item in items if item.get_closest_marker("slow") is not None
-                and not any(_names(arg, item.nodeid) for arg in named)]
+        slow = [
+            item
+            for item in items
+            if item.get_closest_marker("slow") is not None
+            and not any(_names(arg, item.nodeid) for arg in named)
+        ]
         config.stash[QUICK_DESELECTED] = len(slow)
         if slow:
             config.hook.pytest_deselected(items=slow)
@@ -84,8 +93,9 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
         return {**build_fmus(out), **build_variant_fmus(out)}
 
     # the variants' modules are in fmus/ (in the key); their list is the recipe
-    return cached_build(f"conftest built_fmus: build_fmus + variants {VARIANT_FMUS!r}", build,
-                        tmp_path_factory.mktemp("fmus"))
+    return cached_build(
+        f"conftest built_fmus: build_fmus + variants {VARIANT_FMUS!r}", build, tmp_path_factory.mktemp("fmus")
+    )
 
 
 @pytest.fixture(scope="session")
@@ -121,8 +131,11 @@ def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
     from escmrac.fmus import modelica_build as mb
     from fmu_build_cache import cached_build
 
-    return cached_build("conftest modelica_fmus: build_modelica_fmus", mb.build_modelica_fmus,
-                        tmp_path_factory.mktemp("modelica_fmus"))
+    return cached_build(
+        "conftest modelica_fmus: build_modelica_fmus",
+        mb.build_modelica_fmus,
+        tmp_path_factory.mktemp("modelica_fmus"),
+    )
 
 
 def copy_fmus(paths, folder: Path) -> dict[str, Path]:
@@ -218,8 +231,20 @@ def _fresh_venv(env_dir: Path, *packages: str) -> Path:
 
     venv.EnvBuilder(with_pip=True, clear=True).create(env_dir)
     python = env_dir / "bin" / "python"
-    pip = subprocess.run([str(python), "-m", "pip", "install", "--quiet", "--disable-pip-version-check",
-                          *map(_pinned, packages)], capture_output=True, text=True, timeout=900)
+    pip = subprocess.run(
+        [
+            str(python),
+            "-m",
+            "pip",
+            "install",
+            "--quiet",
+            "--disable-pip-version-check",
+            *map(_pinned, packages),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert pip.returncode == 0, pip.stderr[-3000:]
     return python
 
@@ -290,8 +315,12 @@ def gauss_seidel_run(built_ssp):
 
     @functools.cache
     def run(parameter_set: str):
-        return run_ssp(built_ssp, parameter_set, stop_time=20.0,
-                       record=["Plant.x1", "Plant.x2", "EscMracController.u1", "EscMracController.J"])
+        return run_ssp(
+            built_ssp,
+            parameter_set,
+            stop_time=20.0,
+            record=["Plant.x1", "Plant.x2", "EscMracController.u1", "EscMracController.J"],
+        )
 
     return run
 

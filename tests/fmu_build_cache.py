@@ -93,8 +93,11 @@ def _prune(root: Path) -> None:
     for left in root.glob(".building-*"):  # of a process that died building
         if time.time() - left.stat().st_mtime > IDLE_S:
             shutil.rmtree(left, ignore_errors=True)
-    entries = sorted((p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
-                     key=lambda p: p.stat().st_mtime, reverse=True)
+    entries = sorted(
+        (p for p in root.iterdir() if p.is_dir() and not p.name.startswith(".")),
+        key=lambda p: p.stat().st_mtime,
+        reverse=True,
+    )
     for old in entries[KEEP:]:
         if time.time() - old.stat().st_mtime > IDLE_S:
             shutil.rmtree(old, ignore_errors=True)

@@ -8,8 +8,13 @@ import shutil
 import tempfile
 
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 OK, WARNING, DISCARD, ERROR, FATAL = range(5)
 
@@ -32,8 +37,12 @@ class RawFmu:
         self._callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self._callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         addLoggerProxy(ctypes.byref(self._callbacks))
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.slave.instantiate(loggingOn=True, callbacks=self._callbacks)
         self.c = self.slave.component
 
@@ -44,8 +53,14 @@ class RawFmu:
 
     # raw calls: each returns the fmi2Status
     def setup(self, t0=0.0):
-        return self.fn("fmi2SetupExperiment", ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int,
-                       ctypes.c_double)(0, 0.0, t0, 0, 0.0)
+        return self.fn(
+            "fmi2SetupExperiment",
+            ctypes.c_int,
+            ctypes.c_double,
+            ctypes.c_double,
+            ctypes.c_int,
+            ctypes.c_double,
+        )(0, 0.0, t0, 0, 0.0)
 
     def enter(self):
         return self.fn("fmi2EnterInitializationMode")()

@@ -70,8 +70,10 @@ def libcosim(paths):
         ex.add_observer(observer)
         assert ex.step(STEPS)
         plant = ex.slave_index_from_instance_name("Plant")
-        vrs = {(v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
-               for v in ex.slave_variables(plant)}
+        vrs = {
+            (v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
+            for v in ex.slave_variables(plant)
+        }
         out.append(_plain(observer.last_real_values(plant, [vrs["x1"], vrs["x2"], vrs["v1"], vrs["v2"]])))
         del ex  # ends the execution: libcosim unloads the FMUs and deletes their folders
     return out
@@ -95,8 +97,12 @@ def _slave(path):
 
     md = read_model_description(path)
     folder = extract(path)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=folder, modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName="state")
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=folder,
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName="state",
+    )
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output" and v.type == "Real"]
     slave.instantiate()
     slave.setupExperiment(startTime=0.0)
@@ -148,13 +154,17 @@ def main(argv):
     command, args = argv[0], argv[1:]
     if os.environ.get("IMPOSTOR"):
         import escmrac  # noqa: F401  (an unrelated package of that name)
-    results = {"fmus": simulate_fmus, "ssp": simulate_ssps, "libcosim": libcosim, "ecos": ecos,
-               "state-save": state_save, "state-load": state_load}[command](*([args] if command in (
-                   "fmus", "ssp", "libcosim", "ecos") else args))
+    results = {
+        "fmus": simulate_fmus,
+        "ssp": simulate_ssps,
+        "libcosim": libcosim,
+        "ecos": ecos,
+        "state-save": state_save,
+        "state-load": state_load,
+    }[command](*([args] if command in ("fmus", "ssp", "libcosim", "ecos") else args))
     bundles = sorted(n for n in sys.modules if re.fullmatch(r"escmrac_[0-9a-f]{12}", n))
     escmrac = sys.modules.get("escmrac")
-    print(json.dumps({"results": results, "bundles": bundles,
-                      "escmrac": getattr(escmrac, "__file__", None)}))
+    print(json.dumps({"results": results, "bundles": bundles, "escmrac": getattr(escmrac, "__file__", None)}))
 
 
 if __name__ == "__main__":

@@ -35,8 +35,21 @@ def compile_shared(sources, out: Path, include=(SRC,)) -> Path:
     cc = c_compiler()
     if cc is None:
         raise RuntimeError("no C compiler: install one (cc) or the ziglang package")
-    cmd = [*cc, "-std=c99", "-O2", "-ffp-contract=off", "-fPIC", "-shared", "-Wall", "-Werror",
-           *(f"-I{d}" for d in include), "-o", str(out), *map(str, sources), "-lm"]
+    cmd = [
+        *cc,
+        "-std=c99",
+        "-O2",
+        "-ffp-contract=off",
+        "-fPIC",
+        "-shared",
+        "-Wall",
+        "-Werror",
+        *(f"-I{d}" for d in include),
+        "-o",
+        str(out),
+        *map(str, sources),
+        "-lm",
+    ]
     done = subprocess.run(cmd, capture_output=True, text=True)
     if done.returncode:
         raise RuntimeError(f"{' '.join(cmd)} failed:\n{done.stderr}")
@@ -44,16 +57,36 @@ def compile_shared(sources, out: Path, include=(SRC,)) -> Path:
 
 
 class Settings(ctypes.Structure):
-    _fields_ = [("h", ctypes.c_double), ("mimo", ctypes.c_int), ("adapt", ctypes.c_int),
-                ("auto_phi", ctypes.c_int), ("distinct_loops", ctypes.c_int), ("omega", D10), ("c", D10), ("g", D10), ("d", D10),
-                ("phi", D10), ("a_hat_start", D10), ("beta", ctypes.c_double * 8), ("q", ctypes.c_double * 4),
-                ("u_max", ctypes.c_double), ("j_max", ctypes.c_double), ("a_hat_max", ctypes.c_double),
-                ("pd_kp", ctypes.c_double * 2), ("pd_kd", ctypes.c_double * 2)]
+    _fields_ = [
+        ("h", ctypes.c_double),
+        ("mimo", ctypes.c_int),
+        ("adapt", ctypes.c_int),
+        ("auto_phi", ctypes.c_int),
+        ("distinct_loops", ctypes.c_int),
+        ("omega", D10),
+        ("c", D10),
+        ("g", D10),
+        ("d", D10),
+        ("phi", D10),
+        ("a_hat_start", D10),
+        ("beta", ctypes.c_double * 8),
+        ("q", ctypes.c_double * 4),
+        ("u_max", ctypes.c_double),
+        ("j_max", ctypes.c_double),
+        ("a_hat_max", ctypes.c_double),
+        ("pd_kp", ctypes.c_double * 2),
+        ("pd_kd", ctypes.c_double * 2),
+    ]
 
 
 class Output(ctypes.Structure):
-    _fields_ = [("u", ctypes.c_double * 2), ("cost", ctypes.c_double), ("a_hat", D10),
-                ("e", ctypes.c_double * 4), ("alarm", ctypes.c_int)]
+    _fields_ = [
+        ("u", ctypes.c_double * 2),
+        ("cost", ctypes.c_double),
+        ("a_hat", D10),
+        ("e", ctypes.c_double * 4),
+        ("alarm", ctypes.c_int),
+    ]
 
 
 class Core:
@@ -62,7 +95,12 @@ class Core:
     def __init__(self, lib, settings: EscMracSettings):
         self.lib = lib
         s = Settings()
-        s.h, s.mimo, s.adapt, s.auto_phi = settings.h, int(settings.mimo), int(settings.adapt), int(settings.phi is None)
+        s.h, s.mimo, s.adapt, s.auto_phi = (
+            settings.h,
+            int(settings.mimo),
+            int(settings.adapt),
+            int(settings.phi is None),
+        )
         s.distinct_loops = int(settings.distinct_loops)
         for name in ("omega", "c", "g", "d", "a_hat_start", "beta", "q", "pd_kp", "pd_kd"):
             getattr(s, name)[:] = [float(v) for v in np.asarray(getattr(settings, name), float)]
@@ -76,8 +114,13 @@ class Core:
         self.out = Output()
 
     def _call(self, fn, state, ref_state, ref_acc):
-        fn(self.buf, (ctypes.c_double * 4)(*state), (ctypes.c_double * 4)(*ref_state),
-           (ctypes.c_double * 2)(*ref_acc), ctypes.byref(self.out))
+        fn(
+            self.buf,
+            (ctypes.c_double * 4)(*state),
+            (ctypes.c_double * 4)(*ref_state),
+            (ctypes.c_double * 2)(*ref_acc),
+            ctypes.byref(self.out),
+        )
         o = self.out
         return np.array(o.u[:]), o.cost, np.array(o.a_hat[:]), int(o.alarm), np.array(o.e[:])
 
@@ -141,33 +184,67 @@ def settings_from_parameters(values: dict, h: float = 1e-3) -> EscMracSettings:
 
 # -- the HIL protocol and link (fmus/native/src/hil_protocol.c, hil_link.c) ---------------------
 
+
 class HilCommand(ctypes.Structure):
-    _fields_ = [("session", ctypes.c_uint32), ("seq", ctypes.c_uint32), ("t", ctypes.c_double),
-                ("u1", ctypes.c_double), ("u2", ctypes.c_double), ("flags", ctypes.c_uint32)]
+    _fields_ = [
+        ("session", ctypes.c_uint32),
+        ("seq", ctypes.c_uint32),
+        ("t", ctypes.c_double),
+        ("u1", ctypes.c_double),
+        ("u2", ctypes.c_double),
+        ("flags", ctypes.c_uint32),
+    ]
 
 
 class HilState(ctypes.Structure):
-    _fields_ = [("session", ctypes.c_uint32), ("seq", ctypes.c_uint32),
-                *[(n, ctypes.c_double) for n in ("device_time", "x1", "v1", "x2", "v2", "f1", "f2")],
-                ("status", ctypes.c_uint32), ("rejected", ctypes.c_uint32)]
+    _fields_ = [
+        ("session", ctypes.c_uint32),
+        ("seq", ctypes.c_uint32),
+        *[(n, ctypes.c_double) for n in ("device_time", "x1", "v1", "x2", "v2", "f1", "f2")],
+        ("status", ctypes.c_uint32),
+        ("rejected", ctypes.c_uint32),
+    ]
 
 
-REASONS = ("truncated", "bad_magic", "bad_version", "bad_length", "bad_checksum", "bad_type", "non_finite",
-           "bad_mac", "session", "duplicate", "out_of_order", "stale")
+REASONS = (
+    "truncated",
+    "bad_magic",
+    "bad_version",
+    "bad_length",
+    "bad_checksum",
+    "bad_type",
+    "non_finite",
+    "bad_mac",
+    "session",
+    "duplicate",
+    "out_of_order",
+    "stale",
+)
 
 
 class HilCounters(ctypes.Structure):
-    _fields_ = [("accepted", ctypes.c_ulong), ("retries", ctypes.c_ulong), ("gaps", ctypes.c_ulong),
-                ("rejected", ctypes.c_ulong * len(REASONS))]
+    _fields_ = [
+        ("accepted", ctypes.c_ulong),
+        ("retries", ctypes.c_ulong),
+        ("gaps", ctypes.c_ulong),
+        ("rejected", ctypes.c_ulong * len(REASONS)),
+    ]
 
 
 def load_hil(tmp_dir: Path):
     shim = tmp_dir / "hil_shim.c"
-    shim.write_text('#include "hil_link.h"\nsize_t hil_link_size(void) { return sizeof(HilLink); }\n'
-                    'const HilCounters *hil_link_counters(const HilLink *l) { return &l->counters; }\n'
-                    'double hil_link_rtt(const HilLink *l) { return l->last_rtt; }\n')
-    lib = ctypes.CDLL(str(compile_shared([SRC / "hil_sha256.c", SRC / "hil_protocol.c", SRC / "hil_link.c", shim],
-                                         tmp_dir / "hil.so")))
+    shim.write_text(
+        '#include "hil_link.h"\nsize_t hil_link_size(void) { return sizeof(HilLink); }\n'
+        "const HilCounters *hil_link_counters(const HilLink *l) { return &l->counters; }\n"
+        "double hil_link_rtt(const HilLink *l) { return l->last_rtt; }\n"
+    )
+    lib = ctypes.CDLL(
+        str(
+            compile_shared(
+                [SRC / "hil_sha256.c", SRC / "hil_protocol.c", SRC / "hil_link.c", shim], tmp_dir / "hil.so"
+            )
+        )
+    )
     lib.hil_link_size.restype = ctypes.c_size_t
     lib.hil_crc32.restype = ctypes.c_uint32
     lib.hil_link_send.restype = ctypes.c_uint32
@@ -176,24 +253,63 @@ def load_hil(tmp_dir: Path):
     lib.hil_link_rtt.restype = ctypes.c_double
     for name in ("hil_link_exchange", "hil_link_open"):
         getattr(lib, name).restype = ctypes.c_int
-    lib.hil_link_exchange.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                      ctypes.c_uint32, ctypes.c_int, ctypes.c_void_p, ctypes.c_char_p,
-                                      ctypes.c_size_t]
-    lib.hil_link_open.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_int, ctypes.c_int, ctypes.c_double,
-                                  ctypes.c_double, ctypes.c_uint32, ctypes.c_char_p, ctypes.c_size_t]
-    lib.hil_link_send.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_double,
-                                  ctypes.c_uint32]
+    lib.hil_link_exchange.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_uint32,
+        ctypes.c_int,
+        ctypes.c_void_p,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
+    lib.hil_link_open.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_char_p,
+        ctypes.c_int,
+        ctypes.c_int,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_uint32,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
+    lib.hil_link_send.argtypes = [
+        ctypes.c_void_p,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_double,
+        ctypes.c_uint32,
+    ]
     lib.hil_link_set_key.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t]
-    lib.hil_hmac_sha256.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_char_p, ctypes.c_size_t,
-                                    ctypes.c_void_p]
+    lib.hil_hmac_sha256.argtypes = [
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+        ctypes.c_void_p,
+    ]
     lib.hil_sha256.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_void_p]
     lib.hil_pack_command_key.restype = lib.hil_pack_state_key.restype = ctypes.c_size_t
     lib.hil_pack_command_key.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t, ctypes.c_void_p]
     lib.hil_pack_state_key.argtypes = [ctypes.c_void_p, ctypes.c_char_p, ctypes.c_size_t, ctypes.c_void_p]
-    lib.hil_parse_key.argtypes = [ctypes.c_char_p, ctypes.c_size_t, ctypes.c_int, ctypes.c_char_p, ctypes.c_size_t,
-                                  ctypes.c_void_p, ctypes.c_void_p]
-    lib.hil_load_key.argtypes = [ctypes.c_char_p, ctypes.c_void_p, ctypes.POINTER(ctypes.c_size_t), ctypes.c_char_p,
-                                 ctypes.c_size_t]
+    lib.hil_parse_key.argtypes = [
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+        ctypes.c_int,
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+        ctypes.c_void_p,
+        ctypes.c_void_p,
+    ]
+    lib.hil_load_key.argtypes = [
+        ctypes.c_char_p,
+        ctypes.c_void_p,
+        ctypes.POINTER(ctypes.c_size_t),
+        ctypes.c_char_p,
+        ctypes.c_size_t,
+    ]
     return lib
 
 
@@ -207,7 +323,7 @@ def c_load_key(lib, path) -> bytes:
     key, n, msg = (ctypes.c_ubyte * 4096)(), ctypes.c_size_t(), ctypes.create_string_buffer(512)
     if lib.hil_load_key(str(path).encode(), key, ctypes.byref(n), msg, 512):
         raise ValueError(msg.value.decode())
-    return bytes(key[:n.value])
+    return bytes(key[: n.value])
 
 
 class LinkLost(RuntimeError):
@@ -217,20 +333,32 @@ class LinkLost(RuntimeError):
 class NativeLink:
     """hil_link.c with the API of hil_protocol.DeviceLink (exchange, counters, close)."""
 
-    def __init__(self, lib, address="127.0.0.1", port=50210, local_port=0, receive_timeout=0.02,
-                 retry_interval=0.002, session=0, key: bytes | None = None):
+    def __init__(
+        self,
+        lib,
+        address="127.0.0.1",
+        port=50210,
+        local_port=0,
+        receive_timeout=0.02,
+        retry_interval=0.002,
+        session=0,
+        key: bytes | None = None,
+    ):
         self.lib = lib
         self.buf = ctypes.create_string_buffer(lib.hil_link_size())
         msg = ctypes.create_string_buffer(512)
-        if lib.hil_link_open(self.buf, address.encode(), port, local_port, receive_timeout, retry_interval,
-                             session, msg, 512):
+        if lib.hil_link_open(
+            self.buf, address.encode(), port, local_port, receive_timeout, retry_interval, session, msg, 512
+        ):
             raise OSError(msg.value.decode())
         if key is not None:  # version 2
             lib.hil_link_set_key(self.buf, key, len(key))
 
     def exchange(self, t, u1, u2, flags, refused_is_lost=True) -> HilState:
         state, msg = HilState(), ctypes.create_string_buffer(512)
-        if self.lib.hil_link_exchange(self.buf, t, u1, u2, flags, int(refused_is_lost), ctypes.byref(state), msg, 512):
+        if self.lib.hil_link_exchange(
+            self.buf, t, u1, u2, flags, int(refused_is_lost), ctypes.byref(state), msg, 512
+        ):
             raise LinkLost(msg.value.decode())
         return state
 

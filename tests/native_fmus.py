@@ -57,8 +57,12 @@ class Fmu3:
         def log(_env, status, _category, message):
             self.messages.append((status, message.decode()))
 
-        self.fmu3 = FMU3Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                              modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
+        self.fmu3 = FMU3Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance,
+        )
         self.fmu3.instantiate(loggingOn=logging, logMessage=log)
         self.fmu3.enterInitializationMode(startTime=start_time)
         self.slave = _Fmi3Calls(self.fmu3, start_time)
@@ -68,8 +72,12 @@ class Fmu3:
     def set(self, values: dict):
         for name, value in values.items():
             var = self.vars[name]
-            setter = {"Float64": self.fmu3.setFloat64, "Boolean": self.fmu3.setBoolean,
-                      "Int32": self.fmu3.setInt32, "String": self.fmu3.setString}[var.type]
+            setter = {
+                "Float64": self.fmu3.setFloat64,
+                "Boolean": self.fmu3.setBoolean,
+                "Int32": self.fmu3.setInt32,
+                "String": self.fmu3.setString,
+            }[var.type]
             setter([var.valueReference], [value])
 
     def set_real(self, names, values):

@@ -14,7 +14,9 @@ from fmpy import simulate_fmu
 
 def shared_tool(*parts: str) -> Path:
     """A tool of ../shared/tools (ESCMRAC_SHARED_TOOLS overrides the folder); skips where it is absent."""
-    root = Path(os.environ.get("ESCMRAC_SHARED_TOOLS") or Path(__file__).resolve().parents[2] / "shared" / "tools")
+    root = Path(
+        os.environ.get("ESCMRAC_SHARED_TOOLS") or Path(__file__).resolve().parents[2] / "shared" / "tools"
+    )
     path = root.joinpath(*parts)
     if not path.is_file():
         pytest.skip(f"{path} not found: ../shared/tools is only on the developers' and CI machines")
@@ -37,9 +39,18 @@ def random_inputs(names, stop_time: float, step: float, seed: int = 0, scale=1.0
 
 def simulate(path, outputs, *, stop_time: float, step: float = 1e-3, inputs=None, start_values=None):
     """fmpy.simulate_fmu in co-simulation at a fixed step; returns the result array."""
-    return simulate_fmu(str(path), validate=False, fmi_type="CoSimulation", start_time=0.0, stop_time=stop_time,
-                        step_size=step, output_interval=step, input=inputs, output=list(outputs),
-                        start_values=dict(start_values or {}))
+    return simulate_fmu(
+        str(path),
+        validate=False,
+        fmi_type="CoSimulation",
+        start_time=0.0,
+        stop_time=stop_time,
+        step_size=step,
+        output_interval=step,
+        input=inputs,
+        output=list(outputs),
+        start_values=dict(start_values or {}),
+    )
 
 
 # -- export tables (minimal ELF64 / PE32+ / Mach-O 64 readers) ---------------------------------
@@ -49,10 +60,18 @@ import struct  # noqa: E402
 from escmrac.fmus.native_codegen import NATIVE_DIR  # noqa: E402
 
 #: FMI 2.0 Model Exchange functions: a co-simulation-only FMU need not export them.
-FMI2_MODEL_EXCHANGE = {"fmi2EnterEventMode", "fmi2NewDiscreteStates", "fmi2EnterContinuousTimeMode",
-                       "fmi2CompletedIntegratorStep", "fmi2SetTime", "fmi2SetContinuousStates",
-                       "fmi2GetDerivatives", "fmi2GetEventIndicators", "fmi2GetContinuousStates",
-                       "fmi2GetNominalsOfContinuousStates"}
+FMI2_MODEL_EXCHANGE = {
+    "fmi2EnterEventMode",
+    "fmi2NewDiscreteStates",
+    "fmi2EnterContinuousTimeMode",
+    "fmi2CompletedIntegratorStep",
+    "fmi2SetTime",
+    "fmi2SetContinuousStates",
+    "fmi2GetDerivatives",
+    "fmi2GetEventIndicators",
+    "fmi2GetContinuousStates",
+    "fmi2GetNominalsOfContinuousStates",
+}
 
 
 def fmi_functions(version: int) -> set[str]:
@@ -65,7 +84,7 @@ def fmi_functions(version: int) -> set[str]:
 def _elf_exports(data: bytes) -> tuple[str, set[str]]:
     assert data[4] == 2 and data[5] == 1, "64-bit little-endian ELF expected"
     machine = struct.unpack_from("<H", data, 0x12)[0]
-    shoff, = struct.unpack_from("<Q", data, 0x28)
+    (shoff,) = struct.unpack_from("<Q", data, 0x28)
     shentsize, shnum = struct.unpack_from("<HH", data, 0x3A)
     sections = [struct.unpack_from("<IIQQQQIIQQ", data, shoff + i * shentsize) for i in range(shnum)]
     names = set()
@@ -77,15 +96,15 @@ def _elf_exports(data: bytes) -> tuple[str, set[str]]:
             st_name, st_info, st_other, st_shndx = struct.unpack_from("<IBBH", data, off)
             if st_shndx != 0 and st_info >> 4 in (1, 2) and st_other & 3 == 0:  # defined, global, default
                 end = data.index(b"\0", strtab[4] + st_name)
-                names.add(data[strtab[4] + st_name:end].decode())
+                names.add(data[strtab[4] + st_name : end].decode())
     return {62: "x86_64"}.get(machine, hex(machine)), names
 
 
 def _pe_exports(data: bytes) -> tuple[str, set[str]]:
-    pe, = struct.unpack_from("<I", data, 0x3C)
-    assert data[pe:pe + 4] == b"PE\0\0"
+    (pe,) = struct.unpack_from("<I", data, 0x3C)
+    assert data[pe : pe + 4] == b"PE\0\0"
     machine, nsections = struct.unpack_from("<HH", data, pe + 4)
-    opt_size, = struct.unpack_from("<H", data, pe + 20)
+    (opt_size,) = struct.unpack_from("<H", data, pe + 20)
     opt = pe + 24
     assert struct.unpack_from("<H", data, opt)[0] == 0x20B, "PE32+ expected"
     export_rva, _ = struct.unpack_from("<II", data, opt + 112)
@@ -101,11 +120,15 @@ def _pe_exports(data: bytes) -> tuple[str, set[str]]:
     names = set()
     if export_rva:
         d = offset(export_rva)
-        count, _, names_rva = struct.unpack_from("<III", data, d + 24)[0], None, struct.unpack_from("<I", data, d + 32)[0]
+        count, _, names_rva = (
+            struct.unpack_from("<III", data, d + 24)[0],
+            None,
+            struct.unpack_from("<I", data, d + 32)[0],
+        )
         for i in range(count):
-            name_rva, = struct.unpack_from("<I", data, offset(names_rva) + 4 * i)
+            (name_rva,) = struct.unpack_from("<I", data, offset(names_rva) + 4 * i)
             start = offset(name_rva)
-            names.add(data[start:data.index(b"\0", start)].decode())
+            names.add(data[start : data.index(b"\0", start)].decode())
     return {0x8664: "x86_64"}.get(machine, hex(machine)), names
 
 
@@ -121,7 +144,7 @@ def _macho_exports(data: bytes) -> tuple[str, set[str]]:
                 strx, ntype = struct.unpack_from("<IB", data, symoff + 16 * i)
                 if ntype & 0xE0 == 0 and ntype & 0x01 and ntype & 0x0E == 0x0E and not ntype & 0x10:
                     start = stroff + strx
-                    names.add(data[start:data.index(b"\0", start)].decode().removeprefix("_"))
+                    names.add(data[start : data.index(b"\0", start)].decode().removeprefix("_"))
         off += size
     return {0x01000007: "x86_64", 0x0100000C: "aarch64"}.get(cputype, hex(cputype)), names
 
@@ -166,7 +189,9 @@ def device_for(name: str, default_port: bool = False, clean: bool = True):
     with tempfile.TemporaryDirectory() as tmp:
         os.environ[proto.KEY_ENV] = proto.make_key(os.path.join(tmp, "hil.key"))
         try:
-            with EmulatorProcess(*(("--bind", f"127.0.0.1:{proto.DEFAULT_PORT}") if default_port else ())) as emu:
+            with EmulatorProcess(
+                *(("--bind", f"127.0.0.1:{proto.DEFAULT_PORT}") if default_port else ())
+            ) as emu:
                 yield ["--start-value", "port", str(emu.port)]
                 summary = emu.stop()
         finally:

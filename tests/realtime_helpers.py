@@ -22,4 +22,6 @@ def machine_load() -> str:
 def realtime_bound(measured: float, bound: float, what: str, unit: str = "s") -> None:
     """Fail unless ``measured <= bound``, naming the figure and the machine's load."""
     if not measured <= bound:
-        pytest.fail(f"{what} {measured:.6g} {unit}, bound {bound:.6g} {unit}; {machine_load()}", pytrace=False)
+        pytest.fail(
+            f"{what} {measured:.6g} {unit}, bound {bound:.6g} {unit}; {machine_load()}", pytrace=False
+        )

@@ -40,11 +40,11 @@ def independent_metrics(time, state, ref_state, u_steps, j_steps) -> dict:
     late = time >= time[-1] - LAST - 1e-9
     u = np.asarray(u_steps)
     return {
-        "rms_e_late": float(np.sqrt(np.mean((e1 ** 2 + e2 ** 2)[late]))),
+        "rms_e_late": float(np.sqrt(np.mean((e1**2 + e2**2)[late]))),
         "rms_e1_late": float(np.sqrt(np.mean(e1[late] ** 2))),
         "rms_e2_late": float(np.sqrt(np.mean(e2[late] ** 2))),
-        "peak_e_all": float(np.sqrt(np.max(e1 ** 2 + e2 ** 2))),
-        "rms_e_all": float(np.sqrt(np.mean(e1 ** 2 + e2 ** 2))),
+        "peak_e_all": float(np.sqrt(np.max(e1**2 + e2**2))),
+        "rms_e_all": float(np.sqrt(np.mean(e1**2 + e2**2))),
         "final_J": float(j_steps[-1]),
         "u_rms_1": float(np.sqrt(np.mean(u[:, 0] ** 2))),
         "u_rms_2": float(np.sqrt(np.mean(u[:, 1] ** 2))),
@@ -70,8 +70,9 @@ def escmrac_run_alone(ssp, out, stop_time, start_values: dict, parameter_set=Non
     d = np.load(out / "results.npz")
     col = lambda names: np.column_stack([d[n] for n in names])  # noqa: E731
     # recorded after each macro step: the controller still holds u_k (and J_k) at t_k+1
-    return independent_metrics(d["time"], col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:],
-                               d[RECORD[10]][1:])
+    return independent_metrics(
+        d["time"], col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:], d[RECORD[10]][1:]
+    )
 
 
 def simulate_alone(stop_time, mimo=True, **scenario) -> dict:

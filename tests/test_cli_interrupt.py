@@ -26,8 +26,13 @@ TRIES = 20
 def timed(cmd, markers=()) -> tuple[float, dict]:
     """(wall time of an uninterrupted run, {marker: when its stdout first showed it})."""
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    p = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     seen = {}
     for line in p.stdout:
         for marker in markers:
@@ -40,7 +45,9 @@ def timed(cmd, markers=()) -> tuple[float, dict]:
 
 
 def interrupt_at(cmd, delay: float) -> subprocess.CompletedProcess:
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint)
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     time.sleep(delay)
     p.send_signal(signal.SIGINT)
     out, err = p.communicate(timeout=120)
@@ -91,8 +98,20 @@ def tries(make_cmd, folder: Path, stems, window: tuple[str, str] | None = None) 
 @pytest.mark.slow
 def test_ctrl_c_during_run_always_ends_interrupted(built_ssp, tmp_path):
     def cmd(out):
-        return [sys.executable, "-m", "escmrac.cli", "run", str(built_ssp), "-p", "paper-simulation",
-                "--stop-time", "6", "-q", "-o", str(out)]
+        return [
+            sys.executable,
+            "-m",
+            "escmrac.cli",
+            "run",
+            str(built_ssp),
+            "-p",
+            "paper-simulation",
+            "--stop-time",
+            "6",
+            "-q",
+            "-o",
+            str(out),
+        ]
 
     seen = tries(cmd, tmp_path, ["results"])
     print("escmrac run, Ctrl-C at random moments:", seen)
@@ -104,13 +123,28 @@ def test_ctrl_c_during_demo_always_ends_interrupted(tmp_path):
     build = tmp_path / "build"
 
     def cmd(out):
-        return [sys.executable, "-m", "escmrac.cli", "demo", "--build-dir", str(build), "--stop-time", "1",
-                "-q", "-o", str(out)]
+        return [
+            sys.executable,
+            "-m",
+            "escmrac.cli",
+            "demo",
+            "--build-dir",
+            str(build),
+            "--stop-time",
+            "1",
+            "-q",
+            "-o",
+            str(out),
+        ]
 
     # the window: from the end of the build to the end of the last run (five runs of 1 s, stepping
     # most of that time; the figures drawn after it take longer and keep no samples)
-    seen = tries(cmd, tmp_path, ["mimo", "siso", "fig3", "experiment_mimo", "experiment_siso"],
-                 window=("built", "experiment_siso ("))
+    seen = tries(
+        cmd,
+        tmp_path,
+        ["mimo", "siso", "fig3", "experiment_mimo", "experiment_siso"],
+        window=("built", "experiment_siso ("),
+    )
     print("escmrac demo, Ctrl-C at random moments:", seen)
     assert seen["interrupted"] >= TRIES // 2 and seen["kept"] >= 1
 
@@ -128,8 +162,13 @@ def test_interrupt_inside_string_executed_code_still_exits_130(tmp_path):
         "    def find_spec(self, name, path=None, target=None):\n"
         "        if name == 'escmrac.masters.structure.validate':\n"
         "            exec('raise KeyboardInterrupt', {})\n"
-        "sys.meta_path.insert(0, Interrupt())\n")
-    p = subprocess.run([sys.executable, "-m", "escmrac.cli", "validate", str(tmp_path / "any.ssp")],
-                       capture_output=True, text=True, timeout=120,
-                       env={**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")])})
+        "sys.meta_path.insert(0, Interrupt())\n"
+    )
+    p = subprocess.run(
+        [sys.executable, "-m", "escmrac.cli", "validate", str(tmp_path / "any.ssp")],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        env={**os.environ, "PYTHONPATH": os.pathsep.join([str(hook), os.environ.get("PYTHONPATH", "")])},
+    )
     assert (p.returncode, p.stderr.strip()) == (130, "escmrac: interrupted"), (p.returncode, p.stderr)

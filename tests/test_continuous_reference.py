@@ -42,7 +42,9 @@ def continuous_closed_loop(t_eval):
         return np.concatenate([dx, dxs, deta])
 
     y0 = np.concatenate([np.zeros(8), presets.A_HAT_START_DEFAULT])
-    sol = solve_ivp(rhs, (0.0, STOP), y0, method="DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-14, max_step=0.01)
+    sol = solve_ivp(
+        rhs, (0.0, STOP), y0, method="DOP853", t_eval=t_eval, rtol=1e-10, atol=1e-14, max_step=0.01
+    )
     assert sol.success, sol.message
     return (sol.y[:4] - sol.y[4:8]).T[:, [0, 2]]
 
@@ -70,4 +72,6 @@ if __name__ == "__main__":  # print the figures quoted in the notes
     for h in (1e-3, 5e-4):
         tr = simulate(Scenario(stop_time=STOP, step_size=h))
         ex = continuous_closed_loop(tr.time)
-        print(f"h={h}: max|e_h - e_exact| = {np.max(np.abs(tr.error[:, [0, 2]] - ex)):.3e} m, peak |e_exact| = {np.max(np.abs(ex)):.3e} m")
+        print(
+            f"h={h}: max|e_h - e_exact| = {np.max(np.abs(tr.error[:, [0, 2]] - ex)):.3e} m, peak |e_exact| = {np.max(np.abs(ex)):.3e} m"
+        )

@@ -9,7 +9,14 @@ import pytest
 
 from escmrac.controllers import design, law, presets
 from escmrac.controllers.cost import cost
-from escmrac.controllers.escmrac import ALARM_COST, ALARM_ESTIMATE, ALARM_INPUT, ALARM_SATURATED, EscMracController, EscMracSettings
+from escmrac.controllers.escmrac import (
+    ALARM_COST,
+    ALARM_ESTIMATE,
+    ALARM_INPUT,
+    ALARM_SATURATED,
+    EscMracController,
+    EscMracSettings,
+)
 from escmrac.controllers.law import error_matrix
 from escmrac.masters.results.metrics import summary
 from escmrac.masters.monolithic import Scenario, simulate
@@ -51,11 +58,17 @@ def test_split_assembles_back_to_the_papers_A():
     a = presets.impedance_to_state_matrix(presets.M_D, presets.K_D, presets.K_P, presets.K_E, presets.D_E)
     assert np.allclose(a, PAPER_A, rtol=0, atol=1e-15)
     assert presets.K_E > 0 and presets.D_E > 0
-    assert np.all(presets.K_P > 0) and np.all(presets.K_D > 0)  # docs/choices.md: every impedance entry positive
+    assert np.all(presets.K_P > 0) and np.all(
+        presets.K_D > 0
+    )  # docs/choices.md: every impedance entry positive
     # a_j of (6) read off the paper's A (M_d = I): row 2 gives a0, a1, a3, a4; row 4 a5, a6, a8, a9
     a_true = [3.6, 2, 1, 1.2, 1.4, 3.75, 2.5, 1, 2.25, 1.25]
-    assert np.allclose(presets.true_parameters(presets.M_D, presets.K_D, presets.K_P, presets.K_E, presets.D_E),
-                       a_true, rtol=0, atol=1e-15)
+    assert np.allclose(
+        presets.true_parameters(presets.M_D, presets.K_D, presets.K_P, presets.K_E, presets.D_E),
+        a_true,
+        rtol=0,
+        atol=1e-15,
+    )
     assert np.array_equal(presets.A_TRUE, a_true)
 
 
@@ -74,8 +87,12 @@ def test_exact_law_gives_the_error_dynamics_E_row_by_row(seed):
     x, x_ref, acc_ref = rng.normal(size=4), rng.normal(size=4), rng.normal(size=2)
     e = x - x_ref
     e_dd = {
-        "law": plant_acceleration(x, law.FixedComputedTorque(presets.A_TRUE, beta)(x, x_ref, acc_ref)) - acc_ref,
-        "controller": plant_acceleration(x, EscMracController(fixed_true_law(beta=beta)).step(x, x_ref, acc_ref).u) - acc_ref,
+        "law": plant_acceleration(x, law.FixedComputedTorque(presets.A_TRUE, beta)(x, x_ref, acc_ref))
+        - acc_ref,
+        "controller": plant_acceleration(
+            x, EscMracController(fixed_true_law(beta=beta)).step(x, x_ref, acc_ref).u
+        )
+        - acc_ref,
     }
     b0, b1, b2, b3, b4, b5, b6, b7 = beta
     want = [-b0 * e[0] - b1 * e[1] - b2 * e[2] - b3 * e[3], -b6 * e[0] - b7 * e[1] - b4 * e[2] - b5 * e[3]]
@@ -131,12 +148,15 @@ def test_each_esc_loop_alone_finds_its_true_parameter(j, reference_regressor_rms
     # averaged-rate design aid at 0.5 /s (the default g = 1e8 is far too slow or too fast for
     # some loops alone, see docs/choices.md).
     c = presets.C_SIMULATION
-    g = design.gains_for_rate(0.5, c, presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION,
-                              reference_regressor_rms)
+    g = design.gains_for_rate(
+        0.5, c, presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION, reference_regressor_rms
+    )
     a0 = presets.A_TRUE.copy()
     a0[j] *= 0.6
     only = np.arange(10) == j
-    tr = simulate(Scenario(controller=EscMracSettings(a_hat_start=a0, c=np.where(only, c, 0), g=np.where(only, g, 0))))
+    tr = simulate(
+        Scenario(controller=EscMracSettings(a_hat_start=a0, c=np.where(only, c, 0), g=np.where(only, g, 0)))
+    )
     assert abs(tr.a_hat[-1, j] - presets.A_TRUE[j]) <= 0.02 * presets.A_TRUE[j]
 
 
@@ -156,7 +176,9 @@ def test_default_scenario_meets_the_tracking_targets_and_beats_siso(monolithic_r
 @pytest.mark.parametrize("g_scale", [0.7, 1.4])
 @pytest.mark.parametrize("a_scale", [0.9, 1.1])
 def test_default_scenario_is_robust_to_gain_and_initial_estimate(g_scale, a_scale):
-    settings = EscMracSettings(g=presets.G_DEFAULT * g_scale, a_hat_start=presets.A_HAT_START_DEFAULT * a_scale)
+    settings = EscMracSettings(
+        g=presets.G_DEFAULT * g_scale, a_hat_start=presets.A_HAT_START_DEFAULT * a_scale
+    )
     tr = simulate(Scenario(controller=settings))
     m = summary(tr.time, tr.state, tr.ref_state)
     assert m["peak_error"] <= 3.5e-4 * 1.5
@@ -183,8 +205,16 @@ def test_global_cost_is_the_sum_of_direction_costs():
 def test_controller_never_outputs_nan_or_inf():
     ctrl = EscMracController(EscMracSettings(u_max=5.0, g=np.full(10, 1e30)))
     u_seen = []
-    for k, state in enumerate([[1e-3, 0, 0, 0], [np.nan, 0, 0, 0], [np.inf, 0, 0, 0], [1e200, 1e200, 1e200, 1e200],
-                               [1.0, 1.0, 1.0, 1.0], [1e-3, 0, 0, 0]]):
+    for k, state in enumerate(
+        [
+            [1e-3, 0, 0, 0],
+            [np.nan, 0, 0, 0],
+            [np.inf, 0, 0, 0],
+            [1e200, 1e200, 1e200, 1e200],
+            [1.0, 1.0, 1.0, 1.0],
+            [1e-3, 0, 0, 0],
+        ]
+    ):
         out = ctrl.step(state, np.zeros(4), np.zeros(2))
         assert np.all(np.isfinite(out.u)) and np.all(np.isfinite(out.a_hat)) and np.isfinite(out.cost)
         assert np.all(np.abs(out.u) <= 5.0)
@@ -197,7 +227,9 @@ def test_dither_time_is_an_exact_tick_count():
     ctrl = EscMracController(EscMracSettings(h=1e-3))
     ctrl.esc.k = 3_600_000_000  # 1000 h of 1 ms ticks
     assert ctrl.esc.time == 3_600_000.0
-    assert np.allclose(ctrl.esc.dither(), presets.C_SIMULATION * np.sin(presets.OMEGA_SIMULATION * 3_600_000.0))
+    assert np.allclose(
+        ctrl.esc.dither(), presets.C_SIMULATION * np.sin(presets.OMEGA_SIMULATION * 3_600_000.0)
+    )
 
 
 # --- safety semantics of the module docstring of controllers/escmrac.py ---------------------
@@ -230,7 +262,7 @@ def test_cost_alarm_is_raised_above_j_max_only():
     assert ctrl.step([0.05, 0, 0.05, 0], *REF0).alarm == 0  # J = 5e-3
     out = ctrl.step([0.1, 0, 0.05, 0], *REF0)  # J = 1.25e-2 > 1e-2
     assert out.alarm == ALARM_COST
-    assert out.cost == pytest.approx(0.1 ** 2 + 0.05 ** 2, rel=1e-12)
+    assert out.cost == pytest.approx(0.1**2 + 0.05**2, rel=1e-12)
     assert ctrl.alarm == ALARM_COST
     assert ctrl.step([0.05, 0, 0.05, 0], *REF0).alarm == 0  # and cleared when J is back below
 
@@ -262,17 +294,23 @@ def test_metrics_are_the_documented_definitions():
     e1, e2 = state[:, 0] - ref[:, 0], state[:, 2] - ref[:, 2]
     last = t >= 15.0
     s = metrics.summary(t, state, ref)
-    assert s["peak_error"] == pytest.approx(np.max(np.sqrt(e1 ** 2 + e2 ** 2)), rel=1e-14)
+    assert s["peak_error"] == pytest.approx(np.max(np.sqrt(e1**2 + e2**2)), rel=1e-14)
     assert s["rms_error_last"] == pytest.approx(np.sqrt(np.mean(e1[last] ** 2 + e2[last] ** 2)), rel=1e-14)
     assert s["rms_error_last_1"] == pytest.approx(np.sqrt(np.mean(e1[last] ** 2)), rel=1e-14)
     assert s["rms_error_last_2"] == pytest.approx(np.sqrt(np.mean(e2[last] ** 2)), rel=1e-14)
     errors = np.column_stack([e1, e2])
-    assert metrics.peak_error(t, errors, start=10.0) == pytest.approx(np.max(np.hypot(e1, e2)[t >= 10.0]), rel=1e-14)
+    assert metrics.peak_error(t, errors, start=10.0) == pytest.approx(
+        np.max(np.hypot(e1, e2)[t >= 10.0]), rel=1e-14
+    )
     window = (t >= 5.0) & (t <= 7.5)  # both edges on samples, both included
-    assert metrics.rms_error(t, errors, 5.0, 7.5) == pytest.approx(np.sqrt(np.mean((e1 ** 2 + e2 ** 2)[window])), rel=1e-14)
-    assert metrics.rms_error(t, errors) == pytest.approx(np.sqrt(np.mean(e1 ** 2 + e2 ** 2)), rel=1e-14)
+    assert metrics.rms_error(t, errors, 5.0, 7.5) == pytest.approx(
+        np.sqrt(np.mean((e1**2 + e2**2)[window])), rel=1e-14
+    )
+    assert metrics.rms_error(t, errors) == pytest.approx(np.sqrt(np.mean(e1**2 + e2**2)), rel=1e-14)
     assert metrics.peak_error(t, errors) == pytest.approx(np.hypot(e1[2], e2[2]), rel=1e-14)
-    assert metrics.peak_error(t, errors, start=0.5) == pytest.approx(np.hypot(e1[2], e2[2]), rel=1e-14)  # t ≥ start
+    assert metrics.peak_error(t, errors, start=0.5) == pytest.approx(
+        np.hypot(e1[2], e2[2]), rel=1e-14
+    )  # t ≥ start
 
 
 def test_metrics_window_summary_and_the_printed_line_at_their_edges():
@@ -284,7 +322,12 @@ def test_metrics_window_summary_and_the_printed_line_at_their_edges():
     assert metrics.window(np.array([0.0, 10.0])) == 5.0
     assert metrics.window(np.array([2.0, 3.5, 5.0])) == 3.0
     # a run that recorded no measured state has no figures; one sample (stop time 0) has them
-    names = [f"{c}.{q}{d}{sfx}" for c, sfx in (("Plant", ""), ("ReferenceModel", "_ref")) for d in "12" for q in "xv"]
+    names = [
+        f"{c}.{q}{d}{sfx}"
+        for c, sfx in (("Plant", ""), ("ReferenceModel", "_ref"))
+        for d in "12"
+        for q in "xv"
+    ]
     values = {n: np.array([0.0]) for n in names}
     values["ReferenceModel.x1_ref"], values["ReferenceModel.x2_ref"] = np.array([3e-3]), np.array([4e-3])
     one = metrics.run_summary(SimpleNamespace(time=np.array([0.0]), values=values), last=0.0)
@@ -293,19 +336,26 @@ def test_metrics_window_summary_and_the_printed_line_at_their_edges():
     assert metrics.run_summary(toy) is None
     # the printed figures are in mm, four decimals
     line = metrics.format_summary({"peak_error": 1.0, "rms_error_last": 2.5e-4}, 5.0)
-    assert line == "peak |e| 1000.0000 mm, RMS |e| last 5 s 0.2500 mm (|e| = norm of the error vector [e1, e2])"
+    assert (
+        line == "peak |e| 1000.0000 mm, RMS |e| last 5 s 0.2500 mm (|e| = norm of the error vector [e1, e2])"
+    )
 
 
 def test_positional_pd_is_minus_kp_e_minus_kd_edot_per_direction():
     # Sec. IV-B: u_pd = −K_p e_pos − K_d e_vel, diagonal gains; none by default
     e = np.array([1e-3, -2e-3, 3e-3, 4e-3])
     assert np.array_equal(law.PositionalPD()(e), [0.0, 0.0])
-    assert law.PositionalPD((2.0, 5.0), (0.5, 0.25))(e) == pytest.approx([-2e-3 + 1e-3, -15e-3 - 1e-3], rel=1e-14)
+    assert law.PositionalPD((2.0, 5.0), (0.5, 0.25))(e) == pytest.approx(
+        [-2e-3 + 1e-3, -15e-3 - 1e-3], rel=1e-14
+    )
     base = dict(a_hat_start=presets.A_TRUE.copy(), c=np.zeros(10), adapt=False)
     x = [1e-3, -2e-3, 3e-3, 4e-3]
     plain = EscMracController(EscMracSettings(**base)).step(x, np.zeros(4), np.zeros(2)).u
-    with_pd = EscMracController(EscMracSettings(pd_kp=(2.0, 5.0), pd_kd=(0.5, 0.25), **base)).step(
-        x, np.zeros(4), np.zeros(2)).u
+    with_pd = (
+        EscMracController(EscMracSettings(pd_kp=(2.0, 5.0), pd_kd=(0.5, 0.25), **base))
+        .step(x, np.zeros(4), np.zeros(2))
+        .u
+    )
     assert with_pd - plain == pytest.approx([-2e-3 + 1e-3, -15e-3 - 1e-3], rel=1e-9)
 
 
@@ -314,8 +364,13 @@ def test_pesc_loop_is_eqs_10_to_12_by_hand():
     # dither c sin(ω t_k); t_k = k h
     from escmrac.controllers.esc import PerturbationEsc
 
-    omega, c, g, d, phi = np.array([3.0, 7.0]), np.array([0.5, 0.25]), np.array([2.0, 4.0]), np.array([0.1, 0.0]), \
-        np.array([0.3, -0.2])
+    omega, c, g, d, phi = (
+        np.array([3.0, 7.0]),
+        np.array([0.5, 0.25]),
+        np.array([2.0, 4.0]),
+        np.array([0.1, 0.0]),
+        np.array([0.3, -0.2]),
+    )
     esc = PerturbationEsc(omega, c, g, d, phi, [1.0, -1.0], h=0.01)
     assert esc.has_compensator_zero
     eta = np.array([1.0, -1.0])
@@ -339,7 +394,9 @@ def test_the_estimate_bound_clips_each_entry_to_its_own_side_and_only_beyond_it(
     from escmrac.controllers.esc import PerturbationEsc
 
     def esc(a_hat_start):
-        return PerturbationEsc([3.0, 7.0, 11.0], np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), a_hat_start, h=1.0)
+        return PerturbationEsc(
+            [3.0, 7.0, 11.0], np.zeros(3), np.ones(3), np.zeros(3), np.zeros(3), a_hat_start, h=1.0
+        )
 
     e = esc([0.5, -0.5, 1.0])  # η − g h ξ = [3.5, −3.5, 1.0]: beyond +2, beyond −2, within
     assert e.advance(np.array([-3.0, 3.0, 0.0]), bound=2.0) is True
@@ -353,7 +410,12 @@ def test_demodulation_carries_the_quadrature_offset():
     # distinct loops: dither c sin(ω t + θ), demodulation sin(ω t + θ − φ) (Fig. 2(b) with θ)
     from escmrac.controllers.esc import PerturbationEsc
 
-    omega, c, phi, theta = np.array([8.0, 8.0]), np.array([0.5, 0.25]), np.array([0.3, 0.7]), np.array([0.0, np.pi / 2])
+    omega, c, phi, theta = (
+        np.array([8.0, 8.0]),
+        np.array([0.5, 0.25]),
+        np.array([0.3, 0.7]),
+        np.array([0.0, np.pi / 2]),
+    )
     e = PerturbationEsc(omega, c, np.ones(2), np.zeros(2), phi, np.zeros(2), h=1e-3, theta=theta)
     e.k = 123
     t = 0.123
@@ -410,8 +472,9 @@ def test_defaults_are_the_documented_ones():
     ctrl = EscMracController()
     ctrl.esc.k = 2500  # 2.5 s of 1 ms ticks
     assert ctrl.esc.time == pytest.approx(2.5, rel=1e-15)
-    assert ctrl.esc.dither() == pytest.approx(np.array(PAPER_C_SIM) * np.sin(np.array(PAPER_OMEGA_SIM) * 2.5),
-                                              rel=1e-12, abs=1e-15)
+    assert ctrl.esc.dither() == pytest.approx(
+        np.array(PAPER_C_SIM) * np.sin(np.array(PAPER_OMEGA_SIM) * 2.5), rel=1e-12, abs=1e-15
+    )
 
 
 def test_design_beta_adds_the_pd_gains_over_the_inertias():
@@ -422,8 +485,9 @@ def test_design_beta_adds_the_pd_gains_over_the_inertias():
     beta = [25.0, 10.0, 0.5, 0.25, 24.0, 9.0, 0.125, 0.0625]
     a0 = [1.5, 1.0, 0.8, 3.0, 5.0, 1.5, 1.0, 0.4, 7.0, 9.0]  # a2 = 0.8, a7 = 0.4: all entries distinct
     got = design_beta(beta, (2.0, 6.0), (0.5, 0.25), a0)
-    assert got.tolist() == pytest.approx([25.0 + 2.5, 10.0 + 0.625, 0.5, 0.25, 24.0 + 15.0, 9.0 + 0.625, 0.125, 0.0625],
-                                         rel=1e-15)
+    assert got.tolist() == pytest.approx(
+        [25.0 + 2.5, 10.0 + 0.625, 0.5, 0.25, 24.0 + 15.0, 9.0 + 0.625, 0.125, 0.0625], rel=1e-15
+    )
     for bad in (0.0, -0.8):
         a0_bad = list(a0)
         a0_bad[2] = bad
@@ -454,9 +518,16 @@ def test_siso_coupling_estimates_stay_zero_while_adapting():
     assert not np.allclose(out.a_hat[[0, 1, 2]], presets.A_HAT_START_DEFAULT[[0, 1, 2]])  # the others moved
 
 
-@pytest.mark.parametrize("name, value", [("omega", np.ones(9)), ("c", np.r_[np.ones(9), np.nan]),
-                                         ("g", np.r_[np.ones(9), np.inf]), ("phi", np.ones(11)),
-                                         ("a_hat_start", np.r_[np.nan, np.ones(9)])])
+@pytest.mark.parametrize(
+    "name, value",
+    [
+        ("omega", np.ones(9)),
+        ("c", np.r_[np.ones(9), np.nan]),
+        ("g", np.r_[np.ones(9), np.inf]),
+        ("phi", np.ones(11)),
+        ("a_hat_start", np.r_[np.nan, np.ones(9)]),
+    ],
+)
 def test_parameters_must_be_ten_finite_values(name, value):
     with pytest.raises(ValueError, match=f"controller parameter {name} must be 10 finite values"):
         EscMracController(**{name: value})
@@ -498,7 +569,8 @@ def test_output_is_the_step_output_without_advancing():
 def test_estimate_alarm_adds_to_the_cost_alarm():
     # J > j_max and â clipped in one step: alarm = 1 | 2 (â(0) = 1.5 on loop 0 above the bound 1.0)
     out = EscMracController(EscMracSettings(a_hat_max=1.0, j_max=1e-3, c=np.zeros(10), g=np.zeros(10))).step(
-        [0.05, 0.0, 0.0, 0.0], *REF0)
+        [0.05, 0.0, 0.0, 0.0], *REF0
+    )
     assert out.alarm == 3
 
 
@@ -518,9 +590,11 @@ def test_finite_measurements_whose_sum_overflows_count_as_non_finite(term):
 
 def test_cost_alarm_is_strictly_above_j_max():
     # "1 J > j_max": J = (2^-4)² = 2^-8 m² exactly (binary fractions), at j_max = 2^-8 no alarm
-    ctrl = EscMracController(EscMracSettings(q=[1.0, 0.0, 1.0, 0.0], j_max=2.0 ** -8, c=np.zeros(10), g=np.zeros(10)))
-    out = ctrl.step([2.0 ** -4, 0, 0, 0], *REF0)
-    assert out.cost == 2.0 ** -8 and out.alarm == 0
+    ctrl = EscMracController(
+        EscMracSettings(q=[1.0, 0.0, 1.0, 0.0], j_max=2.0**-8, c=np.zeros(10), g=np.zeros(10))
+    )
+    out = ctrl.step([2.0**-4, 0, 0, 0], *REF0)
+    assert out.cost == 2.0**-8 and out.alarm == 0
 
 
 def test_an_estimate_reaching_the_bound_with_a_compensator_zero_raises_bit_2():

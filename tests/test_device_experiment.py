@@ -13,8 +13,9 @@ from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
 
 @pytest.fixture(scope="module")
 def device_ssp(fmu_dir, tmp_path_factory):
-    return build_ssp(fmu_dir, tmp_path_factory.mktemp("ssp") / "engraving_device.ssp",
-                     SYSTEM_DIR / "engraving_device.ssd")
+    return build_ssp(
+        fmu_dir, tmp_path_factory.mktemp("ssp") / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd"
+    )
 
 
 @pytest.mark.slow
@@ -23,8 +24,12 @@ def test_paper_experiment_on_the_device_meets_the_issue_targets(device_ssp):
     for pset in ("paper-experiment", "paper-experiment-siso"):
         res = run_ssp(device_ssp, parameter_set=pset, stop_time=20.0, step_size=1e-3)
         t = res.time
-        e = np.column_stack([res["ThrustTubeDevice.x1"] - res["ReferenceModel.x1_ref"],
-                             res["ThrustTubeDevice.x2"] - res["ReferenceModel.x2_ref"]])
+        e = np.column_stack(
+            [
+                res["ThrustTubeDevice.x1"] - res["ReferenceModel.x1_ref"],
+                res["ThrustTubeDevice.x2"] - res["ReferenceModel.x2_ref"],
+            ]
+        )
         assert np.all(np.isfinite(e)) and len(t) == 20001
         late = t >= 15.0
         figures[pset] = (np.max(np.abs(e), axis=0), np.sqrt(np.mean(e[late] ** 2, axis=0)))
@@ -46,8 +51,11 @@ def test_device_fmu_run_is_the_pure_device_simulation(device_ssp):
 @pytest.mark.slow
 def test_paper_fig3_starts_at_1_mm_and_falls_below_0_1_mm(built_ssp):
     res = run_ssp(built_ssp, parameter_set="paper-fig3", stop_time=20.0, step_size=1e-3)
-    e = np.abs(np.column_stack([res["Plant.x1"] - res["ReferenceModel.x1_ref"],
-                                res["Plant.x2"] - res["ReferenceModel.x2_ref"]]))
+    e = np.abs(
+        np.column_stack(
+            [res["Plant.x1"] - res["ReferenceModel.x1_ref"], res["Plant.x2"] - res["ReferenceModel.x2_ref"]]
+        )
+    )
     np.testing.assert_allclose(e[0], 1e-3)
     late = res.time >= 15.0
     assert np.all(e[late] < 1e-4)
@@ -69,12 +77,17 @@ def test_shipped_siso_gains_are_the_documented_search_optimum():
     assert best == G_SEARCH_RESULT["siso"] and len(rows) == len(experiment.G_GRID) ** 2
 
 
-def test_escmrac_run_of_the_device_system_prints_and_stores_the_tracking_figures(device_ssp, tmp_path, capsys):
+def test_escmrac_run_of_the_device_system_prints_and_stores_the_tracking_figures(
+    device_ssp, tmp_path, capsys
+):
     # the measured side is ThrustTubeDevice here, not Plant: the figures are still the documented ones
     from escmrac.cli import main
 
     out = tmp_path / "run"
-    assert main(["run", str(device_ssp), "-p", "paper-experiment", "--stop-time", "6", "-q", "-o", str(out)]) == 0
+    assert (
+        main(["run", str(device_ssp), "-p", "paper-experiment", "--stop-time", "6", "-q", "-o", str(out)])
+        == 0
+    )
     printed = capsys.readouterr().out
     assert "peak |e|" in printed and "RMS |e| last 5 s" in printed
     metrics = json.loads((out / "results.json").read_text())["metrics"]["values"]
@@ -84,6 +97,8 @@ def test_escmrac_run_of_the_device_system_prints_and_stores_the_tracking_figures
     e2 = data["ReferenceModel.x2_ref"] - data["ThrustTubeDevice.x2"]
     late = t >= t[-1] - 5.0 - 1e-9
     assert metrics["peak_error"] == pytest.approx(np.max(np.hypot(e1, e2)), rel=1e-12)
-    assert metrics["rms_error_last"] == pytest.approx(np.sqrt(np.mean(e1[late] ** 2 + e2[late] ** 2)), rel=1e-12)
+    assert metrics["rms_error_last"] == pytest.approx(
+        np.sqrt(np.mean(e1[late] ** 2 + e2[late] ** 2)), rel=1e-12
+    )
     assert metrics["rms_error_last_1"] == pytest.approx(np.sqrt(np.mean(e1[late] ** 2)), rel=1e-12)
     assert np.max(np.abs(e1)) > 1e-5  # a run that moved

@@ -27,8 +27,14 @@ def test_device_fmu_matches_the_device_model_step_for_step(built_fmus):
     u1 = 6.0 * np.sin(2 * np.pi * times)  # into the plasticine and back
     u2 = np.where(times < 0.2, 3.0, -0.5)  # breaks away, then a force below breakaway
     signal = np.array(list(zip(times, u1, u2)), dtype=[("time", float), ("u1", float), ("u2", float)])
-    res = simulate_fmu(str(built_fmus["ThrustTubeDevice"]), stop_time=n * h, step_size=h, output_interval=h,
-                       input=signal, start_values={"seed": 7, "plasticine_tilt": 0.01})
+    res = simulate_fmu(
+        str(built_fmus["ThrustTubeDevice"]),
+        stop_time=n * h,
+        step_size=h,
+        output_interval=h,
+        input=signal,
+        start_values={"seed": 7, "plasticine_tilt": 0.01},
+    )
     from dataclasses import replace
 
     from escmrac.fmus.models.plasticine import PlasticineParameters

@@ -13,9 +13,17 @@ FAR = PlasticineParameters(tilt=0.0)  # the tool never touches: x1 stays < 0 in 
 
 def bare_axis(**kw):
     """Device with pure Coulomb friction (F_s = F_c, b = 0), out of contact, noise-free."""
-    base = dict(mass=(2.0, 3.0), viscous=(0.0, 0.0), coulomb=(1.0, 1.5), stiction=(1.0, 1.5),
-                velocity_noise=0.0, force_noise=0.0, substep=1e-5, x0=(-0.01, 0.0, 0.0, 0.0),
-                plasticine=FAR)
+    base = dict(
+        mass=(2.0, 3.0),
+        viscous=(0.0, 0.0),
+        coulomb=(1.0, 1.5),
+        stiction=(1.0, 1.5),
+        velocity_noise=0.0,
+        force_noise=0.0,
+        substep=1e-5,
+        x0=(-0.01, 0.0, 0.0, 0.0),
+        plasticine=FAR,
+    )
     base.update(kw)
     return ThrustTubeDevice(DeviceParameters(**base))
 
@@ -120,8 +128,9 @@ def test_contact_is_unilateral_and_drag_grows_with_depth():
 
 
 def test_device_engraves_a_groove_it_keeps():
-    dev = ThrustTubeDevice(DeviceParameters(velocity_noise=0.0, force_noise=0.0,
-                                            plasticine=PlasticineParameters(tilt=0.0)))
+    dev = ThrustTubeDevice(
+        DeviceParameters(velocity_noise=0.0, force_noise=0.0, plasticine=PlasticineParameters(tilt=0.0))
+    )
     dev.set_force(8.0, 0.0)  # push the tool into the material
     dev.advance(2.0)
     groove = dev.contact.plastic_depth

@@ -20,7 +20,9 @@ def test_offsets_put_the_second_loop_of_a_frequency_in_quadrature():
     assert np.count_nonzero(theta) == 2
     with pytest.raises(ValueError, match="more than two"):
         quadrature_offsets([1.0, 1.0, 1.0])
-    esc = PerturbationEsc([8.0, 8.0], [1.0, 1.0], [0, 0], [0, 0], [0, 0], [0, 0], 1e-3, theta=[0, math.pi / 2])
+    esc = PerturbationEsc(
+        [8.0, 8.0], [1.0, 1.0], [0, 0], [0, 0], [0, 0], [0, 0], 1e-3, theta=[0, math.pi / 2]
+    )
     esc.k = 250  # t = 0.25 s
     dither, _ = esc.signals()
     assert dither == pytest.approx([math.sin(2.0), math.cos(2.0)])
@@ -55,8 +57,10 @@ def test_effect_on_the_default_scenario_is_reported(runs, capsys):
     rms = {k: np.sqrt(np.mean(r.error[late][:, [0, 2]] ** 2, axis=0)) for k, r in runs.items()}
     peak = {k: np.max(np.abs(r.error[:, [0, 2]]), axis=0) for k, r in runs.items()}
     with capsys.disabled():
-        print(f"\ndistinct loops: late RMS e {rms[True]} m (shared: {rms[False]} m), "
-              f"peak |e| {peak[True]} m (shared: {peak[False]} m)")
+        print(
+            f"\ndistinct loops: late RMS e {rms[True]} m (shared: {rms[False]} m), "
+            f"peak |e| {peak[True]} m (shared: {peak[False]} m)"
+        )
     assert all(np.all(np.isfinite(v)) for v in (*rms.values(), *peak.values()))
     # a sanity bound, not a target: both stay below 1 mm once the first transients are over
     for r in runs.values():

@@ -28,7 +28,9 @@ def test_sec_iv_b_gains_on_the_sec_iv_a_plant_stop_with_the_quantity_and_time(bu
 
 
 def test_a_state_beyond_its_bound_at_the_start_fails_at_t0(built_ssp):
-    with pytest.raises(SimulationError, match=r"divergence: Plant\.x1 = 2 m left the bound \|x1\| <= 1 m at t = 0 s") as info:
+    with pytest.raises(
+        SimulationError, match=r"divergence: Plant\.x1 = 2 m left the bound \|x1\| <= 1 m at t = 0 s"
+    ) as info:
         run_ssp(built_ssp, "paper-simulation", stop_time=0.01, start_values={"Plant.x_start[1]": 2.0})
     assert len(info.value.result.time) == 1  # the offending sample is kept
 

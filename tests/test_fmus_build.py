@@ -27,7 +27,8 @@ CONTRACT = {
     "ContactEnvironment": (["x1", "v1", "x2", "v2"], ["fe1", "fe2"]),
     "EscMracController": (
         ["x1", "v1", "x2", "v2", "x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref"],
-        ["u1", "u2", "J"] + [f"a_hat[{j}]" for j in range(10)] + ["alarm"]),
+        ["u1", "u2", "J"] + [f"a_hat[{j}]" for j in range(10)] + ["alarm"],
+    ),
 }
 
 
@@ -40,11 +41,15 @@ PARAMETERS = {
     "ReferenceModel": _m("A_star", 4, 4) + _m("B_star", 4, 2) + ["prefilter"],
     "Plant": _m("M_d", 2, 2) + _m("K_D", 2, 2) + _m("K_P", 2, 2) + [f"x_start[{k}]" for k in range(1, 5)],
     "ContactEnvironment": ["k_e", "d_e"],
-    "EscMracController": (["mimo"] + [f"{p}[{j}]" for p in ("omega", "c", "g", "d", "phi", "a_hat_start")
-                                      for j in range(10)]
-                          + [f"beta[{i}]" for i in range(8)] + [f"q[{k}]" for k in range(1, 5)]
-                          + ["auto_phi", "distinct_loops", "u_max", "j_max", "a_hat_max", "adapt"]
-                          + [f"pd_kp[{i}]" for i in (1, 2)] + [f"pd_kd[{i}]" for i in (1, 2)]),
+    "EscMracController": (
+        ["mimo"]
+        + [f"{p}[{j}]" for p in ("omega", "c", "g", "d", "phi", "a_hat_start") for j in range(10)]
+        + [f"beta[{i}]" for i in range(8)]
+        + [f"q[{k}]" for k in range(1, 5)]
+        + ["auto_phi", "distinct_loops", "u_max", "j_max", "a_hat_max", "adapt"]
+        + [f"pd_kp[{i}]" for i in (1, 2)]
+        + [f"pd_kd[{i}]" for i in (1, 2)]
+    ),
 }
 FEEDTHROUGH = {"ContactEnvironment", "EscMracController"}
 NO_UNIT = {"a_hat_max"}  # a bound on all ten |â_j|, whose units differ
@@ -94,8 +99,9 @@ def test_every_variable_is_described(descriptions, name):
             assert v.unit, v.name
         if v.causality in ("parameter", "input"):
             assert v.start is not None, v.name
-            assert v.variability == ("fixed" if v.causality == "parameter" else
-                                     "continuous" if v.type == "Real" else "discrete")
+            assert v.variability == (
+                "fixed" if v.causality == "parameter" else "continuous" if v.type == "Real" else "discrete"
+            )
         else:
             assert v.initial == "calculated" and v.start is None, v.name
         if v.type in ("Integer", "Boolean", "String"):
@@ -138,8 +144,13 @@ def test_default_parameters_are_the_presets(descriptions):
     for sym, value in (("M_d", presets.M_D), ("K_D", presets.K_D), ("K_P", presets.K_P)):
         assert np.array_equal(num(pl, _m(sym, 2, 2)), value.ravel())
     assert (float(env["k_e"]), float(env["d_e"])) == (presets.K_E, presets.D_E)
-    for sym, value in (("omega", presets.OMEGA_SIMULATION), ("c", presets.C_SIMULATION), ("g", presets.G_DEFAULT),
-                       ("d", presets.D_DEFAULT), ("a_hat_start", presets.A_HAT_START_DEFAULT)):
+    for sym, value in (
+        ("omega", presets.OMEGA_SIMULATION),
+        ("c", presets.C_SIMULATION),
+        ("g", presets.G_DEFAULT),
+        ("d", presets.D_DEFAULT),
+        ("a_hat_start", presets.A_HAT_START_DEFAULT),
+    ):
         assert np.array_equal(num(ct, [f"{sym}[{j}]" for j in range(10)]), value)
     # the designed phases, rounded to 1e-12 rad so that every machine writes the same start values
     phi = demodulation_phases(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION)
@@ -160,13 +171,20 @@ def test_fmus_are_self_contained(built):
             assert f"resources/{module}.py" in names
             assert f"binaries/linux64/{name}.so" in names  # the loader
             assert "binaries/linux64/libpythonfmu-export.so" in names  # what it loads
-            package = {n.split("/")[1] for n in names if n.startswith("resources/escmrac_")} - {f"{module}.py"}
+            package = {n.split("/")[1] for n in names if n.startswith("resources/escmrac_")} - {
+                f"{module}.py"
+            }
             assert len(package) == 1 and re.fullmatch(r"escmrac_[0-9a-f]{12}", next(iter(package))), package
             package = package.pop()
             packages.add(package)
-            assert module.endswith(package[len("escmrac"):])
-            for needed in ("_pythonfmu/fmi2slave.py", "__init__.py", "fmus/slaves/base.py",
-                           "controllers/escmrac.py", "fmus/models/linear.py"):
+            assert module.endswith(package[len("escmrac") :])
+            for needed in (
+                "_pythonfmu/fmi2slave.py",
+                "__init__.py",
+                "fmus/slaves/base.py",
+                "controllers/escmrac.py",
+                "fmus/models/linear.py",
+            ):
                 assert f"resources/{package}/{needed}" in names, needed
             # nothing bundled imports a package beyond the stdlib, numpy and the bundle itself
             for arc in (n for n in names if n.endswith(".py")):

@@ -35,9 +35,14 @@ def run_libcosim(fmus, instances, connections, initial, stop, read):
     from libcosimpy.CosimSlave import CosimLocalSlave
 
     log_output_level(CosimLogLevel.ERROR)
-    vr = {i: {v.name: v.valueReference for v in read_model_description(fmus[i]).modelVariables} for i in instances}
+    vr = {
+        i: {v.name: v.valueReference for v in read_model_description(fmus[i]).modelVariables}
+        for i in instances
+    }
     ex = CosimExecution.from_step_size(step_size=int(round(H * 1e9)))
-    index = {i: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[i]), instance_name=i)) for i in instances}
+    index = {
+        i: ex.add_local_slave(CosimLocalSlave(fmu_path=str(fmus[i]), instance_name=i)) for i in instances
+    }
     for src, dst in connections:
         (a, av), (b, bv) = src.split("::"), dst.split("::")
         ex.connect_real_variables(index[a], vr[a][av], index[b], vr[b][bv])
@@ -93,37 +98,55 @@ def expected_single(name, stop):
         for _ in range(n):
             m.step(r, H)
         dx = m.derivative()
-        return ({"ReferenceModel::r1": r[0], "ReferenceModel::r2": r[1]},
-                {"ReferenceModel::x1_ref": m.state[0], "ReferenceModel::v2_ref": m.state[3],
-                 "ReferenceModel::a1_ref": dx[1]})
+        return (
+            {"ReferenceModel::r1": r[0], "ReferenceModel::r2": r[1]},
+            {
+                "ReferenceModel::x1_ref": m.state[0],
+                "ReferenceModel::v2_ref": m.state[3],
+                "ReferenceModel::a1_ref": dx[1],
+            },
+        )
     if name == "Plant":
         u, fe = np.array([0.01, -0.005]), np.array([0.002, 0.0])
         p = ImpedancePlant()
         for _ in range(n):
             p.step(u, fe, H)
-        return ({"Plant::u1": u[0], "Plant::u2": u[1], "Plant::fe1": fe[0]},
-                {"Plant::x1": p.state[0], "Plant::v2": p.state[3], "Plant::a1": p.acceleration()[0]})
+        return (
+            {"Plant::u1": u[0], "Plant::u2": u[1], "Plant::fe1": fe[0]},
+            {"Plant::x1": p.state[0], "Plant::v2": p.state[3], "Plant::a1": p.acceleration()[0]},
+        )
     if name == "ContactEnvironment":
         x = np.array([1e-3, 2e-3, -1e-3, 0.5e-3])
         f = LinearContact().force(x[[0, 2]], x[[1, 3]])
         names = ("x1", "v1", "x2", "v2")
-        return ({f"ContactEnvironment::{k}": v for k, v in zip(names, x)},
-                {"ContactEnvironment::fe1": f[0], "ContactEnvironment::fe2": f[1]})
+        return (
+            {f"ContactEnvironment::{k}": v for k, v in zip(names, x)},
+            {"ContactEnvironment::fe1": f[0], "ContactEnvironment::fe2": f[1]},
+        )
     # EscMracController with constant measurements: u at the last tick, after n − 1 updates
     state, ref, acc = [1e-3, 0.0, -5e-4, 0.0], [1.2e-3, 0.0, 0.0, 1e-4], [0.01, 0.0]
     c = EscMracController(EscMracSettings(h=H))
     for _ in range(n):
         out = c.step(state, ref, acc)
-    inputs = dict(zip(("x1", "v1", "x2", "v2"), state)) | dict(zip(("x1_ref", "v1_ref", "x2_ref", "v2_ref"), ref))
+    inputs = dict(zip(("x1", "v1", "x2", "v2"), state)) | dict(
+        zip(("x1_ref", "v1_ref", "x2_ref", "v2_ref"), ref)
+    )
     inputs |= {"a1_ref": acc[0], "a2_ref": acc[1]}
-    return ({f"EscMracController::{k}": v for k, v in inputs.items()},
-            {"EscMracController::u1": out.u[0], "EscMracController::u2": out.u[1],
-             "EscMracController::J": out.cost, "EscMracController::a_hat[2]": out.a_hat[2]})
+    return (
+        {f"EscMracController::{k}": v for k, v in inputs.items()},
+        {
+            "EscMracController::u1": out.u[0],
+            "EscMracController::u2": out.u[1],
+            "EscMracController::J": out.cost,
+            "EscMracController::a_hat[2]": out.a_hat[2],
+        },
+    )
 
 
 @pytest.mark.parametrize("engine", ENGINES)
-@pytest.mark.parametrize("name", ["ReferenceSignal", "ReferenceModel", "Plant", "ContactEnvironment",
-                                  "EscMracController"])
+@pytest.mark.parametrize(
+    "name", ["ReferenceSignal", "ReferenceModel", "Plant", "ContactEnvironment", "EscMracController"]
+)
 def test_each_fmu_steps_in_engine(fmus, engine, name):
     stop = 2.5 if name == "ReferenceSignal" else 0.3
     initial, expect = expected_single(name, stop)
@@ -133,10 +156,15 @@ def test_each_fmu_steps_in_engine(fmus, engine, name):
 
 
 LOOP = [("ReferenceSignal::r1", "ReferenceModel::r1"), ("ReferenceSignal::r2", "ReferenceModel::r2")]
-LOOP += [(f"ReferenceModel::{n}", f"EscMracController::{n}")
-         for n in ("x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref")]
-LOOP += [(f"Plant::{n}", f"{dst}::{n}") for n in ("x1", "v1", "x2", "v2")
-         for dst in ("EscMracController", "ContactEnvironment")]
+LOOP += [
+    (f"ReferenceModel::{n}", f"EscMracController::{n}")
+    for n in ("x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref")
+]
+LOOP += [
+    (f"Plant::{n}", f"{dst}::{n}")
+    for n in ("x1", "v1", "x2", "v2")
+    for dst in ("EscMracController", "ContactEnvironment")
+]
 LOOP += [(f"EscMracController::{n}", f"Plant::{n}") for n in ("u1", "u2")]
 LOOP += [(f"ContactEnvironment::{n}", f"Plant::{n}") for n in ("fe1", "fe2")]
 
@@ -160,9 +188,15 @@ def jacobi_reference(stop):
         ref.step(r, H)
         ref_out = (ref.state.copy(), ref.derivative()[[1, 3]])
         r, u, fe = sig((k + 1) * H), out.u, fe_next
-    return {"Plant::x1": plant.state[0], "Plant::x2": plant.state[2], "Plant::v1": plant.state[1],
-            "EscMracController::J": out.cost, "EscMracController::u1": out.u[0],
-            "EscMracController::a_hat[0]": out.a_hat[0], "ReferenceModel::x2_ref": ref.state[2]}
+    return {
+        "Plant::x1": plant.state[0],
+        "Plant::x2": plant.state[2],
+        "Plant::v1": plant.state[1],
+        "EscMracController::J": out.cost,
+        "EscMracController::u1": out.u[0],
+        "EscMracController::a_hat[0]": out.a_hat[0],
+        "ReferenceModel::x2_ref": ref.state[2],
+    }
 
 
 @pytest.mark.one_case_quick

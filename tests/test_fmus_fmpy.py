@@ -12,8 +12,13 @@ import shutil
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+)
 
 from escmrac.controllers import presets
 from escmrac.controllers.escmrac import EscMracController, EscMracSettings
@@ -54,8 +59,12 @@ class Fmu:
             callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
             callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
             self._callbacks = callbacks  # keep alive
-        self.slave = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                               modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=instance)
+        self.slave = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=instance,
+        )
         self.slave.instantiate(loggingOn=logging, callbacks=callbacks)
         self.slave.setupExperiment(startTime=start_time)
         self.slave.enterInitializationMode()
@@ -65,8 +74,12 @@ class Fmu:
     def set(self, values: dict):
         for name, value in values.items():
             var = self.vars[name]
-            setter = {"Real": self.slave.setReal, "Boolean": self.slave.setBoolean,
-                      "Integer": self.slave.setInteger, "String": self.slave.setString}[var.type]
+            setter = {
+                "Real": self.slave.setReal,
+                "Boolean": self.slave.setBoolean,
+                "Integer": self.slave.setInteger,
+                "String": self.slave.setString,
+            }[var.type]
             setter([var.valueReference], [value])
 
     def set_real(self, names, values):
@@ -196,10 +209,22 @@ CONTROLLER_CASES = {
     "mimo": ({}, {}),
     "siso": ({"mimo": False}, {"mimo": False}),
     "fixed phi, PD, saturation": (
-        {"auto_phi": False, **{f"phi[{j}]": 0.1 * j for j in range(10)}, "pd_kp[1]": 2.0, "pd_kd[2]": 0.5,
-         "u_max": 0.005, "q[2]": 0.3},
-        {"phi": 0.1 * np.arange(10), "pd_kp": (2.0, 0.0), "pd_kd": (0.0, 0.5), "u_max": 0.005,
-         "q": np.array([1.0, 0.3, 1.0, 0.2])}),
+        {
+            "auto_phi": False,
+            **{f"phi[{j}]": 0.1 * j for j in range(10)},
+            "pd_kp[1]": 2.0,
+            "pd_kd[2]": 0.5,
+            "u_max": 0.005,
+            "q[2]": 0.3,
+        },
+        {
+            "phi": 0.1 * np.arange(10),
+            "pd_kp": (2.0, 0.0),
+            "pd_kd": (0.0, 0.5),
+            "u_max": 0.005,
+            "q": np.array([1.0, 0.3, 1.0, 0.2]),
+        },
+    ),
 }
 
 
@@ -210,8 +235,12 @@ def test_controller_reproduces_escmrac(open_fmu, case):
     rng = np.random.default_rng(4)
     f = open_fmu("EscMracController", parameters=fmu_params)
     ctrl = EscMracController(EscMracSettings(h=H, **settings))
-    inputs = lambda k: np.concatenate([tr.state[k], tr.ref_state[k][:2], tr.ref_acc[k][:1], tr.ref_state[k][2:],
-                                       tr.ref_acc[k][1:]]) + rng.normal(0, 2e-5, 10)
+    inputs = lambda k: (
+        np.concatenate(
+            [tr.state[k], tr.ref_state[k][:2], tr.ref_acc[k][:1], tr.ref_state[k][2:], tr.ref_acc[k][1:]]
+        )
+        + rng.normal(0, 2e-5, 10)
+    )
 
     def expect(out):
         return np.array([*out.u, out.cost, *out.a_hat])

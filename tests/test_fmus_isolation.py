@@ -44,8 +44,14 @@ def fmu_set(built_fmus, modelica_fmus, tmp_path_factory):
 def drive(python, *args, env=None, cwd=None) -> dict:
     """Run the driver in a fresh process; its JSON report."""
     base = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV", "ESCMRAC_"))}
-    proc = subprocess.run([str(python), str(DRIVER), *map(str, args)], env={**base, **(env or {})}, cwd=cwd,
-                          capture_output=True, text=True, timeout=900)
+    proc = subprocess.run(
+        [str(python), str(DRIVER), *map(str, args)],
+        env={**base, **(env or {})},
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
     assert proc.returncode == 0, proc.stderr[-4000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -83,8 +89,9 @@ def test_every_pair_of_fmus_one_after_the_other_in_simulate_fmu(fmu_set, alone, 
 
 
 @pytest.mark.slow
-def test_two_builds_of_one_fmu_run_their_own_code_in_one_process(fmu_set, alone, minimal_python, tmp_path,
-                                                                   monkeypatch):
+def test_two_builds_of_one_fmu_run_their_own_code_in_one_process(
+    fmu_set, alone, minimal_python, tmp_path, monkeypatch
+):
     """A second build of ReferenceModel from changed code (its ZOH input term doubled), loaded in
     one process before, after and between the first build's: each runs the code it carries."""
     from escmrac.fmus import bundle
@@ -123,9 +130,13 @@ def test_fmus_run_their_own_code_after_an_unrelated_escmrac(fmu_set, alone, mini
     for sub in ("", "controllers", "fmus", "fmus/slaves", "fmus/models"):
         (impostor / sub).mkdir(parents=True, exist_ok=True)
         (impostor / sub / "__init__.py").write_text(
-            "raise ImportError('an unrelated package named escmrac')\n" if sub else "__version__ = 'impostor'\n")
-    report = drive(minimal_python, "fmus", *fmus.values(),
-                   env={"IMPOSTOR": "1", "PYTHONPATH": str(impostor.parent)})
+            "raise ImportError('an unrelated package named escmrac')\n"
+            if sub
+            else "__version__ = 'impostor'\n"
+        )
+    report = drive(
+        minimal_python, "fmus", *fmus.values(), env={"IMPOSTOR": "1", "PYTHONPATH": str(impostor.parent)}
+    )
     assert report["escmrac"] == str(impostor / "__init__.py")
     assert dict(zip(fmus, report["results"])) == alone
 
@@ -165,7 +176,9 @@ def test_fmu_state_serialized_in_one_process_restores_in_another(fmu_set, minima
 
 # -- a plain C host ----------------------------------------------------------------------------
 def _shared_tools() -> Path:
-    return Path(os.environ.get("ESCMRAC_SHARED_TOOLS", Path(__file__).resolve().parents[2] / "shared" / "tools"))
+    return Path(
+        os.environ.get("ESCMRAC_SHARED_TOOLS", Path(__file__).resolve().parents[2] / "shared" / "tools")
+    )
 
 
 FMUCHECK = _shared_tools() / "fmucheck" / "fmuCheck.linux64"
@@ -175,9 +188,14 @@ needs_fmucheck = pytest.mark.skipif(not FMUCHECK.is_file(), reason=f"{FMUCHECK} 
 def fmucheck(fmu: Path, work: Path, **env) -> tuple[subprocess.CompletedProcess, Path]:
     """fmuCheck as a plain process: no LD_PRELOAD, no Python variables; only PATH and ``env``."""
     out = work / f"{fmu.stem}.csv"
-    proc = subprocess.run([str(FMUCHECK), "-k", "cs", "-l", "3", "-h", "1e-3", "-s", "0.05", "-o", str(out),
-                           str(fmu)], env={"PATH": "/usr/bin:/bin", **env}, cwd=work,
-                          capture_output=True, text=True, timeout=300)
+    proc = subprocess.run(
+        [str(FMUCHECK), "-k", "cs", "-l", "3", "-h", "1e-3", "-s", "0.05", "-o", str(out), str(fmu)],
+        env={"PATH": "/usr/bin:/bin", **env},
+        cwd=work,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     return proc, out
 
 
@@ -197,7 +215,10 @@ def test_fmucheck_runs_every_python_fmu_with_no_python_preloaded(fmu_set, tmp_pa
         last = dict(zip(rows[0], rows[-1]))
         assert float(last["time"]) == pytest.approx(0.05)
         for column in rows[0][1:]:  # what the C host computed is what fmpy computes
-            assert float(last[column]) == pytest.approx(float(ours[column][-1]), rel=1e-12, abs=1e-300), (name, column)
+            assert float(last[column]) == pytest.approx(float(ours[column][-1]), rel=1e-12, abs=1e-300), (
+                name,
+                column,
+            )
 
 
 @needs_fmucheck
@@ -253,8 +274,11 @@ def test_escmrac_python_picks_the_interpreter_whose_numpy_is_used(fmu_set, minim
     subprocess.run([str(exe), "-m", "venv", "--without-pip", str(venv)], check=True, timeout=120)
     site = next(venv.glob("lib/python3.*/site-packages"))
     # numpy of the minimal venv (the same 3.X ABI), seen through a .pth file as an install would be
-    (site / "numpy-from-minimal-venv.pth").write_text(str(next(minimal_python.parent.parent.glob(
-        "lib/python3.*/site-packages"))) + "\n")
-    proc, _ = fmucheck(plant, tmp_path, ESCMRAC_LIBPYTHON=str(lib), ESCMRAC_PYTHON=str(venv / "bin" / "python"))
+    (site / "numpy-from-minimal-venv.pth").write_text(
+        str(next(minimal_python.parent.parent.glob("lib/python3.*/site-packages"))) + "\n"
+    )
+    proc, _ = fmucheck(
+        plant, tmp_path, ESCMRAC_LIBPYTHON=str(lib), ESCMRAC_PYTHON=str(venv / "bin" / "python")
+    )
     text = proc.stdout + proc.stderr
     assert proc.returncode == 0 and "\t0 Error(s)" in text and "Fatal" not in text, text[-3000:]

@@ -28,8 +28,16 @@ def test_expm_equals_scipy_on_random_matrices_across_pade_degrees():
     rng = np.random.default_rng(0)
     # 1-norms spanning Padé degrees 3, 5, 7, 9, 13 and, at 8, squaring (where both methods' rounding
     # grows with the norm: the agreement is then ~1e-14 of the largest entry, not better)
-    for scale, tol in ((1e-3, 1e-14), (1e-2, 1e-14), (0.1, 1e-14), (0.3, 1e-14), (0.8, 1e-14), (1.5, 1e-14),
-                       (3.0, 1e-14), (8.0, 5e-14)):
+    for scale, tol in (
+        (1e-3, 1e-14),
+        (1e-2, 1e-14),
+        (0.1, 1e-14),
+        (0.3, 1e-14),
+        (0.8, 1e-14),
+        (1.5, 1e-14),
+        (3.0, 1e-14),
+        (8.0, 5e-14),
+    ):
         for _ in range(20):
             m = rng.standard_normal((6, 6)) * scale / 6
             want = scipy.linalg.expm(m)

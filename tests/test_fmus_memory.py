@@ -69,7 +69,7 @@ class MemToyBase(EscmracSlave):
 
 #: The child: every FMI operation on each FMU, `rounds` instantiations each, three fmi2Fatal
 #: exceptions per instance (a bad value reference, undecodable FMU state, a raising doStep).
-DRIVER = r'''
+DRIVER = r"""
 import ctypes, gc, json, sys
 from fmpy import calloc, extract, free, read_model_description
 from fmpy.fmi1 import FMICallException
@@ -152,14 +152,18 @@ for path in paths:
     out[ident] = {"namespace_refcounts": counts, "live_instances": live, "fatals": fatals}
 out["fatal_messages"] = [m for s, m in log if s in (3, 4)]
 print(json.dumps(out))
-'''
+"""
 
 
 def _run_driver(tmp_path: Path, fmus: list[Path], rounds: int) -> dict:
     script = tmp_path / "driver.py"
     script.write_text(DRIVER)
-    proc = subprocess.run([sys.executable, "-X", "faulthandler", str(script), str(rounds), *map(str, fmus)],
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [sys.executable, "-X", "faulthandler", str(script), str(rounds), *map(str, fmus)],
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, f"child exited {proc.returncode}:\n{proc.stderr[-3000:]}"
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
@@ -186,8 +190,11 @@ def thin_fmu(tmp_path_factory) -> Path:
     (src / "escmrac_memtoy_impl.py").write_text(textwrap.dedent(THIN_IMPL))
     sys.path.insert(0, str(src))
     try:
-        return build_fmu("escmrac_memtoy", tmp_path_factory.mktemp("memtoy_fmu"),
-                         extra_resources={"escmrac_memtoy_impl.py": src / "escmrac_memtoy_impl.py"})
+        return build_fmu(
+            "escmrac_memtoy",
+            tmp_path_factory.mktemp("memtoy_fmu"),
+            extra_resources={"escmrac_memtoy_impl.py": src / "escmrac_memtoy_impl.py"},
+        )
     finally:
         sys.path.remove(str(src))
 
@@ -224,7 +231,8 @@ def test_instances_made_in_python_raise_the_original_exceptions(built_fmus):
     with pytest.raises(ValueError, match="does not decode"):
         slave._set_fmu_state(state)
     assert cls._fmu_state_from_bytes(cls._fmu_state_to_bytes(slave._get_fmu_state())) == json.loads(
-        json.dumps(slave._get_fmu_state()))
+        json.dumps(slave._get_fmu_state())
+    )
 
 
 def _valgrind_errors(stderr: str) -> list[str]:
@@ -252,10 +260,23 @@ def test_the_loop_and_the_process_exit_are_free_of_invalid_accesses(thin_fmu, bu
     script.write_text(DRIVER)
     # sys.executable as it is: in a venv it is a link whose location tells Python the venv (its
     # resolved target would run without the venv's packages)
-    proc = subprocess.run(["valgrind", "--tool=memcheck", "--error-limit=no", "--num-callers=30", sys.executable,
-                           str(script), "2", str(thin_fmu), str(built_fmus["ContactEnvironment"])],
-                          capture_output=True, text=True, timeout=1200,
-                          env={**os.environ, "PYTHONMALLOC": "malloc"})
+    proc = subprocess.run(
+        [
+            "valgrind",
+            "--tool=memcheck",
+            "--error-limit=no",
+            "--num-callers=30",
+            sys.executable,
+            str(script),
+            "2",
+            str(thin_fmu),
+            str(built_fmus["ContactEnvironment"]),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=1200,
+        env={**os.environ, "PYTHONMALLOC": "malloc"},
+    )
     own_lines = [line for line in proc.stderr.splitlines() if not re.match(r"==\d+==", line)]
     assert proc.returncode == 0, "\n".join(own_lines[-30:])  # the driver's own error, not valgrind's noise
     _check(json.loads(proc.stdout.strip().splitlines()[-1]), ["MemToy", "ContactEnvironment"], 2, {"MemToy"})

@@ -59,15 +59,20 @@ def test_plant_steps_eq1_exactly_and_reports_its_acceleration():
 
 def test_linear_contact_is_ke_x_plus_de_v_per_direction():
     env = LinearContact(3.0, 0.5)
-    assert env.force([1e-3, -2e-3], [4e-3, 1e-2]).tolist() == pytest.approx([3e-3 + 2e-3, -6e-3 + 5e-3], rel=1e-14)
+    assert env.force([1e-3, -2e-3], [4e-3, 1e-2]).tolist() == pytest.approx(
+        [3e-3 + 2e-3, -6e-3 + 5e-3], rel=1e-14
+    )
 
 
-@pytest.mark.parametrize("x, v, want", [
-    ([-1e-3, 5e-3], [1.0, 1.0], [0.0, 0.0]),  # above the surface: no contact, no drag
-    ([0.0, 5e-3], [1.0, 1.0], [0.0, 0.0]),  # at the surface
-    ([1e-3, 5e-3], [2e-3, -1e-3], [4.0 * 1e-3 * (1 + 0.5) + 1.0 * 2e-3, 4.0 * 5e-3 + 1.0 * -1e-3]),
-    ([4e-3, 0.0], [0.0, 0.0], [4.0 * 4e-3 * 3.0, 0.0]),  # twice the depth scale: stiffness x3
-])
+@pytest.mark.parametrize(
+    "x, v, want",
+    [
+        ([-1e-3, 5e-3], [1.0, 1.0], [0.0, 0.0]),  # above the surface: no contact, no drag
+        ([0.0, 5e-3], [1.0, 1.0], [0.0, 0.0]),  # at the surface
+        ([1e-3, 5e-3], [2e-3, -1e-3], [4.0 * 1e-3 * (1 + 0.5) + 1.0 * 2e-3, 4.0 * 5e-3 + 1.0 * -1e-3]),
+        ([4e-3, 0.0], [0.0, 0.0], [4.0 * 4e-3 * 3.0, 0.0]),  # twice the depth scale: stiffness x3
+    ],
+)
 def test_unilateral_contact_by_hand(x, v, want):
     assert UnilateralContact(4.0, 1.0, 2e-3).force(x, v).tolist() == pytest.approx(want, rel=1e-14, abs=1e-18)
 
@@ -108,4 +113,6 @@ def test_model_defaults_are_the_documented_ones():
     # a new plant holds no force: its acceleration is the free response of (1) at x0
     x0 = np.array([1e-3, 2e-3, -3e-3, 4e-3])
     plant = ImpedancePlant(M_D, K_D, K_P, x0)
-    assert plant.acceleration() == pytest.approx(np.linalg.solve(M_D, -K_D @ x0[[1, 3]] - K_P @ x0[[0, 2]]), rel=1e-12)
+    assert plant.acceleration() == pytest.approx(
+        np.linalg.solve(M_D, -K_D @ x0[[1, 3]] - K_P @ x0[[0, 2]]), rel=1e-12
+    )

@@ -28,7 +28,11 @@ HAND = [  # t [s], r1 [m], r2 [m]
     (9.0, 3e-3, 5e-2 * (7 / 12) ** 3 * (10 - 15 * 7 / 12 + 6 * (7 / 12) ** 2)),
     (10.0, 3e-3, 5e-2 * (8 / 12) ** 3 * (10 - 15 * 8 / 12 + 6 * (8 / 12) ** 2)),  # the 3 mm plateau
     (12.0, 2e-3, 5e-2 * (10 / 12) ** 3 * (10 - 15 * 10 / 12 + 6 * (10 / 12) ** 2)),
-    (12.5, 3e-3 - 2e-3 * S_THREE_QUARTERS, 5e-2 * (10.5 / 12) ** 3 * (10 - 15 * 10.5 / 12 + 6 * (10.5 / 12) ** 2)),
+    (
+        12.5,
+        3e-3 - 2e-3 * S_THREE_QUARTERS,
+        5e-2 * (10.5 / 12) ** 3 * (10 - 15 * 10.5 / 12 + 6 * (10.5 / 12) ** 2),
+    ),
     (14.0, 1e-3, 5e-2),
     (20.0, 1e-3, 5e-2),
     (25.0, 1e-3, 5e-2),
@@ -46,7 +50,7 @@ def test_engraving_demonstration_is_c2_at_the_segment_joints():
     for t, i in [(1.0, 0), (3.0, 0), (7.0, 0), (9.0, 0), (11.0, 0), (13.0, 0), (2.0, 1), (14.0, 1)]:
         r_m, r_0, r_p = sig(t - dt)[i], sig(t)[i], sig(t + dt)[i]
         velocity = (r_p - r_m) / (2 * dt)
-        acceleration = (r_p - 2 * r_0 + r_m) / dt ** 2
+        acceleration = (r_p - 2 * r_0 + r_m) / dt**2
         # a quintic that starts with zero velocity and acceleration: |v| ~ 30 Δ s², |a| ~ 60 Δ s / T²
         assert abs(velocity) <= 1e-8, (t, i, velocity)
         assert abs(acceleration) <= 1e-4, (t, i, acceleration)
@@ -55,23 +59,36 @@ def test_engraving_demonstration_is_c2_at_the_segment_joints():
 
 def test_csv_demonstration_interpolates_linearly_and_holds_the_ends(tmp_path):
     csv = tmp_path / "demo.csv"
-    csv.write_text("time,r1,r2\n1.0,0.0,0.004\n\n2.0,0.002,0.0\n , , \n4.0,-0.002,0.001\n")  # blank rows skipped
+    csv.write_text(
+        "time,r1,r2\n1.0,0.0,0.004\n\n2.0,0.002,0.0\n , , \n4.0,-0.002,0.001\n"
+    )  # blank rows skipped
     sig = CsvDemonstration(csv)
-    for t, r1, r2 in [(0.0, 0.0, 0.004), (1.0, 0.0, 0.004), (1.25, 0.0005, 0.003), (1.5, 0.001, 0.002),
-                      (2.0, 0.002, 0.0), (3.0, 0.0, 0.0005), (3.5, -0.001, 0.00075), (4.0, -0.002, 0.001),
-                      (9.0, -0.002, 0.001)]:
+    for t, r1, r2 in [
+        (0.0, 0.0, 0.004),
+        (1.0, 0.0, 0.004),
+        (1.25, 0.0005, 0.003),
+        (1.5, 0.001, 0.002),
+        (2.0, 0.002, 0.0),
+        (3.0, 0.0, 0.0005),
+        (3.5, -0.001, 0.00075),
+        (4.0, -0.002, 0.001),
+        (9.0, -0.002, 0.001),
+    ]:
         assert sig(t) == pytest.approx([r1, r2], rel=1e-12, abs=1e-18), t
 
 
-@pytest.mark.parametrize("text,problem", [
-    ("time,r1,r2\n0,0,0\n", "at least two samples"),
-    ("0,0,0\n1,0\n", ":2: expected 3 columns"),
-    ("0,0,0\n0,1,1\n", "increase strictly (sample 2)"),
-    ("0,0,0\n1,5,5\n2,1,1\n2,3,3\n", "increase strictly (sample 4)"),
-    ("\ntime,r1,r2\n0,0,0\n1,1,1\n", ":2: not a number"),  # a header only as the first line
-    ("0,0,0\n1,x,0\n", ":2: not a number"),
-    ("0,0,0\n1,nan,0\n", ":2: non-finite"),
-])
+@pytest.mark.parametrize(
+    "text,problem",
+    [
+        ("time,r1,r2\n0,0,0\n", "at least two samples"),
+        ("0,0,0\n1,0\n", ":2: expected 3 columns"),
+        ("0,0,0\n0,1,1\n", "increase strictly (sample 2)"),
+        ("0,0,0\n1,5,5\n2,1,1\n2,3,3\n", "increase strictly (sample 4)"),
+        ("\ntime,r1,r2\n0,0,0\n1,1,1\n", ":2: not a number"),  # a header only as the first line
+        ("0,0,0\n1,x,0\n", ":2: not a number"),
+        ("0,0,0\n1,nan,0\n", ":2: non-finite"),
+    ],
+)
 def test_csv_demonstration_names_file_line_and_problem(tmp_path, text, problem):
     csv = tmp_path / "bad.csv"
     csv.write_text(text)
@@ -83,7 +100,10 @@ def test_csv_demonstration_names_file_line_and_problem(tmp_path, text, problem):
 def test_csv_demonstration_size_limit(tmp_path):
     # a realistic demonstration (20 s at 1 kHz, ~0.5 MB) loads; the limit refuses only files above it
     big = tmp_path / "long.csv"
-    big.write_text("time,r1,r2\n" + "".join(f"{k * 1e-3:.3f},{1e-3 * (k % 7):.6f},{2e-4 * k:.6f}\n" for k in range(20001)))
+    big.write_text(
+        "time,r1,r2\n"
+        + "".join(f"{k * 1e-3:.3f},{1e-3 * (k % 7):.6f},{2e-4 * k:.6f}\n" for k in range(20001))
+    )
     assert big.stat().st_size > 400_000
     assert CsvDemonstration(big)(10.0) == pytest.approx([1e-3 * (10000 % 7), 2.0], rel=1e-12)
 

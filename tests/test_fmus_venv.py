@@ -16,7 +16,7 @@ import pytest
 
 from escmrac.fmus.build import build_fmus
 
-DRIVER = textwrap.dedent('''
+DRIVER = textwrap.dedent("""
     import faulthandler, json, math, os, sys
     faulthandler.enable()  # a crash in native code prints the Python stack
     from fmpy import extract, read_model_description
@@ -61,13 +61,19 @@ DRIVER = textwrap.dedent('''
                                 if n.startswith("escmrac_") and "." not in n and getattr(m, "__file__", None)})
     report["scipy_loaded"] = "scipy" in sys.modules
     print(json.dumps(report))
-''')
+""")
 
 
 def _run(python, script, fmu_dir, cwd, *args):
     env = {k: v for k, v in os.environ.items() if not k.startswith(("PYTHON", "VIRTUAL_ENV"))}
-    proc = subprocess.run([str(python), str(script), str(fmu_dir), *args], cwd=cwd, env=env,
-                          capture_output=True, text=True, timeout=600)
+    proc = subprocess.run(
+        [str(python), str(script), str(fmu_dir), *args],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])
 

@@ -21,8 +21,13 @@ REPO = Path(__file__).resolve().parents[1]
 
 
 def escmrac(*args, cwd=None) -> subprocess.CompletedProcess:
-    return subprocess.run([sys.executable, "-m", "escmrac.cli", *map(str, args)], capture_output=True,
-                          text=True, cwd=cwd, timeout=600)
+    return subprocess.run(
+        [sys.executable, "-m", "escmrac.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        timeout=600,
+    )
 
 
 @pytest.mark.slow
@@ -32,7 +37,10 @@ def test_build_lists_every_fmu_and_ssp_it_writes(tmp_path):
     assert p.returncode == 0, p.stderr
     listed_paths = {line.split(": ", 1)[1] for line in p.stdout.splitlines() if ": /" in line}
     written = {str(f) for f in out.rglob("*.fmu")} | {str(f) for f in (out / "ssp").glob("*.ssp")}
-    assert str(out / "ThrustTubeAdapter.fmu") in written and str(out / "UnilateralContactEnvironment.fmu") in written
+    assert (
+        str(out / "ThrustTubeAdapter.fmu") in written
+        and str(out / "UnilateralContactEnvironment.fmu") in written
+    )
     assert written <= listed_paths, f"written but not listed: {sorted(written - listed_paths)}"
 
 
@@ -117,8 +125,9 @@ def test_readme_outputs_are_ignored_and_code_is_not():
         pytest.skip("not a git checkout: .gitignore cannot be asked")
     names = ["sweep-example/results.csv", "my.ssp", "results/demo/mimo.csv", "build/fmus/Plant.fmu"]
     code = ["masters/results/files.py", "masters/results/demo.py", "masters/results/__init__.py"]
-    ignored = subprocess.run(["git", "check-ignore", "--no-index", *names, *code], cwd=REPO,
-                             capture_output=True, text=True).stdout.split()
+    ignored = subprocess.run(
+        ["git", "check-ignore", "--no-index", *names, *code], cwd=REPO, capture_output=True, text=True
+    ).stdout.split()
     assert sorted(ignored) == sorted(names)
 
 
@@ -132,8 +141,11 @@ def test_example_sweep_shows_the_trade_off_without_divergence_or_warnings(tmp_pa
     assert len(rows) == 36 and {r["status"] for r in rows} == {"ok"}
 
     def worst_late(mimo, g):
-        return max(float(r["rms_e_late"]) for r in rows
-                   if r["EscMracController.mimo"] == mimo and float(r["EscMracController.g"]) == g)
+        return max(
+            float(r["rms_e_late"])
+            for r in rows
+            if r["EscMracController.mimo"] == mimo and float(r["EscMracController.g"]) == g
+        )
 
     gs = sorted({float(r["EscMracController.g"]) for r in rows})
     assert worst_late("true", gs[-1]) < worst_late("true", gs[0])  # a larger gain helps MIMO

@@ -158,5 +158,7 @@ def test_every_linux_fmu_ships_the_guard_between_loader_and_pythonfmu(built_fmus
 
     for name, path in built_fmus.items():
         with zipfile.ZipFile(path) as zf:
-            assert zf.read(f"binaries/linux64/{REAL_LIBRARY}") == guard.guard_binary()  # what the loader loads
+            assert (
+                zf.read(f"binaries/linux64/{REAL_LIBRARY}") == guard.guard_binary()
+            )  # what the loader loads
             assert guard.real_name(REAL_LIBRARY) in [n.rsplit("/", 1)[-1] for n in zf.namelist()]

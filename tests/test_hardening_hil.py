@@ -32,7 +32,9 @@ def key(key_file):
 
 
 def command(key, seq, session, u1=0.0, flags=proto.FLAG_ENABLE, t=None):
-    return proto.pack_command(proto.Command(session, seq, seq * 1e-3 if t is None else t, u1, 0.0, flags), key)
+    return proto.pack_command(
+        proto.Command(session, seq, seq * 1e-3 if t is None else t, u1, 0.0, flags), key
+    )
 
 
 def test_version_2_layout_and_tag(key):
@@ -81,8 +83,22 @@ def test_key_files_must_be_private_and_long_enough(tmp_path):
 
 def test_emulator_needs_a_key_or_the_explicit_v1_flag(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != proto.KEY_ENV}
-    p = subprocess.run([sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0",
-                        "--duration", "0.1"], capture_output=True, text=True, env=env, timeout=60)
+    p = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "escmrac.cli",
+            "thrusttube-emulator",
+            "--bind",
+            "127.0.0.1:0",
+            "--duration",
+            "0.1",
+        ],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=60,
+    )
     assert p.returncode == 1 and "no key: give --key-file FILE" in p.stderr and "--insecure-v1" in p.stderr
     with EmulatorProcess("--insecure-v1") as emu:  # version 1 still works, when asked for
         link = proto.DeviceLink("127.0.0.1", emu.port, receive_timeout=0.5)
@@ -130,8 +146,10 @@ def test_a_stranger_without_the_key_cannot_take_over_after_the_watchdog(key_file
         time.sleep(0.05)  # the adapter falls silent: the watchdog trips, the device is idle
         stranger = _stranger(emu.port)
         forged_key = os.urandom(32).hex().encode()
-        for data in (command(None, 1, 0xBAD, u1=5.0, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE),  # v1
-                     command(forged_key, 1, 0xBAD, u1=5.0, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE)):
+        for data in (
+            command(None, 1, 0xBAD, u1=5.0, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE),  # v1
+            command(forged_key, 1, 0xBAD, u1=5.0, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE),
+        ):
             stranger.send(data)
             assert _answer(stranger, key) is None and _answer(stranger, None) is None  # no answer at all
         stranger.close()
@@ -239,21 +257,32 @@ def test_adapter_with_the_key_file_runs_against_the_emulator(adapter_fmu, key_fi
         assert "protocol version 2" in emu.log() and "opened by" in emu.log()
 
 
-@pytest.mark.parametrize("bad, reason", [
-    ({"x1": 0.0101}, "measured x1 = 0.0101 m outside [position_min[1], position_max[1]] = [-0.01, 0.01] m"),
-    ({"x2": -0.0201}, "measured x2 = -0.0201 m outside [position_min[2], position_max[2]] = [-0.02, 0.08] m"),
-    ({"status": proto.STATUS_ESTOP}, "device reports emergency stop (status 8)"),
-    ({"status": proto.STATUS_FAULT}, "device reports fault (status 4)"),
-])
-def test_adapter_fault_messages_name_what_and_where_and_later_steps_repeat_them(adapter_fmu, monkeypatch, bad,
-                                                                                reason):
+@pytest.mark.parametrize(
+    "bad, reason",
+    [
+        (
+            {"x1": 0.0101},
+            "measured x1 = 0.0101 m outside [position_min[1], position_max[1]] = [-0.01, 0.01] m",
+        ),
+        (
+            {"x2": -0.0201},
+            "measured x2 = -0.0201 m outside [position_min[2], position_max[2]] = [-0.02, 0.08] m",
+        ),
+        ({"status": proto.STATUS_ESTOP}, "device reports emergency stop (status 8)"),
+        ({"status": proto.STATUS_FAULT}, "device reports fault (status 4)"),
+    ],
+)
+def test_adapter_fault_messages_name_what_and_where_and_later_steps_repeat_them(
+    adapter_fmu, monkeypatch, bad, reason
+):
     # docs/hil.md: the reason is logged as an error; later steps are refused, saying why
     from test_hil_protocol import FakeDevice, scripted_state
 
     dev = FakeDevice(lambda cmd: [scripted_state(cmd, **(bad if cmd.seq >= 2 else {}))])  # seq 1: the HELLO
     try:
-        status, messages, discard = _adapter_messages(adapter_fmu, dev.port, monkeypatch, steps=2,
-                                                      protocol_version=1)
+        status, messages, discard = _adapter_messages(
+            adapter_fmu, dev.port, monkeypatch, steps=2, protocol_version=1
+        )
     finally:
         dev.close()
     assert status == discard

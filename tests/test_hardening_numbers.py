@@ -42,22 +42,36 @@ def test_non_finite_start_value_option_is_refused(built_ssp, tmp_path, value):
 
 def test_infinity_is_accepted_where_the_fmu_default_is_infinite(built_ssp, tmp_path):
     # u_max = INF is the controller's "no saturation" (its declared start value)
-    p = escmrac("run", built_ssp, "-s", "EscMracController.u_max=inf", "--stop-time", "0.01", "-o", tmp_path / "o", "-q")
+    p = escmrac(
+        "run",
+        built_ssp,
+        "-s",
+        "EscMracController.u_max=inf",
+        "--stop-time",
+        "0.01",
+        "-o",
+        tmp_path / "o",
+        "-q",
+    )
     assert p.returncode == 0, p.stderr
 
 
-@pytest.mark.parametrize("attribute", ['factor="NaN" offset="0.0"', 'factor="1.0" offset="INF"',
-                                       'factor="1e999" offset="0.0"'])
+@pytest.mark.parametrize(
+    "attribute", ['factor="NaN" offset="0.0"', 'factor="1.0" offset="INF"', 'factor="1e999" offset="0.0"']
+)
 def test_non_finite_connection_transformation_is_a_problem(built_ssp, tmp_path, attribute):
     old = '<ssd:Connection startElement="ReferenceSignal" startConnector="r1" endElement="ReferenceModel" endConnector="r1"/>'
 
     def edit(text):
         assert old in text
-        return text.replace(old, old[:-2] + f'><ssc:LinearTransformation {attribute}/></ssd:Connection>')
+        return text.replace(old, old[:-2] + f"><ssc:LinearTransformation {attribute}/></ssd:Connection>")
 
     ssp = repack(built_ssp, tmp_path / "factor.ssp", edit=edit)
-    one_error_line(escmrac("run", ssp, "-o", tmp_path / "o", "-q"),
-                   "ssd:Connection ReferenceSignal.r1 -> ReferenceModel.r1", "must be finite numbers")
+    one_error_line(
+        escmrac("run", ssp, "-o", tmp_path / "o", "-q"),
+        "ssd:Connection ReferenceSignal.r1 -> ReferenceModel.r1",
+        "must be finite numbers",
+    )
 
 
 @pytest.mark.parametrize("force", ["u1", "u2", "fe1"])
@@ -81,8 +95,21 @@ def test_plant_refuses_an_infinite_force_with_a_log_line(built_fmus, force):
 
 def test_a_run_whose_results_stop_being_finite_fails_and_keeps_its_samples(built_ssp, tmp_path):
     out = tmp_path / "o"  # k_e = 1e300: the contact force overflows once the tool touches
-    p = escmrac("run", built_ssp, "-p", "paper-simulation", "-s", "ContactEnvironment.k_e=1e300",
-                "--algorithm", "jacobi", "--stop-time", "3", "-o", out, "-q")
+    p = escmrac(
+        "run",
+        built_ssp,
+        "-p",
+        "paper-simulation",
+        "-s",
+        "ContactEnvironment.k_e=1e300",
+        "--algorithm",
+        "jacobi",
+        "--stop-time",
+        "3",
+        "-o",
+        out,
+        "-q",
+    )
     err = one_error_line(p, "divergence: ", " at t = ", "kept in")
     assert "RuntimeWarning" not in err
     name = err.split("divergence: ")[1].split(" = ")[0]  # Component.variable
@@ -98,6 +125,17 @@ def test_a_run_whose_results_stop_being_finite_fails_and_keeps_its_samples(built
 
 
 def test_gauss_seidel_divergence_is_a_failed_run_too(built_ssp, tmp_path):
-    p = escmrac("run", built_ssp, "-p", "paper-simulation", "-s", "ContactEnvironment.k_e=1e300",
-                "--stop-time", "3", "-o", tmp_path / "o", "-q")
+    p = escmrac(
+        "run",
+        built_ssp,
+        "-p",
+        "paper-simulation",
+        "-s",
+        "ContactEnvironment.k_e=1e300",
+        "--stop-time",
+        "3",
+        "-o",
+        tmp_path / "o",
+        "-q",
+    )
     one_error_line(p, "divergence: Plant.", " at t = ", "kept in")

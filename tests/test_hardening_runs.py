@@ -25,8 +25,13 @@ CLI = [sys.executable, "-m", "escmrac.cli"]
 
 def interrupt_after(args, seconds: float, tmp_path) -> tuple[subprocess.CompletedProcess, float]:
     """Run the command, send it SIGINT after `seconds` of wall time, wait for it."""
-    proc = subprocess.Popen([*CLI, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=default_sigint)
+    proc = subprocess.Popen(
+        [*CLI, *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_sigint,
+    )
     time.sleep(seconds)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
@@ -37,8 +42,9 @@ def interrupt_after(args, seconds: float, tmp_path) -> tuple[subprocess.Complete
 @pytest.mark.parametrize("delay", [2.0, 2.7, 3.4, 4.1])
 def test_ctrl_c_during_run_is_interrupted_with_samples(built_ssp, tmp_path, delay):
     out = tmp_path / "o"
-    p = interrupt_after(["run", built_ssp, "-p", "paper-simulation", "--stop-time", "200", "-q", "-o", out],
-                        delay, tmp_path)
+    p = interrupt_after(
+        ["run", built_ssp, "-p", "paper-simulation", "--stop-time", "200", "-q", "-o", out], delay, tmp_path
+    )
     assert p.returncode == 130, p.stderr[-2000:]
     assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
     assert "escmrac run: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
@@ -53,8 +59,14 @@ def interrupt_after_line(args, marker: str, seconds: float) -> subprocess.Comple
     """Run the command, send it SIGINT `seconds` after its stdout first shows `marker`, wait for it.
     The moment is a phase of the command (not a wall time from its start, which a loaded machine
     spends still building), so the outcome does not depend on the machine's load."""
-    proc = subprocess.Popen([*CLI, *map(str, args)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            preexec_fn=default_sigint, env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    proc = subprocess.Popen(
+        [*CLI, *map(str, args)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        preexec_fn=default_sigint,
+        env={**os.environ, "PYTHONUNBUFFERED": "1"},
+    )
     seen = []
     for line in proc.stdout:
         seen.append(line)
@@ -70,8 +82,11 @@ def interrupt_after_line(args, marker: str, seconds: float) -> subprocess.Comple
 def test_ctrl_c_during_demo_is_interrupted_with_samples(tmp_path):
     out = tmp_path / "demo"
     # 3 s after the build: inside the first run (200 s of simulated time), past its initialization
-    p = interrupt_after_line(["demo", "--output", out, "--build-dir", tmp_path / "build", "--stop-time", "200", "-q"],
-                             "built ", 3.0)
+    p = interrupt_after_line(
+        ["demo", "--output", out, "--build-dir", tmp_path / "build", "--stop-time", "200", "-q"],
+        "built ",
+        3.0,
+    )
     assert p.returncode == 130, p.stderr[-2000:]
     assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
     assert "escmrac demo: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
@@ -82,8 +97,9 @@ def _result(n=50, status="completed"):
     from escmrac.masters.cosim.execution import RunResult
 
     t = np.arange(n) * 1e-3
-    return RunResult(time=t, values={"Plant.x1": np.sin(t), "Plant.x2": np.cos(t)},
-                     metadata={"status": status})
+    return RunResult(
+        time=t, values={"Plant.x1": np.sin(t), "Plant.x2": np.cos(t)}, metadata={"status": status}
+    )
 
 
 def test_result_set_is_complete_only_as_a_whole(tmp_path):
@@ -137,8 +153,11 @@ def test_a_writer_killed_mid_write_leaves_an_old_complete_set_or_an_incomplete_o
 def test_output_folder_is_checked_before_running(built_ssp, tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("x")  # results would go into a folder below a file: cannot be created
-    p = subprocess.run([*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", blocker / "res"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", blocker / "res"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 1 and "cannot write results there" in p.stderr and "nothing was run" in p.stderr
     assert "steps to t" not in p.stdout
 
@@ -146,7 +165,9 @@ def test_output_folder_is_checked_before_running(built_ssp, tmp_path):
 def test_output_that_is_a_file_is_refused_before_running(built_ssp, tmp_path):
     target = tmp_path / "file"
     target.write_text("x")
-    p = subprocess.run([*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", target], capture_output=True, text=True)
+    p = subprocess.run(
+        [*CLI, "run", built_ssp, "--stop-time", "20", "-q", "-o", target], capture_output=True, text=True
+    )
     assert p.returncode == 1 and "is not a folder" in p.stderr and "steps to t" not in p.stdout
 
 
@@ -171,16 +192,46 @@ def test_unreachable_scheduler_leaves_no_table(tmp_path):
         port = s.getsockname()[1]
     out = tmp_path / "out"
     t0 = time.monotonic()
-    p = subprocess.run([*CLI, "sweep", spec, "--scheduler", f"tcp://127.0.0.1:{port}", "--output", out,
-                        "--connect-timeout", "2"], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [
+            *CLI,
+            "sweep",
+            spec,
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+            "--output",
+            out,
+            "--connect-timeout",
+            "2",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     waited = time.monotonic() - t0
     assert p.returncode == 1 and f"cannot connect to the Dask scheduler at tcp://127.0.0.1:{port}" in p.stderr
     assert not (out / "results.csv").exists()
     assert waited < 20, waited  # the 2 s asked for, not the default 20 s (+ the interpreter's start)
     for bad in ("0", "-1", "nan", "inf"):
-        p = subprocess.run([*CLI, "sweep", spec, "--scheduler", "tcp://127.0.0.1:1", "--connect-timeout", bad,
-                            "--output", out], capture_output=True, text=True, timeout=120)
-        assert p.returncode == 1 and "--connect-timeout must be a finite number of seconds > 0" in p.stderr, p.stderr
+        p = subprocess.run(
+            [
+                *CLI,
+                "sweep",
+                spec,
+                "--scheduler",
+                "tcp://127.0.0.1:1",
+                "--connect-timeout",
+                bad,
+                "--output",
+                out,
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert p.returncode == 1 and "--connect-timeout must be a finite number of seconds > 0" in p.stderr, (
+            p.stderr
+        )
 
 
 def test_a_huge_grid_needs_max_runs(tmp_path):
@@ -189,9 +240,14 @@ def test_a_huge_grid_needs_max_runs(tmp_path):
     out = tmp_path / "out"
     p = subprocess.run([*CLI, "sweep", spec, "--output", out], capture_output=True, text=True, timeout=120)
     assert p.returncode == 1, p.stderr
-    assert "the sweep has 1000000 runs, more than --max-runs 10000" in p.stderr and "--max-runs 1000000" in p.stderr
+    assert (
+        "the sweep has 1000000 runs, more than --max-runs 10000" in p.stderr
+        and "--max-runs 1000000" in p.stderr
+    )
     assert not out.exists()
     small = tmp_path / "small.toml"
     small.write_text(SPEC.format(n=3))  # 9 runs: allowed with --max-runs 9, refused with 8
-    p = subprocess.run([*CLI, "sweep", small, "--output", out, "--max-runs", "8"], capture_output=True, text=True)
+    p = subprocess.run(
+        [*CLI, "sweep", small, "--output", out, "--max-runs", "8"], capture_output=True, text=True
+    )
     assert p.returncode == 1 and "9 runs, more than --max-runs 8" in p.stderr

@@ -20,8 +20,14 @@ QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
 
 def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
     """m v' = F − b v (no Coulomb, out of contact): v = F/b (1 − e^{−bt/m}), x = F/b (t − m/b (1 − e^{−bt/m}))."""
-    p = DeviceParameters(mass=(2.0, 0.5), viscous=(3.0, 1.5), coulomb=(0.0, 0.0), stiction=(0.0, 0.0),
-                         travel=((-1, 1), (-1, 1)), **QUIET)
+    p = DeviceParameters(
+        mass=(2.0, 0.5),
+        viscous=(3.0, 1.5),
+        coulomb=(0.0, 0.0),
+        stiction=(0.0, 0.0),
+        travel=((-1, 1), (-1, 1)),
+        **QUIET,
+    )
     dev = ThrustTubeDevice(p)
     force = (-0.3, 0.2)  # axis 1 pulls away from the material: no contact
     dev.set_force(*force)
@@ -77,7 +83,9 @@ def test_sensors_are_quantised_noisy_and_seeded():
     for col, true in ((0, 1.23456789e-3), (2, -4.4444e-4)):
         assert np.all(np.abs(ya[:, col] - true) <= 0.5e-6 + 1e-18)
         assert np.allclose(np.round(ya[:, col] / 1e-6), ya[:, col] / 1e-6, atol=1e-9, rtol=0)
-    assert np.std(ya[:, 1]) == pytest.approx(2e-5, rel=0.1) and np.std(ya[:, 4]) == pytest.approx(1e-3, rel=0.1)
+    assert np.std(ya[:, 1]) == pytest.approx(2e-5, rel=0.1) and np.std(ya[:, 4]) == pytest.approx(
+        1e-3, rel=0.1
+    )
     f_true = a.contact_force()[0]
     assert np.mean(ya[:, 4]) == pytest.approx(f_true, abs=1e-4)
 
@@ -128,8 +136,10 @@ class Client:
 
 
 def watchdog_trips(log: str):
-    return [(float(a), float(b), float(g)) for a, b, g in
-            re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)]
+    return [
+        (float(a), float(b), float(g))
+        for a, b, g in re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)
+    ]
 
 
 @pytest.mark.realtime
@@ -206,7 +216,10 @@ def measured_hold(watchdog_ms):
             lo = mid
         else:
             hi = mid
-    band = (position_after(pushed.x1, pushed.v1, 0.0, until), position_after(pushed.x1, pushed.v1, 5e-3, until))
+    band = (
+        position_after(pushed.x1, pushed.v1, 0.0, until),
+        position_after(pushed.x1, pushed.v1, 5e-3, until),
+    )
     # encoder on both readings, 3 sigma of the velocity noise over m/b of coasting, Euler chunking
     p = DeviceParameters()
     tol = 2 * p.encoder_resolution + 3 * p.velocity_noise * p.mass[0] / p.viscous[0] + 2e-6
@@ -235,11 +248,14 @@ def test_watchdog_measurement_sees_a_50_ms_watchdog():
 QUIET_ARGS = ("--velocity-noise", "0", "--force-noise", "0", "--encoder-resolution", "1e-12")
 
 
-@pytest.mark.parametrize("answering, caught_up", [
-    (("--catch-up-ms", "0"), False),  # integrate on arrival only
-    (("--catch-up-ms", "0.25"), True),  # the default: integrated up to 0.25 ms before each command is due
-    (("--spin-ms", "0.5"), True),  # and then polled for it
-])
+@pytest.mark.parametrize(
+    "answering, caught_up",
+    [
+        (("--catch-up-ms", "0"), False),  # integrate on arrival only
+        (("--catch-up-ms", "0.25"), True),  # the default: integrated up to 0.25 ms before each command is due
+        (("--spin-ms", "0.5"), True),  # and then polled for it
+    ],
+)
 def test_a_quick_answer_is_the_same_physics(answering, caught_up):
     # however the emulator splits the integration between datagrams, the device is the model
     # integrated with the held force: 0.2 s of a constant push, against one advance from the
@@ -269,8 +285,20 @@ def test_a_quick_answer_is_the_same_physics(answering, caught_up):
 
 
 def test_fault_injection_is_survived_by_the_link_and_counted():
-    args = ["--seed", "3", "--drop", "0.1", "--duplicate", "0.1", "--corrupt", "0.1", "--delay", "0.05",
-            "--delay-ms", "3"]
+    args = [
+        "--seed",
+        "3",
+        "--drop",
+        "0.1",
+        "--duplicate",
+        "0.1",
+        "--corrupt",
+        "0.1",
+        "--delay",
+        "0.05",
+        "--delay-ms",
+        "3",
+    ]
     with EmulatorProcess(*args) as emu:
         link = proto.DeviceLink("127.0.0.1", emu.port, receive_timeout=0.5, retry_interval=0.002)
         try:

@@ -63,8 +63,23 @@ def hil_ssp(fmu_dir, tmp_path_factory):
 
 
 def run_args(ssp, port, out, *extra, pset="hil"):
-    return [sys.executable, "-m", "escmrac.cli", "run", str(ssp), "-p", pset, "--realtime", *RT, "-q",
-            "-o", str(out), "-s", f"ThrustTubeAdapter.port={port}", *extra]
+    return [
+        sys.executable,
+        "-m",
+        "escmrac.cli",
+        "run",
+        str(ssp),
+        "-p",
+        pset,
+        "--realtime",
+        *RT,
+        "-q",
+        "-o",
+        str(out),
+        "-s",
+        f"ThrustTubeAdapter.port={port}",
+        *extra,
+    ]
 
 
 class StampedProcess:
@@ -121,15 +136,18 @@ def test_hil_ssd_is_the_simulation_with_plant_and_environment_swapped():
     read = lambda name: etree.parse(str(SYSTEM_DIR / name)).getroot()  # noqa: E731
     sim, hil = read("engraving.ssd"), read("engraving_hil.ssd")
     comps = lambda root: {c.get("name"): c for c in root.iterfind(".//ssd:Component", NS)}  # noqa: E731
-    conns = lambda root: {tuple(c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))  # noqa: E731
-                          for c in root.iterfind(".//ssd:Connection", NS)}
+    conns = lambda root: {
+        tuple(c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))  # noqa: E731
+        for c in root.iterfind(".//ssd:Connection", NS)
+    }
     swapped = {"Plant", "ContactEnvironment"}
     assert set(comps(hil)) == set(comps(sim)) - swapped | {"ThrustTubeAdapter"}
     for name in set(comps(sim)) - swapped:  # the other components are untouched
         a, b = comps(sim)[name], comps(hil)[name]
         assert a.get("source") == b.get("source")
-        assert [(k.get("name"), k.get("kind")) for k in a.iterfind(".//ssd:Connector", NS)] == \
-               [(k.get("name"), k.get("kind")) for k in b.iterfind(".//ssd:Connector", NS)]
+        assert [(k.get("name"), k.get("kind")) for k in a.iterfind(".//ssd:Connector", NS)] == [
+            (k.get("name"), k.get("kind")) for k in b.iterfind(".//ssd:Connector", NS)
+        ]
     rename = lambda c: "ThrustTubeAdapter" if c in swapped else c  # noqa: E731
     outer = {(rename(a), y, rename(b), u) for a, y, b, u in conns(sim) if not {a, b} <= swapped}
     assert conns(hil) == outer  # the same outer ports: u in, x and v out
@@ -152,8 +170,12 @@ def test_no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
     probe.bind(("127.0.0.1", 0))
     port = probe.getsockname()[1]
     probe.close()  # nothing listens there
-    r = subprocess.run(run_args(hil_ssp, port, tmp_path, "--stop-time", "1", "-s",
-                                "ThrustTubeAdapter.connect_timeout=0.2"), capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        run_args(hil_ssp, port, tmp_path, "--stop-time", "1", "-s", "ThrustTubeAdapter.connect_timeout=0.2"),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("escmrac run: error: ")]
     assert len(errors) == 1 and f"no device answering at 127.0.0.1:{port}" in errors[0]
@@ -167,9 +189,21 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset
     (the same device model): RMS error ratio within 0.8–1.25 (issue 12)."""
     stop = 5.0
     with EmulatorProcess(*EMU_RT) as emu:
-        r = subprocess.run(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", str(stop), *STALLS_DO_NOT_STOP,
-                                    *LINK_WAITS_THROUGH_STALLS, pset=pset),
-                           capture_output=True, text=True, timeout=120)
+        r = subprocess.run(
+            run_args(
+                hil_ssp,
+                emu.port,
+                tmp_path,
+                "--stop-time",
+                str(stop),
+                *STALLS_DO_NOT_STOP,
+                *LINK_WAITS_THROUGH_STALLS,
+                pset=pset,
+            ),
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
         summary = emu.stop()
     assert r.returncode == 0, r.stderr
     print(r.stdout)
@@ -180,7 +214,9 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset
         assert set(rt[key]) == {"mean", "p50", "p99", "max"}
     assert "deadline_misses" in rt and "miss_rate" in rt
     order = meta["step_order"]
-    assert order.index("EscMracController") < order.index("ThrustTubeAdapter")  # u_k reaches the device in step k
+    assert order.index("EscMracController") < order.index(
+        "ThrustTubeAdapter"
+    )  # u_k reaches the device in step k
     data = np.load(tmp_path / "results.npz")
     col = lambda name: data[name]  # noqa: E731
     state = np.column_stack([col(f"ThrustTubeAdapter.{n}") for n in ("x1", "v1", "x2", "v2")])
@@ -189,11 +225,12 @@ def test_hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset
     hil = metrics.rms_error(t, metrics.position_errors(state, ref))
     from escmrac.controllers import presets
 
-    pure = simulate_device_loop(controller_settings(hil_ssp, pset), stop,
-                                a_star=presets.A_STAR_EXPERIMENT)
+    pure = simulate_device_loop(controller_settings(hil_ssp, pset), stop, a_star=presets.A_STAR_EXPERIMENT)
     sim = metrics.rms_error(pure["time"], metrics.position_errors(pure["state"], pure["ref_state"]))
-    print(f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f}); "
-          f"emulator {summary}")
+    print(
+        f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f}); "
+        f"emulator {summary}"
+    )
     assert x_in_contact(state)  # the run did engrave: the tool went into the material
     assert 0.8 <= hil / sim, hil / sim  # not better than the loop without a link
     realtime_bound(hil / sim, 1.25, "rms |e| of the HIL run over the pure simulation's", "x")
@@ -209,8 +246,17 @@ def x_in_contact(state):
 @pytest.mark.realtime
 def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
-                                      *LINK_WAITS_THROUGH_STALLS))
+        run = StampedProcess(
+            run_args(
+                hil_ssp,
+                emu.port,
+                tmp_path,
+                "--stop-time",
+                "20",
+                *STALLS_DO_NOT_STOP,
+                *LINK_WAITS_THROUGH_STALLS,
+            )
+        )
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)  # stepping in real time now
         assert run.proc.poll() is None, run.lines
@@ -219,10 +265,14 @@ def test_link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_p
         rc = run.wait()
     t_err, line = run.first("^escmrac run: error: ")
     assert rc == 1 and t_err is not None, run.lines
-    print(f"error {1e3 * (t_err - killed):.1f} ms after the kill, process exit {1e3 * (run.exited - killed):.1f} ms "
-          f"(after saving the samples);\n{line}")
+    print(
+        f"error {1e3 * (t_err - killed):.1f} ms after the kill, process exit {1e3 * (run.exited - killed):.1f} ms "
+        f"(after saving the samples);\n{line}"
+    )
     realtime_bound(t_err - killed, 0.1, "error line after the emulator was killed:")
-    assert line.startswith("escmrac run: error: component ThrustTubeAdapter: fmi2DoStep returned discard at t = ")
+    assert line.startswith(
+        "escmrac run: error: component ThrustTubeAdapter: fmi2DoStep returned discard at t = "
+    )
     # the kernel answers "port unreachable" for the dead program: the link is lost at once
     assert "lost link: nothing listening at 127.0.0.1" in line and "zero force commanded" in line
     assert "Traceback" not in "\n".join(text for _, text in run.lines)
@@ -237,8 +287,18 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
     """The device program hangs (SIGSTOP): the adapter times out, commands zero force and stops the
     run; once the program resumes it finds the FAULT command in its queue and zeroes the force."""
     with EmulatorProcess(*EMU_RT) as emu:
-        run = StampedProcess(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
-                                      "-s", f"ThrustTubeAdapter.receive_timeout={FROZEN_LINK_TIMEOUT_MS / 1e3}"))
+        run = StampedProcess(
+            run_args(
+                hil_ssp,
+                emu.port,
+                tmp_path,
+                "--stop-time",
+                "20",
+                *STALLS_DO_NOT_STOP,
+                "-s",
+                f"ThrustTubeAdapter.receive_timeout={FROZEN_LINK_TIMEOUT_MS / 1e3}",
+            )
+        )
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)
         os.kill(emu.pid, signal.SIGSTOP)
@@ -251,7 +311,9 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
     t_err, line = run.first("^escmrac run: error: ")
     assert rc == 1 and t_err is not None, run.lines
     realtime_bound(t_err - frozen, 0.1, "error line after the device froze:")
-    assert "lost link: no valid state from 127.0.0.1" in line and f"within {FROZEN_LINK_TIMEOUT_MS} ms" in line
+    assert (
+        "lost link: no valid state from 127.0.0.1" in line and f"within {FROZEN_LINK_TIMEOUT_MS} ms" in line
+    )
     fault = re.findall(r"fault command seq (\d+) t=([\d.]+): force zeroed", log)
     assert fault, log[-2000:]
     partial = json.loads((tmp_path / "results.partial.json").read_text())
@@ -262,9 +324,19 @@ def test_frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
 @pytest.mark.realtime
 def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp, tmp_path):
     with EmulatorProcess(*EMU_RT) as emu:
-        run = subprocess.Popen(run_args(hil_ssp, emu.port, tmp_path, "--stop-time", "20", *STALLS_DO_NOT_STOP,
-                                        *LINK_WAITS_THROUGH_STALLS),
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        run = subprocess.Popen(
+            run_args(
+                hil_ssp,
+                emu.port,
+                tmp_path,
+                "--stop-time",
+                "20",
+                *STALLS_DO_NOT_STOP,
+                *LINK_WAITS_THROUGH_STALLS,
+            ),
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
         wait_for(lambda: "session" in emu.log(), what="the adapter's HELLO")
         time.sleep(1.0)
         assert run.poll() is None, "the run ended before it was killed"
@@ -274,8 +346,10 @@ def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp
         time.sleep(0.2)
         log = emu.log()
         emu.stop()
-    trips = [(float(a), float(b), float(g)) for a, b, g in
-             re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)]
+    trips = [
+        (float(a), float(b), float(g))
+        for a, b, g in re.findall(r"watchdog_trip last_command=([\d.]+) zeroed=([\d.]+) gap_ms=([\d.]+)", log)
+    ]
     assert trips, log[-2000:]
     last, zeroed, gap = trips[-1]
     print(f"last command {1e3 * (killed - last):.2f} ms before the kill; force zeroed {gap:.3f} ms after it")

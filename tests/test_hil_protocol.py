@@ -38,7 +38,7 @@ def with_version(data: bytes, version: int) -> bytes:
 
 
 def flipped(data: bytes, i: int) -> bytes:
-    return data[:i] + bytes([data[i] ^ 0x01]) + data[i + 1:]
+    return data[:i] + bytes([data[i] ^ 0x01]) + data[i + 1 :]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -47,18 +47,30 @@ def flipped(data: bytes, i: int) -> bytes:
 
 def test_layout_matches_the_documented_tables():
     """docs/hil.md byte tables, rebuilt here field by field at their offsets."""
-    c = command(0x01020304, t=0.25, u1=-1.5, u2=2.0, flags=proto.FLAG_ENABLE | proto.FLAG_RETRY, session=0xA0B0C0D0)
+    c = command(
+        0x01020304, t=0.25, u1=-1.5, u2=2.0, flags=proto.FLAG_ENABLE | proto.FLAG_RETRY, session=0xA0B0C0D0
+    )
     assert len(c) == proto.COMMAND_SIZE == 48
     assert c[0:4] == b"TTHL" and c[4] == 1 and c[5] == proto.TYPE_COMMAND
     assert int.from_bytes(c[6:8], "little") == 48
-    assert int.from_bytes(c[8:12], "little") == 0xA0B0C0D0 and int.from_bytes(c[12:16], "little") == 0x01020304
+    assert (
+        int.from_bytes(c[8:12], "little") == 0xA0B0C0D0 and int.from_bytes(c[12:16], "little") == 0x01020304
+    )
     assert struct.unpack("<d", c[16:24])[0] == 0.25
     assert struct.unpack("<d", c[24:32])[0] == -1.5 and struct.unpack("<d", c[32:40])[0] == 2.0
     assert int.from_bytes(c[40:44], "little") == 17
     assert int.from_bytes(c[44:48], "little") == zlib.crc32(c[:44])
     s = state(9, x1=1e-3, status=proto.STATUS_ENABLED | proto.STATUS_ESTOP, rejected=3)
     assert len(s) == proto.STATE_SIZE == 84 and s[5] == proto.TYPE_STATE
-    assert [struct.unpack("<d", s[16 + 8 * i:24 + 8 * i])[0] for i in range(7)] == [1.5, 1e-3, 2.0, 3.0, 4.0, 5.0, 6.0]
+    assert [struct.unpack("<d", s[16 + 8 * i : 24 + 8 * i])[0] for i in range(7)] == [
+        1.5,
+        1e-3,
+        2.0,
+        3.0,
+        4.0,
+        5.0,
+        6.0,
+    ]
     assert int.from_bytes(s[72:76], "little") == 40 and int.from_bytes(s[76:80], "little") == 3
     assert int.from_bytes(s[80:84], "little") == zlib.crc32(s[:80])
     # the checksum is the standard CRC-32 (IEEE 802.3): check value of "123456789"
@@ -69,25 +81,33 @@ def test_round_trip_is_exact():
     c = proto.parse(command(5, t=1e-3 * 7, u1=math.pi, u2=-1e-300, flags=3), proto.TYPE_COMMAND)
     assert (c.session, c.seq, c.t, c.u1, c.u2, c.flags) == (7, 5, 7e-3, math.pi, -1e-300, 3)
     s = proto.parse(state(6, x1=-2.5e-7, status=0x41, rejected=12), proto.TYPE_STATE)
-    assert (s.seq, s.device_time, s.values(), s.status, s.rejected) == (6, 1.5, (-2.5e-7, 2.0, 3.0, 4.0, 5.0, 6.0),
-                                                                         0x41, 12)
+    assert (s.seq, s.device_time, s.values(), s.status, s.rejected) == (
+        6,
+        1.5,
+        (-2.5e-7, 2.0, 3.0, 4.0, 5.0, 6.0),
+        0x41,
+        12,
+    )
 
 
-@pytest.mark.parametrize("data, reason", [
-    (b"", "bad_magic"),
-    (b"\x00" * 48, "bad_magic"),
-    (b"TTH", "truncated"),
-    (command(1)[:20], "truncated"),
-    (command(1)[:47], "truncated"),
-    (command(1) + b"\x00", "bad_length"),
-    (with_version(command(1), 2), "bad_version"),
-    (with_version(command(1), 0), "bad_version"),
-    (flipped(command(1), 30), "bad_checksum"),
-    (flipped(command(1), 47), "bad_checksum"),
-    (state(1), "bad_type"),  # a state where a command is expected
-    (command(1, u1=float("nan")), "non_finite"),
-    (command(1, t=float("inf")), "non_finite"),
-])
+@pytest.mark.parametrize(
+    "data, reason",
+    [
+        (b"", "bad_magic"),
+        (b"\x00" * 48, "bad_magic"),
+        (b"TTH", "truncated"),
+        (command(1)[:20], "truncated"),
+        (command(1)[:47], "truncated"),
+        (command(1) + b"\x00", "bad_length"),
+        (with_version(command(1), 2), "bad_version"),
+        (with_version(command(1), 0), "bad_version"),
+        (flipped(command(1), 30), "bad_checksum"),
+        (flipped(command(1), 47), "bad_checksum"),
+        (state(1), "bad_type"),  # a state where a command is expected
+        (command(1, u1=float("nan")), "non_finite"),
+        (command(1, t=float("inf")), "non_finite"),
+    ],
+)
 def test_malformed_datagrams_are_rejected_with_their_reason(data, reason):
     with pytest.raises(proto.ProtocolError) as err:
         proto.parse(data, proto.TYPE_COMMAND)
@@ -168,9 +188,21 @@ class FakeDevice:
 
 
 def answer(cmd, x1=None, status=proto.STATUS_ENABLED, seq=None, session=None):
-    return proto.pack_state(proto.State(cmd.session if session is None else session, cmd.seq if seq is None else seq,
-                                        cmd.t, cmd.seq * 1e-6 if x1 is None else x1, 0.0, 0.0, 0.0, 0.0, 0.0,
-                                        status, 0))
+    return proto.pack_state(
+        proto.State(
+            cmd.session if session is None else session,
+            cmd.seq if seq is None else seq,
+            cmd.t,
+            cmd.seq * 1e-6 if x1 is None else x1,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            status,
+            0,
+        )
+    )
 
 
 def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones():
@@ -244,10 +276,19 @@ def test_adapter_fmu_validates_and_declares_end_of_step_outputs(adapter_fmu):
     by = lambda c: [v.name for v in md.modelVariables if v.causality == c]  # noqa: E731
     assert by("input") == ["u1", "u2"]
     assert by("output")[:7] == ["x1", "v1", "x2", "v2", "f1", "f2", "status"]  # the contract's ports first
-    assert all(not u.dependencies for u in md.outputs)  # no feedthrough: the master steps it after the controller
+    assert all(
+        not u.dependencies for u in md.outputs
+    )  # no feedthrough: the master steps it after the controller
     assert md.coSimulation.canGetAndSetFMUstate is False  # hardware cannot be rolled back
-    assert {"address", "port", "receive_timeout", "force_limit[1]", "force_limit[2]", "position_min[1]",
-            "position_max[2]"} <= set(by("parameter"))
+    assert {
+        "address",
+        "port",
+        "receive_timeout",
+        "force_limit[1]",
+        "force_limit[2]",
+        "position_min[1]",
+        "position_max[2]",
+    } <= set(by("parameter"))
 
 
 def test_adapter_fmu_declares_the_documented_defaults_and_ports(adapter_fmu):
@@ -262,9 +303,19 @@ def test_adapter_fmu_declares_the_documented_defaults_and_ports(adapter_fmu):
     unit = {v.name: v.unit for v in md.modelVariables if v.type == "Real"}
     assert start["key_file"] in ("", None)
     assert {k: float(v) for k, v in start.items() if k not in ("address", "key_file")} == {
-        "port": 50210.0, "local_port": 0.0, "protocol_version": 2.0, "receive_timeout": 0.02, "retry_interval": 0.002,
-        "connect_timeout": 1.0, "force_limit[1]": 10.0, "force_limit[2]": 10.0,
-        "position_min[1]": -0.01, "position_max[1]": 0.01, "position_min[2]": -0.02, "position_max[2]": 0.08}
+        "port": 50210.0,
+        "local_port": 0.0,
+        "protocol_version": 2.0,
+        "receive_timeout": 0.02,
+        "retry_interval": 0.002,
+        "connect_timeout": 1.0,
+        "force_limit[1]": 10.0,
+        "force_limit[2]": 10.0,
+        "position_min[1]": -0.01,
+        "position_max[1]": 0.01,
+        "position_min[2]": -0.02,
+        "position_max[2]": 0.08,
+    }
     assert start["address"] == "127.0.0.1"
     assert md.coSimulation.canHandleVariableCommunicationStepSize is True
     assert md.coSimulation.canGetAndSetFMUstate is False and md.coSimulation.canSerializeFMUstate is False
@@ -272,13 +323,56 @@ def test_adapter_fmu_declares_the_documented_defaults_and_ports(adapter_fmu):
     assert inputs == {"u1": 0.0, "u2": 0.0}  # before any command: zero force
     assert md.coSimulation.modelIdentifier == "ThrustTubeAdapter"
     outputs = [v.name for v in md.modelVariables if v.causality == "output"]
-    assert outputs == ["x1", "v1", "x2", "v2", "f1", "f2", "status", "rejected", "rejected_malformed",
-                       "rejected_version", "rejected_sequence", "retries", "device_rejected", "rtt"]
-    assert {n: unit[n] for n in ("u1", "u2", "x1", "v1", "x2", "v2", "f1", "f2", "rtt", "receive_timeout",
-                                 "retry_interval", "connect_timeout", "force_limit[1]", "position_min[2]")} == {
-        "u1": "N", "u2": "N", "x1": "m", "v1": "m/s", "x2": "m", "v2": "m/s", "f1": "N", "f2": "N", "rtt": "s",
-        "receive_timeout": "s", "retry_interval": "s", "connect_timeout": "s", "force_limit[1]": "N",
-        "position_min[2]": "m"}
+    assert outputs == [
+        "x1",
+        "v1",
+        "x2",
+        "v2",
+        "f1",
+        "f2",
+        "status",
+        "rejected",
+        "rejected_malformed",
+        "rejected_version",
+        "rejected_sequence",
+        "retries",
+        "device_rejected",
+        "rtt",
+    ]
+    assert {
+        n: unit[n]
+        for n in (
+            "u1",
+            "u2",
+            "x1",
+            "v1",
+            "x2",
+            "v2",
+            "f1",
+            "f2",
+            "rtt",
+            "receive_timeout",
+            "retry_interval",
+            "connect_timeout",
+            "force_limit[1]",
+            "position_min[2]",
+        )
+    } == {
+        "u1": "N",
+        "u2": "N",
+        "x1": "m",
+        "v1": "m/s",
+        "x2": "m",
+        "v2": "m/s",
+        "f1": "N",
+        "f2": "N",
+        "rtt": "s",
+        "receive_timeout": "s",
+        "retry_interval": "s",
+        "connect_timeout": "s",
+        "force_limit[1]": "N",
+        "position_min[2]": "m",
+    }
     types = {v.name: v.type for v in md.modelVariables}
     assert all(types[n] == "Integer" for n in outputs[6:13]) and types["rtt"] == "Real"
 
@@ -293,14 +387,17 @@ class Adapter:
         md = read_model_description(str(path))
         self.vr = {v.name: (v.valueReference, v.type) for v in md.modelVariables}
         self.dir = extract(str(path))
-        self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=self.dir, modelIdentifier="ThrustTubeAdapter",
-                             instanceName="adapter")
+        self.fmu = FMU2Slave(
+            guid=md.guid, unzipDirectory=self.dir, modelIdentifier="ThrustTubeAdapter", instanceName="adapter"
+        )
         self.fmu.instantiate()
         self.fmu.setupExperiment(startTime=0.0)
         parameters = {"protocol_version": 1, **parameters}  # the hand-made device speaks version 1
         for name, value in parameters.items():
             vr, typ = self.vr[name]
-            {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "String": self.fmu.setString}[typ]([vr], [value])
+            {"Real": self.fmu.setReal, "Integer": self.fmu.setInteger, "String": self.fmu.setString}[typ](
+                [vr], [value]
+            )
         self.fmu.enterInitializationMode()
 
     def get(self, name):
@@ -335,12 +432,14 @@ def test_adapter_fmu_acts_only_on_valid_states(adapter_fmu):
 
     def script(cmd):
         good = answer(cmd)
-        bad = [rng_bytes[cmd.seq % 200:cmd.seq % 200 + 50],  # garbage
-               good[:60],  # truncated
-               with_version(answer(cmd, x1=1.0), 2),  # wrong version, valid checksum, absurd value
-               flipped(answer(cmd, x1=1.0), 20),  # corrupted
-               answer(cmd, x1=1.0, session=cmd.session ^ 1),  # another session
-               answer(cmd, x1=1.0, seq=cmd.seq + 5)]  # a sequence number never sent
+        bad = [
+            rng_bytes[cmd.seq % 200 : cmd.seq % 200 + 50],  # garbage
+            good[:60],  # truncated
+            with_version(answer(cmd, x1=1.0), 2),  # wrong version, valid checksum, absurd value
+            flipped(answer(cmd, x1=1.0), 20),  # corrupted
+            answer(cmd, x1=1.0, session=cmd.session ^ 1),  # another session
+            answer(cmd, x1=1.0, seq=cmd.seq + 5),
+        ]  # a sequence number never sent
         if "last" in previous:
             bad.append(previous["last"])  # replay of the previous answer
         previous["last"] = good
@@ -348,7 +447,9 @@ def test_adapter_fmu_acts_only_on_valid_states(adapter_fmu):
 
     dev = FakeDevice(script)
     # no retries and a generous timeout: each answer must be the one for this step's single command
-    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=1.0, retry_interval=0.0, **{"force_limit[1]": 2.0})
+    fmu = Adapter(
+        adapter_fmu, port=dev.port, receive_timeout=1.0, retry_interval=0.0, **{"force_limit[1]": 2.0}
+    )
     try:
         assert fmu.get("x1") == 1e-6  # the HELLO's answer (seq 1), not the absurd 1.0
         assert fmu.get("status") == proto.STATUS_ENABLED  # the answer's bits, nothing added
@@ -380,8 +481,9 @@ def test_adapter_fmu_acts_only_on_valid_states(adapter_fmu):
 def test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu):
     estop_after = 3
     scripts = {  # state answers: the e-stop pressed at step 3 / no answer from step 14 on
-        "estop": lambda cmd: [answer(cmd, status=proto.STATUS_ESTOP if cmd.seq >= estop_after + 2
-                                     else proto.STATUS_ENABLED)],
+        "estop": lambda cmd: [
+            answer(cmd, status=proto.STATUS_ESTOP if cmd.seq >= estop_after + 2 else proto.STATUS_ENABLED)
+        ],
         "silence": lambda cmd: [b"noise"] if cmd.seq > 15 else [answer(cmd)],  # garbage, no state
     }
     for case, script in scripts.items():
@@ -404,14 +506,16 @@ def test_adapter_fmu_faults_on_device_estop_and_on_silence(adapter_fmu):
                 assert k == 14 and bits & proto.ADAPTER_LINK_LOST
                 assert fmu.get("rejected_malformed") == 1  # counted in the failing step too
                 # the failing step waited its timeout only
-                realtime_bound(time.monotonic() - t0, 0.03 + 0.05, "failing step (receive_timeout 30 ms) took")
+                realtime_bound(
+                    time.monotonic() - t0, 0.03 + 0.05, "failing step (receive_timeout 30 ms) took"
+                )
             assert fmu.step((k + 1) * 1e-3) == 2  # refused from now on
         finally:
             fmu.close(terminate=False)
             dev.close()  # collects every datagram sent so far
         faulted = [c for c in dev.commands if c.flags & proto.FLAG_FAULT]
         assert faulted and faulted[0].t == k * 1e-3  # zero force commanded at once, in the failing step
-        after = dev.commands[dev.commands.index(faulted[0]):]
+        after = dev.commands[dev.commands.index(faulted[0]) :]
         assert all(c.u1 == c.u2 == 0.0 and not c.flags & proto.FLAG_ENABLE for c in after)
 
 
@@ -428,18 +532,30 @@ def bad_from(k, **bad):
 
 
 SAFETY_FAULTS = {  # case: (device script, u at the faulting step, adapter bit, device bit in status)
-    "limit switch 1": (bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_1), 0.5,
-                       proto.ADAPTER_POSITION_LIMIT, proto.STATUS_LIMIT_1),
-    "limit switch 2": (bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_2), 0.5,
-                       proto.ADAPTER_POSITION_LIMIT, proto.STATUS_LIMIT_2),
+    "limit switch 1": (
+        bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_1),
+        0.5,
+        proto.ADAPTER_POSITION_LIMIT,
+        proto.STATUS_LIMIT_1,
+    ),
+    "limit switch 2": (
+        bad_from(FAULT_AT, status=proto.STATUS_ENABLED | proto.STATUS_LIMIT_2),
+        0.5,
+        proto.ADAPTER_POSITION_LIMIT,
+        proto.STATUS_LIMIT_2,
+    ),
     "x1 above position_max[1]": (bad_from(FAULT_AT, x1=0.0101), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
     "x1 below position_min[1]": (bad_from(FAULT_AT, x1=-0.0101), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
     "x2 above position_max[2]": (bad_from(FAULT_AT, x2=0.0801), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
     "x2 below position_min[2]": (bad_from(FAULT_AT, x2=-0.0201), 0.5, proto.ADAPTER_POSITION_LIMIT, 0),
-    "device fault": (bad_from(FAULT_AT, status=proto.STATUS_FAULT), 0.5, proto.ADAPTER_DEVICE_FAULT,
-                     proto.STATUS_FAULT),
-    "NaN u": (bad_from(10 ** 6), math.nan, proto.ADAPTER_BAD_INPUT, 0),
-    "inf u": (bad_from(10 ** 6), -math.inf, proto.ADAPTER_BAD_INPUT, 0),
+    "device fault": (
+        bad_from(FAULT_AT, status=proto.STATUS_FAULT),
+        0.5,
+        proto.ADAPTER_DEVICE_FAULT,
+        proto.STATUS_FAULT,
+    ),
+    "NaN u": (bad_from(10**6), math.nan, proto.ADAPTER_BAD_INPUT, 0),
+    "inf u": (bad_from(10**6), -math.inf, proto.ADAPTER_BAD_INPUT, 0),
 }
 
 
@@ -473,7 +589,7 @@ def test_adapter_fmu_safety_faults_discard_set_the_bit_and_command_zero_force(ad
     assert [c.u1 for c in enabled] == [0.5] * (FAULT_AT + (0 if case.endswith(" u") else 1))
     faulted = [c for c in dev.commands if c.flags & proto.FLAG_FAULT]
     assert faulted and faulted[0].t == FAULT_AT * 1e-3  # in the failing step itself
-    after = dev.commands[dev.commands.index(faulted[0]):]
+    after = dev.commands[dev.commands.index(faulted[0]) :]
     assert all(c.u1 == c.u2 == 0.0 and not c.flags & proto.FLAG_ENABLE for c in after)
     assert after[-1].flags == proto.FLAG_FINAL | proto.FLAG_FAULT  # terminate closes the session
 
@@ -481,7 +597,9 @@ def test_adapter_fmu_safety_faults_discard_set_the_bit_and_command_zero_force(ad
 def test_adapter_fmu_clamps_only_beyond_the_force_limit(adapter_fmu):
     # "u is clamped to ±force_limit[i] (status bit 512)": a force exactly at the limit is not clamped
     dev = FakeDevice(lambda cmd: [scripted_state(cmd)])
-    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[2]": 2.0})
+    fmu = Adapter(
+        adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[2]": 2.0}
+    )
     try:
         fmu.fmu.exitInitializationMode()
         clamped = []
@@ -535,7 +653,9 @@ def test_adapter_fmu_retries_and_reports_them(adapter_fmu):
         return [] if cmd.seq == 2 else [answer(cmd)]
 
     dev = FakeDevice(script)
-    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.05)  # one retry, even on a busy machine
+    fmu = Adapter(
+        adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.05
+    )  # one retry, even on a busy machine
     try:
         fmu.fmu.exitInitializationMode()
         assert fmu.get("retries") == 0
@@ -591,11 +711,21 @@ def test_adapter_fmu_waits_for_a_device_program_that_is_still_starting(adapter_f
         started["dev"].close()
 
 
-@pytest.mark.parametrize("parameters", [
-    {"receive_timeout": 0.0}, {"connect_timeout": -1.0}, {"position_min[2]": 1.0},
-    {"position_min[1]": 0.01}, {"position_max[2]": math.inf}, {"position_min[1]": -math.inf},
-    {"force_limit[1]": -1.0}, {"force_limit[2]": math.inf}, {"port": 65536}, {"local_port": -1},
-])
+@pytest.mark.parametrize(
+    "parameters",
+    [
+        {"receive_timeout": 0.0},
+        {"connect_timeout": -1.0},
+        {"position_min[2]": 1.0},
+        {"position_min[1]": 0.01},
+        {"position_max[2]": math.inf},
+        {"position_min[1]": -math.inf},
+        {"force_limit[1]": -1.0},
+        {"force_limit[2]": math.inf},
+        {"port": 65536},
+        {"local_port": -1},
+    ],
+)
 def test_adapter_fmu_refuses_each_bad_parameter_alone(adapter_fmu, parameters):
     refused_at_the_first_step(adapter_fmu, parameters)
 
@@ -624,11 +754,16 @@ def test_adapter_fmu_accepts_the_edges_of_its_parameter_ranges_and_envelope(adap
     def script(cmd):
         seen.append(cmd)
         x1, x2 = edges[(cmd.seq - 2) % 4] if cmd.seq > 1 else (0.0, 0.0)
-        return [proto.pack_state(proto.State(cmd.session, cmd.seq, cmd.t, x1, 0.0, x2, 0.0, 0.0, 0.0,
-                                             proto.STATUS_ENABLED, 7))]
+        return [
+            proto.pack_state(
+                proto.State(cmd.session, cmd.seq, cmd.t, x1, 0.0, x2, 0.0, 0.0, 0.0, proto.STATUS_ENABLED, 7)
+            )
+        ]
 
     dev = FakeDevice(script)
-    fmu = Adapter(adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[1]": 0.0})
+    fmu = Adapter(
+        adapter_fmu, port=dev.port, receive_timeout=0.5, retry_interval=0.0, **{"force_limit[1]": 0.0}
+    )
     try:
         fmu.fmu.exitInitializationMode()
         for k in range(4):
@@ -677,13 +812,24 @@ def test_emulator_rejects_and_counts_bad_commands_and_never_acts_on_them():
             assert exchange(sock, command(3, t=2e-3, u1=0.0)).seq == 3  # back to zero force
             v0 = exchange(sock, command(4, t=3e-3, u1=0.0)).v1
             # while the session is active another one cannot open
-            assert exchange(intruder, command(1, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE, u1=5.0,
-                                              session=99), timeout=0.02) is None
-            bad = [b"\xff" * 7, b"", b"hello world" * 5,  # garbage
-                   push[:30], push[:47],  # truncated
-                   with_version(command(9, t=9.0, u1=5.0), 2),  # wrong version, valid checksum
-                   flipped(command(9, t=9.0, u1=5.0), 25),  # corrupted
-                   state(9)]  # wrong type
+            assert (
+                exchange(
+                    intruder,
+                    command(1, flags=proto.FLAG_HELLO | proto.FLAG_ENABLE, u1=5.0, session=99),
+                    timeout=0.02,
+                )
+                is None
+            )
+            bad = [
+                b"\xff" * 7,
+                b"",
+                b"hello world" * 5,  # garbage
+                push[:30],
+                push[:47],  # truncated
+                with_version(command(9, t=9.0, u1=5.0), 2),  # wrong version, valid checksum
+                flipped(command(9, t=9.0, u1=5.0), 25),  # corrupted
+                state(9),
+            ]  # wrong type
             replays = [push, command(4, t=3e-3, u1=5.0)]  # out of order, duplicate
             for data in bad + replays:
                 assert exchange(sock, data, timeout=0.02) is None  # no answer: dropped

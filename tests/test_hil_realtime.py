@@ -91,13 +91,23 @@ def test_bad_settings_are_refused():
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "escmrac.cli", "run", *args], capture_output=True, text=True,
-                          timeout=300)
+    return subprocess.run(
+        [sys.executable, "-m", "escmrac.cli", "run", *args], capture_output=True, text=True, timeout=300
+    )
 
 
 def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
-    r = run_cli(str(built_ssp), "-p", "paper-simulation", "--stop-time", "0.5", "--realtime", "-q",
-                "-o", str(tmp_path))
+    r = run_cli(
+        str(built_ssp),
+        "-p",
+        "paper-simulation",
+        "--stop-time",
+        "0.5",
+        "--realtime",
+        "-q",
+        "-o",
+        str(tmp_path),
+    )
     assert r.returncode == 0, r.stderr
     assert "step latency ms" in r.stdout and "deadline misses" in r.stdout
     meta = json.loads((tmp_path / "results.json").read_text())
@@ -117,11 +127,26 @@ def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
 
 def test_run_realtime_that_cannot_keep_up_stops_with_one_line(built_ssp, tmp_path):
     # 1000x real time leaves 1 µs per step: every step misses
-    r = run_cli(str(built_ssp), "-p", "paper-simulation", "--stop-time", "1", "--realtime",
-                "--realtime-factor", "1000", "--max-misses", "3", "-q", "-o", str(tmp_path))
+    r = run_cli(
+        str(built_ssp),
+        "-p",
+        "paper-simulation",
+        "--stop-time",
+        "1",
+        "--realtime",
+        "--realtime-factor",
+        "1000",
+        "--max-misses",
+        "3",
+        "-q",
+        "-o",
+        str(tmp_path),
+    )
     assert r.returncode == 1
     errors = [ln for ln in r.stderr.splitlines() if ln.startswith("escmrac run: error: ")]
-    assert len(errors) == 1 and errors[0].startswith("escmrac run: error: real-time: 3 consecutive deadline misses")
+    assert len(errors) == 1 and errors[0].startswith(
+        "escmrac run: error: real-time: 3 consecutive deadline misses"
+    )
     assert "Traceback" not in r.stderr
     partial = json.loads((tmp_path / "results.partial.json").read_text())
     assert partial["realtime"]["deadline_misses"] == 3 and partial["status"] == "failed"

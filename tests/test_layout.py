@@ -14,8 +14,12 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 #: folder -> dotted package it is installed as (pyproject's package-dir)
-FOLDERS = {"controllers": "escmrac.controllers", "fmus": "escmrac.fmus", "masters": "escmrac.masters",
-           "escmrac": "escmrac"}
+FOLDERS = {
+    "controllers": "escmrac.controllers",
+    "fmus": "escmrac.fmus",
+    "masters": "escmrac.masters",
+    "escmrac": "escmrac",
+}
 #: layer rank; a module may import only modules of a rank <= its own
 RANKS = [
     ("escmrac.controllers", 0),
@@ -74,8 +78,11 @@ ALL = list(modules())
 @pytest.mark.parametrize("path,name,is_package", ALL, ids=[m[1] for m in ALL])
 def test_imports_go_only_downward(path, name, is_package):
     mine = rank(name)
-    upward = [f"{path.relative_to(ROOT)}:{line}: {target}" for line, target in imported(path, name, is_package)
-              if target != "escmrac.__version__" and rank(target) > mine]
+    upward = [
+        f"{path.relative_to(ROOT)}:{line}: {target}"
+        for line, target in imported(path, name, is_package)
+        if target != "escmrac.__version__" and rank(target) > mine
+    ]
     assert not upward, f"{name} (layer {mine}) imports upward: {upward}"
 
 
@@ -93,4 +100,6 @@ def test_every_package_folder_is_installed():
 
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     found = {name for _, name, is_package in ALL if is_package}
-    assert found <= listed, f"missing from pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
+    assert found <= listed, (
+        f"missing from pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
+    )

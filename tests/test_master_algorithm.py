@@ -55,7 +55,12 @@ def test_order_is_deterministic_and_independent_of_link_order():
 
 
 def test_algebraic_loop_is_refused_naming_every_connection_on_it():
-    links = [Link("A", "y", "B", "u"), Link("B", "y", "C", "u"), Link("C", "y", "A", "u"), Link("D", "y", "A", "w")]
+    links = [
+        Link("A", "y", "B", "u"),
+        Link("B", "y", "C", "u"),
+        Link("C", "y", "A", "u"),
+        Link("D", "y", "A", "w"),
+    ]
     with pytest.raises(AlgebraicLoopError) as err:
         gauss_seidel(["A", "B", "C", "D"], links, lambda l: True)
     msg = str(err.value)
@@ -118,7 +123,8 @@ def test_declared_dependencies_of_the_real_fmus(built_fmus):
     assert deps["Plant"]["x1"] == frozenset() and deps["Plant"]["a1"] == frozenset()
     assert deps["ReferenceModel"]["a1_ref"] == frozenset()
     assert deps["EscMracController"]["u1"] and deps["EscMracController"]["u1"] <= {
-        v.name for v in md["EscMracController"].modelVariables if v.causality == "input"}
+        v.name for v in md["EscMracController"].modelVariables if v.causality == "input"
+    }
     assert init["Plant"]["a1"] >= {"u1", "fe1"} and init["ReferenceModel"]["a1_ref"] >= {"r1"}
     assert init["Plant"]["x1"] == frozenset()
     # with the FMUs' own declarations the schedule is the contract's

@@ -24,7 +24,7 @@ H = 0.1
 STEPS = 10
 
 #: Counts its steps and labels them: String, Integer and Boolean outputs, a String parameter.
-LABELER = '''
+LABELER = """
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, String
 
 
@@ -52,10 +52,10 @@ class Labeler(Fmi2Slave):
         self.even = self.count % 2 == 0
         self.label = f"{self.prefix}{self.count} \\u00e9"  # not only ASCII
         return True
-'''
+"""
 
 #: Uses what it is given: String, Integer and Boolean inputs; passes the String on.
-CONSUMER = '''
+CONSUMER = """
 from pythonfmu import Boolean, Fmi2Causality, Fmi2Slave, Fmi2Variability, Integer, Real, String
 
 
@@ -95,9 +95,9 @@ class Consumer(Fmi2Slave):
         self.flipped = not self.flag
         self.y = self.gain * self.n + (0.5 * self.length if self.flag else 0.0)
         return True
-'''
+"""
 
-SSD = '''<?xml version="1.0" encoding="UTF-8"?>
+SSD = """<?xml version="1.0" encoding="UTF-8"?>
 <ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription"
     xmlns:ssc="http://ssp-standard.org/SSP1/SystemStructureCommon"
     xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="labels">
@@ -141,7 +141,7 @@ SSD = '''<?xml version="1.0" encoding="UTF-8"?>
   </ssd:System>
   <ssd:DefaultExperiment startTime="0" stopTime="{stop}"/>
 </ssd:SystemStructureDescription>
-'''
+"""
 
 
 @pytest.fixture(scope="module")
@@ -167,8 +167,12 @@ def _slave(path: Path, name: str):
     from fmpy.fmi2 import FMU2Slave
 
     md = read_model_description(path)
-    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
-                      instanceName=name)
+    slave = FMU2Slave(
+        guid=md.guid,
+        unzipDirectory=extract(path),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=name,
+    )
     return slave, {v.name: v.valueReference for v in md.modelVariables}
 
 
@@ -180,8 +184,18 @@ def fmpy_reference(ssp: Path, tmp: Path) -> dict[str, list]:
         zf.extractall(tmp)
     lab, lv = _slave(tmp / "resources" / "Labeler.fmu", "Labeler")
     con, cv = _slave(tmp / "resources" / "Consumer.fmu", "Consumer")
-    rows: dict[str, list] = {k: [] for k in ("Labeler.count", "Labeler.even", "label", "Consumer.y",
-                                              "Consumer.length", "Consumer.flipped", "echo")}
+    rows: dict[str, list] = {
+        k: []
+        for k in (
+            "Labeler.count",
+            "Labeler.even",
+            "label",
+            "Consumer.y",
+            "Consumer.length",
+            "Consumer.flipped",
+            "echo",
+        )
+    }
     for s in (lab, con):
         s.instantiate()
         s.setupExperiment(startTime=0.0)
@@ -189,9 +203,9 @@ def fmpy_reference(ssp: Path, tmp: Path) -> dict[str, list]:
     lab.setString([lv["prefix"]], ["k = "])
 
     def exchange():
-        count, = lab.getInteger([lv["count"]])
-        even, = lab.getBoolean([lv["even"]])
-        label, = lab.getString([lv["label"]])
+        (count,) = lab.getInteger([lv["count"]])
+        (even,) = lab.getBoolean([lv["even"]])
+        (label,) = lab.getString([lv["label"]])
         label = label.decode("utf-8")  # fmpy: bytes out, str in
         con.setInteger([cv["n"]], [count])
         con.setBoolean([cv["flag"]], [even])
@@ -205,7 +219,7 @@ def fmpy_reference(ssp: Path, tmp: Path) -> dict[str, list]:
         rows["Consumer.y"].append(con.getReal([cv["y"]])[0])
         rows["Consumer.length"].append(con.getInteger([cv["length"]])[0])
         rows["Consumer.flipped"].append(con.getBoolean([cv["flipped"]])[0])
-        echo, = con.getString([cv["echo"]])
+        (echo,) = con.getString([cv["echo"]])
         rows["echo"].append(echo.decode() if isinstance(echo, bytes) else echo)
 
     exchange()
@@ -245,8 +259,13 @@ def test_string_values_pass_through_the_execution_unchanged(labels_ssp):
     from escmrac.masters.structure import reader
 
     with reader.open_system(labels_ssp) as system:
-        ex = Execution(system, step_size=H, stop_time=STEPS * H, record=["Consumer.y"],
-                       start_values={"Labeler.prefix": "étape "})
+        ex = Execution(
+            system,
+            step_size=H,
+            stop_time=STEPS * H,
+            record=["Consumer.y"],
+            start_values={"Labeler.prefix": "étape "},
+        )
         try:
             ex.initialize()
             for _ in range(3):
@@ -257,8 +276,20 @@ def test_string_values_pass_through_the_execution_unchanged(labels_ssp):
 
 
 def test_recording_a_string_on_request_is_a_clear_error(labels_ssp, tmp_path, capsys):
-    code = cli.main(["run", str(labels_ssp), "--step-size", str(H), "--output", str(tmp_path), "--quiet",
-                     "--record", "Consumer.y", "Consumer.echo"])
+    code = cli.main(
+        [
+            "run",
+            str(labels_ssp),
+            "--step-size",
+            str(H),
+            "--output",
+            str(tmp_path),
+            "--quiet",
+            "--record",
+            "Consumer.y",
+            "Consumer.echo",
+        ]
+    )
     err = capsys.readouterr().err
     assert code != 0
     assert "Consumer.echo" in err and "String" in err and "Traceback" not in err

@@ -25,15 +25,36 @@ def test_help_exits_0(cmd):
 
 
 def test_usage_error_exits_2():
-    p = subprocess.run([sys.executable, "-m", "escmrac.cli", "run", "x.ssp", "--algorithm", "newton"],
-                       capture_output=True, text=True)
+    p = subprocess.run(
+        [sys.executable, "-m", "escmrac.cli", "run", "x.ssp", "--algorithm", "newton"],
+        capture_output=True,
+        text=True,
+    )
     assert p.returncode == 2 and "invalid choice" in p.stderr
 
 
 def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
     out = tmp_path / "res"
-    assert cli("run", built_ssp, "-p", "paper-simulation", "--stop-time", "0.5", "-o", out, "--plot", "-q",
-               "--record", "Plant.x1", "Plant.x2", "--output-interval", "0.01") == 0
+    assert (
+        cli(
+            "run",
+            built_ssp,
+            "-p",
+            "paper-simulation",
+            "--stop-time",
+            "0.5",
+            "-o",
+            out,
+            "--plot",
+            "-q",
+            "--record",
+            "Plant.x1",
+            "Plant.x2",
+            "--output-interval",
+            "0.01",
+        )
+        == 0
+    )
     assert sorted(p.name for p in out.iterdir()) == ["fig3.png", "results.csv", "results.json", "results.npz"]
     t, cols = read_csv(out / "results.csv")
     assert np.allclose(t, np.arange(51) * 0.01, rtol=0, atol=1e-15)
@@ -61,7 +82,10 @@ def test_bad_start_value_names_component_and_variable(built_ssp, tmp_path, capsy
     assert cli("run", built_ssp, "-s", "Plant.nope=1", "-o", out, "-q", "--stop-time", "0.01") == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "component Plant: no variable 'nope'" in err[0]
-    assert cli("run", built_ssp, "-s", "EscMracController.mimo=maybe", "-o", out, "-q", "--stop-time", "0.01") == 1
+    assert (
+        cli("run", built_ssp, "-s", "EscMracController.mimo=maybe", "-o", out, "-q", "--stop-time", "0.01")
+        == 1
+    )
     assert "not a Boolean" in capsys.readouterr().err
     assert not out.exists()
 
@@ -91,7 +115,14 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
     assert cli("demo", "-o", out, "--build-dir", build, "-q") == 0
     names = sorted(p.name for p in out.iterdir())
     runs = ["experiment_mimo", "experiment_siso", "fig3", "mimo", "siso"]
-    figures = ["estimates.png", "fig3.png", "fig5a.png", "fig5b.png", "fig5c.png", "simulation_mimo_vs_siso.png"]
+    figures = [
+        "estimates.png",
+        "fig3.png",
+        "fig5a.png",
+        "fig5b.png",
+        "fig5c.png",
+        "simulation_mimo_vs_siso.png",
+    ]
     assert names == sorted(figures + [f"{r}.{x}" for r in runs for x in ("csv", "json", "npz")])
     for f in figures:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
@@ -104,12 +135,20 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
     t, m = read_csv(out / "mimo.csv")
     _, s = read_csv(out / "siso.csv")
     late = t >= 15.0
-    e = {name: np.hypot(d["ReferenceModel.x1_ref"] - d["Plant.x1"], d["ReferenceModel.x2_ref"] - d["Plant.x2"])[late]
-         for name, d in (("mimo", m), ("siso", s))}
+    e = {
+        name: np.hypot(
+            d["ReferenceModel.x1_ref"] - d["Plant.x1"], d["ReferenceModel.x2_ref"] - d["Plant.x2"]
+        )[late]
+        for name, d in (("mimo", m), ("siso", s))
+    }
     assert np.sqrt(np.mean(e["mimo"] ** 2)) < np.sqrt(np.mean(e["siso"] ** 2))
     assert "fig5c.png" in capsys.readouterr().out
     # every run records the ten estimates; the Fig. 3 run starts 1 mm off and ends below 0.1 mm
     t3, f3 = read_csv(out / "fig3.csv")
     assert all(f"EscMracController.a_hat[{j}]" in f3 for j in range(10))
-    e3 = np.abs(np.column_stack([f3["ReferenceModel.x1_ref"] - f3["Plant.x1"], f3["ReferenceModel.x2_ref"] - f3["Plant.x2"]]))
+    e3 = np.abs(
+        np.column_stack(
+            [f3["ReferenceModel.x1_ref"] - f3["Plant.x1"], f3["ReferenceModel.x2_ref"] - f3["Plant.x2"]]
+        )
+    )
     assert np.allclose(e3[0], 1e-3) and np.all(e3[t3 >= 15.0] < 1e-4)

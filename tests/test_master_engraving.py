@@ -50,7 +50,9 @@ def libcosim_positions(ssp) -> np.ndarray:
     if not ex.simulate_until(int(round(STOP * 1e9))):
         from libcosimpy._internal import get_last_error_message
 
-        pytest.fail(f"libcosim stopped at t = {ex.status().current_time * 1e-9:.6f} s: {get_last_error_message()}")
+        pytest.fail(
+            f"libcosim stopped at t = {ex.status().current_time * 1e-9:.6f} s: {get_last_error_message()}"
+        )
     cols = []
     for n in ("x1", "x2"):
         # libcosimpy trims one sample per zero step number: read steps 0..N-1, then step N alone

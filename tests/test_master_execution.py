@@ -92,11 +92,28 @@ def toy_fmus(tmp_path_factory) -> dict[str, Path]:
 
 def system(toy_fmus, components, connections, stop=1.0, step=0.1) -> System:
     """components: [(name, "ToyClock"|"ToyGain", {params}, step_multiple)], connections: tuples."""
-    comps = {n: Component(name=n, source=f"resources/{fmu}.fmu", fmu_path=toy_fmus[fmu], connectors={},
-                          parameters=dict(p), step_multiple=m) for n, fmu, p, m in components}
+    comps = {
+        n: Component(
+            name=n,
+            source=f"resources/{fmu}.fmu",
+            fmu_path=toy_fmus[fmu],
+            connectors={},
+            parameters=dict(p),
+            step_multiple=m,
+        )
+        for n, fmu, p, m in components
+    }
     conns = [Connection(*c) for c in connections]
-    return System(name="toy", source=Path("toy.ssd"), components=comps, connections=conns, start_time=0.0,
-                  stop_time=stop, step_size=step, parameter_set=None)
+    return System(
+        name="toy",
+        source=Path("toy.ssd"),
+        components=comps,
+        connections=conns,
+        start_time=0.0,
+        stop_time=stop,
+        step_size=step,
+        parameter_set=None,
+    )
 
 
 def test_time_is_integer_ticks_not_accumulated(toy_fmus):
@@ -132,8 +149,13 @@ def test_slow_component_samples_its_inputs_at_its_own_steps(toy_fmus):
     # S (every 2nd tick, step 2h) integrates F.y = t: at its steps t_j it reads F.y(t_j) = j h,
     # and the result of the step from t_j is visible from t_j + 2h on
     h, n = 0.1, 9
-    s = system(toy_fmus, [("F", "ToyClock", {}, 1), ("S", "ToyClock", {}, 2)], [("F", "y", "S", "u")],
-               stop=n * h, step=h)
+    s = system(
+        toy_fmus,
+        [("F", "ToyClock", {}, 1), ("S", "ToyClock", {}, 2)],
+        [("F", "y", "S", "u")],
+        stop=n * h,
+        step=h,
+    )
     r = run_system(s, start_values={"F.u": 1.0})
     expect = [sum(2 * h * (j * h) for j in range(0, k - 1, 2)) for k in range(n + 1)]
     assert np.allclose(r["S.y"], expect, rtol=0, atol=1e-12)
@@ -144,16 +166,24 @@ def test_slow_sampled_output_is_held_from_its_step_on(toy_fmus):
     # published at t_j and held; a fast reader R integrates it
     h, n = 0.1, 9
     comps = [("A", "ToyClock", {}, 1), ("G", "ToyGain", {"k": 10.0}, 3), ("R", "ToyClock", {}, 1)]
-    r = run_system(system(toy_fmus, comps, [("A", "y", "G", "u"), ("G", "y", "R", "u")], stop=n * h, step=h),
-                   start_values={"A.u": 1.0}, record=["G.y", "R.y"])
+    r = run_system(
+        system(toy_fmus, comps, [("A", "y", "G", "u"), ("G", "y", "R", "u")], stop=n * h, step=h),
+        start_values={"A.u": 1.0},
+        record=["G.y", "R.y"],
+    )
     held = np.array([10.0 * h * (k - k % 3) for k in range(n)])  # value R reads at t_k
     assert np.allclose(r["R.y"], np.concatenate([[0.0], np.cumsum(h * held)]), rtol=0, atol=1e-12)
 
 
 def test_linear_transformation_and_unit_factor_are_applied_exactly(toy_fmus):
     # A.y in m -> G.u in mm with an extra offset: u = 1000 y + 5; G: y = 2 u - 1
-    s = system(toy_fmus, [("A", "ToyClock", {"y_start": 0.25}, 1), ("G", "ToyGain", {"k": 2.0, "b": -1.0}, 1)],
-               [("A", "y", "G", "u", 1000.0, 5.0)], stop=0.5, step=0.1)
+    s = system(
+        toy_fmus,
+        [("A", "ToyClock", {"y_start": 0.25}, 1), ("G", "ToyGain", {"k": 2.0, "b": -1.0}, 1)],
+        [("A", "y", "G", "u", 1000.0, 5.0)],
+        stop=0.5,
+        step=0.1,
+    )
     r = run_system(s, start_values={"A.u": 0.5})
     y = r["A.y"]
     # G (feedthrough) steps before A (its source is end-of-step): it reads A.y at t_k
@@ -167,8 +197,9 @@ def test_gauss_seidel_reads_feedthrough_outputs_of_this_step_and_jacobi_of_the_l
     conns = [("A", "y", "G", "u"), ("G", "y", "C", "u")]
     h, n = 0.1, 8
     gs = run_system(system(toy_fmus, comps, conns, stop=n * h, step=h), start_values={"A.u": 1.0})
-    ja = run_system(system(toy_fmus, comps, conns, stop=n * h, step=h), start_values={"A.u": 1.0},
-                    algorithm="jacobi")
+    ja = run_system(
+        system(toy_fmus, comps, conns, stop=n * h, step=h), start_values={"A.u": 1.0}, algorithm="jacobi"
+    )
     a = h * np.arange(n + 1)  # A.y_k
     c_gs = np.concatenate([[0.0], np.cumsum(h * 3.0 * a[:-1])])  # C integrates g_k = 3 y_k
     g_prev = np.concatenate([[3.0 * a[0]], 3.0 * a[:-2]])  # Jacobi: C sees g of the step before
@@ -193,10 +224,20 @@ def test_cut_soft_constraint_reads_the_start_of_step_value(toy_fmus):
 
 def test_initial_outputs_are_exchanged_in_dependency_order(toy_fmus):
     # G2 listed first but fed by G1, fed by the clock: one pass in the wrong order would leave G2 stale
-    comps = [("G2", "ToyGain", {"k": 10.0}, 1), ("G1", "ToyGain", {"k": 2.0, "b": 1.0}, 1),
-             ("A", "ToyClock", {"y_start": 3.0}, 1)]
-    conns = [("G1", "y", "G2", "u"), ("A", "y", "G1", "u"), ("G1", "i_out", "G2", "i_in"), ("A", "n", "G1", "i_in")]
-    r = run_system(system(toy_fmus, comps, conns, stop=0.2, step=0.1), start_values={"G1.b": 1.0, "A.n_start": 3})
+    comps = [
+        ("G2", "ToyGain", {"k": 10.0}, 1),
+        ("G1", "ToyGain", {"k": 2.0, "b": 1.0}, 1),
+        ("A", "ToyClock", {"y_start": 3.0}, 1),
+    ]
+    conns = [
+        ("G1", "y", "G2", "u"),
+        ("A", "y", "G1", "u"),
+        ("G1", "i_out", "G2", "i_in"),
+        ("A", "n", "G1", "i_in"),
+    ]
+    r = run_system(
+        system(toy_fmus, comps, conns, stop=0.2, step=0.1), start_values={"G1.b": 1.0, "A.n_start": 3}
+    )
     assert r["G1.y"][0] == 7.0 and r["G2.y"][0] == 70.0
     assert r["G1.i_out"][0] == 6 and r["G2.i_out"][0] == 12  # integers cross connections too, in order
 
@@ -212,7 +253,9 @@ def test_algebraic_loop_is_refused_before_anything_runs(toy_fmus):
     with pytest.raises(AlgebraicLoopError, match=r"G1\.y -> G2\.u.*G2\.y -> G1\.u"):
         run_system(system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]))
     # Jacobi has no such constraint (every link is delayed)
-    r = run_system(system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]), algorithm="jacobi")
+    r = run_system(
+        system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]), algorithm="jacobi"
+    )
     assert r.complete
 
 
@@ -224,11 +267,16 @@ def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results
     assert "component Bad" in msg and "fmi2DoStep" in msg and "t = 0.4 s" in msg and "fail_at" in msg
     part = err.value.result
     assert part.metadata["status"] == "failed" and part.metadata["error"] == msg
-    assert np.allclose(part.time, [0.0, 0.1, 0.2, 0.3, 0.4]) and part.metadata["time_reached"] == pytest.approx(0.4)
+    assert np.allclose(part.time, [0.0, 0.1, 0.2, 0.3, 0.4]) and part.metadata[
+        "time_reached"
+    ] == pytest.approx(0.4)
     assert not part.complete
     paths = write_results(part, tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "results.partial.csv", "results.partial.json", "results.partial.npz"]
+        "results.partial.csv",
+        "results.partial.json",
+        "results.partial.npz",
+    ]
     assert json.loads(Path(paths["json"]).read_text())["status"] == "failed"
 
 
@@ -241,11 +289,14 @@ def test_fmus_are_extracted_once_per_process_and_removed_by_clear(toy_fmus, tmp_
 
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path / "tmp"))
     (tmp_path / "tmp").mkdir()
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True,
-                          text=True).stdout.strip()
+    dead = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True
+    ).stdout.strip()
     (tmp_path / "tmp" / f"escmrac-fmus-{dead}-left").mkdir()  # a killed process's cache
     fmu_cache.clear_fmu_cache()
-    s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("B", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [], stop=0.2)
+    s = system(
+        toy_fmus, [("A", "ToyClock", {}, 1), ("B", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [], stop=0.2
+    )
     for _ in range(3):
         run_system(s)
     (root,) = list((tmp_path / "tmp").iterdir())
@@ -320,6 +371,7 @@ def test_timer_error_keeps_results(toy_fmus):
 
 # --- the same through `escmrac run` ------------------------------------------------------------
 
+
 def write_ssd(folder: Path, toy_fmus, components, connections, stop=1.0, step=0.1) -> Path:
     """A minimal SSP 1.0 .ssd of toy components (FMUs copied under resources/)."""
     import shutil
@@ -327,23 +379,35 @@ def write_ssd(folder: Path, toy_fmus, components, connections, stop=1.0, step=0.
     (folder / "resources").mkdir(parents=True, exist_ok=True)
     for fmu in toy_fmus.values():
         shutil.copy(fmu, folder / "resources" / fmu.name)
-    ports = {"ToyClock": [("u", "input", "Real"), ("y", "output", "Real"), ("n", "output", "Integer")],
-             "ToyGain": [("u", "input", "Real"), ("y", "output", "Real")]}
+    ports = {
+        "ToyClock": [("u", "input", "Real"), ("y", "output", "Real"), ("n", "output", "Integer")],
+        "ToyGain": [("u", "input", "Real"), ("y", "output", "Real")],
+    }
     elems = []
     for name, fmu, params in components:
-        conns = "".join(f'<ssd:Connector name="{p}" kind="{k}"><ssc:{t}/></ssd:Connector>' for p, k, t in ports[fmu])
+        conns = "".join(
+            f'<ssd:Connector name="{p}" kind="{k}"><ssc:{t}/></ssd:Connector>' for p, k, t in ports[fmu]
+        )
         binding = ""
         if params:
-            values = "".join(f'<ssv:Parameter name="{p}"><ssv:Real value="{v!r}"/></ssv:Parameter>'
-                             for p, v in params.items())
-            binding = (f"<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
-                       f'<ssv:ParameterSet version="1.0" name="inline"><ssv:Parameters>{values}'
-                       f"</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
-                       f"</ssd:ParameterBindings>")
-        elems.append(f'<ssd:Component name="{name}" source="resources/{fmu}.fmu" implementation="CoSimulation">'
-                     f"<ssd:Connectors>{conns}</ssd:Connectors>{binding}</ssd:Component>")
-    links = "".join(f'<ssd:Connection startElement="{a}" startConnector="{x}" endElement="{b}" endConnector="{y}"/>'
-                    for a, x, b, y in connections)
+            values = "".join(
+                f'<ssv:Parameter name="{p}"><ssv:Real value="{v!r}"/></ssv:Parameter>'
+                for p, v in params.items()
+            )
+            binding = (
+                f"<ssd:ParameterBindings><ssd:ParameterBinding><ssd:ParameterValues>"
+                f'<ssv:ParameterSet version="1.0" name="inline"><ssv:Parameters>{values}'
+                f"</ssv:Parameters></ssv:ParameterSet></ssd:ParameterValues></ssd:ParameterBinding>"
+                f"</ssd:ParameterBindings>"
+            )
+        elems.append(
+            f'<ssd:Component name="{name}" source="resources/{fmu}.fmu" implementation="CoSimulation">'
+            f"<ssd:Connectors>{conns}</ssd:Connectors>{binding}</ssd:Component>"
+        )
+    links = "".join(
+        f'<ssd:Connection startElement="{a}" startConnector="{x}" endElement="{b}" endConnector="{y}"/>'
+        for a, x, b, y in connections
+    )
     text = (
         '<?xml version="1.0" encoding="UTF-8"?>\n'
         '<ssd:SystemStructureDescription xmlns:ssd="http://ssp-standard.org/SSP1/SystemStructureDescription" '
@@ -351,11 +415,13 @@ def write_ssd(folder: Path, toy_fmus, components, connections, stop=1.0, step=0.
         'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
         'xmlns:osp="http://opensimulationplatform.com/SSP/OSPAnnotations" version="1.0" name="toy">'
         f'<ssd:System name="toy"><ssd:Elements>{"".join(elems)}</ssd:Elements>'
-        + (f"<ssd:Connections>{links}</ssd:Connections>" if links else "") + "</ssd:System>"
+        + (f"<ssd:Connections>{links}</ssd:Connections>" if links else "")
+        + "</ssd:System>"
         f'<ssd:DefaultExperiment startTime="0.0" stopTime="{stop!r}"><ssd:Annotations>'
         '<ssc:Annotation type="com.opensimulationplatform"><osp:Algorithm>'
         f'<osp:FixedStepAlgorithm baseStepSize="{step!r}"/></osp:Algorithm></ssc:Annotation>'
-        "</ssd:Annotations></ssd:DefaultExperiment></ssd:SystemStructureDescription>\n")
+        "</ssd:Annotations></ssd:DefaultExperiment></ssd:SystemStructureDescription>\n"
+    )
     path = folder / "SystemStructure.ssd"
     path.write_text(text)
     return path
@@ -380,18 +446,29 @@ def test_cli_failed_run_exits_1_with_one_line_and_keeps_partial_results(toy_fmus
 
 
 def test_cli_algebraic_loop_exits_1_naming_it_and_writes_nothing(toy_fmus, tmp_path, capsys):
-    ssd = write_ssd(tmp_path / "sys", toy_fmus, [("G1", "ToyGain", {}), ("G2", "ToyGain", {})],
-                    [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")])
+    ssd = write_ssd(
+        tmp_path / "sys",
+        toy_fmus,
+        [("G1", "ToyGain", {}), ("G2", "ToyGain", {})],
+        [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")],
+    )
     out = tmp_path / "out"
     assert cli("run", ssd, "-o", out, "-q") == 1
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "algebraic loop" in err[0] and "G1.y -> G2.u" in err[0] and "G2.y -> G1.u" in err[0]
+    assert (
+        len(err) == 1 and "algebraic loop" in err[0] and "G1.y -> G2.u" in err[0] and "G2.y -> G1.u" in err[0]
+    )
     assert not out.exists()
 
 
 def test_cli_run_start_values_and_parameters_from_the_ssd(toy_fmus, tmp_path, capsys):
-    ssd = write_ssd(tmp_path / "sys", toy_fmus, [("A", "ToyClock", {"y_start": 1.5}), ("G", "ToyGain", {"k": 4.0})],
-                    [("A", "y", "G", "u")], stop=0.5)
+    ssd = write_ssd(
+        tmp_path / "sys",
+        toy_fmus,
+        [("A", "ToyClock", {"y_start": 1.5}), ("G", "ToyGain", {"k": 4.0})],
+        [("A", "y", "G", "u")],
+        stop=0.5,
+    )
     out = tmp_path / "out"
     assert cli("run", ssd, "-o", out, "-q", "--start-value", "A.u=2", "--record", "A.y", "G.y") == 0
     t, cols = read_csv(out / "results.csv")

@@ -18,8 +18,9 @@ from escmrac.masters.cosim.observers import Observer
 from escmrac.masters.cosim.realtime import RealTimeError, RealTimeTimer
 from test_master_execution import system, toy_fmus  # noqa: F401  (the toy FMUs fixture)
 
-pytestmark = pytest.mark.skipif(kernel.library() is None,
-                                reason=f"no C compiler for the kernel: {kernel.unavailable()}")
+pytestmark = pytest.mark.skipif(
+    kernel.library() is None, reason=f"no C compiler for the kernel: {kernel.unavailable()}"
+)
 
 
 def assert_identical(a, b):
@@ -37,9 +38,16 @@ def both(run, *args, **kw):
 
 
 @pytest.mark.one_case_quick
-@pytest.mark.parametrize("algorithm,parameter_set,stop", [
-    ("gauss-seidel", "paper-simulation", 4.0), ("gauss-seidel", "paper-simulation", 20.0),
-    ("jacobi", "paper-simulation", 4.0), ("gauss-seidel", "siso", 4.0), ("jacobi", "siso", 4.0)])
+@pytest.mark.parametrize(
+    "algorithm,parameter_set,stop",
+    [
+        ("gauss-seidel", "paper-simulation", 4.0),
+        ("gauss-seidel", "paper-simulation", 20.0),
+        ("jacobi", "paper-simulation", 4.0),
+        ("gauss-seidel", "siso", 4.0),
+        ("jacobi", "siso", 4.0),
+    ],
+)
 def test_engraving_is_bit_identical(built_ssp, algorithm, parameter_set, stop):
     a, b = both(run_ssp, built_ssp, parameter_set, algorithm=algorithm, stop_time=stop)
     assert_identical(a, b)
@@ -69,7 +77,9 @@ def test_native_engraving_is_bit_identical(built_ssp, native_fmus, tmp_path, alg
     from escmrac.masters.structure.swap import swap
 
     archive = built_ssp
-    for i, name in enumerate(("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")):
+    for i, name in enumerate(
+        ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")
+    ):
         swap(archive, name, native_fmus[(name, 2)], tmp_path / f"step{i}.ssp")
         archive = tmp_path / f"step{i}.ssp"
     a, b = both(run_ssp, archive, "paper-simulation", algorithm=algorithm, stop_time=20.0)
@@ -86,7 +96,9 @@ def test_engraving_device_is_bit_identical(fmu_dir, tmp_path, parameter_set):
     ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
     a, b = both(run_ssp, ssp, parameter_set, stop_time=3.0)
     assert_identical(a, b)
-    assert "ThrustTubeDevice" in a.metadata["components"] and np.ptp(a["ThrustTubeDevice.x1"]) > 1e-4  # x2 starts later
+    assert (
+        "ThrustTubeDevice" in a.metadata["components"] and np.ptp(a["ThrustTubeDevice.x1"]) > 1e-4
+    )  # x2 starts later
 
 
 def test_native_fmi3_engraving_is_bit_identical(built_native_ssp):
@@ -102,16 +114,31 @@ def test_native_fmi3_engraving_is_bit_identical(built_native_ssp):
 # --- the toy FMUs: every feature of the plan --------------------------------------------------------
 
 TOYS = {
-    "multi-rate": ([("F", "ToyClock", {}, 1), ("S", "ToyClock", {}, 3), ("G", "ToyGain", {"k": 10.0}, 2),
-                    ("R", "ToyClock", {}, 1)],
-                   [("F", "y", "S", "u"), ("F", "y", "G", "u"), ("G", "y", "R", "u"), ("F", "n", "G", "i_in")]),
-    "linear transformation": ([("A", "ToyClock", {"y_start": 0.25}, 1), ("G", "ToyGain", {"k": 2.0, "b": -1.0}, 1),
-                               ("C", "ToyClock", {}, 1)],
-                              [("A", "y", "G", "u", 1000.0, 5.0), ("G", "y", "C", "u", -0.001, 0.1)]),
-    "cut links": ([("A", "ToyClock", {"y_start": 1.0}, 1), ("B", "ToyClock", {"y_start": 2.0}, 1)],
-                  [("A", "y", "B", "u"), ("B", "y", "A", "u")]),
-    "integers": ([("A", "ToyClock", {}, 1), ("G1", "ToyGain", {}, 1), ("G2", "ToyGain", {}, 2)],
-                 [("A", "n", "G1", "i_in"), ("G1", "i_out", "G2", "i_in"), ("A", "y", "G1", "u")]),
+    "multi-rate": (
+        [
+            ("F", "ToyClock", {}, 1),
+            ("S", "ToyClock", {}, 3),
+            ("G", "ToyGain", {"k": 10.0}, 2),
+            ("R", "ToyClock", {}, 1),
+        ],
+        [("F", "y", "S", "u"), ("F", "y", "G", "u"), ("G", "y", "R", "u"), ("F", "n", "G", "i_in")],
+    ),
+    "linear transformation": (
+        [
+            ("A", "ToyClock", {"y_start": 0.25}, 1),
+            ("G", "ToyGain", {"k": 2.0, "b": -1.0}, 1),
+            ("C", "ToyClock", {}, 1),
+        ],
+        [("A", "y", "G", "u", 1000.0, 5.0), ("G", "y", "C", "u", -0.001, 0.1)],
+    ),
+    "cut links": (
+        [("A", "ToyClock", {"y_start": 1.0}, 1), ("B", "ToyClock", {"y_start": 2.0}, 1)],
+        [("A", "y", "B", "u"), ("B", "y", "A", "u")],
+    ),
+    "integers": (
+        [("A", "ToyClock", {}, 1), ("G1", "ToyGain", {}, 1), ("G2", "ToyGain", {}, 2)],
+        [("A", "n", "G1", "i_in"), ("G1", "i_out", "G2", "i_in"), ("A", "y", "G1", "u")],
+    ),
 }
 
 
@@ -139,9 +166,16 @@ def test_output_interval_and_observers_see_the_same_ticks(toy_fmus):
 
     comps, conns = TOYS["multi-rate"]
     comps = [("A", "ToyClock", {}, 1), *comps]
-    runs = [run_system(system(toy_fmus, comps, conns, stop=5.0, step=0.1), output_interval=0.3,
-                       start_values={"A.u": 1.5}, observers=[ob], loop=loop)
-            for ob, loop in ((Seen(), "kernel"), (Seen(), "python"))]
+    runs = [
+        run_system(
+            system(toy_fmus, comps, conns, stop=5.0, step=0.1),
+            output_interval=0.3,
+            start_values={"A.u": 1.5},
+            observers=[ob],
+            loop=loop,
+        )
+        for ob, loop in ((Seen(), "kernel"), (Seen(), "python"))
+    ]
     assert_identical(*runs)
     assert len(runs[0].time) == 17
 
@@ -160,8 +194,13 @@ def test_a_failure_is_the_same_error_with_the_same_partial_result(toy_fmus):
 
 
 def test_kernel_paces_real_time_with_the_timer_statistics(toy_fmus):
-    s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [("A", "y", "G", "u")],
-               stop=0.2, step=0.002)
+    s = system(
+        toy_fmus,
+        [("A", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)],
+        [("A", "y", "G", "u")],
+        stop=0.2,
+        step=0.002,
+    )
     timer = RealTimeTimer()
     import time
 
@@ -193,8 +232,13 @@ def test_the_divergence_guard_stops_both_loops_at_the_same_step(toy_fmus):
     from escmrac.masters.cosim.divergence import DivergenceGuard
 
     # a bound on quantities in s: ToyClock's t_last (the time of its last doStep) crosses 1.5 s
-    s = system(toy_fmus, [("A", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)], [("A", "y", "G", "u")],
-               stop=3.0, step=0.1)
+    s = system(
+        toy_fmus,
+        [("A", "ToyClock", {}, 1), ("G", "ToyGain", {}, 1)],
+        [("A", "y", "G", "u")],
+        stop=3.0,
+        step=0.1,
+    )
     calls = {}
 
     class Counting(DivergenceGuard):
@@ -206,7 +250,9 @@ def test_the_divergence_guard_stops_both_loops_at_the_same_step(toy_fmus):
     for loop in ("kernel", "python"):
         guard = Counting({"s": 1.5})
         guard.loop = loop
-        with pytest.raises(SimulationError, match=r"divergence: A.t_last = 1.6 s .* at t = 1.7 s \(step 17\)") as err:
+        with pytest.raises(
+            SimulationError, match=r"divergence: A.t_last = 1.6 s .* at t = 1.7 s \(step 17\)"
+        ) as err:
             run_system(s, start_values={"A.u": 0.1}, observers=[guard], guard=False, loop=loop)
         errors.append(err.value)
     assert str(errors[0]) == str(errors[1])
@@ -236,8 +282,13 @@ def run_child(ssp, out, tmp_path, cc, env=()):
 
     env = {**os.environ, "ESCMRAC_CC": cc, "XDG_CACHE_HOME": str(tmp_path / "cache"), **dict(env)}
     env.pop("ESCMRAC_LOOP", None)
-    p = subprocess.run([sys.executable, "-c", CHILD, str(ssp), str(out)], capture_output=True, text=True,
-                       env=env, timeout=600)
+    p = subprocess.run(
+        [sys.executable, "-c", CHILD, str(ssp), str(out)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=600,
+    )
     assert p.returncode == 0, p.stderr
     return json.loads(p.stdout.strip().splitlines()[-1])["loop"], p.stderr, np.load(out)
 
@@ -248,7 +299,9 @@ def test_without_a_compiler_the_master_says_so_once_and_steps_in_python(built_ss
     assert loop == "python" and len(lines) == 1
     assert lines[0].startswith("escmrac: no C compiler worked, so the master steps in Python")
     want = run_ssp(built_ssp, "paper-simulation", stop_time=0.5, loop="kernel")
-    assert all(np.array_equal(got[k], want[k]) for k in want.values) and np.array_equal(got["time"], want.time)
+    assert all(np.array_equal(got[k], want[k]) for k in want.values) and np.array_equal(
+        got["time"], want.time
+    )
 
 
 @pytest.mark.slow
@@ -263,8 +316,13 @@ def test_the_kernel_built_by_ziglang_is_bit_identical(built_ssp, tmp_path):
     # zig's own cache (its C library for the host, built once) is the native build's, kept across
     # sessions and keyed by zig; the kernel's cache stays this test's own (XDG_CACHE_HOME below)
     zig_cache = str(native_build._cache_root() / "zig")
-    loop, err, got = run_child(built_ssp, tmp_path / "r.npz", tmp_path, f"{sys.executable} -m ziglang cc",
-                               {"ZIG_GLOBAL_CACHE_DIR": zig_cache, "ZIG_LOCAL_CACHE_DIR": zig_cache})
+    loop, err, got = run_child(
+        built_ssp,
+        tmp_path / "r.npz",
+        tmp_path,
+        f"{sys.executable} -m ziglang cc",
+        {"ZIG_GLOBAL_CACHE_DIR": zig_cache, "ZIG_LOCAL_CACHE_DIR": zig_cache},
+    )
     assert loop == "kernel", err
     assert list((tmp_path / "cache" / "escmrac").glob("kernel-*.so"))
     want = run_ssp(built_ssp, "paper-simulation", stop_time=0.5, loop="python")

@@ -41,8 +41,12 @@ class Slave:
         self.md = read_model_description(str(path))
         self.vr = {v.name: v.valueReference for v in self.md.modelVariables}
         self.dir = extract(str(path))
-        self.fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self.dir,
-                             modelIdentifier=self.md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = FMU2Slave(
+            guid=self.md.guid,
+            unzipDirectory=self.dir,
+            modelIdentifier=self.md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.fmu.instantiate()
         self.fmu.setupExperiment(startTime=0.0)
 
@@ -114,7 +118,9 @@ def test_fmus_validate_and_follow_the_contract(modelica_fmus, python_fmus):
         old = {v.name: v for v in read_model_description(str(python_fmus[model])).modelVariables}
         assert set(new) == set(old) | {"solver_step"}
         for name, v in old.items():  # same causality, type, unit and default as the Python FMU
-            assert (new[name].causality, new[name].type, new[name].unit) == (v.causality, v.type, v.unit), name
+            assert (new[name].causality, new[name].type, new[name].unit) == (v.causality, v.type, v.unit), (
+                name
+            )
             if v.causality != "output":
                 assert float(new[name].start) == pytest.approx(float(v.start), abs=1e-15), name
 
@@ -125,8 +131,11 @@ def test_output_dependencies_follow_the_step_semantics(modelica_fmus):
     def structure(path):
         md = read_model_description(str(path))
         names = [v.name for v in md.modelVariables]
-        return {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs}, \
-            {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns}, names
+        return (
+            {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.outputs},
+            {u.variable.name: sorted(d.name for d in u.dependencies) for u in md.initialUnknowns},
+            names,
+        )
 
     outputs, initial, _ = structure(modelica_fmus["PlantModelica"])
     assert all(deps == [] for deps in outputs.values())  # end-of-step values: no feedthrough
@@ -138,8 +147,16 @@ def test_output_dependencies_follow_the_step_semantics(modelica_fmus):
 
 def test_plant_fmu_reproduces_the_python_plant(modelica_fmus, python_fmus):
     """Random held inputs, h = 1 ms, 2000 steps, non-default parameters and initial state."""
-    params = {"M_d[1,1]": 1.3, "M_d[1,2]": 0.2, "M_d[2,1]": 0.1, "M_d[2,2]": 0.8, "K_D[1,2]": 0.7,
-              "K_P[2,1]": 1.1, "x_start[1]": 1e-3, "x_start[4]": -2e-3}
+    params = {
+        "M_d[1,1]": 1.3,
+        "M_d[1,2]": 0.2,
+        "M_d[2,1]": 0.1,
+        "M_d[2,2]": 0.8,
+        "K_D[1,2]": 0.7,
+        "K_P[2,1]": 1.1,
+        "x_start[1]": 1e-3,
+        "x_start[4]": -2e-3,
+    }
     outs = ("x1", "v1", "x2", "v2", "a1", "a2")
     a, b = Slave(python_fmus["Plant"], "py"), Slave(modelica_fmus["PlantModelica"], "mo")
     rng = np.random.default_rng(7)
@@ -186,14 +203,19 @@ def _open_loop_error(python_plant, modelica_plant, h, solver_step, steps=50):
 def test_rk4_error_shrinks_with_the_fourth_power_of_the_internal_step(modelica_fmus, python_fmus):
     """At h = 1 ms the error is at round-off (see test_modelica_cosim); a 0.2 s step shows the order."""
     h = 0.2
-    errors = [_open_loop_error(python_fmus["Plant"], modelica_fmus["PlantModelica"], h, h / n) for n in (1, 2, 4)]
+    errors = [
+        _open_loop_error(python_fmus["Plant"], modelica_fmus["PlantModelica"], h, h / n) for n in (1, 2, 4)
+    ]
     print("open-loop max |x error| [m] at internal steps h, h/2, h/4:", errors)
     for coarse, fine in zip(errors, errors[1:]):
         assert 12.0 < coarse / fine < 20.0  # 2^4 = 16
 
 
 def test_environment_is_a_sampled_feedthrough(modelica_fmus, python_fmus):
-    a, b = Slave(python_fmus["ContactEnvironment"], "py"), Slave(modelica_fmus["ContactEnvironmentModelica"], "mo")
+    a, b = (
+        Slave(python_fmus["ContactEnvironment"], "py"),
+        Slave(modelica_fmus["ContactEnvironmentModelica"], "mo"),
+    )
     try:
         for s in (a, b):
             s.set(k_e=3.5, d_e=0.4)
@@ -208,8 +230,9 @@ def test_environment_is_a_sampled_feedthrough(modelica_fmus, python_fmus):
                 s.fmu.doStep(k * 1e-3, 1e-3)
             want = [3.5 * state["x1"] + 0.4 * state["v1"], 3.5 * state["x2"] + 0.4 * state["v2"]]
             assert np.allclose(b.get("fe1", "fe2"), want, rtol=1e-14, atol=1e-18)
-            assert np.array_equal(a.get("fe1", "fe2"), b.get("fe1", "fe2")) or \
-                np.allclose(a.get("fe1", "fe2"), b.get("fe1", "fe2"), rtol=1e-15, atol=1e-18)
+            assert np.array_equal(a.get("fe1", "fe2"), b.get("fe1", "fe2")) or np.allclose(
+                a.get("fe1", "fe2"), b.get("fe1", "fe2"), rtol=1e-15, atol=1e-18
+            )
     finally:
         a.close()
         b.close()
@@ -257,8 +280,9 @@ def test_fmu_state_rolls_back_exactly(modelica_fmus):
         s.fmu.freeFMUstate(state)
         s.close()
         gc.collect()
-        module = module or next(m for n, m in sys.modules.items()
-                                if n.startswith(mb.module_name("PlantModelica") + "_"))  # + the bundle's hash
+        module = module or next(
+            m for n, m in sys.modules.items() if n.startswith(mb.module_name("PlantModelica") + "_")
+        )  # + the bundle's hash
         counts.append(sys.getrefcount(module.__dict__))
     assert after[0] != 0.0  # the plant moved: the comparison is not between two zeros
     assert counts[-1] >= counts[0], counts  # findClass's decrements are all given back
@@ -270,9 +294,14 @@ def test_fmus_are_self_contained(modelica_fmus):
             names = set(zf.namelist())
             module = zf.read("resources/slavemodule.txt").decode().strip()
             assert module.startswith(mb.module_name(identifier) + "_")  # + the bundle's hash
-            package = "escmrac" + module[len(mb.module_name(identifier)):]
-            for needed in (f"{module}.py", f"{package}/fmus/slaves/modelica_ode.py", f"{package}/fmus/slaves/base.py",
-                           f"{package}/_pythonfmu/fmi2slave.py", f"binaries/linux64/{identifier}.so"):
+            package = "escmrac" + module[len(mb.module_name(identifier)) :]
+            for needed in (
+                f"{module}.py",
+                f"{package}/fmus/slaves/modelica_ode.py",
+                f"{package}/fmus/slaves/base.py",
+                f"{package}/_pythonfmu/fmi2slave.py",
+                f"binaries/linux64/{identifier}.so",
+            ):
                 assert needed in names or f"resources/{needed}" in names, needed
             script = zf.read(f"resources/{package}/_external/{mb.module_name(identifier)}.py").decode()
             assert "casadi" not in script.split('"""', 2)[2]  # code, not the docstring
@@ -287,8 +316,10 @@ def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, minima
     fmu_dir = next(iter(modelica_fmus.values())).parent
     python = minimal_python
     script = tmp_path / "drive.py"
-    script.write_text(DRIVER + "\nimport importlib.util\nassert 'casadi' not in sys.modules\n"
-                      "assert sys.argv[2:] == ['project'] or importlib.util.find_spec('casadi') is None\n")
+    script.write_text(
+        DRIVER + "\nimport importlib.util\nassert 'casadi' not in sys.modules\n"
+        "assert sys.argv[2:] == ['project'] or importlib.util.find_spec('casadi') is None\n"
+    )
     work = tmp_path / "work"
     work.mkdir()
     there = _run(python, script, fmu_dir, work)
@@ -305,12 +336,15 @@ def _write(tmp_path, text, name="M"):
     return path
 
 
-@pytest.mark.parametrize("body, words", [
-    ("  Real x(start = 1, fixed = true);\nequation\n  der(x)*der(x) = -x;\n", ["nonlinear", "der(x)"]),
-    ("  Real x(start = 1, fixed = true);\n  Real y;\nequation\n  der(x) = -x;\n", ["not balanced"]),
-    ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x*time;\n", ["time"]),
-    ("  output Real y(unit = \"furlong\");\nequation\n  y = 1;\n", ["unit 'furlong'"]),
-])
+@pytest.mark.parametrize(
+    "body, words",
+    [
+        ("  Real x(start = 1, fixed = true);\nequation\n  der(x)*der(x) = -x;\n", ["nonlinear", "der(x)"]),
+        ("  Real x(start = 1, fixed = true);\n  Real y;\nequation\n  der(x) = -x;\n", ["not balanced"]),
+        ("  Real x(start = 1, fixed = true);\nequation\n  der(x) = -x*time;\n", ["time"]),
+        ('  output Real y(unit = "furlong");\nequation\n  y = 1;\n', ["unit 'furlong'"]),
+    ],
+)
 def test_builder_refuses_what_it_cannot_do(tmp_path, body, words):
     path = _write(tmp_path, f"model M\n{body}end M;\n")
     with pytest.raises(mb.ModelicaBuildError) as err:
@@ -333,11 +367,19 @@ def test_builder_refuses_unknown_model_and_bad_syntax(tmp_path):
 
 def test_explicit_and_implicit_forms_compile_to_the_same_fmu_behaviour(tmp_path):
     """der(v) written explicitly (rumoca's accepted form) and M*der(v) = F (implicit) agree."""
-    explicit = _write(tmp_path, "model E\n  parameter Real m = 2;\n  input Real f;\n  output Real x(start = 0, fixed = true);\n"
-                      "  output Real v(start = 0, fixed = true);\nequation\n  der(x) = v;\n  der(v) = (f - x)/m;\nend E;\n", "E")
+    explicit = _write(
+        tmp_path,
+        "model E\n  parameter Real m = 2;\n  input Real f;\n  output Real x(start = 0, fixed = true);\n"
+        "  output Real v(start = 0, fixed = true);\nequation\n  der(x) = v;\n  der(v) = (f - x)/m;\nend E;\n",
+        "E",
+    )
     (tmp_path / "i").mkdir()
-    implicit = _write(tmp_path / "i", "model I\n  parameter Real m = 2;\n  input Real f;\n  output Real x(start = 0, fixed = true);\n"
-                      "  output Real v(start = 0, fixed = true);\nequation\n  der(x) = v;\n  m*der(v) = f - x;\nend I;\n", "I")
+    implicit = _write(
+        tmp_path / "i",
+        "model I\n  parameter Real m = 2;\n  input Real f;\n  output Real x(start = 0, fixed = true);\n"
+        "  output Real v(start = 0, fixed = true);\nequation\n  der(x) = v;\n  m*der(v) = f - x;\nend I;\n",
+        "I",
+    )
     e, i = mb.compile_modelica(explicit, "E"), mb.compile_modelica(implicit, "I")
     for x, u in (([0.1, 0.2], [1.0]), ([-1.0, 3.0], [0.5])):
         assert np.allclose(np.array(e.f(x, u, [2.0])).ravel(), np.array(i.f(x, u, [2.0])).ravel(), rtol=1e-15)

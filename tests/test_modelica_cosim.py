@@ -31,7 +31,9 @@ def ssps(built_fmus, modelica_fmus, tmp_path_factory):
     fmus = tmp_path_factory.mktemp("all_fmus")
     copy_fmus([*built_fmus.values(), *modelica_fmus.values()], fmus)
     out = tmp_path_factory.mktemp("ssp")
-    return build_ssp(fmus, out / "engraving.ssp"), writer.build_modelica_ssp(fmus, out / "engraving_modelica.ssp")
+    return build_ssp(fmus, out / "engraving.ssp"), writer.build_modelica_ssp(
+        fmus, out / "engraving_modelica.ssp"
+    )
 
 
 def test_committed_ssd_is_the_generated_one():
@@ -66,7 +68,10 @@ def _libcosim(ssp: Path, steps: int) -> np.ndarray:
     obs = CosimObserver.create_time_series(buffer_size=steps + 10)
     ex.add_observer(obs)
     idx = ex.slave_index_from_instance_name("Plant")
-    vrs = {(v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference for v in ex.slave_variables(idx)}
+    vrs = {
+        (v.name.decode() if isinstance(v.name, bytes) else v.name): v.reference
+        for v in ex.slave_variables(idx)
+    }
     cols = []
     for name in ("x1", "x2"):
         obs.start_time_series(idx, vrs[name], CosimVariableType.REAL)

@@ -161,7 +161,9 @@ def test_v2_is_the_default_and_reads_the_key_from_the_environment(adapter_fmu, k
         md = read_model_description(str(adapter_fmu))
         assert next(v.start for v in md.modelVariables if v.name == "protocol_version") == "2"
         fmu = Adapter(adapter_fmu, port=emu.port)
-        fmu.fmu.setInteger([fmu.vr["protocol_version"][0]], [2])  # undo the helper's version 1 (still initializing)
+        fmu.fmu.setInteger(
+            [fmu.vr["protocol_version"][0]], [2]
+        )  # undo the helper's version 1 (still initializing)
         try:
             fmu.fmu.exitInitializationMode()
             assert paced_steps(fmu, 20, 0.0) == (20, 0)
@@ -198,7 +200,9 @@ def test_v2_against_a_v1_device_is_refused(adapter_fmu, key_file):
 
 
 @pytest.mark.parametrize("mode, problem", [(0o644, "readable by others"), (None, "No such file")])
-def test_v2_refuses_an_unusable_key_file_at_the_first_step(adapter_fmu, key_file, mode, problem, tmp_path, capfd):
+def test_v2_refuses_an_unusable_key_file_at_the_first_step(
+    adapter_fmu, key_file, mode, problem, tmp_path, capfd
+):
     path = key_file if mode is not None else str(tmp_path / "missing.key")
     if mode is not None:
         import os

@@ -18,8 +18,17 @@ import pytest
 from escmrac.fmus.hil import protocol as proto
 
 import test_hil_protocol as reference
-from native_core_harness import (REASONS, HilCommand, HilState, LinkLost, NativeLink, c_compiler, c_hmac, c_load_key,
-                                 load_hil)
+from native_core_harness import (
+    REASONS,
+    HilCommand,
+    HilState,
+    LinkLost,
+    NativeLink,
+    c_compiler,
+    c_hmac,
+    c_load_key,
+    load_hil,
+)
 from realtime_helpers import realtime_bound
 from test_hil_protocol import FakeDevice, answer
 
@@ -40,16 +49,28 @@ def test_crc_and_packing_are_byte_identical(lib):
     assert lib.hil_crc32(b"123456789", 9) == 0xCBF43926
     rng = random.Random(3)
     for _ in range(200):
-        c = proto.Command(rng.getrandbits(32), rng.getrandbits(32), rng.uniform(-1e3, 1e3), rng.gauss(0, 1e6),
-                          rng.choice([0.0, -0.0, 1e-300, math.pi]), rng.getrandbits(32))
+        c = proto.Command(
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+            rng.uniform(-1e3, 1e3),
+            rng.gauss(0, 1e6),
+            rng.choice([0.0, -0.0, 1e-300, math.pi]),
+            rng.getrandbits(32),
+        )
         out = (ctypes.c_ubyte * proto.COMMAND_SIZE)()
         lib.hil_pack_command(ctypes.byref(HilCommand(c.session, c.seq, c.t, c.u1, c.u2, c.flags)), out)
         assert bytes(out) == proto.pack_command(c)
-        s = proto.State(rng.getrandbits(32), rng.getrandbits(32), *[rng.gauss(0, 1) for _ in range(7)],
-                        rng.getrandbits(32), rng.getrandbits(32))
+        s = proto.State(
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+            *[rng.gauss(0, 1) for _ in range(7)],
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+        )
         out = (ctypes.c_ubyte * proto.STATE_SIZE)()
-        lib.hil_pack_state(ctypes.byref(HilState(s.session, s.seq, s.device_time, *s.values(), s.status,
-                                                 s.rejected)), out)
+        lib.hil_pack_state(
+            ctypes.byref(HilState(s.session, s.seq, s.device_time, *s.values(), s.status, s.rejected)), out
+        )
         assert bytes(out) == proto.pack_state(s)
         parsed = HilState()
         assert lib.hil_parse(bytes(out), len(out), proto.TYPE_STATE, None, ctypes.byref(parsed)) == -1
@@ -78,7 +99,7 @@ def test_every_corruption_gets_the_reference_verdict(lib):
         d = bytearray(rng.choice(good))
         op = rng.randrange(4)
         if op == 0:
-            d = d[:rng.randrange(len(d) + 1)]
+            d = d[: rng.randrange(len(d) + 1)]
         elif op == 1 and d:
             d[rng.randrange(len(d))] ^= 1 << rng.randrange(8)
         elif op == 2:
@@ -198,7 +219,11 @@ def test_link_works_with_a_descriptor_above_fd_setsize(lib):
                 before = link.counters["retries"]
                 state = link.exchange(k * 1e-3, 0.0, 0.0, proto.FLAG_HELLO if k == 0 else proto.FLAG_ENABLE)
                 assert state.device_time == k * 1e-3
-                assert k + 1 + before <= state.seq <= k + 1 + link.counters["retries"], (k, state.seq, link.counters)
+                assert k + 1 + before <= state.seq <= k + 1 + link.counters["retries"], (
+                    k,
+                    state.seq,
+                    link.counters,
+                )
         finally:
             link.close()
     finally:
@@ -214,15 +239,25 @@ def test_link_works_with_a_descriptor_above_fd_setsize(lib):
 # RFC 4231 section 4 (test cases 1-7; case 5 is truncated to 128 bits there)
 RFC4231 = [
     (b"\x0b" * 20, b"Hi There", "b0344c61d8db38535ca8afceaf0bf12b881dc200c9833da726e9376c2e32cff7"),
-    (b"Jefe", b"what do ya want for nothing?", "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843"),
+    (
+        b"Jefe",
+        b"what do ya want for nothing?",
+        "5bdcc146bf60754e6a042426089575c75a003f089d2739839dec58b964ec3843",
+    ),
     (b"\xaa" * 20, b"\xdd" * 50, "773ea91e36800e46854db8ebd09181a72959098b3ef8c122d9635514ced565fe"),
     (bytes(range(1, 26)), b"\xcd" * 50, "82558a389a443c0ea4cc819899f2083a85f0faa3e578f8077a2e3ff46729665b"),
     (b"\x0c" * 20, b"Test With Truncation", "a3b6167473100ee06e0c796c2955552b"),
-    (b"\xaa" * 131, b"Test Using Larger Than Block-Size Key - Hash Key First",
-     "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54"),
-    (b"\xaa" * 131, b"This is a test using a larger than block-size key and a larger than block-size data. The key "
-     b"needs to be hashed before being used by the HMAC algorithm.",
-     "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2"),
+    (
+        b"\xaa" * 131,
+        b"Test Using Larger Than Block-Size Key - Hash Key First",
+        "60e431591ee0b67f0d8a26aacbf5b77f8e0bc6213728c5140546040f0ee37f54",
+    ),
+    (
+        b"\xaa" * 131,
+        b"This is a test using a larger than block-size key and a larger than block-size data. The key "
+        b"needs to be hashed before being used by the HMAC algorithm.",
+        "9b09ffa71b942fcb27635fbcd5b0e944bfdc63644f0713938a7f51535c3a35e2",
+    ),
 ]
 
 
@@ -233,10 +268,14 @@ def test_hmac_sha256_meets_rfc4231(lib, key, data, tag):
 
 def test_sha256_meets_fips_180_examples(lib):
     out = (ctypes.c_ubyte * 32)()
-    for data, digest in ((b"abc", "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"),
-                         (b"", "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"),
-                         (b"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq",
-                          "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1")):
+    for data, digest in (
+        (b"abc", "ba7816bf8f01cfea414140de5dae2223b00361a396177a9cb410ff61f20015ad"),
+        (b"", "e3b0c44298fc1c149afbf4c8996fb92427ae41e4649b934ca495991b7852b855"),
+        (
+            b"abcdbcdecdefdefgefghfghighijhijkijkljklmklmnlmnomnopnopq",
+            "248d6a61d20638b8e5c026930c3e6039a33ce45964ff2167f6ecedd419db06c1",
+        ),
+    ):
         lib.hil_sha256(data, len(data), out)
         assert bytes(out).hex() == digest
 
@@ -253,18 +292,24 @@ def c_pack_v2(lib, packet, key):
     out = (ctypes.c_ubyte * 96)()
     if isinstance(packet, proto.Command):
         c = packet
-        n = lib.hil_pack_command_key(ctypes.byref(HilCommand(c.session, c.seq, c.t, c.u1, c.u2, c.flags)), key,
-                                     len(key), out)
+        n = lib.hil_pack_command_key(
+            ctypes.byref(HilCommand(c.session, c.seq, c.t, c.u1, c.u2, c.flags)), key, len(key), out
+        )
     else:
         s = packet
-        n = lib.hil_pack_state_key(ctypes.byref(HilState(s.session, s.seq, s.device_time, *s.values(), s.status,
-                                                         s.rejected)), key, len(key), out)
+        n = lib.hil_pack_state_key(
+            ctypes.byref(HilState(s.session, s.seq, s.device_time, *s.values(), s.status, s.rejected)),
+            key,
+            len(key),
+            out,
+        )
     return bytes(out[:n])
 
 
 def c_reason_v2(lib, data, expected, key):
-    r = lib.hil_parse_key(data, len(data), expected, key, len(key), ctypes.byref(HilCommand()),
-                          ctypes.byref(HilState()))
+    r = lib.hil_parse_key(
+        data, len(data), expected, key, len(key), ctypes.byref(HilCommand()), ctypes.byref(HilState())
+    )
     return None if r == -1 else REASONS[r]
 
 
@@ -272,10 +317,21 @@ def test_v2_packing_is_byte_identical(lib):
     rng = random.Random(13)
     for _ in range(200):
         key = rng.randbytes(rng.choice([32, 64, 100]))
-        c = proto.Command(rng.getrandbits(32), rng.getrandbits(32), rng.uniform(-1e3, 1e3), rng.gauss(0, 1e6),
-                          rng.choice([0.0, -0.0, math.pi]), rng.getrandbits(32))
-        s = proto.State(rng.getrandbits(32), rng.getrandbits(32), *[rng.gauss(0, 1) for _ in range(7)],
-                        rng.getrandbits(32), rng.getrandbits(32))
+        c = proto.Command(
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+            rng.uniform(-1e3, 1e3),
+            rng.gauss(0, 1e6),
+            rng.choice([0.0, -0.0, math.pi]),
+            rng.getrandbits(32),
+        )
+        s = proto.State(
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+            *[rng.gauss(0, 1) for _ in range(7)],
+            rng.getrandbits(32),
+            rng.getrandbits(32),
+        )
         assert c_pack_v2(lib, c, key) == proto.pack_command(c, key)
         assert c_pack_v2(lib, s, key) == proto.pack_state(s, key)
         assert c_reason_v2(lib, proto.pack_state(s, key), proto.TYPE_STATE, key) is None
@@ -287,14 +343,19 @@ def test_v2_every_corruption_and_wrong_key_gets_the_reference_verdict(lib):
     key, other = b"k" * 64, b"K" * 64
     c = proto.Command(7, 3, 1e-3, 0.5, 0.0, proto.FLAG_ENABLE)
     s = proto.State(7, 3, 1e-3, 0.001, 0, 0, 0, 0, 0, proto.STATUS_ENABLED, 0)
-    good = [proto.pack_command(c, key), proto.pack_state(s, key), proto.pack_command(c, other),
-            proto.pack_state(s), proto.pack_command(c)]
+    good = [
+        proto.pack_command(c, key),
+        proto.pack_state(s, key),
+        proto.pack_command(c, other),
+        proto.pack_state(s),
+        proto.pack_command(c),
+    ]
     seen = set()
     for _ in range(3000):
         d = bytearray(rng.choice(good))
         op = rng.randrange(5)
         if op == 0:
-            d = d[:rng.randrange(len(d) + 1)]
+            d = d[: rng.randrange(len(d) + 1)]
         elif op == 1 and d:
             d[rng.randrange(len(d))] ^= 1 << rng.randrange(8)
         elif op == 2:
@@ -349,7 +410,9 @@ def test_v2_link_against_a_v2_device(lib):
             data, peer = sock.recvfrom(2048)
             cmd = proto.parse(data, proto.TYPE_COMMAND, key)  # raises on a bad tag
             got.append(cmd)
-            st = proto.State(cmd.session, cmd.seq, cmd.t, 0.001 * cmd.seq, 0, 0, 0, 0, 0, proto.STATUS_ENABLED, 0)
+            st = proto.State(
+                cmd.session, cmd.seq, cmd.t, 0.001 * cmd.seq, 0, 0, 0, 0, 0, proto.STATUS_ENABLED, 0
+            )
             sock.sendto(proto.pack_state(st, b"w" * 64), peer)  # forged: another key
             sock.sendto(proto.pack_state(st), peer)  # version 1
             sock.sendto(proto.pack_state(st, key), peer)
@@ -360,7 +423,11 @@ def test_v2_link_against_a_v2_device(lib):
         assert link.exchange(0.0, 0, 0, proto.FLAG_HELLO).seq == 1
         s = link.exchange(1e-3, 0.5, 0, proto.FLAG_ENABLE)
         assert s.seq == 2 and s.x1 == 0.002
-        assert link.counters["bad_mac"] == 2 and link.counters["bad_version"] == 2 and link.counters["accepted"] == 2
+        assert (
+            link.counters["bad_mac"] == 2
+            and link.counters["bad_version"] == 2
+            and link.counters["accepted"] == 2
+        )
     finally:
         thread.join(2)
         link.close()

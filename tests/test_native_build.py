@@ -29,8 +29,9 @@ def test_partial_build_writes_native_twins_only_on_request(tmp_path):
     build_fmus(tmp_path / "a", ["Plant"])
     assert native_fmu_paths(tmp_path / "a") == {}
     build_fmus(tmp_path / "b", ["Plant", "EscMracController"], native=True)
-    assert set(native_fmu_paths(tmp_path / "b")) == {f"native/fmi{v}/{n}" for n in ("Plant", "EscMracController")
-                                                      for v in (2, 3)}  # the requested ones, not the other five
+    assert set(native_fmu_paths(tmp_path / "b")) == {
+        f"native/fmi{v}/{n}" for n in ("Plant", "EscMracController") for v in (2, 3)
+    }  # the requested ones, not the other five
 
 
 @pytest.mark.slow
@@ -41,8 +42,10 @@ def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, caps
     stamps = {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")}
     assert len(stamps) == 7  # 3 FMI 2 + 4 FMI 3 platforms
     # a cold cache is said before the minutes it may take; a warm one says nothing
-    assert f"escmrac: compiling 7 native FMU binaries (1 FMU, FMI 2.0 and 3.0, 4 platform(s)) into {cache}" \
+    assert (
+        f"escmrac: compiling 7 native FMU binaries (1 FMU, FMI 2.0 and 3.0, 4 platform(s)) into {cache}"
         in capsys.readouterr().err
+    )
 
     def no_compiler(*args, **kwargs):
         raise AssertionError("compiled again although nothing changed")
@@ -56,8 +59,10 @@ def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, caps
             assert {n: a.read(n) for n in a.namelist()} == {n: b.read(n) for n in b.namelist()}
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux") or shutil.which("cc") is None,
-                    reason="the fallback is the system cc on Linux")
+@pytest.mark.skipif(
+    not sys.platform.startswith("linux") or shutil.which("cc") is None,
+    reason="the fallback is the system cc on Linux",
+)
 def test_without_zig_the_system_cc_builds_the_linux_binary(tmp_path, monkeypatch):
     monkeypatch.setattr(native_build, "zig_command", lambda: None)
     paths = native_build.build_native_fmus(tmp_path, ["ContactEnvironment"], cache_dir=tmp_path / "cache")

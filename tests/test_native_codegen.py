@@ -16,8 +16,9 @@ from escmrac.fmus.native_codegen import MODELS, NATIVE_DIR, c_fields, generated_
 def test_committed_files_are_what_the_generator_writes():
     for rel, data in generated_files().items():
         path = NATIVE_DIR / rel
-        assert path.is_file() and path.read_bytes() == data, \
+        assert path.is_file() and path.read_bytes() == data, (
             f"fmus/native/{rel} is stale: run python -m escmrac.fmus.native_codegen"
+        )
 
 
 def _python_description(name, tmp_path):
@@ -41,14 +42,25 @@ def _variables(md):
     for v in md.modelVariables:
         if v.causality == "independent":
             continue
-        out.append((v.name, v.valueReference, _FMI3_TYPES.get(v.type, v.type), v.causality, v.variability,
-                     v.initial or ("exact" if v.causality == "parameter" else None), v.unit,
-                     None if v.start is None else str(v.start), v.description))
+        out.append(
+            (
+                v.name,
+                v.valueReference,
+                _FMI3_TYPES.get(v.type, v.type),
+                v.causality,
+                v.variability,
+                v.initial or ("exact" if v.causality == "parameter" else None),
+                v.unit,
+                None if v.start is None else str(v.start),
+                v.description,
+            )
+        )
     return out
 
 
 def _structure(md):
     """{output name: (output dependencies, initial-unknown dependencies)} by variable name."""
+
     def names(unknown):
         return None if unknown.dependencies is None else sorted(d.name for d in unknown.dependencies)
 

@@ -76,19 +76,37 @@ def assert_equal_runs(lib, settings, **kw):
 
 def test_designed_phases_equal_python(lib):
     rng = np.random.default_rng(1)
-    for beta, q, omega in [(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION),
-                           (presets.BETA_DEFAULT, presets.Q_EXPERIMENT, presets.OMEGA_EXPERIMENT),
-                           (np.array([25.0, 10.0, 3.0, 1.0, 16.0, 8.0, 2.0, 0.5]), presets.Q_DEFAULT,
-                            rng.uniform(1.0, 300.0, 10))]:
+    for beta, q, omega in [
+        (presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION),
+        (presets.BETA_DEFAULT, presets.Q_EXPERIMENT, presets.OMEGA_EXPERIMENT),
+        (
+            np.array([25.0, 10.0, 3.0, 1.0, 16.0, 8.0, 2.0, 0.5]),
+            presets.Q_DEFAULT,
+            rng.uniform(1.0, 300.0, 10),
+        ),
+    ]:
         phi = (ctypes.c_double * 10)()
-        assert lib.esc_demodulation_phases((ctypes.c_double * 8)(*beta), (ctypes.c_double * 4)(*q),
-                                           (ctypes.c_double * 10)(*omega), phi) == 0
+        assert (
+            lib.esc_demodulation_phases(
+                (ctypes.c_double * 8)(*beta), (ctypes.c_double * 4)(*q), (ctypes.c_double * 10)(*omega), phi
+            )
+            == 0
+        )
         assert np.max(np.abs(np.array(phi[:]) - demodulation_phases(beta, q, omega))) <= 1e-13
 
 
 @pytest.mark.one_case_quick
-@pytest.mark.parametrize("name", ["paper-simulation", "siso", "hil", "paper-fig3", "device-paper-experiment",
-                                  "device-paper-experiment-siso"])
+@pytest.mark.parametrize(
+    "name",
+    [
+        "paper-simulation",
+        "siso",
+        "hil",
+        "paper-fig3",
+        "device-paper-experiment",
+        "device-paper-experiment-siso",
+    ],
+)
 def test_parameter_sets_closed_loop_equal(lib, name):
     settings = settings_from_parameters(parameter_set(name))
     _, _, final = assert_equal_runs(lib, settings)
@@ -106,8 +124,12 @@ def test_fixed_law_pd_saturation_and_compensator_zero(lib):
     s = EscMracSettings(adapt=False, pd_kp=(30.0, 20.0), pd_kd=(2.0, 1.0), u_max=0.008)
     _, alarms, _ = assert_equal_runs(lib, s, stop=5.0)
     assert any(a & 8 for a in alarms)  # saturation seen
-    s = EscMracSettings(d=np.full(10, 0.05), a_hat_max=2.0, j_max=1e-8,
-                        phi=demodulation_phases(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION) + 0.3)
+    s = EscMracSettings(
+        d=np.full(10, 0.05),
+        a_hat_max=2.0,
+        j_max=1e-8,
+        phi=demodulation_phases(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION) + 0.3,
+    )
     _, alarms, _ = assert_equal_runs(lib, s, stop=5.0)
     assert any(a & 2 for a in alarms) and any(a & 1 for a in alarms)
 

@@ -26,7 +26,9 @@ def test_all_native_engraving_equals_python(parameter_set, built_ssp, native_fmu
     native = run_ssp(archive, parameter_set, stop_time=20.0)
     assert python.complete and native.complete and np.array_equal(python.time, native.time)
     dx = max(float(np.max(np.abs(native[k] - python[k]))) for k in ("Plant.x1", "Plant.x2"))
-    du = max(float(np.max(np.abs(native[k] - python[k]))) for k in ("EscMracController.u1", "EscMracController.u2"))
+    du = max(
+        float(np.max(np.abs(native[k] - python[k]))) for k in ("EscMracController.u1", "EscMracController.u2")
+    )
     print(f"{parameter_set}, FMI {version}: max |dx| = {dx:.3g} m, max |du| = {du:.3g} N")
     assert np.max(np.abs(python["Plant.x1"])) > 1e-4  # the tool moved into the material
     assert dx <= 1e-12, f"max |dx| = {dx:.3g} m"  # the goal (the issue fails above 1e-10 m)

@@ -37,8 +37,10 @@ def python_controller(tmp_path_factory):
 def open_fmu(request, python_controller, native_fmus):
     """open_fmu("python" | "native", ...): the Python FMU (FMI 2) or the native one (FMI 2, then 3)."""
     opened = []
-    paths = {"python": (python_controller, 2), "native": (native_fmus[("EscMracController", request.param)],
-                                                          request.param)}
+    paths = {
+        "python": (python_controller, 2),
+        "native": (native_fmus[("EscMracController", request.param)], request.param),
+    }
 
     def _open(kind, **kwargs):
         path, version = paths[kind]
@@ -166,7 +168,9 @@ def test_new_alarms_are_logged_as_warnings_as_the_python_fmu(open_fmu):
         f.slave.doStep(2e-3, 1e-3)
         logged[kind] = [m.split(": ", 1)[1] for s, m in f.messages if s == 1]  # without the instance name
     assert logged["native"] == logged["python"]
-    assert len(logged["native"]) == 2 and "alarm 9: J above j_max; |u_i| clipped at u_max" in logged["native"][0]
+    assert (
+        len(logged["native"]) == 2 and "alarm 9: J above j_max; |u_i| clipped at u_max" in logged["native"][0]
+    )
 
 
 def test_a_toggling_alarm_is_logged_once_a_second_as_the_python_fmu(open_fmu):

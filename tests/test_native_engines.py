@@ -9,10 +9,15 @@ import pytest
 from test_fmus_engines import run_ecos, run_libcosim
 
 INSTANCES = ("Plant", "ContactEnvironment")
-CONNECTIONS = [*((f"Plant::{n}", f"ContactEnvironment::{n}") for n in ("x1", "v1", "x2", "v2")),
-               *((f"ContactEnvironment::{n}", f"Plant::{n}") for n in ("fe1", "fe2"))]
+CONNECTIONS = [
+    *((f"Plant::{n}", f"ContactEnvironment::{n}") for n in ("x1", "v1", "x2", "v2")),
+    *((f"ContactEnvironment::{n}", f"Plant::{n}") for n in ("fe1", "fe2")),
+]
 INITIAL = {"Plant::u1": 1.0, "Plant::u2": -0.5, "ContactEnvironment::k_e": 3.0}
-READ = [f"Plant::{n}" for n in ("x1", "v1", "x2", "v2")] + ["ContactEnvironment::fe1", "ContactEnvironment::fe2"]
+READ = [f"Plant::{n}" for n in ("x1", "v1", "x2", "v2")] + [
+    "ContactEnvironment::fe1",
+    "ContactEnvironment::fe2",
+]
 
 
 @pytest.mark.one_case_quick
@@ -20,7 +25,9 @@ READ = [f"Plant::{n}" for n in ("x1", "v1", "x2", "v2")] + ["ContactEnvironment:
 def test_native_loop_equals_python_loop_in_the_engine(engine, version, built_fmus, native_fmus):
     run = {"libcosim": run_libcosim, "ecos": run_ecos}[engine]
     python = run(built_fmus, INSTANCES, CONNECTIONS, INITIAL, 2.0, READ)
-    native = run({n: native_fmus[(n, version)] for n in INSTANCES}, INSTANCES, CONNECTIONS, INITIAL, 2.0, READ)
+    native = run(
+        {n: native_fmus[(n, version)] for n in INSTANCES}, INSTANCES, CONNECTIONS, INITIAL, 2.0, READ
+    )
     assert abs(python["Plant::x1"]) > 1e-3  # the loop moved
     diff = max(abs(native[k] - python[k]) for k in READ)
     assert diff <= 1e-12, (diff, native, python)

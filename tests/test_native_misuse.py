@@ -11,8 +11,15 @@ from ctypes import byref, c_void_p
 import pytest
 from fmpy import read_model_description
 from fmpy.fmi1 import FMICallException
-from fmpy.fmi2 import (FMU2Slave, calloc, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE, free)
+from fmpy.fmi2 import (
+    FMU2Slave,
+    calloc,
+    fmi2CallbackAllocateMemoryTYPE,
+    fmi2CallbackFreeMemoryTYPE,
+    fmi2CallbackFunctions,
+    fmi2CallbackLoggerTYPE,
+    free,
+)
 from fmpy.fmi3 import FMU3Slave
 
 ERROR = 3
@@ -29,8 +36,12 @@ class Host:
         self.version, self.log = version, [] if log is None else log
         self.vr = {v.name: v.valueReference for v in md.modelVariables}
         cls = FMU2Slave if version == 2 else FMU3Slave
-        self.fmu = cls(guid=guid or md.guid, unzipDirectory=str(folder),
-                       modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = cls(
+            guid=guid or md.guid,
+            unzipDirectory=str(folder),
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         if version == 2:
             from fmpy.logging import addLoggerProxy
 
@@ -44,6 +55,7 @@ class Host:
             addLoggerProxy(byref(self.callbacks))
             self.fmu.instantiate(callbacks=self.callbacks)
         else:
+
             def logger(env, status, category, message):
                 self.log.append((status, message.decode()))
 
@@ -62,9 +74,13 @@ class Host:
         return (self.fmu.getReal if self.version == 2 else self.fmu.getFloat64)([self.vr[n] for n in names])
 
     def state_call(self, what, *args):
-        names = {"get": ("getFMUstate", "getFMUState"), "set": ("setFMUstate", "setFMUState"),
-                 "free": ("freeFMUstate", "freeFMUState"), "serialize": ("serializeFMUstate", "serializeFMUState"),
-                 "deserialize": ("deSerializeFMUstate", "deserializeFMUState")}[what]
+        names = {
+            "get": ("getFMUstate", "getFMUState"),
+            "set": ("setFMUstate", "setFMUState"),
+            "free": ("freeFMUstate", "freeFMUState"),
+            "serialize": ("serializeFMUstate", "serializeFMUState"),
+            "deserialize": ("deSerializeFMUstate", "deserializeFMUState"),
+        }[what]
         return getattr(self.fmu, names[self.version - 2])(*args)
 
     def refused(self, call, *args, expect: str, log=None):
@@ -173,8 +189,13 @@ def test_foreign_state_is_refused(plant, native_fmus, tmp_path):
         other.initialize()
         foreign = other.state_call("get")
         plant.initialize()
-        plant.refused(plant.state_call, "set", foreign, expect="another instance",
-                      log=other.log if plant.version == 2 else plant.log)
+        plant.refused(
+            plant.state_call,
+            "set",
+            foreign,
+            expect="another instance",
+            log=other.log if plant.version == 2 else plant.log,
+        )
         plant.recovers()
         other.state_call("free", foreign)
     finally:
@@ -194,8 +215,13 @@ def test_wrong_token_is_refused_with_a_log_line(native_fmus, tmp_path):
     for version in (2, 3):
         log = []
         with pytest.raises(Exception, match="instantiate|Failed"):
-            Host(native_fmus[("Plant", version)], version, tmp_path / f"token{version}",
-                 guid="{00000000-0000-0000-0000-000000000000}", log=log)
+            Host(
+                native_fmus[("Plant", version)],
+                version,
+                tmp_path / f"token{version}",
+                guid="{00000000-0000-0000-0000-000000000000}",
+                log=log,
+            )
         assert any(s == ERROR and "is not this FMU's" in m for s, m in log), log
 
 

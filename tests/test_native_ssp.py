@@ -60,14 +60,18 @@ def test_an_fmi3_failure_names_component_function_and_time(loop, built_native_ss
 
     with pytest.raises(SimulationError) as err:
         run_ssp(built_native_ssp[3], "paper-simulation", stop_time=1.0, observers=[Poison()], loop=loop)
-    assert "component ContactEnvironment: fmi3SetFloat64 returned error at t = 0.25 s: " in str(err.value), str(err.value)
+    assert "component ContactEnvironment: fmi3SetFloat64 returned error at t = 0.25 s: " in str(err.value), (
+        str(err.value)
+    )
 
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_fmi3_kernel_and_python_loop_are_bit_identical(algorithm, built_native_ssp):
     # the kernel calls the FMI 3.0 functions from C, the Python loop through slave.Fmi3Call
-    runs = [run_ssp(built_native_ssp[3], "paper-simulation", stop_time=2.0, algorithm=algorithm, loop=loop)
-            for loop in ("kernel", "python")]
+    runs = [
+        run_ssp(built_native_ssp[3], "paper-simulation", stop_time=2.0, algorithm=algorithm, loop=loop)
+        for loop in ("kernel", "python")
+    ]
     assert [r.metadata["loop"] for r in runs] == ["kernel", "python"]
     assert set(runs[0].values) == set(runs[1].values)
     for key in runs[0].values:

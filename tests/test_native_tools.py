@@ -14,9 +14,15 @@ from escmrac.fmus.native_codegen import MODELS
 from native_helpers import device_for, exported_functions, fmi_functions, shared_tool
 
 FMUS = [(name, version) for name in MODELS for version in (2, 3)]
-ARCHITECTURES = {2: {"linux64": "x86_64", "win64": "x86_64", "darwin64": "x86_64"},
-                 3: {"x86_64-linux": "x86_64", "x86_64-windows": "x86_64", "x86_64-darwin": "x86_64",
-                     "aarch64-darwin": "aarch64"}}
+ARCHITECTURES = {
+    2: {"linux64": "x86_64", "win64": "x86_64", "darwin64": "x86_64"},
+    3: {
+        "x86_64-linux": "x86_64",
+        "x86_64-windows": "x86_64",
+        "x86_64-darwin": "x86_64",
+        "aarch64-darwin": "aarch64",
+    },
+}
 #: The one warning fmuCheck gives (twice: setup and run) for canHandleVariableCommunicationStepSize="false",
 #: documented in docs/fmus.md: the sampled/ZOH models run at one fixed step.
 FIXED_STEP_WARNING = "FMU does not support variable communication stepsize"
@@ -27,9 +33,27 @@ def test_fmu_compliance_checker_reports_no_error(name, native_fmus, tmp_path):
     checker = shared_tool("fmucheck", "fmuCheck.linux64")
     log = tmp_path / "check.log"
     with device_for(name, default_port=True):
-        result = subprocess.run([str(checker), "-k", "cs", "-h", "1e-3", "-s", "2", "-l", "3", "-o",
-                                 str(tmp_path / "out.csv"), "-e", str(log), str(native_fmus[(name, 2)])],
-                                capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            [
+                str(checker),
+                "-k",
+                "cs",
+                "-h",
+                "1e-3",
+                "-s",
+                "2",
+                "-l",
+                "3",
+                "-o",
+                str(tmp_path / "out.csv"),
+                "-e",
+                str(log),
+                str(native_fmus[(name, 2)]),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     text = log.read_text()
     assert result.returncode == 0, text
     assert re.search(r"\b0 Error\(s\)", text), text
@@ -44,9 +68,24 @@ def test_fmusim_runs_every_fmu(name, version, native_fmus, tmp_path):
     fmusim = shared_tool("fmusim", "fmusim")
     out = tmp_path / "out.csv"
     with device_for(name) as options:
-        result = subprocess.run([str(fmusim), "--interface-type", "cs", *options, "--stop-time", "2",
-                                 "--output-interval", "1e-3", "--output-file", str(out),
-                                 str(native_fmus[(name, version)])], capture_output=True, text=True, timeout=120)
+        result = subprocess.run(
+            [
+                str(fmusim),
+                "--interface-type",
+                "cs",
+                *options,
+                "--stop-time",
+                "2",
+                "--output-interval",
+                "1e-3",
+                "--output-file",
+                str(out),
+                str(native_fmus[(name, version)]),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
     assert result.returncode == 0, result.stdout + result.stderr
     lines = out.read_text().strip().splitlines()
     assert len(lines) == 2002  # header + t = 0, 1 ms, ..., 2 s
@@ -70,7 +109,9 @@ def test_every_platform_binary_exports_the_fmi_functions(name, version, native_f
         assert arch == ARCHITECTURES[version][platform], platform
         assert expected <= names, f"{platform}: missing {sorted(expected - names)}"
         # hidden visibility: nothing of ours but the FMI functions (the linkers add Mach-O's two)
-        assert names - expected <= {"__dso_handle", "_mh_dylib_header"}, f"{platform}: {sorted(names - expected)}"
+        assert names - expected <= {"__dso_handle", "_mh_dylib_header"}, (
+            f"{platform}: {sorted(names - expected)}"
+        )
     assert {"sources/model.c", "sources/config.h", f"sources/fmi{version}Functions.c"} <= sources
     if version == 3:
         assert "sources/buildDescription.xml" in sources

@@ -28,7 +28,12 @@ CASES = {
     "ReferenceModel": ("ReferenceModel", 5.0, {}, 3e-3),
     "ReferenceModel-no-prefilter": ("ReferenceModel", 5.0, {"prefilter": False, "A_star[2,1]": -30.0}, 3e-3),
     "Plant": ("Plant", 5.0, {}, 2.0),
-    "Plant-coupled": ("Plant", 5.0, {"M_d[1,2]": 0.2, "M_d[2,1]": 0.1, "x_start[1]": 1e-3, "x_start[4]": -0.5}, 2.0),
+    "Plant-coupled": (
+        "Plant",
+        5.0,
+        {"M_d[1,2]": 0.2, "M_d[2,1]": 0.1, "x_start[1]": 1e-3, "x_start[4]": -0.5},
+        2.0,
+    ),
     "ContactEnvironment": ("ContactEnvironment", 2.0, {"k_e": 3.0}, 1e-2),
     "UnilateralContactEnvironment": ("UnilateralContactEnvironment", 2.0, {}, 2e-3),
 }
@@ -60,8 +65,9 @@ def test_native_equals_python_twin(case, version, native_fmus, python_fmus):
     inputs, outputs = _ports(python_path)
     signals = random_inputs(inputs, stop, 1e-3, seed=hash(case) % 1000, scale=scale)
     reference = simulate(python_path, outputs, stop_time=stop, inputs=signals, start_values=start_values)
-    native = simulate(native_fmus[(name, version)], outputs, stop_time=stop, inputs=signals,
-                      start_values=start_values)
+    native = simulate(
+        native_fmus[(name, version)], outputs, stop_time=stop, inputs=signals, start_values=start_values
+    )
     assert len(native) == len(reference) == int(round(stop / 1e-3)) + 1
     assert np.array_equal(native["time"], reference["time"])
     assert any(np.ptp(reference[n]) > 0 for n in outputs), "the case must exercise the outputs"
@@ -78,7 +84,9 @@ def test_csv_demonstration_equals_python_twin(version, native_fmus, python_fmus,
     csv.write_text("\n".join(rows) + "\n\n")
     start = {"csv_file": str(csv)}
     reference = simulate(python_fmus["ReferenceSignal"], ["r1", "r2"], stop_time=4.0, start_values=start)
-    native = simulate(native_fmus[("ReferenceSignal", version)], ["r1", "r2"], stop_time=4.0, start_values=start)
+    native = simulate(
+        native_fmus[("ReferenceSignal", version)], ["r1", "r2"], stop_time=4.0, start_values=start
+    )
     assert reference["r2"][-1] == pytest.approx(2e-2 * 9.0)  # held after the last sample
     assert _max_difference(native, reference, ["r1", "r2"]) <= GOAL
 
@@ -89,8 +97,12 @@ def _slave(path, version, tmp_path, tag):
     with zipfile.ZipFile(path) as zf:
         zf.extractall(folder)
     cls = FMU2Slave if version == 2 else FMU3Slave
-    slave = cls(guid=md.guid, unzipDirectory=str(folder), modelIdentifier=md.coSimulation.modelIdentifier,
-                instanceName=tag)
+    slave = cls(
+        guid=md.guid,
+        unzipDirectory=str(folder),
+        modelIdentifier=md.coSimulation.modelIdentifier,
+        instanceName=tag,
+    )
     slave.instantiate()
     if version == 2:
         slave.setupExperiment(startTime=0.0)

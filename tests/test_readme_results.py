@@ -14,7 +14,11 @@ import numpy as np
 import pytest
 
 README = Path(__file__).resolve().parents[1] / "README.md"
-ROWS = {"MIMO ESC-MRAC": "mimo", "SISO ESC-MRAC": "siso", "fixed law (8)–(9), true parameters, no dither": "fixed"}
+ROWS = {
+    "MIMO ESC-MRAC": "mimo",
+    "SISO ESC-MRAC": "siso",
+    "fixed law (8)–(9), true parameters, no dither": "fixed",
+}
 NUMBER = r"([0-9.]+e-[0-9]+) m"
 
 
@@ -29,7 +33,11 @@ def readme_table() -> dict[str, tuple]:
             peak = float(re.fullmatch(NUMBER, cells[1]).group(1))
             rms = re.match(NUMBER, cells[2])
             ratio = re.search(r"\(([0-9.]+) × MIMO\)", cells[2])
-            out[ROWS[cells[0]]] = (peak, float(rms.group(1)) if rms else None, float(ratio.group(1)) if ratio else None)
+            out[ROWS[cells[0]]] = (
+                peak,
+                float(rms.group(1)) if rms else None,
+                float(ratio.group(1)) if ratio else None,
+            )
     assert set(out) == set(ROWS.values()), f"README results table rows changed: {sorted(out)}"
     return out
 

@@ -16,7 +16,9 @@ CONFTEST = Path(__file__).with_name("conftest.py")
 def run_inner(pytester, body: str, *args: str):
     """``body`` as test_inner.py beside a copy of tests/conftest.py, run by pytest in a subprocess."""
     shutil.copy(CONFTEST, pytester.path / "conftest.py")
-    pytester.makeini("[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n")
+    pytester.makeini(
+        "[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n"
+    )
     pytester.makepyfile(test_inner=body)
     return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider", *args)
 
@@ -26,7 +28,9 @@ def test_a_realtime_test_passing_on_its_last_try_passes(pytester):
     from conftest import REALTIME_TRIES
 
     counter = pytester.path / "tries"
-    result = run_inner(pytester, f'''
+    result = run_inner(
+        pytester,
+        f"""
 import pytest
 from pathlib import Path
 
@@ -38,7 +42,8 @@ def test_stalls_then_passes():
     n = int(f.read_text()) + 1 if f.exists() else 1
     f.write_text(str(n))
     assert n == {REALTIME_TRIES}, "a stall"
-''')
+""",
+    )
     outcomes = result.parseoutcomes()
     assert outcomes.get("passed") == 1 and outcomes.get("rerun") == REALTIME_TRIES - 1, outcomes
     assert "failed" not in outcomes, outcomes
@@ -49,7 +54,9 @@ def test_stalls_then_passes():
 def test_a_realtime_test_failing_every_try_fails_and_others_get_one_try(pytester):
     from conftest import REALTIME_TRIES
 
-    result = run_inner(pytester, '''
+    result = run_inner(
+        pytester,
+        """
 import pytest
 
 @pytest.mark.realtime
@@ -58,6 +65,9 @@ def test_regression():
 
 def test_not_realtime():
     assert False, "fails once, no rerun"
-''')
+""",
+    )
     outcomes = result.parseoutcomes()
-    assert outcomes.get("failed") == 2 and outcomes.get("rerun") == REALTIME_TRIES - 1, outcomes  # 2 reruns: the realtime one
+    assert outcomes.get("failed") == 2 and outcomes.get("rerun") == REALTIME_TRIES - 1, (
+        outcomes
+    )  # 2 reruns: the realtime one

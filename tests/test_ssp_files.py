@@ -30,13 +30,18 @@ NS = {
 
 #: DESIGN.md's data-flow diagram, connection by connection.
 EXPECTED_CONNECTIONS = {
-    ("ReferenceSignal", "r1", "ReferenceModel", "r1"), ("ReferenceSignal", "r2", "ReferenceModel", "r2"),
-    *{("ReferenceModel", n, "EscMracController", n)
-      for n in ("x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref")},
+    ("ReferenceSignal", "r1", "ReferenceModel", "r1"),
+    ("ReferenceSignal", "r2", "ReferenceModel", "r2"),
+    *{
+        ("ReferenceModel", n, "EscMracController", n)
+        for n in ("x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref")
+    },
     *{("Plant", n, "EscMracController", n) for n in ("x1", "v1", "x2", "v2")},
-    ("EscMracController", "u1", "Plant", "u1"), ("EscMracController", "u2", "Plant", "u2"),
+    ("EscMracController", "u1", "Plant", "u1"),
+    ("EscMracController", "u2", "Plant", "u2"),
     *{("Plant", n, "ContactEnvironment", n) for n in ("x1", "v1", "x2", "v2")},
-    ("ContactEnvironment", "fe1", "Plant", "fe1"), ("ContactEnvironment", "fe2", "Plant", "fe2"),
+    ("ContactEnvironment", "fe1", "Plant", "fe1"),
+    ("ContactEnvironment", "fe2", "Plant", "fe2"),
 }
 
 
@@ -56,8 +61,9 @@ def test_committed_files_are_what_the_writer_writes():
 def test_committed_native_ssd_is_engraving_with_another_name(version):
     from escmrac.masters.structure import writer
 
-    assert writer.native_ssd_path(version).read_bytes() == writer.native_ssd(version), \
+    assert writer.native_ssd_path(version).read_bytes() == writer.native_ssd(version), (
         "stale: run python -m escmrac.masters.structure.writer"
+    )
     native = etree.parse(str(writer.native_ssd_path(version))).getroot()
     python = etree.parse(str(SYSTEM_DIR / "engraving.ssd")).getroot()
     for root in (native, python):  # all but the names and the description: the same system
@@ -86,11 +92,16 @@ def test_engraving_ssd_wiring_experiment_and_sources():
     }
     assert connections == EXPECTED_CONNECTIONS
     sources = {c.get("name"): c.get("source") for c in root.iterfind(".//ssd:Component", NS)}
-    assert sources == {n: f"resources/{n}.fmu" for n in
-                       ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")}
+    assert sources == {
+        n: f"resources/{n}.fmu"
+        for n in ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")
+    }
     exp = root.find("ssd:DefaultExperiment", NS)
     assert (float(exp.get("startTime")), float(exp.get("stopTime"))) == (0.0, 20.0)
-    alg = exp.find("ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+    alg = exp.find(
+        "ssd:Annotations/ssc:Annotation[@type='com.opensimulationplatform']/osp:Algorithm/osp:FixedStepAlgorithm",
+        NS,
+    )
     assert float(alg.get("baseStepSize")) == 1e-3
     for lt in root.iterfind(".//ssc:LinearTransformation", NS):  # ecos reads a missing factor as 0
         assert lt.get("factor") is not None
@@ -139,7 +150,11 @@ def test_parameter_sets_hold_the_paper_values(pset):
     ctrl = ssv_values(SYSTEM_DIR / f"resources/EscMracController.{pset}.ssv")
     assert ctrl["mimo"] is (pset != "siso") and ctrl["auto_phi"] is True
     if pset == "paper-experiment":  # Sec. IV-B
-        q, c, omega = [-1.52, 12.79, 23.44, 7.82], [3, 2, 2, 30, 30, 21, 5, 2, 30, 30], [100, 8, 14, 10, 5, 230, 150, 120, 40, 50]
+        q, c, omega = (
+            [-1.52, 12.79, 23.44, 7.82],
+            [3, 2, 2, 30, 30, 21, 5, 2, 30, 30],
+            [100, 8, 14, 10, 5, 230, 150, 120, 40, 50],
+        )
     else:  # Sec. IV-A (q: the documented choice)
         q, c, omega = presets.Q_DEFAULT, [0.3] + [0.2] * 9, [100, 8, 14, 110, 85, 15, 8, 14, 60, 50]
     np.testing.assert_array_equal(vector(ctrl, "q", 4, 1), q)
@@ -152,7 +167,9 @@ def test_parameter_sets_hold_the_paper_values(pset):
     # Plant + environment assemble back to the paper's A of Sec. IV-A (eq. 4), with M_d = I.
     k_p = np.array([[plant[f"K_P[{i},{j}]"] for j in (1, 2)] for i in (1, 2)]) + env["k_e"] * np.eye(2)
     k_d = np.array([[plant[f"K_D[{i},{j}]"] for j in (1, 2)] for i in (1, 2)]) + env["d_e"] * np.eye(2)
-    np.testing.assert_array_equal(np.array([[plant[f"M_d[{i},{j}]"] for j in (1, 2)] for i in (1, 2)]), np.eye(2))
+    np.testing.assert_array_equal(
+        np.array([[plant[f"M_d[{i},{j}]"] for j in (1, 2)] for i in (1, 2)]), np.eye(2)
+    )
     np.testing.assert_allclose(-k_p, presets.A_PAPER[np.ix_([1, 3], [0, 2])], rtol=0, atol=1e-15)
     np.testing.assert_allclose(-k_d, presets.A_PAPER[np.ix_([1, 3], [1, 3])], rtol=0, atol=1e-15)
 
@@ -178,9 +195,15 @@ def test_archive_layout(built_ssp):
     with zipfile.ZipFile(built_ssp) as zf:
         names = sorted(zf.namelist())
         assert zf.read("SystemStructure.ssd") == (SYSTEM_DIR / "engraving.ssd").read_bytes()
-    fmus = [f"resources/{n}.fmu" for n in ("ContactEnvironment", "EscMracController", "Plant", "ReferenceModel", "ReferenceSignal")]
-    ssvs = [f"resources/{c}.{s}.ssv" for c in ("ContactEnvironment", "EscMracController", "Plant")
-            for s in ("paper-experiment", "paper-simulation", "siso", "paper-fig3")]
+    fmus = [
+        f"resources/{n}.fmu"
+        for n in ("ContactEnvironment", "EscMracController", "Plant", "ReferenceModel", "ReferenceSignal")
+    ]
+    ssvs = [
+        f"resources/{c}.{s}.ssv"
+        for c in ("ContactEnvironment", "EscMracController", "Plant")
+        for s in ("paper-experiment", "paper-simulation", "siso", "paper-fig3")
+    ]
     assert names == sorted(["SystemStructure.ssd", *fmus, *ssvs])
 
 
@@ -188,10 +211,14 @@ def test_build_is_atomic_and_leaves_no_temporary_files(fmu_dir, tmp_path):
     out = tmp_path / "out" / "engraving.ssp"
     build_ssp(fmu_dir, out)
     before = out.read_bytes()
-    with pytest.raises(SspError, match=r"ssd:Component 'ReferenceSignal': FMU .*ReferenceSignal\.fmu not found"):
+    with pytest.raises(
+        SspError, match=r"ssd:Component 'ReferenceSignal': FMU .*ReferenceSignal\.fmu not found"
+    ):
         build_ssp(tmp_path / "no-fmus-here", out)
     broken = tmp_path / "broken.ssd"  # packs, but check_system refuses it: nothing replaces the old archive
-    broken.write_text((SYSTEM_DIR / "engraving.ssd").read_text().replace('endConnector="fe2"', 'endConnector="fe9"'))
+    broken.write_text(
+        (SYSTEM_DIR / "engraving.ssd").read_text().replace('endConnector="fe2"', 'endConnector="fe9"')
+    )
     (tmp_path / "resources").symlink_to(SYSTEM_DIR / "resources")
     with pytest.raises(SspError, match="the packed system has problems: .*declares no connector 'fe9'"):
         build_ssp(fmu_dir, out, broken)
@@ -212,8 +239,9 @@ def test_escmrac_build_packs_the_systems(tmp_path, capsys):
         assert f"{name}.ssp: {path}" in printed
         with open_system(path, "siso") as system:  # the same parameter sets as engraving.ssp
             assert len(system.components) == 5
-            assert {read_model_description(str(c.fmu_path)).fmiVersion for c in system.components.values()} \
-                == {version}
+            assert {
+                read_model_description(str(c.fmu_path)).fmiVersion for c in system.components.values()
+            } == {version}
     native_plant = tmp_path / "out" / "native" / "fmi3" / "Plant.fmu"
     assert f"native/fmi3/Plant: {native_plant}" in printed
 
@@ -224,7 +252,13 @@ def test_libcosim_loads_the_archive_unmodified(built_ssp):
 
     ex = libcosim.CosimExecution.from_ssp_file(str(built_ssp))  # step size from the OSP annotation
     names = {i.name.decode(): i.index for i in ex.slave_infos()}
-    assert set(names) == {"ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment"}
+    assert set(names) == {
+        "ReferenceSignal",
+        "ReferenceModel",
+        "EscMracController",
+        "Plant",
+        "ContactEnvironment",
+    }
     obs = CosimObserver.create_last_value()
     ex.add_observer(obs)
     assert ex.simulate_until(int(0.05e9))

@@ -36,6 +36,7 @@ UNITS = """
 
 def tiny(start_unit="m", end_unit="m", transform="", connection_attrs="", a_extra="", b_extra="", after=""):
     """Two components A.y -> B.u with the given connector units and connection contents."""
+
     def unit(u):
         return f' unit="{u}"' if u else ""
 
@@ -164,7 +165,10 @@ def test_unsupported_structure_is_reported_not_ignored(tmp_path):
     nested = '<ssd:System name="inner"/>'
     text = tiny().replace("</ssd:Elements>", nested + "</ssd:Elements>")
     with open_system(write(tmp_path, text)) as system:
-        assert any(": ssd:System 'inner' (line " in p and "nested systems are not supported" in p for p in system.problems)
+        assert any(
+            ": ssd:System 'inner' (line " in p and "nested systems are not supported" in p
+            for p in system.problems
+        )
 
 
 def test_uri_sources_are_refused(tmp_path):
@@ -186,7 +190,13 @@ def test_schema_invalid_ssd_is_one_line_naming_file_and_line(tmp_path):
         with open_system(write(tmp_path, text)):
             pass
     msg = str(err.value)
-    assert "\n" not in msg and "tiny.ssd" in msg and "line" in msg and "not valid against" in msg and "kind" in msg
+    assert (
+        "\n" not in msg
+        and "tiny.ssd" in msg
+        and "line" in msg
+        and "not valid against" in msg
+        and "kind" in msg
+    )
 
 
 def test_malformed_xml_is_one_line(tmp_path):
@@ -292,7 +302,9 @@ def with_sets(tmp_path):
     (tmp_path / "resources" / "fast.ssv").write_text(
         ssv("fast", [("k", "Real", "2.5"), ("n", "Integer", "7"), ("on", "Boolean", "true")])
     )
-    (tmp_path / "resources" / "slow.ssv").write_text(ssv("slow", [("k", "Real", "0.5"), ("label", "String", "s")]))
+    (tmp_path / "resources" / "slow.ssv").write_text(
+        ssv("slow", [("k", "Real", "0.5"), ("label", "String", "s")])
+    )
     (tmp_path / "resources" / "prefixed.ssv").write_text(
         ssv("fast", [("B.k", "Real", "9"), ("A.k", "Real", "-1")])
     )
@@ -339,7 +351,9 @@ def test_missing_parameter_file_is_a_problem(tmp_path):
 
 def test_schema_invalid_parameter_file(tmp_path):
     (tmp_path / "bad.ssv").write_text(ssv("x", [("k", "Real", "1")]).replace('version="1.0" name=', "name="))
-    with pytest.raises(SspError, match=r"bad\.ssv: line \d+: not valid against SystemStructureParameterValues"):
+    with pytest.raises(
+        SspError, match=r"bad\.ssv: line \d+: not valid against SystemStructureParameterValues"
+    ):
         with open_system(write(tmp_path, tiny(a_extra=bindings(by_file("bad.ssv"))))):
             pass
 

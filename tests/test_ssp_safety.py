@@ -53,7 +53,13 @@ def one_line_error(path, **kwargs) -> str:
 
 @pytest.mark.parametrize(
     "evil",
-    ["../evil.txt", "resources/../../evil.txt", "/tmp/evil.txt", "C:/evil.txt", "resources\\..\\..\\evil.txt"],
+    [
+        "../evil.txt",
+        "resources/../../evil.txt",
+        "/tmp/evil.txt",
+        "C:/evil.txt",
+        "resources\\..\\..\\evil.txt",
+    ],
 )
 def test_entry_escaping_the_extraction_folder(tmp_path, private_tmp, evil):
     archive = make_zip(tmp_path / "slip.ssp", {"SystemStructure.ssd": tiny().encode(), evil: b"owned"})
@@ -64,7 +70,9 @@ def test_entry_escaping_the_extraction_folder(tmp_path, private_tmp, evil):
 
 
 def test_symlink_entry_is_refused(tmp_path, private_tmp):
-    archive = make_zip(tmp_path / "link.ssp", {"SystemStructure.ssd": tiny().encode()}, {"resources/A.fmu": "/etc/passwd"})
+    archive = make_zip(
+        tmp_path / "link.ssp", {"SystemStructure.ssd": tiny().encode()}, {"resources/A.fmu": "/etc/passwd"}
+    )
     assert "symbolic links are not allowed" in one_line_error(archive)
     assert list(private_tmp.iterdir()) == []
 
@@ -76,7 +84,9 @@ def test_entry_under_a_symlinked_folder_of_the_destination_is_refused(tmp_path):
     outside.mkdir()
     dest.mkdir()
     (dest / "resources").symlink_to(outside)
-    archive = make_zip(tmp_path / "a.ssp", {"SystemStructure.ssd": tiny().encode(), "resources/x.txt": b"owned"})
+    archive = make_zip(
+        tmp_path / "a.ssp", {"SystemStructure.ssd": tiny().encode(), "resources/x.txt": b"owned"}
+    )
     with pytest.raises(SspError, match="'resources/x.txt': escapes the extraction folder"):
         extract_archive(archive, dest)
     assert list(outside.iterdir()) == [] and not (dest / "SystemStructure.ssd").exists()
@@ -106,7 +116,9 @@ def test_archive_without_ssd(tmp_path):
 
 
 def test_zip_bomb_stops_at_the_entry_limit(tmp_path, private_tmp):
-    bomb = make_zip(tmp_path / "bomb.ssp", {"SystemStructure.ssd": tiny().encode(), "resources/A.fmu": bytes(3 * 2**20)})
+    bomb = make_zip(
+        tmp_path / "bomb.ssp", {"SystemStructure.ssd": tiny().encode(), "resources/A.fmu": bytes(3 * 2**20)}
+    )
     assert bomb.stat().st_size < 20_000  # 3 MiB of zeros deflate to a few kB
     message = one_line_error(bomb, limits=Limits(entry_bytes=2**20))
     assert "'resources/A.fmu': decompresses to more than 1048576 bytes" in message
@@ -114,9 +126,14 @@ def test_zip_bomb_stops_at_the_entry_limit(tmp_path, private_tmp):
 
 
 def test_total_size_limit(tmp_path):
-    entries = {"SystemStructure.ssd": tiny().encode(), **{f"resources/{i}.bin": bytes(600_000) for i in range(3)}}
+    entries = {
+        "SystemStructure.ssd": tiny().encode(),
+        **{f"resources/{i}.bin": bytes(600_000) for i in range(3)},
+    }
     archive = make_zip(tmp_path / "big.ssp", entries)
-    assert "entries decompress to more than 1000000 bytes" in one_line_error(archive, limits=Limits(total_bytes=10**6))
+    assert "entries decompress to more than 1000000 bytes" in one_line_error(
+        archive, limits=Limits(total_bytes=10**6)
+    )
 
 
 def test_archive_size_and_entry_count_limits(tmp_path):
@@ -136,7 +153,10 @@ def test_extract_writes_only_inside_dest(tmp_path):
     dest = tmp_path / "dest"
     dest.mkdir()
     extract_archive(archive, dest)
-    assert sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()) == ["a/b/c.txt", "d.txt"]
+    assert sorted(p.relative_to(dest).as_posix() for p in dest.rglob("*") if p.is_file()) == [
+        "a/b/c.txt",
+        "d.txt",
+    ]
 
 
 def test_temp_folder_removed_after_success_and_after_an_error(built_ssp, private_tmp):
@@ -162,7 +182,9 @@ def test_external_entity_is_refused_and_never_read(tmp_path):
     secret = tmp_path / "secret.txt"
     secret.write_text("TOP-SECRET")
     doctype = f'<!DOCTYPE ssd:SystemStructureDescription [<!ENTITY leak SYSTEM "file://{secret}">]>'
-    text = with_doctype(tiny(), doctype).replace('<ssd:System name="tiny">', '<ssd:System name="tiny" description="&leak;">')
+    text = with_doctype(tiny(), doctype).replace(
+        '<ssd:System name="tiny">', '<ssd:System name="tiny" description="&leak;">'
+    )
     path = tmp_path / "xxe.ssd"
     path.write_text(text)
     message = one_line_error(path)
@@ -192,7 +214,9 @@ def test_entity_in_parameter_file_names_that_file(tmp_path):
         'name="x"><ssv:Parameters><ssv:Parameter name="k"><ssv:Real value="&v;"/></ssv:Parameter>'
         "</ssv:Parameters></ssv:ParameterSet>\n"
     )
-    text = tiny(a_extra='<ssd:ParameterBindings><ssd:ParameterBinding source="p.ssv"/></ssd:ParameterBindings>')
+    text = tiny(
+        a_extra='<ssd:ParameterBindings><ssd:ParameterBinding source="p.ssv"/></ssd:ParameterBindings>'
+    )
     path = tmp_path / "s.ssd"
     path.write_text(text)
     message = one_line_error(path)
@@ -205,12 +229,18 @@ def test_doctype_in_an_fmu_model_description_is_a_problem(tmp_path, make_system)
     with zipfile.ZipFile(fmu) as zf:
         entries = {i.filename: zf.read(i) for i in zf.infolist()}
     md = entries["modelDescription.xml"].decode()
-    entries["modelDescription.xml"] = with_doctype(md, '<!DOCTYPE fmiModelDescription [<!ENTITY e "x">]>').encode()
+    entries["modelDescription.xml"] = with_doctype(
+        md, '<!DOCTYPE fmiModelDescription [<!ENTITY e "x">]>'
+    ).encode()
     make_zip(fmu, entries)
     with open_system(ssd) as system:
         problems = check_system(system)
     assert len(problems) == 1
-    assert "ssd:Component 'Plant'" in problems[0] and "modelDescription.xml" in problems[0] and "not allowed" in problems[0]
+    assert (
+        "ssd:Component 'Plant'" in problems[0]
+        and "modelDescription.xml" in problems[0]
+        and "not allowed" in problems[0]
+    )
 
 
 def test_sources_must_stay_inside_the_archive(tmp_path, private_tmp):

@@ -41,8 +41,10 @@ def test_every_problem_is_printed(capsys, make_system):
 def test_unknown_parameter_set(capsys, built_ssp):
     status, out, _ = run(capsys, built_ssp, "--parameter-set", "paper")
     assert status == 1
-    assert out == [f"{built_ssp}/SystemStructure.ssd: parameter set 'paper': not found "
-                   "(available: paper-experiment, paper-fig3, paper-simulation, siso)"]
+    assert out == [
+        f"{built_ssp}/SystemStructure.ssd: parameter set 'paper': not found "
+        "(available: paper-experiment, paper-fig3, paper-simulation, siso)"
+    ]
 
 
 def test_broken_ssd_is_one_line(capsys, tmp_path):
@@ -61,7 +63,10 @@ def test_fmu_problems_from_fmpy(capsys, built_fmus, tmp_path):
             data = zin.read(info)
             if info.filename == "modelDescription.xml":
                 text = data.decode()
-                start, end = text.index("<ModelStructure>"), text.index("</ModelStructure>") + len("</ModelStructure>")
+                start, end = (
+                    text.index("<ModelStructure>"),
+                    text.index("</ModelStructure>") + len("</ModelStructure>"),
+                )
                 data = (text[:start] + text[end:]).encode()
             zout.writestr(info, data)
     status, out, _ = run(capsys, fmu)
@@ -84,8 +89,12 @@ def test_a_shipped_source_ssd_says_once_where_its_fmus_come_from(capsys, make_sy
     status, out, err = run(capsys, SYSTEM_DIR / "engraving.ssd")  # the source: no FMUs beside it
     missing = [ln for ln in out + err.splitlines() if "not found" in ln]
     assert status == 1 and len(missing) == 5, missing
-    assert sum("`escmrac build` packs each with its FMUs into build/ssp/<name>.ssp" in ln for ln in missing) == 1
+    assert (
+        sum("`escmrac build` packs each with its FMUs into build/ssp/<name>.ssp" in ln for ln in missing) == 1
+    )
     # a user's own .ssd with a missing FMU gets the plain message
-    ssd = make_system(lambda text: text.replace('source="resources/Plant.fmu"', 'source="resources/Gone.fmu"'))
+    ssd = make_system(
+        lambda text: text.replace('source="resources/Plant.fmu"', 'source="resources/Gone.fmu"')
+    )
     status, out, err = run(capsys, ssd)
     assert status == 1 and not any("escmrac build" in ln for ln in out + err.splitlines())

@@ -48,22 +48,54 @@ def dask_cluster(tmp_path_factory):
     def start(args, name):
         log = (tmp_path / f"{name}.log").open("w")
         logs.append(log)
-        p = subprocess.Popen(args, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=tmp_path,
-                             start_new_session=True)  # own process group: cleanup reaches the nanny's child
+        p = subprocess.Popen(
+            args, stdout=log, stderr=subprocess.STDOUT, env=env, cwd=tmp_path, start_new_session=True
+        )  # own process group: cleanup reaches the nanny's child
         procs.append(p)
         return p
 
     try:
-        start([_dask(), "scheduler", "--host", "127.0.0.1", "--port", "0", "--dashboard-address", "127.0.0.1:0",
-               "--scheduler-file", str(sched_file)], "scheduler")
+        start(
+            [
+                _dask(),
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                "0",
+                "--dashboard-address",
+                "127.0.0.1:0",
+                "--scheduler-file",
+                str(sched_file),
+            ],
+            "scheduler",
+        )
         deadline = time.monotonic() + 60
         while not sched_file.exists() and time.monotonic() < deadline:
             time.sleep(0.1)
         assert sched_file.exists(), (tmp_path / "scheduler.log").read_text()
         address = json.loads(sched_file.read_text())["address"]
-        workers = [start([_dask(), "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
-                          "--nthreads", "1", "--nworkers", "1", "--no-dashboard", "--name", f"w{i}"], f"worker{i}")
-                   for i in range(2)]
+        workers = [
+            start(
+                [
+                    _dask(),
+                    "worker",
+                    "--scheduler-file",
+                    str(sched_file),
+                    "--host",
+                    "127.0.0.1",
+                    "--nthreads",
+                    "1",
+                    "--nworkers",
+                    "1",
+                    "--no-dashboard",
+                    "--name",
+                    f"w{i}",
+                ],
+                f"worker{i}",
+            )
+            for i in range(2)
+        ]
         from distributed import Client
 
         with Client(address, timeout="30s") as client:
@@ -94,7 +126,8 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
     ssp = tmp_path / "client-only" / "engraving.ssp"
     ssp.parent.mkdir()
     ssp.write_bytes(built_ssp.read_bytes())
-    spec.write_text(textwrap.dedent(f"""
+    spec.write_text(
+        textwrap.dedent(f"""
         [sweep]
         engine = "cosim"
         ssp = "client-only/engraving.ssp"
@@ -102,7 +135,9 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
         [grid]
         "ContactEnvironment.d_e" = [0.5, 1.5]
         "EscMracController.mimo" = [true, false]
-        """) + WINDOWS)
+        """)
+        + WINDOWS
+    )
     out = tmp_path / "out"
     loaded = load_spec(spec)  # what `escmrac sweep` does first: the archive is read into bytes here
     ssp.unlink()  # and gone before any run starts: a worker that looked for it would fail
@@ -115,9 +150,15 @@ def test_scheduler_sweep_matches_runs_alone(tmp_path, dask_cluster, built_ssp, c
     assert len(rows) == 4
     assert len({r["worker"] for r in rows}) == 2  # both workers took runs
     for row in rows:
-        expected = escmrac_run_alone(built_ssp, tmp_path / f"alone-{row['index']}", STOP, {
-            "ContactEnvironment.d_e": row["ContactEnvironment.d_e"],
-            "EscMracController.mimo": row["EscMracController.mimo"]})
+        expected = escmrac_run_alone(
+            built_ssp,
+            tmp_path / f"alone-{row['index']}",
+            STOP,
+            {
+                "ContactEnvironment.d_e": row["ContactEnvironment.d_e"],
+                "EscMracController.mimo": row["EscMracController.mimo"],
+            },
+        )
         assert_row_matches(row, expected)
 
 

@@ -31,7 +31,8 @@ def rows_by_id(table):
 @pytest.mark.slow
 def test_local_default_monolithic_matches_simulate_alone(tmp_path, capfd):
     spec = tmp_path / "mono.toml"
-    spec.write_text(textwrap.dedent(f"""
+    spec.write_text(
+        textwrap.dedent(f"""
         [sweep]
         engine = "monolithic"
         stop_time = {STOP}
@@ -40,14 +41,18 @@ def test_local_default_monolithic_matches_simulate_alone(tmp_path, capfd):
         "EscMracController.mimo" = [true, false]
         [parameters]
         "ContactEnvironment.d_e" = 0.7
-        """) + WINDOWS)
+        """)
+        + WINDOWS
+    )
     out = tmp_path / "out"
     assert cli.main(["sweep", str(spec), "--output", str(out), "--plots"]) == 0  # no --workers: one per core
     assert (out / "late_rms_mimo_siso.png").stat().st_size > 10_000
     rows = read_table(out / "results.csv")
     assert len(rows) == 4
     for row in rows:
-        expected = simulate_alone(STOP, mimo=row["EscMracController.mimo"], k_e=row["ContactEnvironment.k_e"], d_e=0.7)
+        expected = simulate_alone(
+            STOP, mimo=row["EscMracController.mimo"], k_e=row["ContactEnvironment.k_e"], d_e=0.7
+        )
         assert_row_matches(row, expected)
     err = capfd.readouterr().err
     assert f", {os.cpu_count()} workers, dashboard" in err, err  # one worker per core
@@ -58,7 +63,8 @@ def test_local_default_monolithic_matches_simulate_alone(tmp_path, capfd):
 @pytest.mark.slow
 def test_local_cosim_matches_escmrac_run_alone(tmp_path, built_ssp, sweep_client):
     spec = tmp_path / "cosim.toml"
-    spec.write_text(textwrap.dedent(f"""
+    spec.write_text(
+        textwrap.dedent(f"""
         [sweep]
         engine = "cosim"
         ssp = "{built_ssp}"
@@ -67,13 +73,22 @@ def test_local_cosim_matches_escmrac_run_alone(tmp_path, built_ssp, sweep_client
         [grid]
         "ContactEnvironment.k_e" = [1.0, 3.0]
         "EscMracController.mimo" = [true, false]
-        """) + WINDOWS)
+        """)
+        + WINDOWS
+    )
     result = run_sweep(load_spec(spec), output=tmp_path / "out", client=sweep_client)
     assert result.counts == {"ok": 4}
     for row in read_table(result.table):
-        expected = escmrac_run_alone(built_ssp, tmp_path / f"alone-{row['index']}", STOP, {
-            "ContactEnvironment.k_e": row["ContactEnvironment.k_e"],
-            "EscMracController.mimo": row["EscMracController.mimo"]}, parameter_set="paper-simulation")
+        expected = escmrac_run_alone(
+            built_ssp,
+            tmp_path / f"alone-{row['index']}",
+            STOP,
+            {
+                "ContactEnvironment.k_e": row["ContactEnvironment.k_e"],
+                "EscMracController.mimo": row["EscMracController.mimo"],
+            },
+            parameter_set="paper-simulation",
+        )
         assert_row_matches(row, expected)
 
 
@@ -112,13 +127,16 @@ def test_resume_keeps_ok_and_diverged_rows_and_reruns_the_others(tmp_path, sweep
     # are, every other row (error, killed, or missing) runs again. The table is edited by hand to
     # hold each case, so the rule is tested without waiting for a real divergence.
     spec = tmp_path / "small.toml"
-    spec.write_text(textwrap.dedent("""
+    spec.write_text(
+        textwrap.dedent("""
         [sweep]
         engine = "monolithic"
         stop_time = 0.3
         [grid]
         "ContactEnvironment.k_e" = [1.0, 2.0, 3.0, 4.0, 5.0]
-        """) + WINDOWS)
+        """)
+        + WINDOWS
+    )
     out = tmp_path / "out"
     first = run_sweep(load_spec(spec), output=out, client=sweep_client)
     assert first.counts["ok"] == 5
@@ -126,8 +144,11 @@ def test_resume_keeps_ok_and_diverged_rows_and_reruns_the_others(tmp_path, sweep
     ids = [r["run_id"] for r in sorted(before.values(), key=lambda r: r["index"])]
     with (out / "results.csv").open(newline="") as f:
         table = list(csv.DictReader(f))
-    marked = {ids[0]: ("diverged", "diverged: |x| > bound"), ids[1]: ("error", "ValueError: x"),
-              ids[2]: ("killed", "KilledWorker: y")}
+    marked = {
+        ids[0]: ("diverged", "diverged: |x| > bound"),
+        ids[1]: ("error", "ValueError: x"),
+        ids[2]: ("killed", "KilledWorker: y"),
+    }
     for row in table:
         if row["run_id"] in marked:
             row["status"], row["error"] = marked[row["run_id"]]
@@ -154,7 +175,9 @@ def test_resume_keeps_ok_and_diverged_rows_and_reruns_the_others(tmp_path, sweep
 @pytest.mark.parametrize("header", ["status,index\n", "run_id,index\n", "index\n", ""])
 def test_resume_refuses_a_table_that_is_not_a_sweep_table(tmp_path, header):
     spec = tmp_path / "s.toml"
-    spec.write_text('[sweep]\nengine = "monolithic"\nstop_time = 0.1\n[grid]\n"ContactEnvironment.k_e" = [1.0]\n')
+    spec.write_text(
+        '[sweep]\nengine = "monolithic"\nstop_time = 0.1\n[grid]\n"ContactEnvironment.k_e" = [1.0]\n'
+    )
     out = tmp_path / "out"
     out.mkdir()
     (out / "results.csv").write_text(header + ("x,0\n" if "," in header else ""))
@@ -165,18 +188,24 @@ def test_resume_refuses_a_table_that_is_not_a_sweep_table(tmp_path, header):
 @pytest.mark.slow
 def test_interrupted_sweep_keeps_finished_runs(tmp_path, sweep_client):
     spec = tmp_path / "long.toml"
-    spec.write_text(textwrap.dedent("""
+    spec.write_text(
+        textwrap.dedent("""
         [sweep]
         engine = "monolithic"
         stop_time = 4.0
         [grid]
         "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 30 }
-        """))
+        """)
+    )
     out = tmp_path / "out"
     table = out / "results.csv"
-    proc = subprocess.Popen([sys.executable, "-m", "escmrac.cli", "sweep", str(spec), "--workers", "2",
-                             "--output", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            start_new_session=True, preexec_fn=default_sigint)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "escmrac.cli", "sweep", str(spec), "--workers", "2", "--output", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+        preexec_fn=default_sigint,
+    )
     try:
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:

@@ -11,7 +11,12 @@ import pytest
 from escmrac.masters.sweep.runner import ResultsTable, read_table
 from escmrac.masters.sweep.plots import diverged_share, late_rms_grid, summary_plots
 
-K, D, M, G = "ContactEnvironment.k_e", "ContactEnvironment.d_e", "EscMracController.mimo", "EscMracController.g"
+K, D, M, G = (
+    "ContactEnvironment.k_e",
+    "ContactEnvironment.d_e",
+    "EscMracController.mimo",
+    "EscMracController.g",
+)
 
 
 @pytest.fixture
@@ -26,11 +31,33 @@ def table(tmp_path):
                     diverged = g == 1e10 and (not mimo or k == 2.0)
                     # rms = k + 10 d + (0 MIMO, 100 SISO) + log10 g
                     rms = math.inf if diverged else k + 10 * d + (0 if mimo else 100) + math.log10(g)
-                    t.add({"run_id": f"r{i}", "index": i, "status": "diverged" if diverged else "ok", "error": "",
-                           K: k, D: d, M: mimo, G: g, "rms_e_late": rms})
+                    t.add(
+                        {
+                            "run_id": f"r{i}",
+                            "index": i,
+                            "status": "diverged" if diverged else "ok",
+                            "error": "",
+                            K: k,
+                            D: d,
+                            M: mimo,
+                            G: g,
+                            "rms_e_late": rms,
+                        }
+                    )
                     i += 1
-    t.add({"run_id": "bad", "index": i, "status": "error", "error": "ValueError: x", K: 1.0, D: 0.5, M: True,
-           G: 1e8, "rms_e_late": None})
+    t.add(
+        {
+            "run_id": "bad",
+            "index": i,
+            "status": "error",
+            "error": "ValueError: x",
+            K: 1.0,
+            D: 0.5,
+            M: True,
+            G: 1e8,
+            "rms_e_late": None,
+        }
+    )
     t.flush(force=True)
     return t.path
 

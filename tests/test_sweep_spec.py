@@ -13,8 +13,14 @@ import pytest
 from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
 from escmrac.masters.results import metrics as base_metrics
-from escmrac.masters.sweep.spec import (MONOLITHIC_TABLE, MetricSettings, Window, build_scenario, load_spec,
-                                        monolithic_namespace)
+from escmrac.masters.sweep.spec import (
+    MONOLITHIC_TABLE,
+    MetricSettings,
+    Window,
+    build_scenario,
+    load_spec,
+    monolithic_namespace,
+)
 
 
 def write(tmp_path, text, name="spec.toml"):
@@ -31,12 +37,18 @@ stop_time = 1.5
 
 
 def test_grid_is_the_full_product_of_lists_and_ranges(tmp_path):
-    spec = load_spec(write(tmp_path, HEAD + """
+    spec = load_spec(
+        write(
+            tmp_path,
+            HEAD
+            + """
         [grid]
         "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 5 }
         "ContactEnvironment.d_e" = [0.5, 1.5]
         "EscMracController.g" = { start = 1e6, stop = 1e9, num = 4, scale = "log" }
-        """))
+        """,
+        )
+    )
     runs = spec.runs()
     assert len(runs) == 5 * 2 * 4
     ks = sorted({r.values["ContactEnvironment.k_e"] for r in runs})
@@ -50,7 +62,9 @@ def test_grid_is_the_full_product_of_lists_and_ranges(tmp_path):
 
 
 def test_latin_hypercube_is_stratified_and_seeded(tmp_path):
-    text = HEAD + """
+    text = (
+        HEAD
+        + """
         [sample]
         method = "latin-hypercube"
         count = 16
@@ -59,6 +73,7 @@ def test_latin_hypercube_is_stratified_and_seeded(tmp_path):
         "ContactEnvironment.k_e" = { low = 1.0, high = 3.0 }
         "EscMracController.g[0]" = { low = 1e6, high = 1e10, scale = "log" }
         """
+    )
     runs = load_spec(write(tmp_path, text)).runs()
     k = np.array([r.values["ContactEnvironment.k_e"] for r in runs])
     g = np.array([r.values["EscMracController.g[0]"] for r in runs])
@@ -72,7 +87,11 @@ def test_latin_hypercube_is_stratified_and_seeded(tmp_path):
 
 
 def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
-    spec = load_spec(write(tmp_path, HEAD + """
+    spec = load_spec(
+        write(
+            tmp_path,
+            HEAD
+            + """
         [parameters]
         "EscMracController.c[0]" = 0.25
         [grid]
@@ -87,7 +106,9 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
         stop_time = 1.0
         [[case]]
         stop_time = 2.0
-        """))
+        """,
+        )
+    )
     runs = spec.runs()
     assert len(runs) == 2 * 2 * 3
     assert all(0.2 <= r.values["ContactEnvironment.d_e"] <= 0.4 for r in runs)
@@ -96,29 +117,40 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
     assert spec.parameter_columns()[:1] == ["EscMracController.c[0]"]
 
 
-@pytest.mark.parametrize("body, fragment", [
-    ('[grid]\n"ContactEnvironment.k_x" = [1.0]', "cannot set 'ContactEnvironment.k_x'"),
-    ('[grid]\n"Robot.k_e" = [1.0]', "no component 'Robot'"),
-    ('[grid]\n"Plant.x_start[1]" = [0.0]', "cannot set 'Plant.x_start[1]'"),
-    ('[grid]\n"EscMracController.mimo" = [1.0]', "is Boolean"),
-    ('[grid]\n"ContactEnvironment.k_e" = ["stiff"]', "must be a number"),
-    ('[grid]\n"ContactEnvironment.k_e" = []', "empty list"),
-    ('[grid]\n"ContactEnvironment.k_e" = [1.0, 1.0]', "repeated value"),
-    ('[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2 }', "'num': required key missing"),
-    ('[grid]\n"EscMracController.q" = [[1.0, 2.0]]', "needs 4 values"),
-    ('[parameters]\n"ContactEnvironment.k_e" = 1.0\n[grid]\n"ContactEnvironment.k_e" = [2.0]',
-     "also set in [parameters]"),
-    ('[parameters]\n"EscMracController.g" = 1e8\n"EscMracController.g[3]" = 1e7', "also set in"),
-    ('[sample]\nmethod = "sobol"\ncount = 2\nseed = 0\nranges = {}', "'method': must be"),
-    ('[sample]\nmethod = "random"\ncount = 2\nseed = 0\n[sample.ranges]\n"EscMracController.mimo" = '
-     '{ low = 0, high = 1 }', "only Real parameters"),
-    ('[metrics]\nwindows = { late = { last = -1.0 } }', "must be a finite number > 0"),
-    ('[metrics]\ncompute = ["rms", "joy"]', "'compute': must be a list drawn from"),
-    ('[grid]\nalgorithm = ["jacobi"]', "only the cosim engine"),
-    ('[grid]\nfault_injection = ["segfault"]', "must be one of none, raise, exit"),
-    ('[extra]\nx = 1', "'extra': unknown key"),
-    ('[[case]]\n"ContactEnvironment.k_e" = 1.0\n[[case]]\n"ContactEnvironment.k_e" = 1.0', "identical parameters"),
-])
+@pytest.mark.parametrize(
+    "body, fragment",
+    [
+        ('[grid]\n"ContactEnvironment.k_x" = [1.0]', "cannot set 'ContactEnvironment.k_x'"),
+        ('[grid]\n"Robot.k_e" = [1.0]', "no component 'Robot'"),
+        ('[grid]\n"Plant.x_start[1]" = [0.0]', "cannot set 'Plant.x_start[1]'"),
+        ('[grid]\n"EscMracController.mimo" = [1.0]', "is Boolean"),
+        ('[grid]\n"ContactEnvironment.k_e" = ["stiff"]', "must be a number"),
+        ('[grid]\n"ContactEnvironment.k_e" = []', "empty list"),
+        ('[grid]\n"ContactEnvironment.k_e" = [1.0, 1.0]', "repeated value"),
+        ('[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2 }', "'num': required key missing"),
+        ('[grid]\n"EscMracController.q" = [[1.0, 2.0]]', "needs 4 values"),
+        (
+            '[parameters]\n"ContactEnvironment.k_e" = 1.0\n[grid]\n"ContactEnvironment.k_e" = [2.0]',
+            "also set in [parameters]",
+        ),
+        ('[parameters]\n"EscMracController.g" = 1e8\n"EscMracController.g[3]" = 1e7', "also set in"),
+        ('[sample]\nmethod = "sobol"\ncount = 2\nseed = 0\nranges = {}', "'method': must be"),
+        (
+            '[sample]\nmethod = "random"\ncount = 2\nseed = 0\n[sample.ranges]\n"EscMracController.mimo" = '
+            "{ low = 0, high = 1 }",
+            "only Real parameters",
+        ),
+        ("[metrics]\nwindows = { late = { last = -1.0 } }", "must be a finite number > 0"),
+        ('[metrics]\ncompute = ["rms", "joy"]', "'compute': must be a list drawn from"),
+        ('[grid]\nalgorithm = ["jacobi"]', "only the cosim engine"),
+        ('[grid]\nfault_injection = ["segfault"]', "must be one of none, raise, exit"),
+        ("[extra]\nx = 1", "'extra': unknown key"),
+        (
+            '[[case]]\n"ContactEnvironment.k_e" = 1.0\n[[case]]\n"ContactEnvironment.k_e" = 1.0',
+            "identical parameters",
+        ),
+    ],
+)
 def test_bad_specs_name_file_key_and_problem(tmp_path, body, fragment):
     path = write(tmp_path, HEAD + body)
     with pytest.raises(ValueError) as info:
@@ -159,11 +191,21 @@ def test_monolithic_table_covers_the_fmu_contract_names():
 
 
 def test_build_scenario_puts_each_value_where_the_fmu_would():
-    sc = build_scenario({
-        "ContactEnvironment.k_e": 2.5, "ContactEnvironment.d_e": 0.7, "Plant.K_P[1,2]": 0.3,
-        "Plant.M_d[2,2]": 1.5, "EscMracController.mimo": False, "EscMracController.g[4]": 3e7,
-        "EscMracController.q[1]": 2.0, "EscMracController.beta[5]": 11.0, "ReferenceModel.A_star[2,1]": -14.0,
-    }, stop_time=1.0, step_size=2e-3)
+    sc = build_scenario(
+        {
+            "ContactEnvironment.k_e": 2.5,
+            "ContactEnvironment.d_e": 0.7,
+            "Plant.K_P[1,2]": 0.3,
+            "Plant.M_d[2,2]": 1.5,
+            "EscMracController.mimo": False,
+            "EscMracController.g[4]": 3e7,
+            "EscMracController.q[1]": 2.0,
+            "EscMracController.beta[5]": 11.0,
+            "ReferenceModel.A_star[2,1]": -14.0,
+        },
+        stop_time=1.0,
+        step_size=2e-3,
+    )
     assert (sc.k_e, sc.d_e, sc.stop_time, sc.step_size) == (2.5, 0.7, 1.0, 2e-3)
     assert sc.k_p[0, 1] == 0.3 and sc.k_p[1, 0] == presets.K_P[1, 0]
     assert sc.m_d[1, 1] == 1.5 and sc.a_star[1, 0] == -14.0
@@ -181,10 +223,17 @@ def test_build_scenario_puts_each_value_where_the_fmu_would():
 
 def test_run_id_depends_on_every_input_only(tmp_path):
     a = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2\n', "a.toml")).runs()[0]
-    b = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n', "b.toml")).runs()[0]
-    c = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0000001\n', "c.toml")).runs()[0]
-    d = load_spec(write(tmp_path, HEAD.replace("1.5", "1.6") + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n',
-                        "d.toml")).runs()[0]
+    b = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n', "b.toml")).runs()[
+        0
+    ]
+    c = load_spec(
+        write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0000001\n', "c.toml")
+    ).runs()[0]
+    d = load_spec(
+        write(
+            tmp_path, HEAD.replace("1.5", "1.6") + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n', "d.toml"
+        )
+    ).runs()[0]
     assert a.run_id == b.run_id  # 2 and 2.0 are the same Real
     assert len({a.run_id, c.run_id, d.run_id}) == 3
     # g as an array name and as ten elements: the same run
@@ -204,8 +253,11 @@ def test_metrics_match_independent_formulas():
     state[:, [0, 2]] += e
     u = rng.normal(size=(n - 1, 2))
     cost = rng.random(n - 1)
-    ms = MetricSettings(windows=(Window("all"), Window("late", last=0.5), Window("mid", start=0.5, stop=1.0)),
-                        settling_tolerance=1e-4, diverged_threshold=1e-2)
+    ms = MetricSettings(
+        windows=(Window("all"), Window("late", last=0.5), Window("mid", start=0.5, stop=1.0)),
+        settling_tolerance=1e-4,
+        diverged_threshold=1e-2,
+    )
     out = ms.evaluate(t, state, ref, u, cost)
     errs = base_metrics.position_errors(state, ref)
     assert out["rms_e_late"] == pytest.approx(base_metrics.rms_error(t, errs, start=1.5), rel=1e-12)
@@ -231,5 +283,9 @@ def test_the_example_spec_is_valid():
     spec = load_spec(Path(__file__).parent.parent / "examples" / "sweep.toml")
     runs = spec.runs()
     assert len(runs) == 36 and spec.engine == "monolithic"
-    assert {"ContactEnvironment.k_e", "ContactEnvironment.d_e", "EscMracController.mimo",
-            "EscMracController.g"} <= set(spec.parameter_columns())
+    assert {
+        "ContactEnvironment.k_e",
+        "ContactEnvironment.d_e",
+        "EscMracController.mimo",
+        "EscMracController.g",
+    } <= set(spec.parameter_columns())

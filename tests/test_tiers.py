@@ -8,7 +8,7 @@ from test_realtime_tries import run_inner
 
 pytest_plugins = ["pytester"]
 
-BODY = '''
+BODY = """
 import pytest
 
 def test_quick():
@@ -26,7 +26,7 @@ def test_cases(case):
 @pytest.mark.parametrize("case", ["a", "b", "c"])
 def test_one_quick(case):
     pass
-'''
+"""
 
 
 def run(pytester, *args):
@@ -34,29 +34,48 @@ def run(pytester, *args):
 
 
 def passed(result) -> set[str]:
-    return {line.split(" ")[0].split("::", 1)[1] for line in result.outlines if line.endswith("PASSED") or " PASSED " in line}
+    return {
+        line.split(" ")[0].split("::", 1)[1]
+        for line in result.outlines
+        if line.endswith("PASSED") or " PASSED " in line
+    }
 
 
 def test_the_quick_tier_deselects_the_slow_tests_and_says_so(pytester):
     result = run(pytester)
     assert passed(result) == {"test_quick", "test_cases[first]", "test_one_quick[a]"}
     result.assert_outcomes(passed=3, deselected=4)
-    result.stdout.fnmatch_lines(["quick tier: 4 tests marked slow were deselected; --full runs the whole suite*"])
+    result.stdout.fnmatch_lines(
+        ["quick tier: 4 tests marked slow were deselected; --full runs the whole suite*"]
+    )
 
 
 def test_full_runs_every_test(pytester):
     result = run(pytester, "--full")
-    assert passed(result) == {"test_quick", "test_long", "test_cases[first]", "test_cases[further]",
-                              "test_one_quick[a]", "test_one_quick[b]", "test_one_quick[c]"}
+    assert passed(result) == {
+        "test_quick",
+        "test_long",
+        "test_cases[first]",
+        "test_cases[further]",
+        "test_one_quick[a]",
+        "test_one_quick[b]",
+        "test_one_quick[c]",
+    }
     assert "quick tier" not in result.stdout.str()
 
 
 def test_a_marker_expression_is_taken_as_given(pytester):
-    assert passed(run(pytester, "-m", "slow")) == {"test_long", "test_cases[further]", "test_one_quick[b]",
-                                                  "test_one_quick[c]"}
+    assert passed(run(pytester, "-m", "slow")) == {
+        "test_long",
+        "test_cases[further]",
+        "test_one_quick[b]",
+        "test_one_quick[c]",
+    }
 
 
 def test_a_test_named_by_its_id_runs_though_slow(pytester):
     assert passed(run(pytester, "test_inner.py::test_long", "test_inner.py::test_cases[further]")) == {
-        "test_long", "test_cases[further]"}
+        "test_long",
+        "test_cases[further]",
+    }
     assert passed(run(pytester, "test_inner.py::test_cases")) == {"test_cases[first]", "test_cases[further]"}

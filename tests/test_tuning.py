@@ -22,8 +22,15 @@ def test_lyapunov_matrix_of_the_hand_case():
 def test_hurwitz_check():
     assert tuning.is_hurwitz(error_matrix(BETA))
     assert not tuning.is_hurwitz(error_matrix([2.0, -3.0, 0, 0, 2.0, 3.0, 0, 0]))
-    report = tuning.condition_28([-1.0, 1.0, 0, 0, 1, 1, 0, 0], [1, 1, 1, 1], np.arange(1, 11), np.ones(10),
-                                 np.ones(10), np.zeros(10), np.zeros(10))
+    report = tuning.condition_28(
+        [-1.0, 1.0, 0, 0, 1, 1, 0, 0],
+        [1, 1, 1, 1],
+        np.arange(1, 11),
+        np.ones(10),
+        np.ones(10),
+        np.zeros(10),
+        np.zeros(10),
+    )
     assert not report.hurwitz and not report.satisfied()
 
 
@@ -52,7 +59,12 @@ def test_condition_28_residual_of_the_hand_case():
 def test_average_matches_a_numerical_time_average_with_shared_frequencies_and_quadrature():
     omega = np.array([100.0, 8, 14, 110, 85, 15, 8, 14, 60, 50])  # Sec. IV-A: ω1 = ω6, ω2 = ω7
     rng = np.random.default_rng(1)
-    c, g, d, phi = rng.uniform(0.1, 1, 10), rng.uniform(0.5, 2, 10), rng.uniform(0.1, 1, 10), rng.uniform(-3, 3, 10)
+    c, g, d, phi = (
+        rng.uniform(0.1, 1, 10),
+        rng.uniform(0.5, 2, 10),
+        rng.uniform(0.1, 1, 10),
+        rng.uniform(-3, 3, 10),
+    )
     theta = np.zeros(10)
     theta[[6, 7]] = np.pi / 2
     w2, p2 = rng.uniform(-1, 1, 10), np.diag(rng.uniform(0.5, 2, 10))
@@ -65,11 +77,20 @@ def test_average_matches_a_numerical_time_average_with_shared_frequencies_and_qu
 
 
 def test_zero_compensator_zero_leaves_only_the_left_side():
-    report = tuning.condition_28(BETA, [1, 0.2, 1, 0.2], np.arange(1.0, 11), np.ones(10), np.ones(10),
-                                 np.zeros(10), np.zeros(10))
+    report = tuning.condition_28(
+        BETA, [1, 0.2, 1, 0.2], np.arange(1.0, 11), np.ones(10), np.ones(10), np.zeros(10), np.zeros(10)
+    )
     np.testing.assert_allclose(report.rhs, 0.0)
     assert report.relative_residual == pytest.approx(1.0)
     # a w2 summing to zero per direction makes the left side vanish: (28) then holds trivially
     w2 = np.array([1, -1, 0, 0, 0, 2, -2, 0, 0, 0.0])
-    assert tuning.condition_28(BETA, [1, 0.2, 1, 0.2], np.arange(1.0, 11), np.ones(10), np.ones(10),
-                               np.zeros(10), np.zeros(10), w2=w2).satisfied()
+    assert tuning.condition_28(
+        BETA,
+        [1, 0.2, 1, 0.2],
+        np.arange(1.0, 11),
+        np.ones(10),
+        np.ones(10),
+        np.zeros(10),
+        np.zeros(10),
+        w2=w2,
+    ).satisfied()

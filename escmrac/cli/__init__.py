@@ -65,4 +65,3 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         if argv is None:  # the process ends: a late Ctrl-C must not cut its cleanup (FMU cache)
             signal.signal(signal.SIGINT, signal.SIG_IGN)
-

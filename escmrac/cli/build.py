@@ -9,17 +9,20 @@ from ..fmus.build import DEFAULT_OUTPUT, FMUS
 
 
 def add_parser(subparsers) -> None:
-    p = subparsers.add_parser("build", help="write the FMUs and pack the SSP systems",
-                              description="Write ReferenceSignal, ReferenceModel, Plant, "
-                              "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs; "
-                              "without --only also the variant FMUs (unilateral contact, ThrustTubeAdapter, "
-                              "Modelica Plant and ContactEnvironment when pymoca is installed), the native (C) "
-                              "twins (OUTPUT/native/fmi2, OUTPUT/native/fmi3) and the "
-                              "systems as .ssp archives (build/ssp/ by default, OUTPUT/ssp/ with --output).")
-    p.add_argument("--output", "-o", type=Path, default=DEFAULT_OUTPUT,
-                   help=f"output folder (default: {DEFAULT_OUTPUT})")
-    p.add_argument("--only", nargs="+", metavar="NAME", choices=list(FMUS),
-                   help="build only these FMUs")
+    p = subparsers.add_parser(
+        "build",
+        help="write the FMUs and pack the SSP systems",
+        description="Write ReferenceSignal, ReferenceModel, Plant, "
+        "ContactEnvironment and EscMracController as FMI 2.0 co-simulation FMUs; "
+        "without --only also the variant FMUs (unilateral contact, ThrustTubeAdapter, "
+        "Modelica Plant and ContactEnvironment when pymoca is installed), the native (C) "
+        "twins (OUTPUT/native/fmi2, OUTPUT/native/fmi3) and the "
+        "systems as .ssp archives (build/ssp/ by default, OUTPUT/ssp/ with --output).",
+    )
+    p.add_argument(
+        "--output", "-o", type=Path, default=DEFAULT_OUTPUT, help=f"output folder (default: {DEFAULT_OUTPUT})"
+    )
+    p.add_argument("--only", nargs="+", metavar="NAME", choices=list(FMUS), help="build only these FMUs")
     p.set_defaults(func=_run)
 
 

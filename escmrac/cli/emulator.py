@@ -12,7 +12,6 @@ from ..fmus.hil.emulator import DeviceParameters, Emulator, FaultInjection
 from ..fmus.hil.scheduling import set_realtime_priority
 
 
-
 def parse_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]:
     """'HOST:PORT' or 'PORT' -> (host, port); ValueError naming the problem."""
     host, sep, port = text.rpartition(":")
@@ -34,42 +33,84 @@ SCALAR_PARAMETERS = ("encoder_resolution", "velocity_noise", "force_noise", "sub
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "thrusttube-emulator", help="emulate the ThrustTube device for HIL runs (UDP, loopback by default)",
+        "thrusttube-emulator",
+        help="emulate the ThrustTube device for HIL runs (UDP, loopback by default)",
         description="Play the 2-DoF ThrustTube haptic device of the HIL protocol (docs/hil.md): mass, viscous "
-                    "and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, seeded sensor "
-                    "noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.")
-    p.add_argument("--bind", default=f"127.0.0.1:{proto.DEFAULT_PORT}", metavar="HOST:PORT",
-                   help="address to listen on (default %(default)s; port 0 picks a free one)")
-    p.add_argument("--key-file", metavar="FILE",
-                   help="pre-shared key of protocol version 2 (HMAC-SHA-256), the same file the adapter's "
-                        f"key_file names (default: ${proto.KEY_ENV}); see docs/hil.md")
-    p.add_argument("--insecure-v1", action="store_true",
-                   help="speak the unauthenticated protocol version 1 instead (anyone who can send a datagram "
-                        "can command force): for device programs that speak only version 1")
+        "and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, seeded sensor "
+        "noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.",
+    )
+    p.add_argument(
+        "--bind",
+        default=f"127.0.0.1:{proto.DEFAULT_PORT}",
+        metavar="HOST:PORT",
+        help="address to listen on (default %(default)s; port 0 picks a free one)",
+    )
+    p.add_argument(
+        "--key-file",
+        metavar="FILE",
+        help="pre-shared key of protocol version 2 (HMAC-SHA-256), the same file the adapter's "
+        f"key_file names (default: ${proto.KEY_ENV}); see docs/hil.md",
+    )
+    p.add_argument(
+        "--insecure-v1",
+        action="store_true",
+        help="speak the unauthenticated protocol version 1 instead (anyone who can send a datagram "
+        "can command force): for device programs that speak only version 1",
+    )
     p.add_argument("--make-key", metavar="FILE", help="write a new random key file (mode 600) and exit")
     p.add_argument("--seed", type=int, default=0, help="seed of sensor noise and fault injection")
-    p.add_argument("--watchdog-ms", type=float, default=5.0,
-                   help="zero force at most this long after the last valid command (default 5)")
-    p.add_argument("--watchdog-lead-ms", type=float, default=1.0,
-                   help="arm the watchdog this much earlier to absorb the process's wake-up latency")
-    p.add_argument("--catch-up-ms", type=float, default=0.25,
-                   help="integrate the device up to this long before the next command is due, so the answer "
-                        "is quick (default 0.25; 0 = integrate only on arrival)")
-    p.add_argument("--spin-ms", type=float, default=0.0,
-                   help="after that, poll the socket without sleeping for up to this long past the due time "
-                        "(no wake-up latency; costs a core while it polls; default 0 = off)")
+    p.add_argument(
+        "--watchdog-ms",
+        type=float,
+        default=5.0,
+        help="zero force at most this long after the last valid command (default 5)",
+    )
+    p.add_argument(
+        "--watchdog-lead-ms",
+        type=float,
+        default=1.0,
+        help="arm the watchdog this much earlier to absorb the process's wake-up latency",
+    )
+    p.add_argument(
+        "--catch-up-ms",
+        type=float,
+        default=0.25,
+        help="integrate the device up to this long before the next command is due, so the answer "
+        "is quick (default 0.25; 0 = integrate only on arrival)",
+    )
+    p.add_argument(
+        "--spin-ms",
+        type=float,
+        default=0.0,
+        help="after that, poll the socket without sleeping for up to this long past the due time "
+        "(no wake-up latency; costs a core while it polls; default 0 = off)",
+    )
     p.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
     p.add_argument("--log", default=None, help="append the event log here (default stderr)")
-    p.add_argument("--rt-priority", type=int, default=0,
-                   help="run with SCHED_FIFO at this priority (needs CAP_SYS_NICE; 0 = normal scheduling)")
+    p.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        help="run with SCHED_FIFO at this priority (needs CAP_SYS_NICE; 0 = normal scheduling)",
+    )
     g = p.add_argument_group("device model")
     d = DeviceParameters()
     for name in AXIS_PARAMETERS:
-        g.add_argument(f"--{name.replace('_', '-')}", type=float, nargs=2, default=getattr(d, name),
-                       metavar=("AXIS1", "AXIS2"), help=f"default {getattr(d, name)}")
+        g.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=float,
+            nargs=2,
+            default=getattr(d, name),
+            metavar=("AXIS1", "AXIS2"),
+            help=f"default {getattr(d, name)}",
+        )
     for name in SCALAR_PARAMETERS:
-        g.add_argument(f"--{name.replace('_', '-')}", type=float, default=getattr(d, name),
-                       help=f"default {getattr(d, name)}")
+        g.add_argument(
+            f"--{name.replace('_', '-')}",
+            type=float,
+            default=getattr(d, name),
+            help=f"default {getattr(d, name)}",
+        )
     f = p.add_argument_group("fault injection (rates per datagram, 0..1)")
     for name in ("drop", "drop_commands", "duplicate", "corrupt", "delay"):
         f.add_argument(f"--{name.replace('_', '-')}", type=float, default=0.0)
@@ -87,8 +128,10 @@ def _key(args) -> bytes | None:
             raise ValueError("--key-file and --insecure-v1 exclude each other")
         return None
     if not path:
-        raise ValueError(f"no key: give --key-file FILE (or ${proto.KEY_ENV}; make one with --make-key FILE), "
-                         "or --insecure-v1 for the unauthenticated protocol version 1")
+        raise ValueError(
+            f"no key: give --key-file FILE (or ${proto.KEY_ENV}; make one with --make-key FILE), "
+            "or --insecure-v1 for the unauthenticated protocol version 1"
+        )
     return proto.load_key(path)
 
 
@@ -98,14 +141,33 @@ def _run(args) -> int:
         return 0
     key = _key(args)
     host, port = parse_address(args.bind)
-    params = DeviceParameters(**{n: tuple(getattr(args, n)) for n in AXIS_PARAMETERS},
-                              **{n: getattr(args, n) for n in SCALAR_PARAMETERS})
-    faults = FaultInjection(drop=args.drop, drop_commands=args.drop_commands, duplicate=args.duplicate,
-                            corrupt=args.corrupt, delay=args.delay, delay_ms=args.delay_ms,
-                            estop_at=args.estop_at, fault_at=args.fault_at)
+    params = DeviceParameters(
+        **{n: tuple(getattr(args, n)) for n in AXIS_PARAMETERS},
+        **{n: getattr(args, n) for n in SCALAR_PARAMETERS},
+    )
+    faults = FaultInjection(
+        drop=args.drop,
+        drop_commands=args.drop_commands,
+        duplicate=args.duplicate,
+        corrupt=args.corrupt,
+        delay=args.delay,
+        delay_ms=args.delay_ms,
+        estop_at=args.estop_at,
+        fault_at=args.fault_at,
+    )
     log = open(args.log, "a", buffering=1) if args.log else None
-    emu = Emulator((host, port), params, args.seed, args.watchdog_ms, args.watchdog_lead_ms, faults, log, key,
-                   catch_up_ms=args.catch_up_ms, spin_ms=args.spin_ms)
+    emu = Emulator(
+        (host, port),
+        params,
+        args.seed,
+        args.watchdog_ms,
+        args.watchdog_lead_ms,
+        faults,
+        log,
+        key,
+        catch_up_ms=args.catch_up_ms,
+        spin_ms=args.spin_ms,
+    )
     sched = set_realtime_priority(args.rt_priority)
 
     def stop(signum, frame):
@@ -113,8 +175,10 @@ def _run(args) -> int:
 
     signal.signal(signal.SIGTERM, stop)
     version = "protocol version 1, UNAUTHENTICATED" if key is None else "protocol version 2 (authenticated)"
-    emu.log(f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; watchdog {args.watchdog_ms:g} ms; "
-            f"device {json.dumps(asdict(params))}; faults {json.dumps(asdict(faults))})")
+    emu.log(
+        f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; watchdog {args.watchdog_ms:g} ms; "
+        f"device {json.dumps(asdict(params))}; faults {json.dumps(asdict(faults))})"
+    )
     print(f"listening on {emu.address[0]}:{emu.address[1]}", flush=True)
     try:
         emu.serve(args.duration)

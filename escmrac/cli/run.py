@@ -30,39 +30,85 @@ DEFAULT_RUN_OUTPUT = Path("results")
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
-        "run", help="run an SSP system with the co-simulation master",
+        "run",
+        help="run an SSP system with the co-simulation master",
         description="Validate an .ssp archive or .ssd file, run it with the fmpy-based master "
         "(fixed step, Gauss-Seidel by default) and write the recorded variables as CSV, NPZ and "
-        "run metadata JSON.")
-    p.add_argument("ssp", type=Path, metavar="SSP", help=".ssp archive, .ssd file or folder with SystemStructure.ssd")
+        "run metadata JSON.",
+    )
+    p.add_argument(
+        "ssp", type=Path, metavar="SSP", help=".ssp archive, .ssd file or folder with SystemStructure.ssd"
+    )
     p.add_argument("--parameter-set", "-p", metavar="NAME", help="parameter set (.ssv) to apply, by name")
-    p.add_argument("--start-value", "-s", action="append", default=[], metavar="COMP.VAR=VALUE",
-                   help="override a start value or parameter (repeatable)")
-    p.add_argument("--stop-time", type=float, metavar="T", help="stop time [s] (default: the SSD's DefaultExperiment)")
+    p.add_argument(
+        "--start-value",
+        "-s",
+        action="append",
+        default=[],
+        metavar="COMP.VAR=VALUE",
+        help="override a start value or parameter (repeatable)",
+    )
+    p.add_argument(
+        "--stop-time", type=float, metavar="T", help="stop time [s] (default: the SSD's DefaultExperiment)"
+    )
     p.add_argument("--step-size", type=float, metavar="H", help="communication step [s] (default: the SSD's)")
-    p.add_argument("--algorithm", choices=ALGORITHMS, default=GAUSS_SEIDEL,
-                   help="gauss-seidel (default: ordered by feedthrough, exact sampled-data loop) or "
-                   "jacobi (all read the previous step, like libcosim and ecos)")
-    p.add_argument("--record", nargs="+", metavar="COMP.VAR", help="variables to record (default: every output)")
-    p.add_argument("--output-interval", type=float, metavar="S", help="seconds between recorded samples (default: every step)")
-    p.add_argument("--output", "-o", type=Path, default=DEFAULT_RUN_OUTPUT, metavar="DIR",
-                   help=f"results folder (default: {DEFAULT_RUN_OUTPUT})")
-    p.add_argument("--plot", action="store_true", help="also write DIR/fig3.png (paper Fig. 3: state tracking)")
+    p.add_argument(
+        "--algorithm",
+        choices=ALGORITHMS,
+        default=GAUSS_SEIDEL,
+        help="gauss-seidel (default: ordered by feedthrough, exact sampled-data loop) or "
+        "jacobi (all read the previous step, like libcosim and ecos)",
+    )
+    p.add_argument(
+        "--record", nargs="+", metavar="COMP.VAR", help="variables to record (default: every output)"
+    )
+    p.add_argument(
+        "--output-interval",
+        type=float,
+        metavar="S",
+        help="seconds between recorded samples (default: every step)",
+    )
+    p.add_argument(
+        "--output",
+        "-o",
+        type=Path,
+        default=DEFAULT_RUN_OUTPUT,
+        metavar="DIR",
+        help=f"results folder (default: {DEFAULT_RUN_OUTPUT})",
+    )
+    p.add_argument(
+        "--plot", action="store_true", help="also write DIR/fig3.png (paper Fig. 3: state tracking)"
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     add_realtime_arguments(p)
     p.set_defaults(func=_run)
 
     d = subparsers.add_parser(
-        "demo", help="build everything, run MIMO and SISO ESC-MRAC on the paper scenario, plot",
+        "demo",
+        help="build everything, run MIMO and SISO ESC-MRAC on the paper scenario, plot",
         description="Build the FMUs, engraving.ssp and engraving_device.ssp; run the paper's Sec. IV-A "
         "scenario (MIMO ESC-MRAC and the SISO baseline) and its Sec. IV-B experiment on the ThrustTube device "
         "model (Gauss-Seidel); write the results and the figures fig3.png, simulation_mimo_vs_siso.png, "
-        "fig5a.png, fig5b.png, fig5c.png and estimates.png.")
-    d.add_argument("--output", "-o", type=Path, default=DEFAULT_DEMO_OUTPUT, metavar="DIR",
-                   help=f"results folder (default: {DEFAULT_DEMO_OUTPUT})")
-    d.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",
-                   help=f"where the FMUs and the .ssp are built (default: {DEFAULT_BUILD})")
-    d.add_argument("--stop-time", type=float, default=None, metavar="T", help="stop time [s] (default: 20 s, the SSD's)")
+        "fig5a.png, fig5b.png, fig5c.png and estimates.png.",
+    )
+    d.add_argument(
+        "--output",
+        "-o",
+        type=Path,
+        default=DEFAULT_DEMO_OUTPUT,
+        metavar="DIR",
+        help=f"results folder (default: {DEFAULT_DEMO_OUTPUT})",
+    )
+    d.add_argument(
+        "--build-dir",
+        type=Path,
+        default=DEFAULT_BUILD,
+        metavar="DIR",
+        help=f"where the FMUs and the .ssp are built (default: {DEFAULT_BUILD})",
+    )
+    d.add_argument(
+        "--stop-time", type=float, default=None, metavar="T", help="stop time [s] (default: 20 s, the SSD's)"
+    )
     d.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     d.set_defaults(func=_demo)
 
@@ -117,10 +163,18 @@ def _run(args) -> int:
             return 1
         check_writable(out)
         try:
-            result = run_system(system, stop_time=args.stop_time, step_size=args.step_size,
-                                algorithm=args.algorithm, start_values=start_values, record=record,
-                                output_interval=args.output_interval, observers=_observers(args.quiet),
-                                timer=timer, metadata=extra)
+            result = run_system(
+                system,
+                stop_time=args.stop_time,
+                step_size=args.step_size,
+                algorithm=args.algorithm,
+                start_values=start_values,
+                record=record,
+                output_interval=args.output_interval,
+                observers=_observers(args.quiet),
+                timer=timer,
+                metadata=extra,
+            )
         except (SimulationError, KeyboardInterrupt) as exc:
             partial = getattr(exc, "result", None)
             reported = False
@@ -133,8 +187,10 @@ def _run(args) -> int:
                     partial.metadata["realtime"] = timer.statistics()
             where = ""
             if partial is not None and len(partial.time):
-                where = f"; samples up to t = {partial.time[-1]:.6g} s kept in " + \
-                        write_results(partial, out)["csv"]
+                where = (
+                    f"; samples up to t = {partial.time[-1]:.6g} s kept in "
+                    + write_results(partial, out)["csv"]
+                )
                 if args.plot:
                     where += _plot_partial(partial, out)
             if isinstance(exc, KeyboardInterrupt):
@@ -167,11 +223,15 @@ def _run(args) -> int:
         paths = write_results(result, out)
         if summ is not None:
             print(format_summary(summ, late))
-        print(f"{result.metadata['steps_completed']} steps to t = {result.metadata['time_reached']:.6g} s "
-              f"in {result.metadata['wall_time_s']:.2f} s ({args.algorithm}); wrote {paths['csv']}, "
-              f"{paths['npz']}, {paths['json']}")
+        print(
+            f"{result.metadata['steps_completed']} steps to t = {result.metadata['time_reached']:.6g} s "
+            f"in {result.metadata['wall_time_s']:.2f} s ({args.algorithm}); wrote {paths['csv']}, "
+            f"{paths['npz']}, {paths['json']}"
+        )
     if intr.pending:
-        print("escmrac run: interrupted (after the last step; the results above are complete)", file=sys.stderr)
+        print(
+            "escmrac run: interrupted (after the last step; the results above are complete)", file=sys.stderr
+        )
         return 130
     if args.plot:
         print(f"wrote {figure3(result, out / 'fig3.png')}")
@@ -183,7 +243,9 @@ def _plot_partial(partial, out) -> str:
     from ..masters.results.plots import figure3
 
     try:
-        return f", plotted in {figure3(partial, out / 'fig3.partial.png', title='failed run: state tracking')}"
+        return (
+            f", plotted in {figure3(partial, out / 'fig3.partial.png', title='failed run: state tracking')}"
+        )
     except Exception as exc:  # the run's own error is what matters: never hide it behind a plot
         return f" (no plot of the failed run: {exc})"
 
@@ -219,22 +281,47 @@ def check_writable(folder: Path) -> None:
     while not probe.exists():
         probe = probe.parent
     if not probe.is_dir() or not os.access(probe, os.W_OK | os.X_OK):
-        raise OSError(f"{folder}: cannot write results there ({probe} is not a writable folder); nothing was run")
+        raise OSError(
+            f"{folder}: cannot write results there ({probe} is not a writable folder); nothing was run"
+        )
 
 
 def add_realtime_arguments(parser) -> None:
     """The real-time options of `escmrac run` (call from its add_parser)."""
     g = parser.add_argument_group("real time (hardware in the loop)")
-    g.add_argument("--realtime", action="store_true",
-                   help="pace the macro steps to wall-clock time and report step latency statistics")
-    g.add_argument("--realtime-factor", type=float, default=1.0, metavar="F",
-                   help="simulated seconds per wall-clock second (default 1)")
-    g.add_argument("--max-misses", type=int, default=10, metavar="N",
-                   help="stop with an error after N consecutive deadline misses (default 10)")
-    g.add_argument("--spin-us", type=float, default=200.0, metavar="US",
-                   help="busy-wait the last US microseconds of each sleep (default 200; 0 = sleep only)")
-    g.add_argument("--rt-priority", type=int, default=0, metavar="P",
-                   help="run the master with SCHED_FIFO priority P (needs CAP_SYS_NICE; default 0 = off)")
+    g.add_argument(
+        "--realtime",
+        action="store_true",
+        help="pace the macro steps to wall-clock time and report step latency statistics",
+    )
+    g.add_argument(
+        "--realtime-factor",
+        type=float,
+        default=1.0,
+        metavar="F",
+        help="simulated seconds per wall-clock second (default 1)",
+    )
+    g.add_argument(
+        "--max-misses",
+        type=int,
+        default=10,
+        metavar="N",
+        help="stop with an error after N consecutive deadline misses (default 10)",
+    )
+    g.add_argument(
+        "--spin-us",
+        type=float,
+        default=200.0,
+        metavar="US",
+        help="busy-wait the last US microseconds of each sleep (default 200; 0 = sleep only)",
+    )
+    g.add_argument(
+        "--rt-priority",
+        type=int,
+        default=0,
+        metavar="P",
+        help="run the master with SCHED_FIFO priority P (needs CAP_SYS_NICE; default 0 = off)",
+    )
 
 
 def timer_from_args(args):
@@ -245,8 +332,11 @@ def timer_from_args(args):
 
     if getattr(args, "rt_priority", 0):
         set_realtime_priority(args.rt_priority)
-    return RealTimeTimer(factor=args.realtime_factor, max_consecutive_misses=args.max_misses,
-                         spin=max(0.0, args.spin_us) * 1e-6)
+    return RealTimeTimer(
+        factor=args.realtime_factor,
+        max_consecutive_misses=args.max_misses,
+        spin=max(0.0, args.spin_us) * 1e-6,
+    )
 
 
 __all__ = ["add_parser", "check_writable", "parse_start_values"]

@@ -17,23 +17,44 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "sweep",
         help="batch runs of a sweep spec (TOML) on Dask: local processes or a cluster",
         description="Run every run of a sweep spec in parallel on Dask distributed and write one results "
-                    "table (CSV, one row per run). See docs/sweep.md for the spec format.",
+        "table (CSV, one row per run). See docs/sweep.md for the spec format.",
     )
     p.add_argument("spec", type=Path, help="sweep spec (TOML), e.g. examples/sweep.toml")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of a running `dask scheduler` (e.g. tcp://10.0.0.5:8786); "
-                        "default: start a local cluster")
-    p.add_argument("--connect-timeout", type=float, default=None, metavar="S",
-                   help="with --scheduler: how long to wait for it before giving up [s] (default 20)")
-    p.add_argument("--workers", type=int, metavar="N",
-                   help="worker processes of the local cluster (default: the number of cores)")
-    p.add_argument("--output", type=Path, metavar="DIR",
-                   help="directory for results.csv (default: ./sweep-<spec name>)")
-    p.add_argument("--resume", action="store_true",
-                   help="keep the runs already done in DIR/results.csv and run only the others")
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running `dask scheduler` (e.g. tcp://10.0.0.5:8786); "
+        "default: start a local cluster",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=None,
+        metavar="S",
+        help="with --scheduler: how long to wait for it before giving up [s] (default 20)",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="worker processes of the local cluster (default: the number of cores)",
+    )
+    p.add_argument(
+        "--output", type=Path, metavar="DIR", help="directory for results.csv (default: ./sweep-<spec name>)"
+    )
+    p.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the runs already done in DIR/results.csv and run only the others",
+    )
     p.add_argument("--plots", action="store_true", help="write the summary plots (PNG) into DIR afterwards")
-    p.add_argument("--max-runs", type=int, default=None, metavar="N",
-                   help="refuse a sweep of more than N runs (default 10000: a larger grid must be asked for)")
+    p.add_argument(
+        "--max-runs",
+        type=int,
+        default=None,
+        metavar="N",
+        help="refuse a sweep of more than N runs (default 10000: a larger grid must be asked for)",
+    )
     p.set_defaults(func=_run)
     return p
 
@@ -45,14 +66,25 @@ def _run(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise ValueError("--workers must be ≥ 1")
     if args.workers is not None and args.scheduler:
-        raise ValueError("--workers sizes the local cluster; with --scheduler the cluster has its own workers")
+        raise ValueError(
+            "--workers sizes the local cluster; with --scheduler the cluster has its own workers"
+        )
     max_runs = args.max_runs or DEFAULT_MAX_RUNS
     timeout = DEFAULT_CONNECT_TIMEOUT if args.connect_timeout is None else args.connect_timeout
     if not timeout > 0 or timeout == float("inf"):
-        raise ValueError(f"--connect-timeout must be a finite number of seconds > 0, got {args.connect_timeout!r}")
+        raise ValueError(
+            f"--connect-timeout must be a finite number of seconds > 0, got {args.connect_timeout!r}"
+        )
     spec = load_spec(args.spec, max_runs=max_runs)
-    result = run_sweep(spec, scheduler=args.scheduler, workers=args.workers, output=args.output,
-                       resume=args.resume, max_runs=max_runs, connect_timeout=timeout)
+    result = run_sweep(
+        spec,
+        scheduler=args.scheduler,
+        workers=args.workers,
+        output=args.output,
+        resume=args.resume,
+        max_runs=max_runs,
+        connect_timeout=timeout,
+    )
     counts = ", ".join(f"{v} {k}" for k, v in sorted(result.counts.items())) or "nothing to run"
     print(f"sweep {spec.name}: {counts} in {result.wall_time:.1f} s; table {result.table}", file=sys.stderr)
     if args.plots:

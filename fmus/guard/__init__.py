@@ -29,8 +29,20 @@ def guard_binary() -> bytes:
 
     with tempfile.TemporaryDirectory(prefix="escmrac-guard-") as tmp:
         out = Path(tmp) / "guard.so"
-        cmd = [*_compiler(), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror",
-               "-o", str(out), str(SOURCE), "-ldl"]
+        cmd = [
+            *_compiler(),
+            "-shared",
+            "-fPIC",
+            "-O2",
+            "-fvisibility=hidden",
+            "-Wall",
+            "-Wextra",
+            "-Werror",
+            "-o",
+            str(out),
+            str(SOURCE),
+            "-ldl",
+        ]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise RuntimeError(f"{SOURCE}: compiling the FMI guard failed:\n{proc.stderr.strip()}")

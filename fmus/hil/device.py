@@ -83,7 +83,7 @@ class DeviceParameters:
 
 def friction(v: float, b: float, fc: float, fs: float, vs: float) -> float:
     """Viscous + Stribeck friction force [N] at velocity v ≠ 0 (opposes v)."""
-    return b * v + math.copysign(fc + (fs - fc) * math.exp(-(v / vs) ** 2), v)
+    return b * v + math.copysign(fc + (fs - fc) * math.exp(-((v / vs) ** 2)), v)
 
 
 class ThrustTubeDevice:
@@ -166,6 +166,11 @@ class ThrustTubeDevice:
         p, g = self.p, self.rng.gauss
         q = p.encoder_resolution
         f1, f2 = self.contact_force()
-        return (round(self.x[0] / q) * q, self.v[0] + p.velocity_noise * g(0.0, 1.0),
-                round(self.x[1] / q) * q, self.v[1] + p.velocity_noise * g(0.0, 1.0),
-                f1 + p.force_noise * g(0.0, 1.0), f2 + p.force_noise * g(0.0, 1.0))
+        return (
+            round(self.x[0] / q) * q,
+            self.v[0] + p.velocity_noise * g(0.0, 1.0),
+            round(self.x[1] / q) * q,
+            self.v[1] + p.velocity_noise * g(0.0, 1.0),
+            f1 + p.force_noise * g(0.0, 1.0),
+            f2 + p.force_noise * g(0.0, 1.0),
+        )

@@ -63,13 +63,24 @@ MAX_PERIOD = 0.1
 class Emulator:
     """The device process: UDP server, device model, watchdog, fault injection, log."""
 
-    def __init__(self, bind=("127.0.0.1", proto.DEFAULT_PORT), params: DeviceParameters | None = None,
-                 seed: int = 0, watchdog_ms: float = 5.0, watchdog_lead_ms: float = 1.0,
-                 faults: FaultInjection | None = None, log=None, key: bytes | None = None,
-                 catch_up_ms: float = 0.25, spin_ms: float = 0.0):
+    def __init__(
+        self,
+        bind=("127.0.0.1", proto.DEFAULT_PORT),
+        params: DeviceParameters | None = None,
+        seed: int = 0,
+        watchdog_ms: float = 5.0,
+        watchdog_lead_ms: float = 1.0,
+        faults: FaultInjection | None = None,
+        log=None,
+        key: bytes | None = None,
+        catch_up_ms: float = 0.25,
+        spin_ms: float = 0.0,
+    ):
         if not watchdog_ms > 0 or not 0 <= watchdog_lead_ms < watchdog_ms:
-            raise ValueError(f"need watchdog_ms > 0 and 0 ≤ watchdog_lead_ms < watchdog_ms, got "
-                             f"{watchdog_ms!r}, {watchdog_lead_ms!r}")
+            raise ValueError(
+                f"need watchdog_ms > 0 and 0 ≤ watchdog_lead_ms < watchdog_ms, got "
+                f"{watchdog_ms!r}, {watchdog_lead_ms!r}"
+            )
         if not (0 <= catch_up_ms and 0 <= spin_ms):
             raise ValueError(f"need catch_up_ms ≥ 0 and spin_ms ≥ 0, got {catch_up_ms!r}, {spin_ms!r}")
         # Answering fast: catch_up_ms before the next command is due (the last one's arrival plus
@@ -120,14 +131,18 @@ class Emulator:
     def _advance_to(self, now: float) -> None:
         self.device.advance(self._device_time(now) - self.device.time)
         f = self.faults
-        for attr, bit, what in (("estop_at", proto.STATUS_ESTOP, "e-stop pressed"),
-                                ("fault_at", proto.STATUS_FAULT, "drive fault")):
+        for attr, bit, what in (
+            ("estop_at", proto.STATUS_ESTOP, "e-stop pressed"),
+            ("fault_at", proto.STATUS_FAULT, "drive fault"),
+        ):
             at = getattr(f, attr)
             if at is not None and not self.latched & bit and self.device.time >= at:
                 self.latched |= bit
                 self.device.disable()
                 self.enabled = False
-                self.log(f"injected {what} at device time {self.device.time:.6f}: force disabled (latched)", now)
+                self.log(
+                    f"injected {what} at device time {self.device.time:.6f}: force disabled (latched)", now
+                )
 
     def _watchdog(self, now: float) -> None:
         if self.last_command is None or self.tripped or now < self.last_command + self.watchdog_wake:
@@ -138,8 +153,11 @@ class Emulator:
         self.tripped = True
         self.trips += 1
         gap = now - self.last_command
-        self.log(f"watchdog_trip last_command={self.last_command:.6f} zeroed={now:.6f} gap_ms={gap * 1e3:.3f}"
-                 f" limit_ms={self.watchdog * 1e3:g}: no command, force zeroed", now)
+        self.log(
+            f"watchdog_trip last_command={self.last_command:.6f} zeroed={now:.6f} gap_ms={gap * 1e3:.3f}"
+            f" limit_ms={self.watchdog * 1e3:g}: no command, force zeroed",
+            now,
+        )
 
     def _reject(self, reason: str, peer, now: float) -> None:
         self.counters.reject(reason)
@@ -177,8 +195,11 @@ class Emulator:
             self.device.disable()
             self.enabled = False
             if stop:
-                self.log(f"{'final' if cmd.flags & proto.FLAG_FINAL else 'fault'} command seq {cmd.seq} "
-                         f"t={cmd.t:.6f}: force zeroed", now)
+                self.log(
+                    f"{'final' if cmd.flags & proto.FLAG_FINAL else 'fault'} command seq {cmd.seq} "
+                    f"t={cmd.t:.6f}: force zeroed",
+                    now,
+                )
         else:
             self.device.set_force(cmd.u1, cmd.u2)
             self.enabled = True
@@ -204,7 +225,7 @@ class Emulator:
             return
         if f.corrupt and rnd() < f.corrupt:
             i = self.fault_rng.randrange(len(data))
-            data = data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1:]
+            data = data[:i] + bytes([data[i] ^ 0xFF]) + data[i + 1 :]
         copies = 2 if f.duplicate and rnd() < f.duplicate else 1
         when = now + f.delay_ms / 1e3 if f.delay and rnd() < f.delay else None
         for _ in range(copies):
@@ -230,7 +251,9 @@ class Emulator:
                 wake.append(self.last_command + self.watchdog_wake)
             if self._pending:
                 wake.append(self._pending[0][0])
-            catch_up = self.catch_up > 0 and self._due is not None and not self._caught_up and not self.tripped
+            catch_up = (
+                self.catch_up > 0 and self._due is not None and not self._caught_up and not self.tripped
+            )
             if catch_up:
                 wake.append(self._due - self.catch_up)
             timeout = None if not wake else max(0.0, min(wake) - now)
@@ -264,16 +287,29 @@ class Emulator:
         return False
 
     def summary(self) -> dict:
-        return {"address": f"{self.address[0]}:{self.address[1]}", "watchdog_trips": self.trips,
-                "device_time": self.device.time, "catch_ups": self.catch_ups, **self.counters.as_dict()}
+        return {
+            "address": f"{self.address[0]}:{self.address[1]}",
+            "watchdog_trips": self.trips,
+            "device_time": self.device.time,
+            "catch_ups": self.catch_ups,
+            **self.counters.as_dict(),
+        }
 
     def close(self) -> None:
         self.sock.close()
 
 
-def simulate_device_loop(settings, stop_time: float, step_size: float = 1e-3,
-                         params: DeviceParameters | None = None, seed: int = 0, signal_fn=None,
-                         a_star=None, b_star=None, prefilter: bool = True) -> dict:
+def simulate_device_loop(
+    settings,
+    stop_time: float,
+    step_size: float = 1e-3,
+    params: DeviceParameters | None = None,
+    seed: int = 0,
+    signal_fn=None,
+    a_star=None,
+    b_star=None,
+    prefilter: bool = True,
+) -> dict:
     """Pure simulation: controller + reference model + this device model in one loop, no transport.
 
     Same sampled-data semantics as `escmrac.masters.monolithic.simulate` with the device in place
@@ -288,12 +324,20 @@ def simulate_device_loop(settings, stop_time: float, step_size: float = 1e-3,
     settings.h = step_size
     ctrl = EscMracController(settings)
     dev = ThrustTubeDevice(params, seed)
-    ref = ReferenceModel(presets.A_STAR_PAPER if a_star is None else a_star,
-                         presets.B_STAR_PAPER if b_star is None else b_star, prefilter)
+    ref = ReferenceModel(
+        presets.A_STAR_PAPER if a_star is None else a_star,
+        presets.B_STAR_PAPER if b_star is None else b_star,
+        prefilter,
+    )
     sig = signal_fn or EngravingDemonstration()
     n = int(round(stop_time / step_size))
-    out = {"time": np.arange(n + 1) * step_size, "state": np.zeros((n + 1, 4)), "ref_state": np.zeros((n + 1, 4)),
-           "u": np.zeros((n + 1, 2)), "f": np.zeros((n + 1, 2))}
+    out = {
+        "time": np.arange(n + 1) * step_size,
+        "state": np.zeros((n + 1, 4)),
+        "ref_state": np.zeros((n + 1, 4)),
+        "u": np.zeros((n + 1, 2)),
+        "f": np.zeros((n + 1, 2)),
+    }
     ref.r = sig(0.0)
     for k in range(n + 1):
         r_k = sig(k * step_size)
@@ -314,6 +358,7 @@ def simulate_device_loop(settings, stop_time: float, step_size: float = 1e-3,
 # ---------------------------------------------------------------------------------------------
 # helpers for tests, benchmarks and users
 
+
 class EmulatorProcess:
     """`escmrac thrusttube-emulator` started as a separate process on a free loopback port.
 
@@ -331,8 +376,17 @@ class EmulatorProcess:
         self.log_path = log_path or tempfile.mkstemp(prefix="thrusttube-", suffix=".log")[1]
         if not {"--key-file", "--insecure-v1"} & set(args) and not os.environ.get(proto.KEY_ENV):
             args = (*args, "--insecure-v1")  # no key anywhere: the helper speaks version 1, explicitly
-        cmd = [sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0",
-               "--log", str(self.log_path), *args]
+        cmd = [
+            sys.executable,
+            "-m",
+            "escmrac.cli",
+            "thrusttube-emulator",
+            "--bind",
+            "127.0.0.1:0",
+            "--log",
+            str(self.log_path),
+            *args,
+        ]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
         line = self.proc.stdout.readline() if ready else ""
@@ -368,5 +422,3 @@ class EmulatorProcess:
         if self.proc.poll() is None:
             self.proc.kill()
             self.proc.wait(timeout=10)
-
-

@@ -94,8 +94,16 @@ ADAPTER_DEVICE_FAULT = 2048  # the device reported fault or e-stop
 ADAPTER_BAD_INPUT = 4096  # non-finite u (zero force commanded) or bad adapter parameters
 ADAPTER_FAULT_MASK = ADAPTER_LINK_LOST | ADAPTER_POSITION_LIMIT | ADAPTER_DEVICE_FAULT | ADAPTER_BAD_INPUT
 
-MALFORMED_REASONS = ("truncated", "bad_magic", "bad_version", "bad_length", "bad_checksum", "bad_type",
-                     "non_finite", "bad_mac")
+MALFORMED_REASONS = (
+    "truncated",
+    "bad_magic",
+    "bad_version",
+    "bad_length",
+    "bad_checksum",
+    "bad_type",
+    "non_finite",
+    "bad_mac",
+)
 SEQUENCE_REASONS = ("session", "duplicate", "out_of_order", "stale")
 REASONS = MALFORMED_REASONS + SEQUENCE_REASONS
 
@@ -115,8 +123,10 @@ class Command:
         self.session, self.seq, self.t, self.u1, self.u2, self.flags = session, seq, t, u1, u2, flags
 
     def __repr__(self):
-        return (f"Command(session={self.session:#x}, seq={self.seq}, t={self.t!r}, u=({self.u1!r}, "
-                f"{self.u2!r}), flags={self.flags:#x})")
+        return (
+            f"Command(session={self.session:#x}, seq={self.seq}, t={self.t!r}, u=({self.u1!r}, "
+            f"{self.u2!r}), flags={self.flags:#x})"
+        )
 
 
 class State:
@@ -131,9 +141,11 @@ class State:
         return self.x1, self.v1, self.x2, self.v2, self.f1, self.f2
 
     def __repr__(self):
-        return (f"State(session={self.session:#x}, seq={self.seq}, device_time={self.device_time!r}, "
-                f"x=({self.x1!r}, {self.v1!r}, {self.x2!r}, {self.v2!r}), f=({self.f1!r}, {self.f2!r}), "
-                f"status={self.status:#x}, rejected={self.rejected})")
+        return (
+            f"State(session={self.session:#x}, seq={self.seq}, device_time={self.device_time!r}, "
+            f"x=({self.x1!r}, {self.v1!r}, {self.x2!r}, {self.v2!r}), f=({self.f1!r}, {self.f2!r}), "
+            f"status={self.status:#x}, rejected={self.rejected})"
+        )
 
 
 def load_key(path) -> bytes:
@@ -148,7 +160,9 @@ def load_key(path) -> bytes:
     except OSError as exc:
         raise ValueError(f"HIL key file {path}: {exc.strerror or exc}") from None
     if os.name == "posix" and st.st_mode & 0o077:
-        raise ValueError(f"HIL key file {path}: readable by others (mode {st.st_mode & 0o777:o}); chmod 600 it")
+        raise ValueError(
+            f"HIL key file {path}: readable by others (mode {st.st_mode & 0o777:o}); chmod 600 it"
+        )
     if len(key) < MIN_KEY_BYTES:
         raise ValueError(f"HIL key file {path}: {len(key)} bytes, at least {MIN_KEY_BYTES} needed")
     return key
@@ -184,14 +198,33 @@ def _seal(body: bytes, key: bytes | None) -> bytes:
 def pack_command(c: Command, key: bytes | None = None) -> bytes:
     """Version 2 under ``key``, version 1 (unauthenticated) with ``key=None``."""
     version, size = (VERSION, COMMAND_SIZE) if key is None else (VERSION_AUTH, COMMAND_SIZE_V2)
-    return _seal(_COMMAND.pack(MAGIC, version, TYPE_COMMAND, size, c.session, c.seq,
-                               c.t, c.u1, c.u2, c.flags), key)
+    return _seal(
+        _COMMAND.pack(MAGIC, version, TYPE_COMMAND, size, c.session, c.seq, c.t, c.u1, c.u2, c.flags), key
+    )
 
 
 def pack_state(s: State, key: bytes | None = None) -> bytes:
     version, size = (VERSION, STATE_SIZE) if key is None else (VERSION_AUTH, STATE_SIZE_V2)
-    return _seal(_STATE.pack(MAGIC, version, TYPE_STATE, size, s.session, s.seq, s.device_time,
-                             s.x1, s.v1, s.x2, s.v2, s.f1, s.f2, s.status, s.rejected), key)
+    return _seal(
+        _STATE.pack(
+            MAGIC,
+            version,
+            TYPE_STATE,
+            size,
+            s.session,
+            s.seq,
+            s.device_time,
+            s.x1,
+            s.v1,
+            s.x2,
+            s.v2,
+            s.f1,
+            s.f2,
+            s.status,
+            s.rejected,
+        ),
+        key,
+    )
 
 
 def parse(data: bytes, expected_type: int, key: bytes | None = None):
@@ -203,8 +236,9 @@ def parse(data: bytes, expected_type: int, key: bytes | None = None):
     """
     n = len(data)
     if n < HEADER.size:
-        raise ProtocolError("truncated" if data[:4] == MAGIC[:min(n, 4)] and n else "bad_magic",
-                            f"{n} bytes")
+        raise ProtocolError(
+            "truncated" if data[:4] == MAGIC[: min(n, 4)] and n else "bad_magic", f"{n} bytes"
+        )
     magic, version, ptype, length, _session, _seq = HEADER.unpack_from(data)
     if magic != MAGIC:
         raise ProtocolError("bad_magic", repr(magic))
@@ -212,14 +246,16 @@ def parse(data: bytes, expected_type: int, key: bytes | None = None):
     if version != speaks:
         raise ProtocolError("bad_version", f"version {version}, this end speaks {speaks}")
     if length != n:
-        raise ProtocolError("truncated" if n < length else "bad_length", f"length field {length}, datagram {n}")
+        raise ProtocolError(
+            "truncated" if n < length else "bad_length", f"length field {length}, datagram {n}"
+        )
     if sizes.get(ptype) != n:
         raise ProtocolError("bad_length" if ptype in sizes else "bad_type", f"type {ptype} with {n} bytes")
     if key is None:
         (crc,) = CRC.unpack_from(data, n - CRC.size)
-        if zlib.crc32(data[:n - CRC.size]) != crc:
+        if zlib.crc32(data[: n - CRC.size]) != crc:
             raise ProtocolError("bad_checksum")
-    elif not hmac.compare_digest(_tag(key, data[:n - TAG_SIZE]), data[n - TAG_SIZE:]):
+    elif not hmac.compare_digest(_tag(key, data[: n - TAG_SIZE]), data[n - TAG_SIZE :]):
         raise ProtocolError("bad_mac")
     if ptype != expected_type:
         raise ProtocolError("bad_type", f"type {ptype}, expected {expected_type}")
@@ -253,8 +289,13 @@ class Counters:
         return sum(self.rejected.values())
 
     def as_dict(self) -> dict:
-        return {"accepted": self.accepted, "rejected": self.total_rejected, "retries": self.retries,
-                "gaps": self.gaps, **{f"rejected_{k}": v for k, v in self.rejected.items()}}
+        return {
+            "accepted": self.accepted,
+            "rejected": self.total_rejected,
+            "retries": self.retries,
+            "gaps": self.gaps,
+            **{f"rejected_{k}": v for k, v in self.rejected.items()},
+        }
 
 
 class CommandFilter:
@@ -315,9 +356,16 @@ class DeviceLink:
     datagrams from the device's address and port (the kernel drops others).
     """
 
-    def __init__(self, address: str = "127.0.0.1", port: int = DEFAULT_PORT, local_port: int = 0,
-                 receive_timeout: float = 0.02, retry_interval: float = 0.002, session: int | None = None,
-                 key: bytes | None = None):
+    def __init__(
+        self,
+        address: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        local_port: int = 0,
+        receive_timeout: float = 0.02,
+        retry_interval: float = 0.002,
+        session: int | None = None,
+        key: bytes | None = None,
+    ):
         if not receive_timeout > 0:
             raise ValueError(f"receive_timeout must be > 0 s, got {receive_timeout!r}")
         if not 0 <= port <= 65535 or not 0 <= local_port <= 65535:
@@ -334,8 +382,12 @@ class DeviceLink:
         self.last_rtt = math.nan
         self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
         try:
-            self.sock.bind(("0.0.0.0" if self.address[0] not in ("127.0.0.1", "localhost") else "127.0.0.1",
-                            int(local_port)))
+            self.sock.bind(
+                (
+                    "0.0.0.0" if self.address[0] not in ("127.0.0.1", "localhost") else "127.0.0.1",
+                    int(local_port),
+                )
+            )
             self.sock.connect(self.address)
         except OSError:
             self.sock.close()
@@ -371,15 +423,23 @@ class DeviceLink:
         next_retry = start + self.retry_interval
         while True:
             if refused_is_lost and self.refused > refused:
-                raise LinkLost(f"nothing listening at {self.address[0]}:{self.address[1]} any more (ICMP port "
-                               f"unreachable {1e3 * (time.monotonic() - start):.1f} ms after sequence number "
-                               f"{first}): the device program has stopped")
+                raise LinkLost(
+                    f"nothing listening at {self.address[0]}:{self.address[1]} any more (ICMP port "
+                    f"unreachable {1e3 * (time.monotonic() - start):.1f} ms after sequence number "
+                    f"{first}): the device program has stopped"
+                )
             now = time.monotonic()
             if now >= deadline:
-                raise LinkLost(f"no valid state from {self.address[0]}:{self.address[1]} within "
-                               f"{self.receive_timeout * 1e3:g} ms (last sequence number {awaited}"
-                               + (f"; nothing listening there: {self.refused} ICMP port unreachable"
-                                  if self.refused else "") + ")")
+                raise LinkLost(
+                    f"no valid state from {self.address[0]}:{self.address[1]} within "
+                    f"{self.receive_timeout * 1e3:g} ms (last sequence number {awaited}"
+                    + (
+                        f"; nothing listening there: {self.refused} ICMP port unreachable"
+                        if self.refused
+                        else ""
+                    )
+                    + ")"
+                )
             if now >= next_retry:
                 awaited = self.send(t, u1, u2, flags | FLAG_RETRY)
                 self.counters.retries += 1

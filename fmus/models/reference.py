@@ -25,8 +25,13 @@ class ReferenceModel:
     (left limit with the held r): the values a sampled controller reads at the next tick.
     """
 
-    def __init__(self, a_star=presets.A_STAR_PAPER, b_star=presets.B_STAR_PAPER,
-                 prefilter: bool = True, x0=(0.0, 0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        a_star=presets.A_STAR_PAPER,
+        b_star=presets.B_STAR_PAPER,
+        prefilter: bool = True,
+        x0=(0.0, 0.0, 0.0, 0.0),
+    ):
         self.a_star = np.array(a_star, float)
         self.b_star = np.array(b_star, float)
         self.m = presets.reference_prefilter(self.a_star, self.b_star) if prefilter else np.eye(2)
@@ -97,8 +102,9 @@ class CsvDemonstration:
         self.time, self.values = load_demonstration_csv(self.path, self.MAX_BYTES)
 
     def __call__(self, t: float) -> np.ndarray:
-        return np.array([np.interp(t, self.time, self.values[:, 0]),
-                         np.interp(t, self.time, self.values[:, 1])])
+        return np.array(
+            [np.interp(t, self.time, self.values[:, 0]), np.interp(t, self.time, self.values[:, 1])]
+        )
 
 
 def load_demonstration_csv(path: Path, max_bytes: int):

@@ -209,9 +209,23 @@ _py_incref.argtypes = [ctypes.py_object]
 _py_incref.restype = None
 
 #: The methods pythonfmu's C++ calls on an instance (each hands exceptions over via _fatal).
-ENTRY_POINTS = ("setup_experiment", "enter_initialization_mode", "exit_initialization_mode", "do_step",
-                "terminate", "get_real", "get_integer", "get_boolean", "get_string", "set_real",
-                "set_integer", "set_boolean", "set_string", "_get_fmu_state", "_set_fmu_state")
+ENTRY_POINTS = (
+    "setup_experiment",
+    "enter_initialization_mode",
+    "exit_initialization_mode",
+    "do_step",
+    "terminate",
+    "get_real",
+    "get_integer",
+    "get_boolean",
+    "get_string",
+    "set_real",
+    "set_integer",
+    "set_boolean",
+    "set_string",
+    "_get_fmu_state",
+    "_set_fmu_state",
+)
 
 
 def _pin_reexecuted_namespace(cls) -> None:
@@ -225,15 +239,21 @@ def _pin_reexecuted_namespace(cls) -> None:
     if cls.__qualname__ != cls.__name__:
         return  # not a module-level class
     frame = sys._getframe(1)
-    while frame is not None and not (frame.f_code.co_name == "<module>"
-                                     and frame.f_globals.get("__name__") == cls.__module__):
+    while frame is not None and not (
+        frame.f_code.co_name == "<module>" and frame.f_globals.get("__name__") == cls.__module__
+    ):
         frame = frame.f_back
     if frame is None:
         return
     glob, loc = frame.f_globals, frame.f_locals
     module = sys.modules.get(cls.__module__)
-    if (loc is glob or not isinstance(loc, dict) or _PIN_MARK in loc
-            or module is None or getattr(module, "__dict__", None) is not glob):
+    if (
+        loc is glob
+        or not isinstance(loc, dict)
+        or _PIN_MARK in loc
+        or module is None
+        or getattr(module, "__dict__", None) is not glob
+    ):
         return
     loc[_PIN_MARK] = True
     _py_incref(glob)
@@ -345,7 +365,11 @@ class EscmracSlave(Fmi2Slave):
         # pythonfmu's __init__ sets these to None on the instance; restore the class values.
         self.modelName = cls.model_identifier or cls.__name__
         self.description, self.author, self.license, self.version = (
-            cls.description, cls.author, cls.license, cls.version)
+            cls.description,
+            cls.author,
+            cls.license,
+            cls.version,
+        )
         self.variables: list[Variable] = []
         self._by_name: dict[str, Variable] = {}
         self.values: dict[str, Any] = {}
@@ -414,22 +438,41 @@ class EscmracSlave(Fmi2Slave):
             return type_
         return _TYPES[type(start)]
 
-    def parameter(self, name: str, start, *, unit: str | None = None, description: str,
-                  type: str | None = None) -> Variable:
+    def parameter(
+        self, name: str, start, *, unit: str | None = None, description: str, type: str | None = None
+    ) -> Variable:
         t = self._type_of(start, type)
         return self._add(Variable(name, t, "parameter", "fixed", description, unit, _coerce(t, start)))
 
-    def input(self, name: str, start=0.0, *, unit: str | None = None, description: str,
-              type: str | None = None) -> Variable:
+    def input(
+        self, name: str, start=0.0, *, unit: str | None = None, description: str, type: str | None = None
+    ) -> Variable:
         t = self._type_of(start, type)
         variability = "continuous" if t == "Real" else "discrete"
         return self._add(Variable(name, t, "input", variability, description, unit, _coerce(t, start)))
 
-    def output(self, name: str, *, unit: str | None = None, description: str, type: str = "Real",
-               feedthrough: Sequence[str] = (), initial: Sequence[str] | None = None) -> Variable:
+    def output(
+        self,
+        name: str,
+        *,
+        unit: str | None = None,
+        description: str,
+        type: str = "Real",
+        feedthrough: Sequence[str] = (),
+        initial: Sequence[str] | None = None,
+    ) -> Variable:
         variability = "continuous" if type == "Real" else "discrete"
-        var = Variable(name, type, "output", variability, description, unit, _coerce(type, 0),
-                       tuple(feedthrough), None if initial is None else tuple(initial))
+        var = Variable(
+            name,
+            type,
+            "output",
+            variability,
+            description,
+            unit,
+            _coerce(type, 0),
+            tuple(feedthrough),
+            None if initial is None else tuple(initial),
+        )
         return self._add(var)
 
     # -- value access -------------------------------------------------------------------
@@ -500,7 +543,9 @@ class EscmracSlave(Fmi2Slave):
                 raise FmuRefusal(f"{self.modelName}: output {var.name!r} cannot be set")
             if var.causality == "parameter":
                 if self.mode in ("step", "terminated"):
-                    raise FmuRefusal(f"{self.modelName}: parameter {var.name!r} is fixed after initialization")
+                    raise FmuRefusal(
+                        f"{self.modelName}: parameter {var.name!r} is fixed after initialization"
+                    )
                 self._params_changed = True
             values[names[vr]] = _coerce(type_, value)
         if self.mode != "step":
@@ -718,21 +763,30 @@ class EscmracSlave(Fmi2Slave):
             "providesDirectionalDerivative": "false",
         }
         options.update({k: str(v).lower() for k, v in (model_options or {}).items() if k in options})
-        root = Element("fmiModelDescription", {
-            "fmiVersion": "2.0",
-            "modelName": self.modelName,
-            "guid": "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL, f"escmrac/{__version__}/{self.modelName}/"
-                                        f"{[(v.name, v.type, v.causality) for v in self.variables]}"),
-            "description": self.description,
-            "author": self.author,
-            "version": self.version,
-            "license": self.license,
-            "generationTool": f"escmrac {__version__} (pythonfmu)",
-            "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc)
-            .replace(microsecond=0).isoformat().replace("+00:00", "Z"),
-            "variableNamingConvention": "structured",
-            "numberOfEventIndicators": "0",
-        })
+        root = Element(
+            "fmiModelDescription",
+            {
+                "fmiVersion": "2.0",
+                "modelName": self.modelName,
+                "guid": "{%s}"
+                % uuid.uuid5(
+                    uuid.NAMESPACE_URL,
+                    f"escmrac/{__version__}/{self.modelName}/"
+                    f"{[(v.name, v.type, v.causality) for v in self.variables]}",
+                ),
+                "description": self.description,
+                "author": self.author,
+                "version": self.version,
+                "license": self.license,
+                "generationTool": f"escmrac {__version__} (pythonfmu)",
+                "generationDateAndTime": datetime.datetime.now(datetime.timezone.utc)
+                .replace(microsecond=0)
+                .isoformat()
+                .replace("+00:00", "Z"),
+                "variableNamingConvention": "structured",
+                "numberOfEventIndicators": "0",
+            },
+        )
         SubElement(root, "CoSimulation", options)
         used = sorted({v.unit for v in self.variables if v.unit is not None})
         if used:
@@ -744,14 +798,24 @@ class EscmracSlave(Fmi2Slave):
         cats = SubElement(root, "LogCategories")
         for name, text in self.log_categories.items():
             SubElement(cats, "Category", {"name": name, "description": text})
-        SubElement(root, "DefaultExperiment", {
-            "startTime": "0.0", "stopTime": repr(float(self.default_stop)),
-            "stepSize": repr(float(self.default_step))})
+        SubElement(
+            root,
+            "DefaultExperiment",
+            {
+                "startTime": "0.0",
+                "stopTime": repr(float(self.default_stop)),
+                "stepSize": repr(float(self.default_step)),
+            },
+        )
         mv = SubElement(root, "ModelVariables")
         for v in self.variables:
-            attrib = {"name": v.name, "valueReference": str(v.value_reference),
-                      "description": v.description, "causality": v.causality,
-                      "variability": v.variability}
+            attrib = {
+                "name": v.name,
+                "valueReference": str(v.value_reference),
+                "description": v.description,
+                "causality": v.causality,
+                "variability": v.variability,
+            }
             attrib["initial"] = "calculated" if v.causality == "output" else "exact"
             if v.causality == "input":
                 del attrib["initial"]  # FMI 2.0: inputs carry no `initial` (start required)
@@ -768,13 +832,22 @@ class EscmracSlave(Fmi2Slave):
         if outputs:
             node = SubElement(structure, "Outputs")
             for v in outputs:
-                SubElement(node, "Unknown", {"index": str(index[v.name]),
-                                             "dependencies": self._indices(v, v.feedthrough, index, "input")})
+                SubElement(
+                    node,
+                    "Unknown",
+                    {
+                        "index": str(index[v.name]),
+                        "dependencies": self._indices(v, v.feedthrough, index, "input"),
+                    },
+                )
             node = SubElement(structure, "InitialUnknowns")
             for v in outputs:
                 deps = v.feedthrough if v.initial_dependencies is None else v.initial_dependencies
-                SubElement(node, "Unknown", {"index": str(index[v.name]),
-                                             "dependencies": self._indices(v, deps, index, None)})
+                SubElement(
+                    node,
+                    "Unknown",
+                    {"index": str(index[v.name]), "dependencies": self._indices(v, deps, index, None)},
+                )
         return root
 
     def _indices(self, var: Variable, names, index, causality) -> str:
@@ -785,5 +858,14 @@ class EscmracSlave(Fmi2Slave):
         return " ".join(str(i) for i in sorted(index[n] for n in names))
 
 
-__all__ = ["ENTRY_POINTS", "EscmracSlave", "Fmi2Status", "FmuFatalError", "FmuRefusal", "UNITS", "Variable", "tick",
-           "tick_time"]
+__all__ = [
+    "ENTRY_POINTS",
+    "EscmracSlave",
+    "Fmi2Status",
+    "FmuFatalError",
+    "FmuRefusal",
+    "UNITS",
+    "Variable",
+    "tick",
+    "tick_time",
+]

@@ -23,9 +23,13 @@ class ContactEnvironment(EscmracSlave):
             self.input(f"x{d}", 0.0, unit="m", description=f"end-effector position, {what}")
             self.input(f"v{d}", 0.0, unit="m/s", description=f"end-effector velocity, {what}")
         for d, what in (("1", "direction 1 (normal)"), ("2", "direction 2 (parallel)")):
-            self.output(f"fe{d}", unit="N", feedthrough=(f"x{d}", f"v{d}"),
-                        initial=(f"x{d}", f"v{d}", "k_e", "d_e"),
-                        description=f"contact force on the end effector, {what}")
+            self.output(
+                f"fe{d}",
+                unit="N",
+                feedthrough=(f"x{d}", f"v{d}"),
+                initial=(f"x{d}", f"v{d}", "k_e", "d_e"),
+                description=f"contact force on the end effector, {what}",
+            )
 
     def build(self):
         self.model = LinearContact(self["k_e"], self["d_e"])

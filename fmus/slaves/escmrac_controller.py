@@ -19,8 +19,14 @@ import numpy as np
 
 from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
-from escmrac.controllers.escmrac import (ALARM_COST, ALARM_ESTIMATE, ALARM_INPUT, ALARM_SATURATED,
-                                         EscMracController as EscMrac, EscMracSettings)
+from escmrac.controllers.escmrac import (
+    ALARM_COST,
+    ALARM_ESTIMATE,
+    ALARM_INPUT,
+    ALARM_SATURATED,
+    EscMracController as EscMrac,
+    EscMracSettings,
+)
 from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status, tick
 
 STATE_INPUTS = ("x1", "v1", "x2", "v2")
@@ -40,9 +46,12 @@ _REGRESSOR = ("x1", "dx1/dt", "z1", "x2", "dx2/dt", "x2", "dx2/dt", "z2", "x1", 
 #: every few ms, which in a real-time run would put the importer's logger in the loop. (The
 #: native twin: fmus/native/EscMracController/model.c, the same rule.)
 ALARM_LOG_INTERVAL = 1.0
-_ALARMS = ((ALARM_COST, "J above j_max"), (ALARM_ESTIMATE, "|a_hat_j| reached a_hat_max (clipped)"),
-           (ALARM_INPUT, "non-finite measurement: adaptation frozen, last u held"),
-           (ALARM_SATURATED, "|u_i| clipped at u_max"))
+_ALARMS = (
+    (ALARM_COST, "J above j_max"),
+    (ALARM_ESTIMATE, "|a_hat_j| reached a_hat_max (clipped)"),
+    (ALARM_INPUT, "non-finite measurement: adaptation frozen, last u held"),
+    (ALARM_SATURATED, "|u_i| clipped at u_max"),
+)
 
 
 #: Decimals kept in the phi[j] start values. The designed phases come out of a LAPACK solve whose
@@ -60,67 +69,131 @@ def designed_phases(beta=presets.BETA_DEFAULT, q=presets.Q_DEFAULT, omega=preset
 
 class EscMracController(EscmracSlave):
     model_identifier = "EscMracController"
-    description = ("MIMO ESC-MRAC (Sec. III-B): computed-torque law (8)-(9) with parameters tuned by "
-                   "perturbation extremum seeking (10)-(12) on the cost (13)")
+    description = (
+        "MIMO ESC-MRAC (Sec. III-B): computed-torque law (8)-(9) with parameters tuned by "
+        "perturbation extremum seeking (10)-(12) on the cost (13)"
+    )
     variable_step = False
 
     def declare(self):
         defaults = EscMracSettings()
-        self.parameter("mimo", bool(defaults.mimo), description="true: MIMO ESC-MRAC (all ten loops on the "
-                       "global J); false: SISO baseline (per direction, no coupling terms a3, a4, a8, a9)")
-        what = {"omega": "dither frequency omega_j (Sec. IV-A)", "c": "dither amplitude c_j (Sec. IV-A)",
-                "g": "compensator gain g_j of C_j(s) = -g_j (1 + d_j s)/s, eq. (10)",
-                "d": "compensator zero d_j of eq. (10)", "phi": "demodulation phase phi_j (used if not auto_phi)",
-                "a_hat_start": "initial estimate a_hat_j(0)"}
+        self.parameter(
+            "mimo",
+            bool(defaults.mimo),
+            description="true: MIMO ESC-MRAC (all ten loops on the "
+            "global J); false: SISO baseline (per direction, no coupling terms a3, a4, a8, a9)",
+        )
+        what = {
+            "omega": "dither frequency omega_j (Sec. IV-A)",
+            "c": "dither amplitude c_j (Sec. IV-A)",
+            "g": "compensator gain g_j of C_j(s) = -g_j (1 + d_j s)/s, eq. (10)",
+            "d": "compensator zero d_j of eq. (10)",
+            "phi": "demodulation phase phi_j (used if not auto_phi)",
+            "a_hat_start": "initial estimate a_hat_j(0)",
+        }
         phi0 = designed_phases(defaults.beta, defaults.q, defaults.omega)
-        starts = {"omega": defaults.omega, "c": defaults.c, "g": defaults.g, "d": defaults.d, "phi": phi0,
-                  "a_hat_start": defaults.a_hat_start}
+        starts = {
+            "omega": defaults.omega,
+            "c": defaults.c,
+            "g": defaults.g,
+            "d": defaults.d,
+            "phi": phi0,
+            "a_hat_start": defaults.a_hat_start,
+        }
         for name in LOOP_ARRAYS:
             for j in range(10):
-                unit = {"omega": "rad/s", "d": "s", "phi": "rad", "g": _G_UNIT[_A_UNIT[j]]}.get(name, _A_UNIT[j])
-                self.parameter(f"{name}[{j}]", float(starts[name][j]), unit=unit,
-                               description=f"{what[name]}; loop j = {j} (regressor {_REGRESSOR[j]})")
+                unit = {"omega": "rad/s", "d": "s", "phi": "rad", "g": _G_UNIT[_A_UNIT[j]]}.get(
+                    name, _A_UNIT[j]
+                )
+                self.parameter(
+                    f"{name}[{j}]",
+                    float(starts[name][j]),
+                    unit=unit,
+                    description=f"{what[name]}; loop j = {j} (regressor {_REGRESSOR[j]})",
+                )
         for i in range(8):
-            self.parameter(f"beta[{i}]", float(defaults.beta[i]), unit="1/s2" if i % 2 == 0 else "1/s",
-                           description=f"error-dynamics gain beta_{i} of eq. (9)")
+            self.parameter(
+                f"beta[{i}]",
+                float(defaults.beta[i]),
+                unit="1/s2" if i % 2 == 0 else "1/s",
+                description=f"error-dynamics gain beta_{i} of eq. (9)",
+            )
         for k in range(4):
-            self.parameter(f"q[{k + 1}]", float(defaults.q[k]), unit="1" if k % 2 == 0 else "s",
-                           description=f"cost weight q_{k + 1} of eq. (13)")
-        self.parameter("auto_phi", True, description="design phi_j from beta, q, omega at initialization "
-                       "(phi_j = -(arg H_j(i omega_j) - arg H_j(0))); phi[j] ignored")
-        self.parameter("distinct_loops", bool(defaults.distinct_loops),
-                       description="true: loops sharing a frequency get a quadrature dither (sin for the first, "
-                       "cos for the second) so that they move independently")
-        self.parameter("u_max", float(defaults.u_max), unit="N", description="saturation |u_i| <= u_max "
-                       "(INF: none)")
+            self.parameter(
+                f"q[{k + 1}]",
+                float(defaults.q[k]),
+                unit="1" if k % 2 == 0 else "s",
+                description=f"cost weight q_{k + 1} of eq. (13)",
+            )
+        self.parameter(
+            "auto_phi",
+            True,
+            description="design phi_j from beta, q, omega at initialization "
+            "(phi_j = -(arg H_j(i omega_j) - arg H_j(0))); phi[j] ignored",
+        )
+        self.parameter(
+            "distinct_loops",
+            bool(defaults.distinct_loops),
+            description="true: loops sharing a frequency get a quadrature dither (sin for the first, "
+            "cos for the second) so that they move independently",
+        )
+        self.parameter(
+            "u_max", float(defaults.u_max), unit="N", description="saturation |u_i| <= u_max (INF: none)"
+        )
         self.parameter("j_max", float(defaults.j_max), unit="m2", description="alarm bound on J")
-        self.parameter("a_hat_max", float(defaults.a_hat_max),
-                       description="bound on every |a_hat_j| (in a_j's unit): clipped and alarmed")
-        self.parameter("adapt", bool(defaults.adapt), description="false: fixed law with a_check = "
-                       "a_hat(0) + dither (no adaptation)")
+        self.parameter(
+            "a_hat_max",
+            float(defaults.a_hat_max),
+            description="bound on every |a_hat_j| (in a_j's unit): clipped and alarmed",
+        )
+        self.parameter(
+            "adapt",
+            bool(defaults.adapt),
+            description="false: fixed law with a_check = a_hat(0) + dither (no adaptation)",
+        )
         for i in range(2):
-            self.parameter(f"pd_kp[{i + 1}]", float(defaults.pd_kp[i]), unit="N/m",
-                           description=f"superposed PD positional gain K_p, direction {i + 1} (Sec. IV-B)")
+            self.parameter(
+                f"pd_kp[{i + 1}]",
+                float(defaults.pd_kp[i]),
+                unit="N/m",
+                description=f"superposed PD positional gain K_p, direction {i + 1} (Sec. IV-B)",
+            )
         for i in range(2):
-            self.parameter(f"pd_kd[{i + 1}]", float(defaults.pd_kd[i]), unit="N.s/m",
-                           description=f"superposed PD velocity gain K_d, direction {i + 1} (Sec. IV-B)")
+            self.parameter(
+                f"pd_kd[{i + 1}]",
+                float(defaults.pd_kd[i]),
+                unit="N.s/m",
+                description=f"superposed PD velocity gain K_d, direction {i + 1} (Sec. IV-B)",
+            )
         params = [v.name for v in self.variables]
         units = {"x": "m", "v": "m/s", "a": "m/s2"}
         for name in INPUTS:
             ref = name.endswith("_ref")
             d = name[1]
             quantity = {"x": "position", "v": "velocity", "a": "acceleration"}[name[0]]
-            self.input(name, 0.0, unit=units[name[0]],
-                       description=f"{'reference' if ref else 'measured'} {quantity}, direction {d}")
+            self.input(
+                name,
+                0.0,
+                unit=units[name[0]],
+                description=f"{'reference' if ref else 'measured'} {quantity}, direction {d}",
+            )
         deps = dict(feedthrough=INPUTS, initial=(*INPUTS, *params))
         self.output("u1", unit="N", description="control force u1 of eq. (8), held over the step", **deps)
         self.output("u2", unit="N", description="control force u2 of eq. (8), held over the step", **deps)
         self.output("J", unit="m2", description="cost J = J1 + J2 of eq. (13)", **deps)
         for j in range(10):
-            self.output(A_HAT[j], unit=_A_UNIT[j], description=f"estimate a_hat_{j} (regressor {_REGRESSOR[j]})",
-                        **deps)
-        self.output("alarm", type="Integer", description="bitwise OR: 1 J > j_max, 2 |a_hat| at a_hat_max, "
-                    "4 non-finite input, 8 u saturated", **deps)
+            self.output(
+                A_HAT[j],
+                unit=_A_UNIT[j],
+                description=f"estimate a_hat_{j} (regressor {_REGRESSOR[j]})",
+                **deps,
+            )
+        self.output(
+            "alarm",
+            type="Integer",
+            description="bitwise OR: 1 J > j_max, 2 |a_hat| at a_hat_max, 4 non-finite input, 8 u saturated",
+            **deps,
+        )
         self.h = None  # communication step size, fixed by the first doStep
         self._alarm_logged = 0  # the alarm bits of the last step
         self._alarm_logged_at = [None] * len(_ALARMS)  # when each bit was last logged [s]
@@ -130,18 +203,33 @@ class EscMracController(EscmracSlave):
 
     def build(self):
         settings = EscMracSettings(
-            h=self.h or self.default_step, mimo=bool(self["mimo"]),
-            omega=self._array("omega"), c=self._array("c"), g=self._array("g"), d=self._array("d"),
-            phi=None if self["auto_phi"] else self._array("phi"), a_hat_start=self._array("a_hat_start"),
-            beta=self._array("beta", 8), q=self._array("q", 4, 1), u_max=self["u_max"], j_max=self["j_max"],
-            a_hat_max=self["a_hat_max"], adapt=bool(self["adapt"]), distinct_loops=bool(self["distinct_loops"]),
-            pd_kp=tuple(self._array("pd_kp", 2, 1)), pd_kd=tuple(self._array("pd_kd", 2, 1)))
+            h=self.h or self.default_step,
+            mimo=bool(self["mimo"]),
+            omega=self._array("omega"),
+            c=self._array("c"),
+            g=self._array("g"),
+            d=self._array("d"),
+            phi=None if self["auto_phi"] else self._array("phi"),
+            a_hat_start=self._array("a_hat_start"),
+            beta=self._array("beta", 8),
+            q=self._array("q", 4, 1),
+            u_max=self["u_max"],
+            j_max=self["j_max"],
+            a_hat_max=self["a_hat_max"],
+            adapt=bool(self["adapt"]),
+            distinct_loops=bool(self["distinct_loops"]),
+            pd_kp=tuple(self._array("pd_kp", 2, 1)),
+            pd_kd=tuple(self._array("pd_kd", 2, 1)),
+        )
         self.model = EscMrac(settings)
 
     def _measurements(self):
         v = self.values
-        return ([v["x1"], v["v1"], v["x2"], v["v2"]], [v["x1_ref"], v["v1_ref"], v["x2_ref"], v["v2_ref"]],
-                [v["a1_ref"], v["a2_ref"]])
+        return (
+            [v["x1"], v["v1"], v["x2"], v["v2"]],
+            [v["x1_ref"], v["v1_ref"], v["x2_ref"], v["v2_ref"]],
+            [v["a1_ref"], v["a2_ref"]],
+        )
 
     def _publish(self, out):
         v = self.values
@@ -174,7 +262,10 @@ class EscMracController(EscmracSlave):
                 reasons.append(text)
                 self._alarm_logged_at[i] = t
         if reasons:
-            self.log(f"{self.instance_name}: t = {t:.6g} s: alarm {alarm}: {'; '.join(reasons)}", Fmi2Status.warning)
+            self.log(
+                f"{self.instance_name}: t = {t:.6g} s: alarm {alarm}: {'; '.join(reasons)}",
+                Fmi2Status.warning,
+            )
 
     def _accept_step(self, h) -> bool:
         """Fix the sampling step at the first doStep; refuse (log) a different one later."""
@@ -184,17 +275,26 @@ class EscMracController(EscmracSlave):
                 self.build()
             return True
         if abs(h - self.h) > 1e-6 * self.h:  # engines with integer-ns clocks (libcosim) jitter by ~1e-12 h
-            self.log(f"{self.instance_name}: communication step size {h!r} s differs from the sampling step "
-                     f"{self.h!r} s fixed by the first doStep; the controller's discretisation and dither "
-                     "ticks need a constant step", Fmi2Status.error)
+            self.log(
+                f"{self.instance_name}: communication step size {h!r} s differs from the sampling step "
+                f"{self.h!r} s fixed by the first doStep; the controller's discretisation and dither "
+                "ticks need a constant step",
+                Fmi2Status.error,
+            )
             return False
         return True
 
     def model_state(self):
         m = self.model
-        return {"eta": m.esc.eta.tolist(), "k": int(m.esc.k), "last_u": np.asarray(m._last_u, float).tolist(),
-                "alarm": int(m.alarm), "h": self.h, "alarm_logged": self._alarm_logged,
-                "alarm_logged_at": list(self._alarm_logged_at)}
+        return {
+            "eta": m.esc.eta.tolist(),
+            "k": int(m.esc.k),
+            "last_u": np.asarray(m._last_u, float).tolist(),
+            "alarm": int(m.alarm),
+            "h": self.h,
+            "alarm_logged": self._alarm_logged,
+            "alarm_logged_at": list(self._alarm_logged_at),
+        }
 
     def restore_model_state(self, state):
         if state["h"] != self.h:

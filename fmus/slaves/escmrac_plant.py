@@ -23,8 +23,12 @@ MATRICES = {  # symbol: (preset, unit, what)
     "K_D": (presets.K_D, "N.s/m", "damping"),
     "K_P": (presets.K_P, "N/m", "stiffness"),
 }
-STATE = (("1", "x1", "m", "position"), ("2", "v1", "m/s", "velocity"),
-         ("3", "x2", "m", "position"), ("4", "v2", "m/s", "velocity"))
+STATE = (
+    ("1", "x1", "m", "position"),
+    ("2", "v1", "m/s", "velocity"),
+    ("3", "x2", "m", "position"),
+    ("4", "v2", "m/s", "velocity"),
+)
 
 
 def matrix_names(symbol):
@@ -40,12 +44,20 @@ class Plant(EscmracSlave):
         for symbol, (value, unit, what) in MATRICES.items():
             for i, row in enumerate(matrix_names(symbol)):
                 for j, name in enumerate(row):
-                    self.parameter(name, float(value[i, j]), unit=unit,
-                                   description=f"{what} {symbol} of eq. (1), row {i + 1}, column {j + 1}")
+                    self.parameter(
+                        name,
+                        float(value[i, j]),
+                        unit=unit,
+                        description=f"{what} {symbol} of eq. (1), row {i + 1}, column {j + 1}",
+                    )
                     params.append(name)
         for k, var, unit, what in STATE:
-            self.parameter(f"x_start[{k}]", 0.0, unit=unit,
-                           description=f"initial {what} {var} (state [x1, v1, x2, v2] at the start time)")
+            self.parameter(
+                f"x_start[{k}]",
+                0.0,
+                unit=unit,
+                description=f"initial {what} {var} (state [x1, v1, x2, v2] at the start time)",
+            )
         starts = [f"x_start[{k}]" for k, *_ in STATE]
         forces = ("u1", "u2", "fe1", "fe2")
         for d, what in (("1", "direction 1 (normal)"), ("2", "direction 2 (parallel)")):
@@ -53,12 +65,20 @@ class Plant(EscmracSlave):
         for d, what in (("1", "direction 1 (normal)"), ("2", "direction 2 (parallel)")):
             self.input(f"fe{d}", 0.0, unit="N", description=f"environment contact force, {what}")
         for k, var, unit, what in STATE:
-            self.output(var, unit=unit, initial=(f"x_start[{k}]",),
-                        description=f"end-effector {what}, direction {var[1]}")
+            self.output(
+                var,
+                unit=unit,
+                initial=(f"x_start[{k}]",),
+                description=f"end-effector {what}, direction {var[1]}",
+            )
         for d in ("1", "2"):
-            self.output(f"a{d}", unit="m/s2", initial=(*forces, *params, *starts),
-                        description=f"end-effector acceleration, direction {d} (left limit at the "
-                        "communication point, with the force held on the last step)")
+            self.output(
+                f"a{d}",
+                unit="m/s2",
+                initial=(*forces, *params, *starts),
+                description=f"end-effector acceleration, direction {d} (left limit at the "
+                "communication point, with the force held on the last step)",
+            )
 
     def _matrix(self, symbol):
         return [[self[n] for n in row] for row in matrix_names(symbol)]
@@ -83,7 +103,9 @@ class Plant(EscmracSlave):
         v = self.values
         forces = (v["u1"], v["u2"], v["fe1"], v["fe2"])
         if not all(map(math.isfinite, forces)):  # an infinite force has no meaning: refuse the step
-            bad = ", ".join(f"{n} = {f!r}" for n, f in zip(("u1", "u2", "fe1", "fe2"), forces) if not math.isfinite(f))
+            bad = ", ".join(
+                f"{n} = {f!r}" for n, f in zip(("u1", "u2", "fe1", "fe2"), forces) if not math.isfinite(f)
+            )
             self.log(f"doStep at t = {t:.9g} s refused: force {bad} is not finite", Fmi2Status.error)
             return False
         self.model.step((v["u1"], v["u2"]), (v["fe1"], v["fe2"]), h)

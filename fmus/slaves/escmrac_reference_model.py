@@ -37,25 +37,39 @@ class ReferenceModel(EscmracSlave):
         for i in range(4):
             position_row = i % 2 == 0  # rows 1, 3: d/dt of a position
             for j in range(4):
-                self.parameter(A_NAMES[i][j], float(presets.A_STAR_PAPER[i, j]),
-                               unit=_A_UNITS[position_row][j % 2 == 0],
-                               description=f"A* of eq. (5), row {i + 1}, column {j + 1} (Sec. IV-A)")
+                self.parameter(
+                    A_NAMES[i][j],
+                    float(presets.A_STAR_PAPER[i, j]),
+                    unit=_A_UNITS[position_row][j % 2 == 0],
+                    description=f"A* of eq. (5), row {i + 1}, column {j + 1} (Sec. IV-A)",
+                )
         for i in range(4):
             for j in range(2):
-                self.parameter(B_NAMES[i][j], float(presets.B_STAR_PAPER[i, j]),
-                               unit="1/s" if i % 2 == 0 else "1/s2",
-                               description=f"B* of eq. (5), row {i + 1}, column {j + 1} (Sec. IV-A: B* = B)")
-        self.parameter("prefilter", True, description="apply r := M r with M = (-C A*^-1 B*)^-1 so x* "
-                       "settles on r (the paper's A* has static gain != I); false: eq. (5) verbatim")
+                self.parameter(
+                    B_NAMES[i][j],
+                    float(presets.B_STAR_PAPER[i, j]),
+                    unit="1/s" if i % 2 == 0 else "1/s2",
+                    description=f"B* of eq. (5), row {i + 1}, column {j + 1} (Sec. IV-A: B* = B)",
+                )
+        self.parameter(
+            "prefilter",
+            True,
+            description="apply r := M r with M = (-C A*^-1 B*)^-1 so x* "
+            "settles on r (the paper's A* has static gain != I); false: eq. (5) verbatim",
+        )
         self.input("r1", 0.0, unit="m", description="desired position r_d, direction 1 (normal)")
         self.input("r2", 0.0, unit="m", description="desired position r_d, direction 2 (parallel)")
         params = [n for row in A_NAMES + B_NAMES for n in row] + ["prefilter"]
         for d in ("1", "2"):
             self.output(f"x{d}_ref", unit="m", description=f"reference position x*_{d}")
             self.output(f"v{d}_ref", unit="m/s", description=f"reference velocity dx*_{d}/dt")
-            self.output(f"a{d}_ref", unit="m/s2", initial=(*INPUTS, *params),
-                        description=f"reference acceleration d2x*_{d}/dt2 (left limit at the "
-                        "communication point, with the r held on the last step)")
+            self.output(
+                f"a{d}_ref",
+                unit="m/s2",
+                initial=(*INPUTS, *params),
+                description=f"reference acceleration d2x*_{d}/dt2 (left limit at the "
+                "communication point, with the r held on the last step)",
+            )
 
     def _matrix(self, names):
         return [[self[n] for n in row] for row in names]

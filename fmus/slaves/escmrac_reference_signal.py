@@ -16,16 +16,27 @@ OUTPUTS = ("r1", "r2")
 
 class ReferenceSignal(EscmracSlave):
     model_identifier = "ReferenceSignal"
-    description = ("Desired path r(t) of the engraving task: built-in demonstration (depth 0-2-3-1 mm, "
-                   "5 cm sweep, 20 s) or a CSV demonstration")
+    description = (
+        "Desired path r(t) of the engraving task: built-in demonstration (depth 0-2-3-1 mm, "
+        "5 cm sweep, 20 s) or a CSV demonstration"
+    )
 
     def declare(self):
-        self.parameter("csv_file", "", description="CSV demonstration (time [s], r1 [m], r2 [m]); "
-                       "empty: built-in EngravingDemonstration")
-        self.output("r1", unit="m", description="desired position, direction 1 (normal, depth)",
-                    initial=("csv_file",))
-        self.output("r2", unit="m", description="desired position, direction 2 (along the surface)",
-                    initial=("csv_file",))
+        self.parameter(
+            "csv_file",
+            "",
+            description="CSV demonstration (time [s], r1 [m], r2 [m]); "
+            "empty: built-in EngravingDemonstration",
+        )
+        self.output(
+            "r1", unit="m", description="desired position, direction 1 (normal, depth)", initial=("csv_file",)
+        )
+        self.output(
+            "r2",
+            unit="m",
+            description="desired position, direction 2 (along the surface)",
+            initial=("csv_file",),
+        )
 
     def build(self):
         path = self["csv_file"]

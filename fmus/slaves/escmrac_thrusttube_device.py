@@ -52,8 +52,10 @@ START = (("1", "x1", "m"), ("2", "v1", "m/s"), ("3", "x2", "m"), ("4", "v2", "m/
 
 class ThrustTubeDevice(EscmracSlave):
     model_identifier = "ThrustTubeDevice"
-    description = ("Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force "
-                   "and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter")
+    description = (
+        "Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force "
+        "and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter"
+    )
     variable_step = True
 
     def declare(self):
@@ -61,40 +63,72 @@ class ThrustTubeDevice(EscmracSlave):
         names = []
         for name, (unit, what) in PER_AXIS.items():
             for i, (k, axis) in enumerate(AXES):
-                names.append(self.parameter(f"{name}[{k}]", getattr(d, name)[i], unit=unit,
-                                            description=f"{what}, {axis}").name)
+                names.append(
+                    self.parameter(
+                        f"{name}[{k}]", getattr(d, name)[i], unit=unit, description=f"{what}, {axis}"
+                    ).name
+                )
         for i, (k, axis) in enumerate(AXES):
             for j, end in enumerate(("min", "max")):
-                names.append(self.parameter(f"travel_{end}[{k}]", d.travel[i][j], unit="m",
-                                            description=f"hard stop ({end}) with limit switch, {axis}").name)
+                names.append(
+                    self.parameter(
+                        f"travel_{end}[{k}]",
+                        d.travel[i][j],
+                        unit="m",
+                        description=f"hard stop ({end}) with limit switch, {axis}",
+                    ).name
+                )
         for name, (unit, what) in SCALARS.items():
             names.append(self.parameter(name, getattr(d, name), unit=unit, description=what).name)
         for name, (unit, what) in PLASTICINE.items():
-            names.append(self.parameter(f"plasticine_{name}", getattr(c, name), unit=unit,
-                                        description=f"plasticine: {what}").name)
+            names.append(
+                self.parameter(
+                    f"plasticine_{name}", getattr(c, name), unit=unit, description=f"plasticine: {what}"
+                ).name
+            )
         for k, var, unit in START:
-            names.append(self.parameter(f"x_start[{k}]", 0.0, unit=unit,
-                                        description=f"initial {var} (state [x1, v1, x2, v2])").name)
+            names.append(
+                self.parameter(
+                    f"x_start[{k}]", 0.0, unit=unit, description=f"initial {var} (state [x1, v1, x2, v2])"
+                ).name
+            )
         names.append(self.parameter("seed", 0, description="seed of the measurement noise").name)
         for k, axis in AXES:
             self.input(f"u{k}", 0.0, unit="N", description=f"commanded drive force, {axis}")
-        for name, unit, what in (("x1", "m", "position (encoder), axis 1"), ("v1", "m/s", "velocity, axis 1"),
-                                 ("x2", "m", "position (encoder), axis 2"), ("v2", "m/s", "velocity, axis 2"),
-                                 ("f1", "N", "contact force (force sensor), axis 1"),
-                                 ("f2", "N", "contact force (force sensor), axis 2")):
+        for name, unit, what in (
+            ("x1", "m", "position (encoder), axis 1"),
+            ("v1", "m/s", "velocity, axis 1"),
+            ("x2", "m", "position (encoder), axis 2"),
+            ("v2", "m/s", "velocity, axis 2"),
+            ("f1", "N", "contact force (force sensor), axis 1"),
+            ("f2", "N", "contact force (force sensor), axis 2"),
+        ):
             self.output(name, unit=unit, initial=tuple(names), description=f"measured {what}")
-        self.output("groove", unit="m", initial=tuple(names), description="plastic depth p of the groove under the tool")
-        self.output("status", type="Integer", initial=tuple(names),
-                    description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped")
+        self.output(
+            "groove",
+            unit="m",
+            initial=tuple(names),
+            description="plastic depth p of the groove under the tool",
+        )
+        self.output(
+            "status",
+            type="Integer",
+            initial=tuple(names),
+            description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped",
+        )
 
     def device_parameters(self) -> DeviceParameters:
         pair = lambda name: (self[f"{name}[1]"], self[f"{name}[2]"])  # noqa: E731
         return DeviceParameters(
             **{name: pair(name) for name in PER_AXIS},
-            travel=((self["travel_min[1]"], self["travel_max[1]"]), (self["travel_min[2]"], self["travel_max[2]"])),
+            travel=(
+                (self["travel_min[1]"], self["travel_max[1]"]),
+                (self["travel_min[2]"], self["travel_max[2]"]),
+            ),
             **{name: self[name] for name in SCALARS},
             x0=tuple(self[f"x_start[{k}]"] for k, *_ in START),
-            plasticine=PlasticineParameters(**{name: self[f"plasticine_{name}"] for name in PLASTICINE}))
+            plasticine=PlasticineParameters(**{name: self[f"plasticine_{name}"] for name in PLASTICINE}),
+        )
 
     def build(self):
         self.model = DeviceModel(self.device_parameters(), int(self["seed"]))
@@ -118,9 +152,16 @@ class ThrustTubeDevice(EscmracSlave):
     def model_state(self):
         m = self.model
         rng = m.rng.getstate()
-        return {"x": list(m.x), "v": list(m.v), "force": list(m.force), "time": m.time, "limits": m.limits,
-                "clamped": m.clamped, "groove": m.contact.plastic_depth,
-                "rng": [rng[0], list(rng[1]), rng[2]]}
+        return {
+            "x": list(m.x),
+            "v": list(m.v),
+            "force": list(m.force),
+            "time": m.time,
+            "limits": m.limits,
+            "clamped": m.clamped,
+            "groove": m.contact.plastic_depth,
+            "rng": [rng[0], list(rng[1]), rng[2]],
+        }
 
     def restore_model_state(self, state):
         m = self.model
@@ -129,4 +170,3 @@ class ThrustTubeDevice(EscmracSlave):
         m.contact.plastic_depth = state["groove"]
         r = state["rng"]
         m.rng.setstate((r[0], tuple(r[1]), r[2]))
-

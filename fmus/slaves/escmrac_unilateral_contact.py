@@ -24,20 +24,39 @@ _PARAMS = ("k_e", "d_e", "depth_scale")
 
 class UnilateralContactEnvironment(EscmracSlave):
     model_identifier = "UnilateralContactEnvironment"
-    description = "Unilateral nonlinear contact: f_e1 = k_e x1 (1 + x1/depth_scale) + d_e x1' for x1 > 0, else 0"
+    description = (
+        "Unilateral nonlinear contact: f_e1 = k_e x1 (1 + x1/depth_scale) + d_e x1' for x1 > 0, else 0"
+    )
 
     def declare(self):
         self.parameter("k_e", _DEFAULTS.k_e, unit="N/m", description="stiffness at the surface k_e")
         self.parameter("d_e", float(presets.D_E), unit="N.s/m", description="damping d_e")
-        self.parameter("depth_scale", _DEFAULTS.depth_scale, unit="m",
-                       description="depth at which the normal stiffness has doubled (compaction)")
-        for d, what in (("1", "direction 1 (normal, > 0 below the surface)"), ("2", "direction 2 (parallel)")):
+        self.parameter(
+            "depth_scale",
+            _DEFAULTS.depth_scale,
+            unit="m",
+            description="depth at which the normal stiffness has doubled (compaction)",
+        )
+        for d, what in (
+            ("1", "direction 1 (normal, > 0 below the surface)"),
+            ("2", "direction 2 (parallel)"),
+        ):
             self.input(f"x{d}", 0.0, unit="m", description=f"end-effector position, {what}")
             self.input(f"v{d}", 0.0, unit="m/s", description=f"end-effector velocity, {what}")
-        self.output("fe1", unit="N", feedthrough=_FE1_DEPS, initial=(*_FE1_DEPS, *_PARAMS),
-                    description="contact force on the end effector, direction 1 (normal)")
-        self.output("fe2", unit="N", feedthrough=_FE2_DEPS, initial=(*_FE2_DEPS, *_PARAMS),
-                    description="contact force on the end effector, direction 2 (parallel; 0 out of contact)")
+        self.output(
+            "fe1",
+            unit="N",
+            feedthrough=_FE1_DEPS,
+            initial=(*_FE1_DEPS, *_PARAMS),
+            description="contact force on the end effector, direction 1 (normal)",
+        )
+        self.output(
+            "fe2",
+            unit="N",
+            feedthrough=_FE2_DEPS,
+            initial=(*_FE2_DEPS, *_PARAMS),
+            description="contact force on the end effector, direction 2 (parallel; 0 out of contact)",
+        )
 
     def build(self):
         self.model = UnilateralContact(self["k_e"], self["d_e"], self["depth_scale"])

@@ -60,16 +60,25 @@ class ModelicaOdeSlave(EscmracSlave):
         self._sampled = bool(spec["sampled_feedthrough"])
         for name, start, unit, description in spec["parameters"]:
             self.parameter(name, float(start), unit=unit, description=description or name)
-        self.parameter(SOLVER_STEP, float(spec["solver_step"]), unit="s",
-                       description="Maximum internal step of the fixed-step classical RK4 integrator; "
-                                   "each communication step h is split into ceil(h/solver_step) equal steps")
+        self.parameter(
+            SOLVER_STEP,
+            float(spec["solver_step"]),
+            unit="s",
+            description="Maximum internal step of the fixed-step classical RK4 integrator; "
+            "each communication step h is split into ceil(h/solver_step) equal steps",
+        )
         for name, start, unit, description in spec["inputs"]:
             self.input(name, float(start), unit=unit, description=description or name)
         for name, unit, description, depends_on, initial in spec["outputs"]:
             # Sampled feedthrough (no states): declared dependencies. Otherwise end-of-step
             # values: none in stepping, the physical ones in Initialization Mode.
-            self.output(name, unit=unit, description=description or name,
-                        feedthrough=tuple(depends_on) if self._sampled else (), initial=tuple(initial))
+            self.output(
+                name,
+                unit=unit,
+                description=description or name,
+                feedthrough=tuple(depends_on) if self._sampled else (),
+                initial=tuple(initial),
+            )
         self.x = []
 
     # -- hooks of EscmracSlave ------------------------------------------------------------
@@ -100,10 +109,14 @@ class ModelicaOdeSlave(EscmracSlave):
                     x = rk4(x, u, p, dt)
             y = self.output_function(x, u, self.p)
         except (ZeroDivisionError, OverflowError, ValueError) as exc:
-            self.log(f"{self.modelName}: step at t={t!r} refused: {type(exc).__name__}: {exc}", Fmi2Status.error)
+            self.log(
+                f"{self.modelName}: step at t={t!r} refused: {type(exc).__name__}: {exc}", Fmi2Status.error
+            )
             return False
         if not all(math.isfinite(v) for v in x) or not all(math.isfinite(v) for v in y):
-            self.log(f"{self.modelName}: step at t={t!r} refused: non-finite state or output", Fmi2Status.error)
+            self.log(
+                f"{self.modelName}: step at t={t!r} refused: non-finite state or output", Fmi2Status.error
+            )
             return False
         self.x = x
         self.set_outputs(self._output_names, y)

@@ -108,8 +108,9 @@ def has_feedthrough(deps: dict[str, frozenset[str] | None], output: str, n_input
     return bool(d)
 
 
-def gauss_seidel(components: Sequence[str], links: Sequence[Link],
-                 feedthrough: Callable[[Link], bool]) -> Schedule:
+def gauss_seidel(
+    components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool]
+) -> Schedule:
     """Gauss-Seidel schedule (module docstring). ``feedthrough(link)`` says whether the link's
     source output has direct feedthrough. Ties are broken by the order of ``components``."""
     index = {c: i for i, c in enumerate(components)}
@@ -141,15 +142,17 @@ def gauss_seidel(components: Sequence[str], links: Sequence[Link],
     return Schedule(GAUSS_SEIDEL, tuple(order), frozenset(delayed), ft)
 
 
-def jacobi(components: Sequence[str], links: Sequence[Link],
-           feedthrough: Callable[[Link], bool] | None = None) -> Schedule:
+def jacobi(
+    components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool] | None = None
+) -> Schedule:
     """Jacobi schedule: every input reads the previous macro step's outputs."""
     ft = frozenset(i for i, l in enumerate(links) if feedthrough and feedthrough(l))
     return Schedule(JACOBI, tuple(components), frozenset(range(len(links))), ft)
 
 
-def schedule(algorithm: str, components: Sequence[str], links: Sequence[Link],
-             feedthrough: Callable[[Link], bool]) -> Schedule:
+def schedule(
+    algorithm: str, components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool]
+) -> Schedule:
     if algorithm == GAUSS_SEIDEL:
         return gauss_seidel(components, links, feedthrough)
     if algorithm == JACOBI:
@@ -157,8 +160,9 @@ def schedule(algorithm: str, components: Sequence[str], links: Sequence[Link],
     raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")
 
 
-def initialization_order(components: Sequence[str], links: Sequence[Link],
-                         depends_initially: Callable[[Link], bool]) -> tuple[str, ...]:
+def initialization_order(
+    components: Sequence[str], links: Sequence[Link], depends_initially: Callable[[Link], bool]
+) -> tuple[str, ...]:
     """Order in which to exchange values in Initialization Mode.
 
     A.y -> B.u puts A before B when y responds to A's inputs during initialization
@@ -184,6 +188,7 @@ def initialization_order(components: Sequence[str], links: Sequence[Link],
 
 
 # --- graph helpers ---------------------------------------------------------------------------
+
 
 def _as_tuple(l: Link) -> tuple[str, str, str, str]:
     return (l.src, l.output, l.dst, l.input)
@@ -242,7 +247,7 @@ def _find_cycle(nodes: Sequence[str], graph: dict[str, set[str]]) -> list[str] |
                 state[path.pop()] = 2
                 iters.pop()
             elif state[nxt] == 1:
-                return path[path.index(nxt):]
+                return path[path.index(nxt) :]
             elif state[nxt] == 0:
                 state[nxt] = 1
                 path.append(nxt)

@@ -75,5 +75,7 @@ class DivergenceGuard(Observer):
                 why = f"left the bound |{self._variables[name]}| <= {self._limits[j]:g} {unit}".rstrip()
             else:
                 why = "is not finite"
-            raise SimulationError(f"divergence: {name} = {value:.6g} {unit} {why} at t = {t:.6g} s "
-                                  f"(step {k}); the run is stopped".replace("  ", " "))
+            raise SimulationError(
+                f"divergence: {name} = {value:.6g} {unit} {why} at t = {t:.6g} s "
+                f"(step {k}); the run is stopped".replace("  ", " ")
+            )

@@ -56,6 +56,7 @@ RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
 # ``escmrac.masters.structure.reader`` (reading/validation) produces `System` objects; the execution reads only
 # these attributes, so systems built in code (tests) work the same.
 
+
 def _system_components(system):
     comps = system.components
     return list(comps.values()) if isinstance(comps, Mapping) else list(comps)
@@ -69,12 +70,14 @@ def _default_experiment(system) -> tuple[float | None, float | None, float | Non
     """(start_time, stop_time, step_size) from the system, each None if absent."""
     de = getattr(system, "default_experiment", None)
     if de is None:
-        return (getattr(system, "start_time", None), getattr(system, "stop_time", None),
-                getattr(system, "step_size", None))
+        return (
+            getattr(system, "start_time", None),
+            getattr(system, "stop_time", None),
+            getattr(system, "step_size", None),
+        )
     if isinstance(de, Mapping):
         return de.get("start_time"), de.get("stop_time"), de.get("step_size")
-    return (getattr(de, "start_time", None), getattr(de, "stop_time", None),
-            getattr(de, "step_size", None))
+    return (getattr(de, "start_time", None), getattr(de, "stop_time", None), getattr(de, "step_size", None))
 
 
 def _parameters(component) -> dict[str, Any]:
@@ -136,15 +139,25 @@ class _Plan:
 class Execution:
     """A running system: see the module docstring."""
 
-    def __init__(self, system, *, step_size: float | None = None, start_time: float | None = None,
-                 stop_time: float | None = None, algorithm: str = alg.GAUSS_SEIDEL,
-                 start_values: Mapping[str, Any] | None = None, record: Sequence[str] | None = None):
+    def __init__(
+        self,
+        system,
+        *,
+        step_size: float | None = None,
+        start_time: float | None = None,
+        stop_time: float | None = None,
+        algorithm: str = alg.GAUSS_SEIDEL,
+        start_values: Mapping[str, Any] | None = None,
+        record: Sequence[str] | None = None,
+    ):
         de_start, de_stop, de_step = _default_experiment(system)
         self.system = system
         self.start_time = float(start_time if start_time is not None else (de_start or 0.0))
         step = step_size if step_size is not None else de_step
         if step is None:
-            raise ValueError("no step size: give one (--step-size) or a DefaultExperiment stepSize in the SSD")
+            raise ValueError(
+                "no step size: give one (--step-size) or a DefaultExperiment stepSize in the SSD"
+            )
         self.step_size = float(step)
         if not (self.step_size > 0 and math.isfinite(self.step_size)):
             raise ValueError(f"step size must be positive and finite, got {step}")
@@ -195,13 +208,23 @@ class Execution:
                 raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: {ev} is not an input of {ec}")
             factor = getattr(c, "factor", 1.0)
             offset = getattr(c, "offset", 0.0)
-            self.connections.append((sc, sv, ec, ev, 1.0 if factor is None else float(factor),
-                                     0.0 if offset is None else float(offset)))
+            self.connections.append(
+                (
+                    sc,
+                    sv,
+                    ec,
+                    ev,
+                    1.0 if factor is None else float(factor),
+                    0.0 if offset is None else float(offset),
+                )
+            )
         self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
-        self.schedule = alg.schedule(self.algorithm, names, self.links,
-                                     lambda l: self.slaves[l.src].feedthrough(l.output))
+        self.schedule = alg.schedule(
+            self.algorithm, names, self.links, lambda l: self.slaves[l.src].feedthrough(l.output)
+        )
         self.init_order = alg.initialization_order(
-            names, self.links, lambda l: self.slaves[l.src].depends_initially(l.output))
+            names, self.links, lambda l: self.slaves[l.src].depends_initially(l.output)
+        )
 
         # the variables fetched after every step: connected sources + recorded variables
         asked = record is not None
@@ -218,8 +241,10 @@ class Execution:
             v = self.slaves[comp].variable(var)
             if v.type not in RECORDABLE:
                 if asked:
-                    raise ValueError(f"cannot record {key}: it is a {v.type} variable and results hold "
-                                     f"numbers only ({', '.join(RECORDABLE)})")
+                    raise ValueError(
+                        f"cannot record {key}: it is a {v.type} variable and results hold "
+                        f"numbers only ({', '.join(RECORDABLE)})"
+                    )
                 unrecordable.append(key)
                 continue
             if var not in fetch[comp]:
@@ -227,8 +252,11 @@ class Execution:
             if f"{comp}.{var}" not in self.recorded:
                 self.recorded.append(f"{comp}.{var}")
         if unrecordable:  # the default recording takes what it can
-            log.warning("not recording %d output(s) that are not numbers: %s", len(unrecordable),
-                        ", ".join(unrecordable))
+            log.warning(
+                "not recording %d output(s) that are not numbers: %s",
+                len(unrecordable),
+                ", ".join(unrecordable),
+            )
         # global index of every fetched variable; Real ones of a slave are contiguous
         self.index: dict[str, int] = {}
         self.text_index: dict[str, int] = {}  # String variables: index into self.text
@@ -237,9 +265,14 @@ class Execution:
         # (feedthrough) outputs at once, but its end-of-step values, which belong to t_j + m h,
         # only when the master reaches t_j + m h (libcosim does the same for all its outputs).
         self._late: dict[str, set[str]] = {
-            n: {v for v in fetch[n] if not (self.slaves[n].variables[v].causality == "output"
-                                            and self.slaves[n].feedthrough(v))}
-            for n in names if self.slaves[n].step_multiple > 1}
+            n: {
+                v
+                for v in fetch[n]
+                if not (self.slaves[n].variables[v].causality == "output" and self.slaves[n].feedthrough(v))
+            }
+            for n in names
+            if self.slaves[n].step_multiple > 1
+        }
         for n in names:
             late = self._late.get(n, set())
             reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
@@ -274,8 +307,9 @@ class Execution:
             by_dst[ec].append(i)
         self.plans: dict[str, _Plan] = {}
         for name, s in self.slaves.items():
-            plan = _Plan(slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size,
-                         cp=ctypes.c_void_p(s.c))
+            plan = _Plan(
+                slave=s, mult=s.step_multiple, h=s.step_multiple * self.step_size, cp=ctypes.c_void_p(s.c)
+            )
             plan.h_c = ctypes.c_double(plan.h)
             fetch = self._fetch[name]
             late = self._late.get(name, set())
@@ -288,11 +322,17 @@ class Execution:
             if late_reals:
                 n_late, vr, buf = self._real_batch(name, late_reals)
                 plan.late_real = (s.raw("fmi2GetReal"), ctypes.c_size_t(n_late), vr, buf)
-            for typ, fname in (("Integer", "fmi2GetInteger"), ("Enumeration", "fmi2GetInteger"),
-                               ("Boolean", "fmi2GetBoolean"), ("String", "fmi2GetString")):
+            for typ, fname in (
+                ("Integer", "fmi2GetInteger"),
+                ("Enumeration", "fmi2GetInteger"),
+                ("Boolean", "fmi2GetBoolean"),
+                ("String", "fmi2GetString"),
+            ):
                 index = self.text_index if typ == "String" else self.index
-                for target, vs in ((plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
-                                   (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late])):
+                for target, vs in (
+                    (plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
+                    (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late]),
+                ):
                     if vs:
                         port = _typed_port(s, vs, typ)
                         target.append((s._fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
@@ -323,8 +363,9 @@ class Execution:
                 # sorted by source, so that inputs fed by one contiguous run of values (and no
                 # transformation) can be passed to fmi2SetReal straight from the value array
                 order = sorted(range(len(real_in)), key=lambda j: real_src[j])
-                real_in, real_src, real_src0, fac, off = ([seq[j] for j in order]
-                                                          for seq in (real_in, real_src, real_src0, fac, off))
+                real_in, real_src, real_src0, fac, off = (
+                    [seq[j] for j in order] for seq in (real_in, real_src, real_src0, fac, off)
+                )
                 plan.set_real = s.raw("fmi2SetReal")
                 plan.in_n = len(real_in)
                 plan.in_nc = ctypes.c_size_t(plan.in_n)
@@ -342,16 +383,45 @@ class Execution:
                         plan.factor, plan.offset = fac, off
             for typ, (vs, srcs, srcs0) in other.items():
                 fname = {"Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(typ, "fmi2SetInteger")
-                plan.in_other.append((s._fn(fname), _typed_port(s, vs, typ), np.array(srcs, dtype=np.intp),
-                                      np.array(srcs0, dtype=np.intp)))
+                plan.in_other.append(
+                    (
+                        s._fn(fname),
+                        _typed_port(s, vs, typ),
+                        np.array(srcs, dtype=np.intp),
+                        np.array(srcs0, dtype=np.intp),
+                    )
+                )
             self.plans[name] = plan
         self._ordered_plans = [self.plans[c] for c in self.schedule.order]
         for plan in self.plans.values():
             plan.do_step = plan.slave.raw("fmi2DoStep")
         # The hot loop iterates flat tuples (no attribute lookups per call).
-        self._hot = [(p.mult, p.cp, p.in_n, p.src, p.in_view, p.factor, p.offset, p.set_real, p.in_vr,
-                      p.in_buf, p.in_other, p.do_step, p.h_c, p.out_n, p.get_real, p.out_vr, p.out_buf,
-                      p.out_other, p, p.in_nc, p.out_nc) for p in self._ordered_plans]
+        self._hot = [
+            (
+                p.mult,
+                p.cp,
+                p.in_n,
+                p.src,
+                p.in_view,
+                p.factor,
+                p.offset,
+                p.set_real,
+                p.in_vr,
+                p.in_buf,
+                p.in_other,
+                p.do_step,
+                p.h_c,
+                p.out_n,
+                p.get_real,
+                p.out_vr,
+                p.out_buf,
+                p.out_other,
+                p,
+                p.in_nc,
+                p.out_nc,
+            )
+            for p in self._ordered_plans
+        ]
         self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
 
     # -- FMI life cycle ------------------------------------------------------------------
@@ -389,8 +459,10 @@ class Execution:
             except Exception as exc:
                 self.state = "failed"
                 detail = self._log.last(s.name)
-                raise SimulationError(f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
-                                      + (f": {detail}" if detail else "")) from None
+                raise SimulationError(
+                    f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
+                    + (f": {detail}" if detail else "")
+                ) from None
             self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
         for name, s in self.slaves.items():
             for var, value in self.start_values[name].items():
@@ -400,7 +472,9 @@ class Execution:
                     raise
                 except Exception as exc:  # FMI error while setting
                     self.state = "failed"
-                    raise SimulationError(f"component {name}: setting {var} = {value!r} failed: {exc}") from None
+                    raise SimulationError(
+                        f"component {name}: setting {var} = {value!r} failed: {exc}"
+                    ) from None
         for s in self.slaves.values():
             self._call(s, "enter_initialization_mode", t0, self.stop_time, t=t0)
         self._prepare_plans()
@@ -430,11 +504,16 @@ class Execution:
                 self._get(plan, t0)
             if np.array_equal(before, self.values[:n], equal_nan=True) and text_before == self.text:
                 return
-        changed = [k for k, i in self.index.items() if not (before[i] == self.values[i]
-                                                            or (np.isnan(before[i]) and np.isnan(self.values[i])))]
+        changed = [
+            k
+            for k, i in self.index.items()
+            if not (before[i] == self.values[i] or (np.isnan(before[i]) and np.isnan(self.values[i])))
+        ]
         self.state = "failed"
-        raise SimulationError(f"initial values did not settle after {limit} exchanges "
-                              f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}")
+        raise SimulationError(
+            f"initial values did not settle after {limit} exchanges "
+            f"(algebraic loop in Initialization Mode?): {', '.join(changed[:6])}"
+        )
 
     def _get(self, plan: _Plan, t: float, now: bool = True, late: bool = True) -> None:
         if now and plan.out_n:
@@ -497,15 +576,36 @@ class Execution:
         vals = self.values
         if self._snapshot:
             n = self.n_values
-            vals[n:2 * n] = vals[:n]
+            vals[n : 2 * n] = vals[:n]
             if self.text:
                 n = len(self.text_index)
                 self.text[n:] = self.text[:n]
         take = vals.take
         tc = ctypes.c_double(t)
         one = _TRUE
-        for (mult, c, in_n, src, in_view, factor, offset, set_real, in_vr, in_buf, in_other, do_step, h,
-             out_n, get_real, out_vr, out_buf, out_other, p, in_nc, out_nc) in self._hot:
+        for (
+            mult,
+            c,
+            in_n,
+            src,
+            in_view,
+            factor,
+            offset,
+            set_real,
+            in_vr,
+            in_buf,
+            in_other,
+            do_step,
+            h,
+            out_n,
+            get_real,
+            out_vr,
+            out_buf,
+            out_other,
+            p,
+            in_nc,
+            out_nc,
+        ) in self._hot:
             if mult != 1:
                 self._step_slow(p, k, t)
                 continue
@@ -657,10 +757,11 @@ def split_name(key: str, components: Mapping[str, Any]) -> tuple[str, str]:
         comp = key.partition(".")[0]
         raise ValueError(f"{key!r}: no component {comp!r} (have {', '.join(components)})")
     comp = max(matches, key=len)
-    return comp, key[len(comp) + 1:]
+    return comp, key[len(comp) + 1 :]
 
 
 # --- the stable API ----------------------------------------------------------------------------
+
 
 @dataclass
 class RunResult:
@@ -678,12 +779,23 @@ class RunResult:
         return self.metadata.get("status") == "completed"
 
 
-def run_system(system, *, stop_time: float | None = None, step_size: float | None = None,
-               algorithm: str = alg.GAUSS_SEIDEL, start_values: Mapping[str, Any] | None = None,
-               record: Sequence[str] | None = None, output_interval: float | None = None,
-               observers: Sequence = (), timer=None, start_time: float | None = None,
-               metadata: Mapping[str, Any] | None = None, divergence_bounds: Mapping[str, float] | None = None,
-               guard: bool = True, loop: str | None = None) -> RunResult:
+def run_system(
+    system,
+    *,
+    stop_time: float | None = None,
+    step_size: float | None = None,
+    algorithm: str = alg.GAUSS_SEIDEL,
+    start_values: Mapping[str, Any] | None = None,
+    record: Sequence[str] | None = None,
+    output_interval: float | None = None,
+    observers: Sequence = (),
+    timer=None,
+    start_time: float | None = None,
+    metadata: Mapping[str, Any] | None = None,
+    divergence_bounds: Mapping[str, float] | None = None,
+    guard: bool = True,
+    loop: str | None = None,
+) -> RunResult:
     """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
 
     * ``stop_time``, ``step_size``: default to the system's DefaultExperiment.
@@ -715,8 +827,15 @@ def run_system(system, *, stop_time: float | None = None, step_size: float | Non
     wall0 = _time.perf_counter()
     lib = _kernel.choose(loop)
     with DeferredInterrupt() as intr:  # Ctrl-C: stop at a step boundary, never inside an FMU
-        ex = Execution(system, step_size=step_size, start_time=start_time, stop_time=stop_time,
-                       algorithm=algorithm, start_values=start_values, record=record)
+        ex = Execution(
+            system,
+            step_size=step_size,
+            start_time=start_time,
+            stop_time=stop_time,
+            algorithm=algorithm,
+            start_values=start_values,
+            record=record,
+        )
         recorder = Recorder(ex.recorded, output_interval)
         observers = [recorder, *observers]
         if guard:  # after the recorder: the offending sample is among those kept
@@ -728,13 +847,17 @@ def run_system(system, *, stop_time: float | None = None, step_size: float | Non
         error: BaseException | None = None
         try:
             if ex.stop_time is None:
-                raise ValueError("no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD")
+                raise ValueError(
+                    "no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD"
+                )
             n_steps = steps_between(ex.start_time, ex.stop_time, ex.step_size)
             for s in ex.slaves.values():
                 if s.step_multiple > max(n_steps, 1):
-                    raise ValueError(f"component {s.name}: step multiple {s.step_multiple} makes its step "
-                                     f"({s.step_multiple * ex.step_size:.6g} s) longer than the run "
-                                     f"({ex.stop_time - ex.start_time:.6g} s): it would never step")
+                    raise ValueError(
+                        f"component {s.name}: step multiple {s.step_multiple} makes its step "
+                        f"({s.step_multiple * ex.step_size:.6g} s) longer than the run "
+                        f"({ex.stop_time - ex.start_time:.6g} s): it would never step"
+                    )
             recorder.check_size(n_steps, ex.step_size)
             intr.check()
             ex.initialize()
@@ -755,16 +878,24 @@ def run_system(system, *, stop_time: float | None = None, step_size: float | Non
         except BaseException as exc:
             error = exc
         finally:
-            status = "completed" if error is None else (
-                "interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
+            status = (
+                "completed"
+                if error is None
+                else ("interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
+            )
             for ob in observers:
                 try:
                     ob.stop(ex, status)
                 except Exception as exc:  # an observer must not hide the run's own error
                     log.warning("observer %s: %s", type(ob).__name__, exc)
             ex.close()
-        meta = run_metadata(ex, status=status, wall_time=_time.perf_counter() - wall0,
-                            error=None if error is None else str(error), extra=metadata)
+        meta = run_metadata(
+            ex,
+            status=status,
+            wall_time=_time.perf_counter() - wall0,
+            error=None if error is None else str(error),
+            extra=metadata,
+        )
         meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
         result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
         if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
@@ -808,8 +939,10 @@ def steps_between(start: float, stop: float, h: float) -> int:
         raise ValueError(f"start time {start}, stop time {stop} and step size {h} must be finite (step > 0)")
     n = (stop - start) / h
     if not n <= MAX_STEPS:
-        raise ValueError(f"{stop - start:.6g} s in steps of {h:.6g} s is {n:.3g} steps, above the limit of "
-                         f"{MAX_STEPS:.0e} steps per run (a larger step size or a shorter stop time)")
+        raise ValueError(
+            f"{stop - start:.6g} s in steps of {h:.6g} s is {n:.3g} steps, above the limit of "
+            f"{MAX_STEPS:.0e} steps per run (a larger step size or a shorter stop time)"
+        )
     k = int(round(n))
     if abs(n - k) > 1e-9 * max(1.0, abs(n)):
         raise ValueError(f"stop time {stop} - start time {start} is not a whole number of steps of {h}")
@@ -823,8 +956,11 @@ def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
     """
     from ..structure import reader as ssp
 
-    extra = {"ssp": os.path.abspath(os.fspath(path)), "parameter_set": parameter_set,
-             **(kw.pop("metadata", None) or {})}
+    extra = {
+        "ssp": os.path.abspath(os.fspath(path)),
+        "parameter_set": parameter_set,
+        **(kw.pop("metadata", None) or {}),
+    }
     with ssp.open_system(path, parameter_set) as system:
         problems = ssp.check_system(system)
         if problems:
@@ -832,5 +968,15 @@ def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
         return run_system(system, metadata=extra, **kw)
 
 
-__all__ = ["MAX_STEPS", "Execution", "RunResult", "SimulationError", "clear_fmu_cache", "prepared_fmu", "run_system", "run_ssp",
-           "split_name", "steps_between"]
+__all__ = [
+    "MAX_STEPS",
+    "Execution",
+    "RunResult",
+    "SimulationError",
+    "clear_fmu_cache",
+    "prepared_fmu",
+    "run_system",
+    "run_ssp",
+    "split_name",
+    "steps_between",
+]

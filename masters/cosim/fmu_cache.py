@@ -54,8 +54,10 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
             raise ValueError(f"component {component}: cannot read {fmu_path}: {exc}") from None
         if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
             shutil.rmtree(unzipdir, ignore_errors=True)
-            raise ValueError(f"component {component}: {fmu_path} is not an FMI 2.0 or 3.0 co-simulation FMU "
-                             f"(fmiVersion {md.fmiVersion!r}{'' if md.coSimulation else ', no CoSimulation'})")
+            raise ValueError(
+                f"component {component}: {fmu_path} is not an FMI 2.0 or 3.0 co-simulation FMU "
+                f"(fmiVersion {md.fmiVersion!r}{'' if md.coSimulation else ', no CoSimulation'})"
+            )
         _FMU_CACHE[digest] = (unzipdir, md)
         return unzipdir, md
 

@@ -40,8 +40,10 @@ class DeferredInterrupt:
         active = DeferredInterrupt._active
         if active is not None and signal.getsignal(signal.SIGINT) == active._note:
             self._outer = active
-        elif (threading.current_thread() is threading.main_thread()
-                and signal.getsignal(signal.SIGINT) is signal.default_int_handler):
+        elif (
+            threading.current_thread() is threading.main_thread()
+            and signal.getsignal(signal.SIGINT) is signal.default_int_handler
+        ):
             self._old = signal.signal(signal.SIGINT, self._note)
             DeferredInterrupt._active = self
         return self

@@ -50,10 +50,26 @@ LOOPS = ("auto", "kernel", "python")
 
 DONE, FAILED, REALTIME, INTERRUPTED, FULL, GUARD = range(6)
 # kernel.c's function codes, by FMI version
-FUNCTIONS = {2: ("fmi2SetReal", "fmi2DoStep", "fmi2GetReal", "fmi2SetInteger", "fmi2SetBoolean",
-                 "fmi2GetInteger", "fmi2GetBoolean"),
-             3: ("fmi3SetFloat64", "fmi3DoStep", "fmi3GetFloat64", "fmi3SetInt32", "fmi3SetBoolean",
-                 "fmi3GetInt32", "fmi3GetBoolean")}
+FUNCTIONS = {
+    2: (
+        "fmi2SetReal",
+        "fmi2DoStep",
+        "fmi2GetReal",
+        "fmi2SetInteger",
+        "fmi2SetBoolean",
+        "fmi2GetInteger",
+        "fmi2GetBoolean",
+    ),
+    3: (
+        "fmi3SetFloat64",
+        "fmi3DoStep",
+        "fmi3GetFloat64",
+        "fmi3SetInt32",
+        "fmi3SetBoolean",
+        "fmi3GetInt32",
+        "fmi3GetBoolean",
+    ),
+}
 _CODE = {name: i for names in FUNCTIONS.values() for i, name in enumerate(names)}
 TYPED_FMI2, TYPED_INT32, TYPED_BOOL = 0, 1, 2
 RT_BUFFER = 4096  # latency/jitter samples kept in C between two drains
@@ -63,36 +79,97 @@ _PD, _PU, _PI = POINTER(c_double), POINTER(c_uint), POINTER(ctypes.c_ssize_t)
 
 
 class _Typed(Structure):
-    _fields_ = [("fn", c_void_p), ("kind", c_int64), ("fcode", c_int64), ("vr", _PU), ("n", c_size_t),
-                ("buf", c_void_p), ("idx", _PI)]
+    _fields_ = [
+        ("fn", c_void_p),
+        ("kind", c_int64),
+        ("fcode", c_int64),
+        ("vr", _PU),
+        ("n", c_size_t),
+        ("buf", c_void_p),
+        ("idx", _PI),
+    ]
 
 
 class _Slave(Structure):
-    _fields_ = [("c", c_void_p), ("mult", c_int64), ("h", c_double), ("do_step", c_void_p), ("fmi", c_int64),
-                ("set_real", c_void_p), ("in_n", c_size_t), ("in_vr", _PU), ("in_buf", _PD), ("src", _PI),
-                ("factor", _PD), ("offset", _PD),
-                ("get_real", c_void_p), ("out_n", c_size_t), ("out_vr", _PU), ("out_buf", _PD),
-                ("late_n", c_size_t), ("late_vr", _PU), ("late_buf", _PD),
-                ("n_in_other", c_int64), ("n_out_other", c_int64), ("n_late_other", c_int64),
-                ("in_other", POINTER(_Typed)), ("out_other", POINTER(_Typed)), ("late_other", POINTER(_Typed))]
+    _fields_ = [
+        ("c", c_void_p),
+        ("mult", c_int64),
+        ("h", c_double),
+        ("do_step", c_void_p),
+        ("fmi", c_int64),
+        ("set_real", c_void_p),
+        ("in_n", c_size_t),
+        ("in_vr", _PU),
+        ("in_buf", _PD),
+        ("src", _PI),
+        ("factor", _PD),
+        ("offset", _PD),
+        ("get_real", c_void_p),
+        ("out_n", c_size_t),
+        ("out_vr", _PU),
+        ("out_buf", _PD),
+        ("late_n", c_size_t),
+        ("late_vr", _PU),
+        ("late_buf", _PD),
+        ("n_in_other", c_int64),
+        ("n_out_other", c_int64),
+        ("n_late_other", c_int64),
+        ("in_other", POINTER(_Typed)),
+        ("out_other", POINTER(_Typed)),
+        ("late_other", POINTER(_Typed)),
+    ]
 
 
 class _Kernel(Structure):
-    _fields_ = [("n_slaves", c_int64), ("slaves", POINTER(_Slave)), ("jacobi", c_int64), ("snapshot", c_int64),
-                ("values", _PD), ("n_values", c_int64), ("t0", c_double), ("h", c_double),
-                ("rec_every", c_int64), ("rec_cols", c_int64), ("rec_idx", _PI), ("rec_rows", _PD),
-                ("rec_k", POINTER(c_int64)), ("rec_cap", c_int64), ("rec_n", c_int64),
-                ("rt", c_int64), ("catch_up", c_int64), ("max_consecutive_misses", c_int64),
-                ("factor", c_double), ("tolerance", c_double), ("spin", c_double), ("rt_t0", c_double),
-                ("wall0", c_double), ("wake", c_double), ("t_last", c_double), ("slip", c_double),
-                ("misses", c_int64), ("consecutive", c_int64), ("max_consecutive", c_int64),
-                ("latency", _PD), ("jitter", _PD), ("rt_cap", c_int64), ("rt_n", c_int64),
-                ("miss_times", _PD), ("miss_cap", c_int64), ("miss_n", c_int64),
-                ("fail_slave", c_int64), ("fail_fn", c_int64), ("fail_status", c_int64), ("fail_time", c_double),
-                ("n_bounds", c_int64), ("bound_idx", _PI), ("bound_max", _PD)]
+    _fields_ = [
+        ("n_slaves", c_int64),
+        ("slaves", POINTER(_Slave)),
+        ("jacobi", c_int64),
+        ("snapshot", c_int64),
+        ("values", _PD),
+        ("n_values", c_int64),
+        ("t0", c_double),
+        ("h", c_double),
+        ("rec_every", c_int64),
+        ("rec_cols", c_int64),
+        ("rec_idx", _PI),
+        ("rec_rows", _PD),
+        ("rec_k", POINTER(c_int64)),
+        ("rec_cap", c_int64),
+        ("rec_n", c_int64),
+        ("rt", c_int64),
+        ("catch_up", c_int64),
+        ("max_consecutive_misses", c_int64),
+        ("factor", c_double),
+        ("tolerance", c_double),
+        ("spin", c_double),
+        ("rt_t0", c_double),
+        ("wall0", c_double),
+        ("wake", c_double),
+        ("t_last", c_double),
+        ("slip", c_double),
+        ("misses", c_int64),
+        ("consecutive", c_int64),
+        ("max_consecutive", c_int64),
+        ("latency", _PD),
+        ("jitter", _PD),
+        ("rt_cap", c_int64),
+        ("rt_n", c_int64),
+        ("miss_times", _PD),
+        ("miss_cap", c_int64),
+        ("miss_n", c_int64),
+        ("fail_slave", c_int64),
+        ("fail_fn", c_int64),
+        ("fail_status", c_int64),
+        ("fail_time", c_double),
+        ("n_bounds", c_int64),
+        ("bound_idx", _PI),
+        ("bound_max", _PD),
+    ]
 
 
 # --- build and load ---------------------------------------------------------------------------------
+
 
 def cache_dir() -> Path:
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
@@ -125,13 +202,16 @@ def compile_kernel(source: Path = SOURCE, folder: Path | None = None) -> tuple[P
             folder.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
             os.close(fd)
-            p = subprocess.run([*cc, *FLAGS, "-o", tmp, str(source), "-lm"], capture_output=True, text=True,
-                               timeout=300)
+            p = subprocess.run(
+                [*cc, *FLAGS, "-o", tmp, str(source), "-lm"], capture_output=True, text=True, timeout=300
+            )
             if p.returncode == 0:
                 os.replace(tmp, lib)  # atomic: parallel processes (sweeps) may compile at once
                 return lib, ""
             os.unlink(tmp)
-            problems.append(f"{' '.join(cc)}: {(p.stderr or p.stdout).strip().splitlines()[-1:] or ['failed']}")
+            problems.append(
+                f"{' '.join(cc)}: {(p.stderr or p.stdout).strip().splitlines()[-1:] or ['failed']}"
+            )
         except (OSError, subprocess.SubprocessError) as exc:
             problems.append(f"{' '.join(cc)}: {exc}")
     return None, "; ".join(problems) or "no C compiler found (cc, python -m ziglang cc)"
@@ -183,12 +263,15 @@ def choose(loop: str | None) -> ctypes.CDLL | None:
             raise RuntimeError(f"the compiled stepping kernel is not available: {_why_not}")
         if not _told:
             _told = True
-            print(f"escmrac: no C compiler worked, so the master steps in Python (slower): {_why_not}",
-                  file=sys.stderr)
+            print(
+                f"escmrac: no C compiler worked, so the master steps in Python (slower): {_why_not}",
+                file=sys.stderr,
+            )
     return lib
 
 
 # --- the plan in C structures ----------------------------------------------------------------------
+
 
 def _addr(obj) -> int:
     return ctypes.addressof(obj)
@@ -250,7 +333,9 @@ class Kernel:
                 idx = np.ascontiguousarray(idx, dtype=np.intp)
                 self._keep.append(idx)
                 ct.fn, ct.fcode = _fn_addr(fn), _CODE[fn.__name__]
-                ct.kind = TYPED_FMI2 if fmi == 2 else (TYPED_BOOL if "Boolean" in fn.__name__ else TYPED_INT32)
+                ct.kind = (
+                    TYPED_FMI2 if fmi == 2 else (TYPED_BOOL if "Boolean" in fn.__name__ else TYPED_INT32)
+                )
                 ct.vr, ct.n, ct.buf = ctypes.cast(port.vr, _PU), port.n, _addr(port.buf)
                 ct.idx = idx.ctypes.data_as(_PI)
             self._keep.append(arr)
@@ -275,7 +360,9 @@ class Kernel:
         after a step that leaves ``not |values[i]| <= bound`` (NaN included) for some i"
         (`divergence.DivergenceGuard`); the kernel tests that after every step in C."""
         pairs = [ob.kernel_bounds() for ob in guards]
-        idx = np.ascontiguousarray(np.concatenate([np.asarray(i, np.intp) for i, _ in pairs] or [np.zeros(0, np.intp)]))
+        idx = np.ascontiguousarray(
+            np.concatenate([np.asarray(i, np.intp) for i, _ in pairs] or [np.zeros(0, np.intp)])
+        )
         top = np.ascontiguousarray(np.concatenate([np.asarray(b, float) for _, b in pairs] or [np.zeros(0)]))
         self._keep += [idx, top]
         self.k.n_bounds = len(idx)
@@ -305,7 +392,7 @@ class Kernel:
             n = k.rt_n
             timer.latency += self._lat[:n].tolist()
             timer.jitter += self._jit[:n].tolist()
-            timer.miss_times += self._miss[:k.miss_n].tolist()
+            timer.miss_times += self._miss[: k.miss_n].tolist()
             for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
                 setattr(timer, name, getattr(k, name))
             timer._wake, timer._t_last = k.wake, k.t_last
@@ -314,7 +401,9 @@ class Kernel:
 
     def run(self, k: int, k_end: int, catch_sigint: bool) -> tuple[int, int]:
         """Steps k .. k_end - 1 (see kernel.c escmrac_run): (code, ticks completed)."""
-        code = self.lib.escmrac_run(ctypes.byref(self.k), k, k_end, ctypes.byref(self._k_out), int(catch_sigint))
+        code = self.lib.escmrac_run(
+            ctypes.byref(self.k), k, k_end, ctypes.byref(self._k_out), int(catch_sigint)
+        )
         return code, self._k_out.value
 
     def floor(self, k: int, k_end: int) -> None:
@@ -344,7 +433,8 @@ def owns_sigint(intr=None) -> bool:
     """The kernel may catch SIGINT itself: main thread, and the run's `DeferredInterrupt` (or
     Python's default handler) handles it."""
     return threading.current_thread() is threading.main_thread() and (
-        (intr is not None and intr.owned) or signal.getsignal(signal.SIGINT) is signal.default_int_handler)
+        (intr is not None and intr.owned) or signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    )
 
 
 def drive(ex, kern: Kernel, n_steps: int, observers, recorder, timer, intr=None) -> None:

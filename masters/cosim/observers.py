@@ -51,7 +51,9 @@ def interval_to_steps(interval: float | None, step_size: float) -> int:
     n = interval / step_size
     k = int(round(n))
     if k < 1 or abs(n - k) > 1e-9 * max(1.0, n):
-        raise ValueError(f"output interval {interval} s is not a positive multiple of the step size {step_size} s")
+        raise ValueError(
+            f"output interval {interval} s is not a positive multiple of the step size {step_size} s"
+        )
     return k
 
 
@@ -81,9 +83,11 @@ class Recorder(Observer):
         need = rows * (len(self.variables) + 1) * 8
         have = _memory_bytes()
         if have and need > have // 2:
-            raise ValueError(f"recording {rows} samples of {len(self.variables)} variables needs {need / 2**30:.3g} GiB, "
-                             f"more than half of this machine's memory ({have / 2**30:.3g} GiB): record fewer "
-                             f"variables (--record) or less often (--output-interval), or run a shorter time")
+            raise ValueError(
+                f"recording {rows} samples of {len(self.variables)} variables needs {need / 2**30:.3g} GiB, "
+                f"more than half of this machine's memory ({have / 2**30:.3g} GiB): record fewer "
+                f"variables (--record) or less often (--output-interval), or run a shorter time"
+            )
 
     def start(self, execution, n_steps: int) -> None:
         self.every = interval_to_steps(self.interval, execution.step_size)
@@ -137,8 +141,9 @@ class Progress(Observer):
         self._last = now
         wall = now - self.wall0
         rate = (t - self.t0) / wall if wall > 0 else math.inf
-        self.stream.write(f"\r  t = {t:9.3f} / {self.t_stop:.3f} s  {100 * k / self.n:5.1f} %  "
-                          f"{rate:7.2f}x real time ")
+        self.stream.write(
+            f"\r  t = {t:9.3f} / {self.t_stop:.3f} s  {100 * k / self.n:5.1f} %  {rate:7.2f}x real time "
+        )
         self.stream.flush()
 
     def stop(self, execution, status: str) -> None:
@@ -148,6 +153,7 @@ class Progress(Observer):
 
 
 # --- run metadata ------------------------------------------------------------------------------
+
 
 @functools.lru_cache(maxsize=1)
 def _versions() -> tuple:
@@ -167,8 +173,9 @@ def versions() -> dict[str, str]:
     return dict(_versions())
 
 
-def run_metadata(execution, *, status: str, wall_time: float, error: str | None = None,
-                 extra: dict | None = None) -> dict:
+def run_metadata(
+    execution, *, status: str, wall_time: float, error: str | None = None, extra: dict | None = None
+) -> dict:
     """Everything needed to know what a result is: inputs, settings, versions, timing, outcome."""
     ex = execution
     meta = {
@@ -182,12 +189,18 @@ def run_metadata(execution, *, status: str, wall_time: float, error: str | None 
         "step_size": ex.step_size,
         "steps_completed": ex.k,
         "time_reached": ex.time_at(ex.k),
-        "start_values": {f"{c}.{v}": _jsonable(x) for c, vals in ex.start_values.items()
-                         for v, x in vals.items()},
-        "components": {name: {"fmu": os.path.basename(s.fmu_path), "step_multiple": s.step_multiple,
-                              "guid": s.model_description.guid,
-                              "generation_tool": s.model_description.generationTool}
-                       for name, s in ex.slaves.items()},
+        "start_values": {
+            f"{c}.{v}": _jsonable(x) for c, vals in ex.start_values.items() for v, x in vals.items()
+        },
+        "components": {
+            name: {
+                "fmu": os.path.basename(s.fmu_path),
+                "step_multiple": s.step_multiple,
+                "guid": s.model_description.guid,
+                "generation_tool": s.model_description.generationTool,
+            }
+            for name, s in ex.slaves.items()
+        },
         "wall_time_s": wall_time,
         "versions": versions(),
         "created": _time.strftime("%Y-%m-%dT%H:%M:%S%z"),

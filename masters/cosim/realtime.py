@@ -51,8 +51,15 @@ class RealTimeTimer:
         behaviour) instead of shifting the schedule by the overrun.
     """
 
-    def __init__(self, factor: float = 1.0, max_consecutive_misses: int = 10, tolerance: float = 0.0,
-                 spin: float = 2e-4, catch_up: bool = False, clock=time.perf_counter):
+    def __init__(
+        self,
+        factor: float = 1.0,
+        max_consecutive_misses: int = 10,
+        tolerance: float = 0.0,
+        spin: float = 2e-4,
+        catch_up: bool = False,
+        clock=time.perf_counter,
+    ):
         if not (factor > 0 and math.isfinite(factor)):
             raise ValueError(f"real-time factor must be a positive number, got {factor!r}")
         if int(max_consecutive_misses) < 1:
@@ -127,7 +134,8 @@ class RealTimeTimer:
             f"real-time: {self.consecutive} consecutive deadline misses up to t = {t:.6g} s (last step's "
             f"work {self.latency[-1] * 1e3:.3f} ms for a {period * 1e3:.3f} ms period at real-time factor "
             f"{self.factor:g}); this system cannot keep real time here: lower the real-time factor "
-            f"or allow more consecutive misses")
+            f"or allow more consecutive misses"
+        )
 
     @property
     def steps(self) -> int:
@@ -159,13 +167,13 @@ class RealTimeTimer:
 def format_statistics(stats: dict) -> str:
     """One human-readable block for the screen."""
     lat, jit = stats["latency_ms"], stats["jitter_ms"]
-    return (f"real-time x{stats['factor']:g}: {stats['steps']} steps, measured factor "
-            f"{stats['measured_factor']:.4f}\n"
-            f"  step latency ms: mean {lat['mean']:.3f}  p50 {lat['p50']:.3f}  p99 {lat['p99']:.3f}  "
-            f"max {lat['max']:.3f}\n"
-            f"  start jitter ms: mean {jit['mean']:.3f}  p50 {jit['p50']:.3f}  p99 {jit['p99']:.3f}  "
-            f"max {jit['max']:.3f}\n"
-            f"  deadline misses: {stats['deadline_misses']} ({stats['miss_rate'] * 100:.3f} %), "
-            f"at most {stats['max_consecutive_misses']} in a row, schedule slip {stats['slip_ms']:.3f} ms")
-
-
+    return (
+        f"real-time x{stats['factor']:g}: {stats['steps']} steps, measured factor "
+        f"{stats['measured_factor']:.4f}\n"
+        f"  step latency ms: mean {lat['mean']:.3f}  p50 {lat['p50']:.3f}  p99 {lat['p99']:.3f}  "
+        f"max {lat['max']:.3f}\n"
+        f"  start jitter ms: mean {jit['mean']:.3f}  p50 {jit['p50']:.3f}  p99 {jit['p99']:.3f}  "
+        f"max {jit['max']:.3f}\n"
+        f"  deadline misses: {stats['deadline_misses']} ({stats['miss_rate'] * 100:.3f} %), "
+        f"at most {stats['max_consecutive_misses']} in a row, schedule slip {stats['slip_ms']:.3f} ms"
+    )

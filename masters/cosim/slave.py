@@ -30,13 +30,18 @@ _STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 # --- FMU logging ---------------------------------------------------------------------------------
 
+
 class _LogSink:
     """fmi2CallbackLogger: keeps the last messages per instance, forwards to `logging`."""
 
     def __init__(self):
         from fmpy import calloc, free
-        from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                               fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+        from fmpy.fmi2 import (
+            fmi2CallbackAllocateMemoryTYPE,
+            fmi2CallbackFreeMemoryTYPE,
+            fmi2CallbackFunctions,
+            fmi2CallbackLoggerTYPE,
+        )
 
         self.messages: dict[str, deque] = {}
         self.callbacks = fmi2CallbackFunctions()
@@ -84,16 +89,32 @@ class _LogSink:
 # --- one FMU instance ------------------------------------------------------------------------
 
 _TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
-_CTYPE = {"Real": ctypes.c_double, "Integer": ctypes.c_int, "Enumeration": ctypes.c_int,
-          "Boolean": ctypes.c_int}
+_CTYPE = {
+    "Real": ctypes.c_double,
+    "Integer": ctypes.c_int,
+    "Enumeration": ctypes.c_int,
+    "Boolean": ctypes.c_int,
+}
 
 
 #: FMI 2.0 function -> its FMI 3.0 twin.
-FMI3_FUNCTIONS = {f"fmi2{a}": f"fmi3{b}" for a, b in (
-    ("GetReal", "GetFloat64"), ("SetReal", "SetFloat64"), ("GetInteger", "GetInt32"), ("SetInteger", "SetInt32"),
-    ("GetBoolean", "GetBoolean"), ("SetBoolean", "SetBoolean"), ("GetString", "GetString"),
-    ("SetString", "SetString"), ("DoStep", "DoStep"), ("Instantiate", "InstantiateCoSimulation"),
-    ("Terminate", "Terminate"), ("FreeInstance", "FreeInstance"))}
+FMI3_FUNCTIONS = {
+    f"fmi2{a}": f"fmi3{b}"
+    for a, b in (
+        ("GetReal", "GetFloat64"),
+        ("SetReal", "SetFloat64"),
+        ("GetInteger", "GetInt32"),
+        ("SetInteger", "SetInt32"),
+        ("GetBoolean", "GetBoolean"),
+        ("SetBoolean", "SetBoolean"),
+        ("GetString", "GetString"),
+        ("SetString", "SetString"),
+        ("DoStep", "DoStep"),
+        ("Instantiate", "InstantiateCoSimulation"),
+        ("Terminate", "Terminate"),
+        ("FreeInstance", "FreeInstance"),
+    )
+}
 _CTYPE3 = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
 
 
@@ -128,7 +149,9 @@ class Slave:
         self.fmu_path = os.fspath(fmu_path)
         self.step_multiple = int(step_multiple)
         if self.step_multiple < 1:
-            raise ValueError(f"component {name}: step multiple must be a positive integer, got {step_multiple}")
+            raise ValueError(
+                f"component {name}: step multiple must be a positive integer, got {step_multiple}"
+            )
         self.unzipdir, md = prepared_fmu(self.fmu_path, name)
         self.model_description = md
         self.fmi_version = 3 if md.fmiVersion.startswith("3") else 2
@@ -140,8 +163,12 @@ class Slave:
         self.step_dependencies = alg.output_dependencies(md)
         self.initial_dependencies = alg.output_dependencies(md, initial=True)
         cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
-        self.fmu = cls(guid=md.guid, unzipDirectory=self.unzipdir,
-                             modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+        self.fmu = cls(
+            guid=md.guid,
+            unzipDirectory=self.unzipdir,
+            modelIdentifier=md.coSimulation.modelIdentifier,
+            instanceName=name,
+        )
         self.instantiated = False
         self.c = None
 
@@ -198,10 +225,14 @@ class Slave:
     def variable(self, name: str):
         v = self.variables.get(name)
         if v is None:
-            raise ValueError(f"component {self.name}: no variable {name!r} in {os.path.basename(self.fmu_path)}")
+            raise ValueError(
+                f"component {self.name}: no variable {name!r} in {os.path.basename(self.fmu_path)}"
+            )
         if self.fmi_version == 3 and v.type not in FMI3_TYPES.values():
-            raise ValueError(f"component {self.name}: {name} is an FMI 3.0 {v.type} variable; the master "
-                             f"transfers {', '.join(FMI3_TYPES)} only")
+            raise ValueError(
+                f"component {self.name}: {name} is an FMI 3.0 {v.type} variable; the master "
+                f"transfers {', '.join(FMI3_TYPES)} only"
+            )
         return v
 
     def feedthrough(self, output: str) -> bool:
@@ -217,11 +248,21 @@ class Slave:
             raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
         try:
             if v.type == "Real" and non_finite_refused(v, value):
-                raise ValueError("not a finite number" + (" (only a variable whose default is infinite "
-                                                          "takes INF)" if str(value).strip().lower() != "nan" else ""))
+                raise ValueError(
+                    "not a finite number"
+                    + (
+                        " (only a variable whose default is infinite takes INF)"
+                        if str(value).strip().lower() != "nan"
+                        else ""
+                    )
+                )
             if self.fmi_version == 3:
-                setter = {"Real": ("setFloat64", float), "Integer": ("setInt32", _as_int),
-                          "Boolean": ("setBoolean", _as_bool), "String": ("setString", str)}[v.type]
+                setter = {
+                    "Real": ("setFloat64", float),
+                    "Integer": ("setInt32", _as_int),
+                    "Boolean": ("setBoolean", _as_bool),
+                    "String": ("setString", str),
+                }[v.type]
                 getattr(self.fmu, setter[0])([v.valueReference], [setter[1](value)])
             elif v.type == "Real":
                 self.fmu.setReal([v.valueReference], [float(value)])
@@ -234,7 +275,9 @@ class Slave:
             else:
                 raise ValueError(f"component {self.name}: {name} has unsupported type {v.type}")
         except (TypeError, ValueError) as exc:
-            raise ValueError(f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}") from None
+            raise ValueError(
+                f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}"
+            ) from None
 
 
 def _as_int(value) -> int:

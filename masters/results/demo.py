@@ -17,7 +17,9 @@ DEFAULT_DEMO_OUTPUT = Path("results") / "demo"
 DEFAULT_BUILD = Path("build")
 
 
-def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None, observers=(), log=print) -> dict:
+def run_demo(
+    output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None, observers=(), log=print
+) -> dict:
     """Build, run MIMO and SISO ESC-MRAC (Gauss-Seidel), write results and both figures.
 
     Returns {"mimo": RunResult, "siso": RunResult, "files": [paths], "summary": {...}}.
@@ -34,11 +36,20 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
     fmu_dir = build_dir / "fmus"
     fmus = {**build_fmus(fmu_dir), **build_variant_fmus(fmu_dir)}
     ssp_path = build_ssp(fmu_dir, build_dir / "ssp" / "engraving.ssp")
-    device_ssp = build_ssp(fmu_dir, build_dir / "ssp" / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
-    log(f"built {len(fmus)} Python FMUs, {len(native_fmu_paths(fmu_dir))} native ones, {ssp_path} and {device_ssp}")
+    device_ssp = build_ssp(
+        fmu_dir, build_dir / "ssp" / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd"
+    )
+    log(
+        f"built {len(fmus)} Python FMUs, {len(native_fmu_paths(fmu_dir))} native ones, {ssp_path} and {device_ssp}"
+    )
     results, files, summ = {}, [], {}
-    runs = (("mimo", ssp_path, "paper-simulation"), ("siso", ssp_path, "siso"), ("fig3", ssp_path, "paper-fig3"),
-            ("experiment_mimo", device_ssp, "paper-experiment"), ("experiment_siso", device_ssp, "paper-experiment-siso"))
+    runs = (
+        ("mimo", ssp_path, "paper-simulation"),
+        ("siso", ssp_path, "siso"),
+        ("fig3", ssp_path, "paper-fig3"),
+        ("experiment_mimo", device_ssp, "paper-experiment"),
+        ("experiment_siso", device_ssp, "paper-experiment-siso"),
+    )
     for label, path, pset in runs:  # every output recorded: â_j included
         try:
             r = run_ssp(path, pset, stop_time=stop_time, observers=list(observers))
@@ -52,18 +63,32 @@ def run_demo(output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None
         with DeferredInterrupt() as intr:  # a finished run's files are written whole, Ctrl-C or not
             files += list(write_results(r, output, label).values())
         intr.check()
-        log(f"{label} ({pset}): {r.metadata['steps_completed']} steps in {r.metadata['wall_time_s']:.2f} s; "
-            + format_summary(summ[label], late))
+        log(
+            f"{label} ({pset}): {r.metadata['steps_completed']} steps in {r.metadata['wall_time_s']:.2f} s; "
+            + format_summary(summ[label], late)
+        )
     figures = {
-        "fig3.png": lambda p: figure3(results["fig3"], p, "MIMO ESC-MRAC, Sec. IV-A, 1 mm initial error: state tracking"),
-        "simulation_mimo_vs_siso.png": lambda p: figure5c(results["mimo"], results["siso"], p,
-                                                          "Sec. IV-A simulation: position error, MIMO vs SISO"),
-        "fig5a.png": lambda p: figure5ab(results["experiment_mimo"], p, "Fig. 5(a): MIMO ESC-MRAC on the ThrustTube model"),
-        "fig5b.png": lambda p: figure5ab(results["experiment_siso"], p, "Fig. 5(b): SISO ESC-MRAC on the ThrustTube model"),
-        "fig5c.png": lambda p: figure5c(results["experiment_mimo"], results["experiment_siso"], p,
-                                        "Fig. 5(c): position error on the ThrustTube model, MIMO vs SISO"),
-        "estimates.png": lambda p: figure_estimates(results["experiment_mimo"], p,
-                                                    "MIMO ESC-MRAC on the ThrustTube model: the ten estimates"),
+        "fig3.png": lambda p: figure3(
+            results["fig3"], p, "MIMO ESC-MRAC, Sec. IV-A, 1 mm initial error: state tracking"
+        ),
+        "simulation_mimo_vs_siso.png": lambda p: figure5c(
+            results["mimo"], results["siso"], p, "Sec. IV-A simulation: position error, MIMO vs SISO"
+        ),
+        "fig5a.png": lambda p: figure5ab(
+            results["experiment_mimo"], p, "Fig. 5(a): MIMO ESC-MRAC on the ThrustTube model"
+        ),
+        "fig5b.png": lambda p: figure5ab(
+            results["experiment_siso"], p, "Fig. 5(b): SISO ESC-MRAC on the ThrustTube model"
+        ),
+        "fig5c.png": lambda p: figure5c(
+            results["experiment_mimo"],
+            results["experiment_siso"],
+            p,
+            "Fig. 5(c): position error on the ThrustTube model, MIMO vs SISO",
+        ),
+        "estimates.png": lambda p: figure_estimates(
+            results["experiment_mimo"], p, "MIMO ESC-MRAC on the ThrustTube model: the ten estimates"
+        ),
     }
     for name, draw in figures.items():
         files.append(draw(output / name))

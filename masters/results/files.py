@@ -129,7 +129,7 @@ def write_results(result, folder: str, stem: str = "results") -> dict[str, str]:
 
 
 def result_set_status(folder: str, stem: str = "results") -> str:
-    """"complete" when ``<stem>.json`` exists and both data files match the digests it records,
+    """ "complete" when ``<stem>.json`` exists and both data files match the digests it records,
     "missing" when none of the three files exists, else "incomplete" (a writer was killed)."""
     paths = {ext: os.path.join(folder, f"{stem}.{ext}") for ext in ("csv", "npz", "json")}
     if not any(os.path.exists(p) for p in paths.values()):
@@ -152,7 +152,6 @@ def read_csv(path: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         raise ValueError(f"{path}: expected a header starting with 'time'")
     data = np.array([[float(x) for x in r] for r in rows[1:]]).reshape(-1, len(rows[0]))
     return data[:, 0], {name: data[:, i + 1] for i, name in enumerate(rows[0][1:])}
-
 
 
 __all__ = ["write_results", "read_csv", "csv_text", "result_set_status"]

@@ -37,8 +37,12 @@ DEFINITIONS = {
     "rms_error_last_2": "RMS of e2 (direction 2, parallel) over the last {last:g} s [m]",
 }
 
-_LABELS = {"peak_error": "peak |e|", "rms_error_last": "RMS |e| last {last:g} s",
-           "rms_error_last_1": "RMS e1 last {last:g} s", "rms_error_last_2": "RMS e2 last {last:g} s"}
+_LABELS = {
+    "peak_error": "peak |e|",
+    "rms_error_last": "RMS |e| last {last:g} s",
+    "rms_error_last_1": "RMS e1 last {last:g} s",
+    "rms_error_last_2": "RMS e2 last {last:g} s",
+}
 
 
 #: The late window [s] of the RMS figures (the last 5 s of a run, as in the README's table).
@@ -72,8 +76,12 @@ def run_summary(result, last: float = LAST, plant: str | None = None, reference:
     plant = plant or next((m for m in MEASURED if f"{m}.x1" in result.values), None)
     if plant is None:
         return None
-    names = [f"{c}.{q}{d}{suffix}" for c, suffix in ((plant, ""), (reference, "_ref"))
-             for d in "12" for q in ("x", "v")]
+    names = [
+        f"{c}.{q}{d}{suffix}"
+        for c, suffix in ((plant, ""), (reference, "_ref"))
+        for d in "12"
+        for q in ("x", "v")
+    ]
     if not all(n in result.values for n in names) or len(result.time) == 0:
         return None
     cols = [np.asarray(result.values[n], dtype=float) for n in names]

@@ -32,10 +32,9 @@ from .metrics import MEASURED  # the measured side of the loop, in the order loo
 #: The recorded variables the figures need (connector names of the port contract, DESIGN.md).
 PLANT = "Plant"
 REFERENCE = "ReferenceModel"
-PLOT_VARIABLES = (
-    [f"{PLANT}.{q}{d}" for d in "12" for q in ("x", "v")]
-    + [f"{REFERENCE}.{q}{d}_ref" for d in "12" for q in ("x", "v")]
-)
+PLOT_VARIABLES = [f"{PLANT}.{q}{d}" for d in "12" for q in ("x", "v")] + [
+    f"{REFERENCE}.{q}{d}_ref" for d in "12" for q in ("x", "v")
+]
 
 _DIRECTIONS = ("direction 1 (normal)", "direction 2 (parallel)")
 #: Samples with a larger magnitude are not drawn (a diverged run's last samples).
@@ -66,7 +65,9 @@ def measured_component(result) -> str:
     for name in MEASURED:
         if f"{name}.x1" in values:
             return name
-    raise ValueError(f"the run recorded none of {', '.join(f'{m}.x1' for m in MEASURED)} (needed for the figure)")
+    raise ValueError(
+        f"the run recorded none of {', '.join(f'{m}.x1' for m in MEASURED)} (needed for the figure)"
+    )
 
 
 def tracking(result, plant: str | None = None, reference: str = REFERENCE) -> dict[str, np.ndarray]:
@@ -101,7 +102,7 @@ def _save(fig, path) -> str:
 
 
 def controller_label(result) -> str:
-    """"MIMO ESC-MRAC" or "SISO ESC-MRAC" from the run's EscMracController.mimo start value
+    """ "MIMO ESC-MRAC" or "SISO ESC-MRAC" from the run's EscMracController.mimo start value
     (the FMU's default is MIMO), or "" when the run has no such controller."""
     start = getattr(result, "metadata", {}).get("start_values", {})
     components = getattr(result, "metadata", {}).get("components", {})
@@ -135,8 +136,9 @@ def figure3(result, path, title: str | None = None) -> str:
         ax.plot(t, s[f"v{d}"], "r-", lw=1, label=rf"$\dot x_{d}$")
         ax.set_ylabel("velocity [m/s]")
         ax.legend(loc="best", fontsize=8)
-        for row, (key, label) in enumerate(((f"e{d}", f"$x_{d}^* - x_{d}$ [m]"),
-                                            (f"de{d}", rf"$\dot x_{d}^* - \dot x_{d}$ [m/s]")), start=2):
+        for row, (key, label) in enumerate(
+            ((f"e{d}", f"$x_{d}^* - x_{d}$ [m]"), (f"de{d}", rf"$\dot x_{d}^* - \dot x_{d}$ [m/s]")), start=2
+        ):
             ax = axes[row, col]
             ax.plot(t, s[key], "k-", lw=1, label="error")
             ax.plot(t[:1], s[key][:1], "ro", ms=5, label="initial error (t = 0)")
@@ -210,8 +212,12 @@ def figure_estimates(result, path, title: str = "Parameter estimates") -> str:
     for row, js in enumerate((range(5), range(5, 10))):
         ax = axes[row]
         for j in js:
-            ax.plot(t, _series(result, f"EscMracController.a_hat[{j}]"), lw=1,
-                    label=rf"$\hat a_{j}$ ({regressors[j]})")
+            ax.plot(
+                t,
+                _series(result, f"EscMracController.a_hat[{j}]"),
+                lw=1,
+                label=rf"$\hat a_{j}$ ({regressors[j]})",
+            )
         ax.set_ylabel(f"estimates in u{row + 1}")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=7, ncol=5)
@@ -221,5 +227,13 @@ def figure_estimates(result, path, title: str = "Parameter estimates") -> str:
     return _save(fig, path)
 
 
-__all__ = ["PLOT_VARIABLES", "controller_label", "figure3", "figure5ab", "figure5c", "figure_estimates", "measured_component",
-           "tracking"]
+__all__ = [
+    "PLOT_VARIABLES",
+    "controller_label",
+    "figure3",
+    "figure5ab",
+    "figure5c",
+    "figure_estimates",
+    "measured_component",
+    "tracking",
+]

@@ -65,7 +65,9 @@ def read_model_description(fmu: Path, label: str):
     try:
         return fmpy_read(str(fmu), validate=True)
     except Exception as exc:  # fmpy raises ValidationError (with .problems) or plain Exception
-        problems = [str(p).strip() for p in getattr(exc, "problems", None) or str(exc).strip().splitlines()[-1:]]
+        problems = [
+            str(p).strip() for p in getattr(exc, "problems", None) or str(exc).strip().splitlines()[-1:]
+        ]
         first = problems[0] if problems and problems[0] else type(exc).__name__
         more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
         raise SspError(f"{label}: invalid modelDescription.xml: {first}{more}") from None
@@ -110,7 +112,9 @@ def non_finite_refused(variable, value) -> bool:
 
 
 def _kind_of(value) -> str:
-    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(type(value), type(value).__name__)
+    return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(
+        type(value), type(value).__name__
+    )
 
 
 def _a_shipped_source(source) -> bool:
@@ -152,8 +156,10 @@ class _Checker:
             hint = ""
             if not self._said_where_fmus_are and _a_shipped_source(self.system.source):
                 # the .ssd files of the project's ssp/ folder are sources: their FMUs come with the build
-                hint = (" (the .ssd files in ssp/ are sources, their FMUs come with the build: `escmrac build` packs "
-                        "each with its FMUs into build/ssp/<name>.ssp, which runs)")
+                hint = (
+                    " (the .ssd files in ssp/ are sources, their FMUs come with the build: `escmrac build` packs "
+                    "each with its FMUs into build/ssp/<name>.ssp, which runs)"
+                )
                 self._said_where_fmus_are = True
             self.problem(where, f"FMU {comp.source!r} not found{hint}")
             return None
@@ -163,7 +169,9 @@ class _Checker:
             self.problems.append(str(exc))
             return None
         if md.fmiVersion not in ("2.0", "3.0"):
-            self.problem(where, f"FMU {comp.source!r} is FMI {md.fmiVersion}; only FMI 2.0 and 3.0 are supported")
+            self.problem(
+                where, f"FMU {comp.source!r} is FMI {md.fmiVersion}; only FMI 2.0 and 3.0 are supported"
+            )
             return None
         if md.coSimulation is None:
             self.problem(where, f"FMU {comp.source!r} does not support co-simulation")
@@ -184,7 +192,9 @@ class _Checker:
                 continue
             expected = _KIND_TO_CAUSALITY.get(c.kind)
             if expected is not None and v.causality != expected:
-                self.problem(cw, f"declared kind {c.kind!r} but the FMU variable has causality {v.causality!r}")
+                self.problem(
+                    cw, f"declared kind {c.kind!r} but the FMU variable has causality {v.causality!r}"
+                )
             if c.type is not None and v.type != c.type:
                 self.problem(cw, f"declared type {c.type} but the FMU variable is {v.type}")
             if c.unit is not None and self.unit_mismatch(c.unit, variable_unit(v), fmu_units):
@@ -214,7 +224,9 @@ class _Checker:
                     )
                     continue
                 if not value_fits(v.type, value):
-                    self.problems.append(f"{self.label}: {pw}: a {_kind_of(value)} value for a {v.type} variable")
+                    self.problems.append(
+                        f"{self.label}: {pw}: a {_kind_of(value)} value for a {v.type} variable"
+                    )
                 elif v.type == "Real" and non_finite_refused(v, value):
                     self.problems.append(f"{self.label}: {pw}: value {value!r} is not a finite number")
                 unit = comp.parameter_units.get(name)
@@ -229,17 +241,29 @@ class _Checker:
         for conn in self.system.connections:
             where = f"ssd:Connection {conn}"
             a, b = comps.get(conn.start_component), comps.get(conn.end_component)
-            if a is None or b is None or conn.start_connector not in a.connectors or conn.end_connector not in b.connectors:
+            if (
+                a is None
+                or b is None
+                or conn.start_connector not in a.connectors
+                or conn.end_connector not in b.connectors
+            ):
                 continue  # the reader reported it
             key = (conn.end_component, conn.end_connector)
             fed[key] = fed.get(key, 0) + 1
             if fed[key] == 2:
-                self.problem(where, f"input {conn.end_component}.{conn.end_connector} is connected more than once")
+                self.problem(
+                    where, f"input {conn.end_component}.{conn.end_connector} is connected more than once"
+                )
             start, end = a.connectors[conn.start_connector], b.connectors[conn.end_connector]
             if start.kind != "output":
-                self.problem(where, f"starts at {start.kind} {conn.start_component}.{conn.start_connector}, not an output")
+                self.problem(
+                    where,
+                    f"starts at {start.kind} {conn.start_component}.{conn.start_connector}, not an output",
+                )
             if end.kind != "input":
-                self.problem(where, f"ends at {end.kind} {conn.end_component}.{conn.end_connector}, not an input")
+                self.problem(
+                    where, f"ends at {end.kind} {conn.end_component}.{conn.end_connector}, not an input"
+                )
             va = (models.get(a.name) or {}).get(conn.start_connector)
             vb = (models.get(b.name) or {}).get(conn.end_connector)
             if va is None or vb is None:

@@ -133,7 +133,9 @@ class Component:
     source: str  # the ssd:Component/@source as written
     fmu_path: Path  # resolved (may not exist: check_system reports it)
     connectors: dict[str, Connector]
-    parameters: dict[str, float | int | bool | str]  # inline bindings + the chosen set, later overrides earlier
+    parameters: dict[
+        str, float | int | bool | str
+    ]  # inline bindings + the chosen set, later overrides earlier
     step_multiple: int = 1  # communication step = step_multiple * system step
     #: every parameter set bound to this component, by name (so check_system can check them all)
     parameter_sets: dict[str, dict[str, float | int | bool | str]] = field(default_factory=dict)
@@ -287,7 +289,9 @@ class _Reader:
         self.reject_unsupported(system_el)
         components, bindings = self.read_components(system_el, units, step)
         if not components:
-            self.problem(f"ssd:System {_short(name)}" + _where(system_el), "has no components: nothing to simulate")
+            self.problem(
+                f"ssd:System {_short(name)}" + _where(system_el), "has no components: nothing to simulate"
+            )
         sets = {name for comp in components.values() for name in comp.parameter_sets}
         if parameter_set is not None and parameter_set not in sets:
             available = ", ".join(sorted(sets)) or "none"
@@ -333,7 +337,9 @@ class _Reader:
         if not math.isfinite(start) or (stop is not None and not (math.isfinite(stop) and stop > start)):
             self.problem(where, f"needs finite startTime < stopTime, got {start}..{stop}")
         step = None
-        for alg in exp.findall(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/*", NS):
+        for alg in exp.findall(
+            f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:Algorithm/*", NS
+        ):
             if alg.tag != _q("osp", "FixedStepAlgorithm"):
                 self.problem(where, f"unsupported OSP algorithm <{etree.QName(alg).localname}>")
                 continue
@@ -357,7 +363,9 @@ class _Reader:
                 name = f" {el.get('name')!r}" if el.get("name") else ""
                 self.problem(tag.split("/")[-1] + name + _where(el), what)
         for el in system_el.findall("ssd:ParameterBindings", NS):
-            self.problem("ssd:System/ssd:ParameterBindings" + _where(el), "bindings on the system are not supported")
+            self.problem(
+                "ssd:System/ssd:ParameterBindings" + _where(el), "bindings on the system are not supported"
+            )
 
     # -- components ----------------------------------------------------------------------------
     def read_components(self, system_el, units, step) -> tuple[dict[str, Component], dict[str, list]]:
@@ -397,8 +405,10 @@ class _Reader:
             name, kind = el.get("name"), el.get("kind")
             where = f"ssd:Connector {comp_name}.{name}" + _where(el)
             if len(name) > MAX_NAME:
-                self.problem(f"ssd:Connector {comp_name}.{_short(name)}" + _where(el),
-                             f"name is longer than {MAX_NAME} characters")
+                self.problem(
+                    f"ssd:Connector {comp_name}.{_short(name)}" + _where(el),
+                    f"name is longer than {MAX_NAME} characters",
+                )
                 continue
             if name in connectors:
                 self.problem(where, "declared twice")
@@ -421,15 +431,20 @@ class _Reader:
 
     def read_step_multiple(self, comp_el, where, step) -> int:
         multiple = 1
-        ours = comp_el.find(f"ssd:Annotations/ssc:Annotation[@type='{ESCMRAC_ANNOTATION}']/escmrac:StepMultiple", NS)
+        ours = comp_el.find(
+            f"ssd:Annotations/ssc:Annotation[@type='{ESCMRAC_ANNOTATION}']/escmrac:StepMultiple", NS
+        )
         if ours is not None:
             try:
                 multiple = int(ours.get("value", ""))
                 if not 1 <= multiple <= MAX_STEP_MULTIPLE:
                     raise ValueError
             except ValueError:
-                self.problem(where, f"escmrac:StepMultiple value {ours.get('value')!r} must be an integer "
-                             f"from 1 to {MAX_STEP_MULTIPLE}")
+                self.problem(
+                    where,
+                    f"escmrac:StepMultiple value {ours.get('value')!r} must be an integer "
+                    f"from 1 to {MAX_STEP_MULTIPLE}",
+                )
                 multiple = 1
         hint = comp_el.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']/osp:StepSizeHint", NS)
         if hint is not None and step:
@@ -438,7 +453,9 @@ class _Reader:
             except (TypeError, ValueError):
                 ratio = float("nan")
             if not (ratio >= 1 and abs(ratio - round(ratio)) <= 1e-9 * ratio):
-                self.problem(where, f"osp:StepSizeHint {hint.get('value')!r} is not an integer multiple of {step}")
+                self.problem(
+                    where, f"osp:StepSizeHint {hint.get('value')!r} is not an integer multiple of {step}"
+                )
             elif ours is not None and round(ratio) != multiple:
                 self.problem(where, "osp:StepSizeHint and escmrac:StepMultiple disagree")
             else:
@@ -480,13 +497,15 @@ class _Reader:
                     self.problem(where, "neither a source nor inline ssd:ParameterValues/ssv:ParameterSet")
                     continue
                 label = self.label
-                validate_schema(etree.ElementTree(_detached(set_el)), SSV_SCHEMA, f"{label} (line {set_el.sourceline})")
+                validate_schema(
+                    etree.ElementTree(_detached(set_el)), SSV_SCHEMA, f"{label} (line {set_el.sourceline})"
+                )
                 inline = True
             values, units = self.read_parameter_set(set_el, label)
             prefix = el.get("prefix", "")
             if prefix:
-                values = {k[len(prefix):]: v for k, v in values.items() if k.startswith(prefix)}
-                units = {k[len(prefix):]: v for k, v in units.items() if k.startswith(prefix)}
+                values = {k[len(prefix) :]: v for k, v in values.items() if k.startswith(prefix)}
+                units = {k[len(prefix) :]: v for k, v in units.items() if k.startswith(prefix)}
             out.append((set_el.get("name"), inline, values, units))
             if not inline:
                 comp.parameter_sets.setdefault(set_el.get("name"), {}).update(values)
@@ -530,9 +549,12 @@ class _Reader:
             if inside.is_relative_to(self.confine) and inside.is_file():
                 comp.parameters[name] = str(inside)
             elif os.path.isabs(value) or os.path.lexists(value) or not inside.is_relative_to(self.confine):
-                self.problem(where, f"{_short(value)} names a file outside the archive (an archive's data "
-                             f"files must be inside it; give a file of this machine on the command line: "
-                             f"-s {comp.name}.{name}=PATH)")
+                self.problem(
+                    where,
+                    f"{_short(value)} names a file outside the archive (an archive's data "
+                    f"files must be inside it; give a file of this machine on the command line: "
+                    f"-s {comp.name}.{name}=PATH)",
+                )
 
     @staticmethod
     def apply_bindings(comp: Component, bindings: list, chosen: str | None) -> dict:
@@ -560,7 +582,9 @@ class _Reader:
                 if comp is None:
                     self.problem(where, f"no component named {_short(comp_name)}")
                 elif conn_name not in comp.connectors:
-                    self.problem(where, f"component {_short(comp_name)} declares no connector {_short(conn_name)}")
+                    self.problem(
+                        where, f"component {_short(comp_name)} declares no connector {_short(conn_name)}"
+                    )
                 else:
                     ends.append(comp.connectors[conn_name])
             factor, offset = 1.0, 0.0
@@ -570,8 +594,11 @@ class _Reader:
                     factor = float(t.get("factor", 1.0))  # SSP default: omitted factor = 1
                     offset = float(t.get("offset", 0.0))
                     if not (math.isfinite(factor) and math.isfinite(offset)):
-                        self.problem(where, f"ssc:LinearTransformation factor {t.get('factor')!r} and offset "
-                                     f"{t.get('offset')!r} must be finite numbers")
+                        self.problem(
+                            where,
+                            f"ssc:LinearTransformation factor {t.get('factor')!r} and offset "
+                            f"{t.get('offset')!r} must be finite numbers",
+                        )
                 else:
                     self.problem(where, f"ssc:{etree.QName(t).localname} is not supported")
             if len(ends) == 2:

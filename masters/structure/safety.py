@@ -115,11 +115,15 @@ def extract_archive(archive: Path, dest: Path, limits: Limits = DEFAULT_LIMITS) 
         declared = sum(info.file_size for info in infos)  # the headers' claim: refuse early, write nothing
         big = next((info for info in infos if info.file_size > limits.entry_bytes), None)
         if big is not None:
-            raise SspError(f"{archive}: entry {big.filename!r}: decompresses to more than {limits.entry_bytes} "
-                           f"bytes (limit; its header says {big.file_size})")
+            raise SspError(
+                f"{archive}: entry {big.filename!r}: decompresses to more than {limits.entry_bytes} "
+                f"bytes (limit; its header says {big.file_size})"
+            )
         if declared > limits.total_bytes:
-            raise SspError(f"{archive}: entries decompress to more than {limits.total_bytes} bytes "
-                           f"(limit; their headers say {declared})")
+            raise SspError(
+                f"{archive}: entries decompress to more than {limits.total_bytes} bytes "
+                f"(limit; their headers say {declared})"
+            )
         total = 0
         for info in infos:
             target = dest / safe_member_name(info.filename)
@@ -143,12 +147,19 @@ def extract_archive(archive: Path, dest: Path, limits: Limits = DEFAULT_LIMITS) 
                                 f"{archive}: entries decompress to more than {limits.total_bytes} bytes (limit)"
                             )
                         out.write(chunk)
-            except (zipfile.BadZipFile, zipfile.LargeZipFile, zlib.error, EOFError, NotImplementedError,
-                    RuntimeError) as exc:
+            except (
+                zipfile.BadZipFile,
+                zipfile.LargeZipFile,
+                zlib.error,
+                EOFError,
+                NotImplementedError,
+                RuntimeError,
+            ) as exc:
                 raise SspError(f"{archive}: entry {info.filename!r}: cannot be extracted ({exc})") from None
             except OSError as exc:  # e.g. a name the filesystem refuses
-                raise SspError(f"{archive}: entry {info.filename!r}: cannot be written "
-                               f"({exc.strerror or exc})") from None
+                raise SspError(
+                    f"{archive}: entry {info.filename!r}: cannot be written ({exc.strerror or exc})"
+                ) from None
 
 
 def read_limited(path: Path, label: str, limit: int) -> bytes:

@@ -88,51 +88,67 @@ def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
         report.problems.append(f"{where}: FMI version {new_md.fmiVersion}, the master takes FMI 2.0 and 3.0")
     if new_md.coSimulation is None:
         report.problems.append(f"{where}: not a co-simulation FMU (no CoSimulation element)")
-    old_md = read_model_description(comp.fmu_path, f"{label}: {comp.source}") if comp.fmu_path.is_file() else None
+    old_md = (
+        read_model_description(comp.fmu_path, f"{label}: {comp.source}") if comp.fmu_path.is_file() else None
+    )
     new_vars = {v.name: fmi2_typed(v) for v in new_md.modelVariables}
     old_vars = {v.name: fmi2_typed(v) for v in old_md.modelVariables} if old_md else {}
     new_units, old_units = _units_of(new_md), (_units_of(old_md) if old_md else {})
     system_units = dict(system.units)
 
-    ports = sorted({c.start_connector for c in system.connections if c.start_component == component}
-                   | {c.end_connector for c in system.connections if c.end_component == component})
+    ports = sorted(
+        {c.start_connector for c in system.connections if c.start_component == component}
+        | {c.end_connector for c in system.connections if c.end_component == component}
+    )
     report.ports = ports
     for port in ports:
         connector = comp.connectors.get(port)
         old = old_vars.get(port)
         causality = old.causality if old is not None else (connector.kind if connector else None)
         var_type = old.type if old is not None else (connector.type if connector else None)
-        want_unit = (connector.unit if connector and connector.unit else None) or (variable_unit(old) if old else None)
+        want_unit = (connector.unit if connector and connector.unit else None) or (
+            variable_unit(old) if old else None
+        )
         new = new_vars.get(port)
         expected = f"{causality} {var_type}" + (f" [{want_unit}]" if want_unit else "")
         if new is None:
             report.problems.append(f"{where}: missing port {port!r} (connected; expected {expected})")
             continue
         if causality and new.causality != causality:
-            report.problems.append(f"{where}: port {port!r} has causality {new.causality!r}, "
-                                   f"expected {causality!r} (it is connected as an {causality})")
+            report.problems.append(
+                f"{where}: port {port!r} has causality {new.causality!r}, "
+                f"expected {causality!r} (it is connected as an {causality})"
+            )
         if var_type and new.type != var_type:
             report.problems.append(f"{where}: port {port!r} has type {new.type}, expected {var_type}")
         new_unit = variable_unit(new)
         if want_unit is None or new_unit is None:
             if want_unit != new_unit:
-                report.notes.append(f"port {port!r}: unit {new_unit or 'none'} vs {want_unit or 'none'} "
-                                    "(one side declares no unit: not checked)")
+                report.notes.append(
+                    f"port {port!r}: unit {new_unit or 'none'} vs {want_unit or 'none'} "
+                    "(one side declares no unit: not checked)"
+                )
             continue
         if new_unit == want_unit:
             continue
         a = new_units.get(new_unit)
         b = system_units.get(want_unit) or old_units.get(want_unit)
         if a is None or b is None:
-            report.problems.append(f"{where}: port {port!r} has unit {new_unit!r}, expected {want_unit!r}, "
-                                   "and without a BaseUnit definition of both they cannot be converted")
+            report.problems.append(
+                f"{where}: port {port!r} has unit {new_unit!r}, expected {want_unit!r}, "
+                "and without a BaseUnit definition of both they cannot be converted"
+            )
         elif a.exponents != b.exponents:
-            report.problems.append(f"{where}: port {port!r} has unit {new_unit!r} ({a.dimension()}), which "
-                                   f"cannot be converted to {want_unit!r} ({b.dimension()})")
+            report.problems.append(
+                f"{where}: port {port!r} has unit {new_unit!r} ({a.dimension()}), which "
+                f"cannot be converted to {want_unit!r} ({b.dimension()})"
+            )
         else:
             report.unit_changes[port] = (new_unit, a)
-            report.notes.append(f"port {port!r}: unit {new_unit!r} converted to {want_unit!r} at the connection "
-                                "(escmrac's master converts; libcosim and ecos do not)")
+            report.notes.append(
+                f"port {port!r}: unit {new_unit!r} converted to {want_unit!r} at the connection "
+                "(escmrac's master converts; libcosim and ecos do not)"
+            )
 
     bound: dict[str, object] = dict(comp.parameters)
     for values in comp.parameter_sets.values():
@@ -146,11 +162,14 @@ def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
             report.problems.append(f"{where}: missing parameter {name!r} (bound by {origin})")
             continue
         if var.causality not in ("parameter", "input") or var.variability == "constant":
-            report.problems.append(f"{where}: {name!r} is bound as a parameter but is a {var.variability} "
-                                   f"{var.causality}, which cannot be set")
+            report.problems.append(
+                f"{where}: {name!r} is bound as a parameter but is a {var.variability} "
+                f"{var.causality}, which cannot be set"
+            )
         elif not value_fits(var.type, bound[name]):
-            report.problems.append(f"{where}: parameter {name!r} is {var.type}, the bound value "
-                                   f"{bound[name]!r} is not")
+            report.problems.append(
+                f"{where}: parameter {name!r} is {var.type}, the bound value {bound[name]!r} is not"
+            )
     return report
 
 
@@ -214,8 +233,10 @@ def swap(ssp_path, component: str, new_fmu, output=None) -> SwapReport:
     try:
         extract_archive(ssp_path, tmp_dir, DEFAULT_LIMITS)
         ssd_path = tmp_dir / SSD_FILE
-        tree = parse_xml(read_limited(ssd_path, f"{ssp_path}/{SSD_FILE}", DEFAULT_LIMITS.xml_bytes),
-                         f"{ssp_path}/{SSD_FILE}")
+        tree = parse_xml(
+            read_limited(ssd_path, f"{ssp_path}/{SSD_FILE}", DEFAULT_LIMITS.xml_bytes),
+            f"{ssp_path}/{SSD_FILE}",
+        )
         root = tree.getroot()
         comp_el = root.find(f"ssd:System/ssd:Elements/ssd:Component[@name='{component}']", NS)
         old_source = sources[component]
@@ -231,8 +252,10 @@ def swap(ssp_path, component: str, new_fmu, output=None) -> SwapReport:
             (tmp_dir / old_member).unlink(missing_ok=True)
             report.notes.append(f"{old_member} removed (no other component uses it)")
         shutil.copyfile(new_fmu, tmp_dir / new_member)
-        ssd_path.write_bytes(b'<?xml version="1.0" encoding="UTF-8"?>\n'
-                             + etree.tostring(root, encoding="UTF-8"))
+        ssd_path.write_bytes(
+            b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8")
+        )
+
         def pack(tmp: Path) -> None:
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
                 zf.write(ssd_path, SSD_FILE)
@@ -250,5 +273,3 @@ def swap(ssp_path, component: str, new_fmu, output=None) -> SwapReport:
         remove_tree(tmp_dir)
     report.notes.insert(0, f"{component}: {old_source} -> {new_member}")
     return report
-
-

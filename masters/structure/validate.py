@@ -41,7 +41,9 @@ def system_problems(path: Path, parameter_set: str | None = None) -> tuple[list[
             problems = check_system(system)
             for comp in system.components.values():
                 if comp.fmu_path.is_file():
-                    problems += fmu_problems(comp.fmu_path, f"{system.label}: ssd:Component {comp.name!r}: {comp.source}")
+                    problems += fmu_problems(
+                        comp.fmu_path, f"{system.label}: ssd:Component {comp.name!r}: {comp.source}"
+                    )
             summary = (
                 f"{path}: {len(system.components)} components, {len(system.connections)} connections, "
                 f"parameter sets: {', '.join(system.parameter_sets) or 'none'}"

@@ -84,7 +84,14 @@ UNITS = {
 
 _POS, _VEL, _ACC = "m", "m/s", "m/s2"
 _STATE = [("x1", _POS), ("v1", _VEL), ("x2", _POS), ("v2", _VEL)]
-_REF = [("x1_ref", _POS), ("v1_ref", _VEL), ("a1_ref", _ACC), ("x2_ref", _POS), ("v2_ref", _VEL), ("a2_ref", _ACC)]
+_REF = [
+    ("x1_ref", _POS),
+    ("v1_ref", _VEL),
+    ("a1_ref", _ACC),
+    ("x2_ref", _POS),
+    ("v2_ref", _VEL),
+    ("a2_ref", _ACC),
+]
 
 #: Units of a_j (eq. 6: regressor x -> N/m, ẋ -> N s/m, z -> kg), as the controller FMU declares them.
 _A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
@@ -132,8 +139,10 @@ SET_DESCRIPTIONS = {
 FIG3_INITIAL_ERROR = 1e-3  # m
 
 #: FMUs the alternative systems need beyond the five of escmrac.fmus.build.FMUS: name -> slave module.
-VARIANT_FMUS = {"UnilateralContactEnvironment": "escmrac.fmus.slaves.escmrac_unilateral_contact",
-                "ThrustTubeDevice": "escmrac.fmus.slaves.escmrac_thrusttube_device"}
+VARIANT_FMUS = {
+    "UnilateralContactEnvironment": "escmrac.fmus.slaves.escmrac_unilateral_contact",
+    "ThrustTubeDevice": "escmrac.fmus.slaves.escmrac_thrusttube_device",
+}
 
 #: The systems in ssp/: file stem -> (FMU file stem per component, components with parameter files).
 SYSTEMS = {
@@ -163,17 +172,24 @@ _LOOP = {name: COMPONENTS[name] for name in ("ReferenceSignal", "ReferenceModel"
 
 
 def _device_loop(device: str) -> list[tuple[str, str, str, str]]:
-    return ([("ReferenceSignal", r, "ReferenceModel", r) for r in ("r1", "r2")]
-            + [("ReferenceModel", n, "EscMracController", n) for n, _ in _REF]
-            + [(device, n, "EscMracController", n) for n, _ in _STATE]
-            + [("EscMracController", u, device, u) for u in ("u1", "u2")])
+    return (
+        [("ReferenceSignal", r, "ReferenceModel", r) for r in ("r1", "r2")]
+        + [("ReferenceModel", n, "EscMracController", n) for n, _ in _REF]
+        + [(device, n, "EscMracController", n) for n, _ in _STATE]
+        + [("EscMracController", u, device, u) for u in ("u1", "u2")]
+    )
 
 
 #: file stem -> components {name: (inputs, outputs)}, connections, bound sets, description.
 DEVICE_SYSTEMS = {
     "engraving_device": {
-        "components": {**_LOOP, "ThrustTubeDevice": (
-            _DEVICE_PORTS[0], _DEVICE_PORTS[1] + [("groove", "m"), ("status", None, "Integer")])},
+        "components": {
+            **_LOOP,
+            "ThrustTubeDevice": (
+                _DEVICE_PORTS[0],
+                _DEVICE_PORTS[1] + [("groove", "m"), ("status", None, "Integer")],
+            ),
+        },
         "connections": _device_loop("ThrustTubeDevice"),
         "bindings": {c: EXPERIMENT_SETS for c in ("ReferenceModel", "EscMracController", "ThrustTubeDevice")},
         "description": "The experiment of Sec. IV-B in simulation: reference signal, reference model (5), "
@@ -181,14 +197,32 @@ DEVICE_SYSTEMS = {
         "the physics of the HIL emulator). Same ports as engraving_hil.",
     },
     "engraving_hil": {
-        "components": {**_LOOP, "ThrustTubeAdapter": (
-            _DEVICE_PORTS[0], _DEVICE_PORTS[1] + [(n, None, "Integer") for n in (
-                "status", "rejected", "rejected_malformed", "rejected_version", "rejected_sequence",
-                "retries", "device_rejected")] + [("rtt", "s")])},
+        "components": {
+            **_LOOP,
+            "ThrustTubeAdapter": (
+                _DEVICE_PORTS[0],
+                _DEVICE_PORTS[1]
+                + [
+                    (n, None, "Integer")
+                    for n in (
+                        "status",
+                        "rejected",
+                        "rejected_malformed",
+                        "rejected_version",
+                        "rejected_sequence",
+                        "retries",
+                        "device_rejected",
+                    )
+                ]
+                + [("rtt", "s")],
+            ),
+        },
         "connections": _device_loop("ThrustTubeAdapter"),
         "bindings": {c: EXPERIMENT_SETS for c in ("ReferenceModel", "EscMracController")},
-        "extra_bindings": {"EscMracController": ("resources/EscMracController.hil.ssv",),
-                           "ThrustTubeAdapter": ("resources/ThrustTubeAdapter.hil.ssv",)},
+        "extra_bindings": {
+            "EscMracController": ("resources/EscMracController.hil.ssv",),
+            "ThrustTubeAdapter": ("resources/ThrustTubeAdapter.hil.ssv",),
+        },
         "description": "Hardware in the loop: the engraving task of Sec. IV-B with Plant + ContactEnvironment "
         "replaced by the ThrustTubeAdapter (UDP to the device or `escmrac thrusttube-emulator`); run with "
         "`escmrac run ... --parameter-set paper-experiment --realtime` (docs/hil.md).",
@@ -219,14 +253,20 @@ def experiment_values(component: str, parameter_set: str) -> dict[str, float | b
         return {}
     s = experiment.settings(parameter_set == "paper-experiment")
     out = {"mimo": bool(s.mimo), "auto_phi": True}
-    for name, values, first in (("omega", s.omega, 0), ("c", s.c, 0), ("g", s.g, 0), ("d", s.d, 0),
-                                ("a_hat_start", s.a_hat_start, 0), ("beta", s.beta, 0), ("q", s.q, 1),
-                                ("pd_kp", s.pd_kp, 1), ("pd_kd", s.pd_kd, 1)):
+    for name, values, first in (
+        ("omega", s.omega, 0),
+        ("c", s.c, 0),
+        ("g", s.g, 0),
+        ("d", s.d, 0),
+        ("a_hat_start", s.a_hat_start, 0),
+        ("beta", s.beta, 0),
+        ("q", s.q, 1),
+        ("pd_kp", s.pd_kp, 1),
+        ("pd_kd", s.pd_kd, 1),
+    ):
         for k, v in enumerate(np.asarray(values, float)):
             out[f"{name}[{k + first}]"] = float(v)
     return out
-
-
 
 
 def _ssd(tag: str) -> str:
@@ -282,8 +322,13 @@ def parameter_values(component: str, parameter_set: str) -> dict[str, float | bo
     # ω or q gets matching phases; design.demodulation_phases is the same computation.
     out = {"mimo": parameter_set != "siso", "auto_phi": True}
     vectors = (
-        ("omega", omega, 0), ("c", c, 0), ("g", presets.G_DEFAULT, 0), ("d", presets.D_DEFAULT, 0),
-        ("a_hat_start", presets.A_HAT_START_DEFAULT, 0), ("beta", presets.BETA_DEFAULT, 0), ("q", q, 1),
+        ("omega", omega, 0),
+        ("c", c, 0),
+        ("g", presets.G_DEFAULT, 0),
+        ("d", presets.D_DEFAULT, 0),
+        ("a_hat_start", presets.A_HAT_START_DEFAULT, 0),
+        ("beta", presets.BETA_DEFAULT, 0),
+        ("q", q, 1),
     )
     for name, values, first in vectors:
         for k, v in enumerate(np.asarray(values, float)):
@@ -295,7 +340,9 @@ def parameter_values(component: str, parameter_set: str) -> dict[str, float | bo
 # XML documents
 
 
-def ssv_document(parameter_set: str, values: dict[str, float | int | bool | str], description: str = "") -> bytes:
+def ssv_document(
+    parameter_set: str, values: dict[str, float | int | bool | str], description: str = ""
+) -> bytes:
     """An SSP 1.0 ``.ssv`` parameter set."""
     root = etree.Element(_ssv("ParameterSet"), nsmap={"ssv": NS_SSV}, version="1.0", name=parameter_set)
     if description:
@@ -316,7 +363,9 @@ def ssv_document(parameter_set: str, values: dict[str, float | int | bool | str]
 
 def _serialize(root) -> bytes:
     # A double-quoted declaration: the most conservative form for other tools' XML readers.
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8", pretty_print=True)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(
+        root, encoding="UTF-8", pretty_print=True
+    )
 
 
 def linear_transformation(parent, factor: float = 1.0, offset: float = 0.0):
@@ -330,8 +379,10 @@ def ssd_document(system: str) -> bytes:
         spec = DEVICE_SYSTEMS[system]
         components = {c: (c, *ports) for c, ports in spec["components"].items()}
         extra = spec.get("extra_bindings", {})
-        bindings = {c: [device_ssv_file(c, pset) for pset in spec["bindings"].get(c, ())] + list(extra.get(c, ()))
-                    for c in components}
+        bindings = {
+            c: [device_ssv_file(c, pset) for pset in spec["bindings"].get(c, ())] + list(extra.get(c, ()))
+            for c in components
+        }
         return _system_document(system, spec["description"], components, bindings, spec["connections"])
     fmu_names, with_parameters, description = SYSTEMS[system]
     components = {c: (fmu_names[c], *ports) for c, ports in COMPONENTS.items()}
@@ -348,7 +399,10 @@ def _system_document(system, description, components, bindings, connection_list)
     elements = etree.SubElement(sys_el, _ssd("Elements"))
     for comp, (stem, inputs, outputs) in components.items():
         c = etree.SubElement(
-            elements, _ssd("Component"), name=comp, source=f"resources/{stem}.fmu",
+            elements,
+            _ssd("Component"),
+            name=comp,
+            source=f"resources/{stem}.fmu",
             implementation="CoSimulation",
         )
         conns = etree.SubElement(c, _ssd("Connectors"))
@@ -371,8 +425,12 @@ def _system_document(system, description, components, bindings, connection_list)
     for name, exps in UNITS.items():
         unit = etree.SubElement(units, _ssc("Unit"), name=name)
         etree.SubElement(unit, _ssc("BaseUnit"), {k: str(v) for k, v in exps.items()})
-    exp = etree.SubElement(root, _ssd("DefaultExperiment"), startTime=_real(START_TIME), stopTime=_real(STOP_TIME))
-    ann = etree.SubElement(etree.SubElement(exp, _ssd("Annotations")), _ssc("Annotation"), type=OSP_ANNOTATION)
+    exp = etree.SubElement(
+        root, _ssd("DefaultExperiment"), startTime=_real(START_TIME), stopTime=_real(STOP_TIME)
+    )
+    ann = etree.SubElement(
+        etree.SubElement(exp, _ssd("Annotations")), _ssc("Annotation"), type=OSP_ANNOTATION
+    )
     alg = etree.SubElement(ann, f"{{{NS_OSP}}}Algorithm")
     etree.SubElement(alg, f"{{{NS_OSP}}}FixedStepAlgorithm", baseStepSize=_real(STEP_SIZE))
     return _serialize(root)
@@ -384,8 +442,10 @@ def system_files() -> dict[str, bytes]:
     for comp in sorted({c for spec in DEVICE_SYSTEMS.values() for c in spec["bindings"]}):
         for pset in EXPERIMENT_SETS:
             key = "paper-experiment-device" if pset == "paper-experiment" else pset
-            desc = (f"{comp} parameters of the {pset!r} set of the device systems: {SET_DESCRIPTIONS[key]} "
-                    "(generated by escmrac.masters.structure.writer)")
+            desc = (
+                f"{comp} parameters of the {pset!r} set of the device systems: {SET_DESCRIPTIONS[key]} "
+                "(generated by escmrac.masters.structure.writer)"
+            )
             files[device_ssv_file(comp, pset)] = ssv_document(pset, experiment_values(comp, pset), desc)
     components = sorted({c for _, with_params, _ in SYSTEMS.values() for c in with_params})
     for comp in components:
@@ -429,10 +489,13 @@ def build_ssp(fmu_dir, output_path, ssd=None) -> Path:
     for el in tree.getroot().iterfind(".//ssd:Component", NS):
         fmu = fmu_dir / Path(el.get("source")).name
         if not fmu.is_file():
-            raise SspError(f"{ssd}: ssd:Component {el.get('name')!r}: FMU {fmu} not found (build the FMUs first)")
+            raise SspError(
+                f"{ssd}: ssd:Component {el.get('name')!r}: FMU {fmu} not found (build the FMUs first)"
+            )
         members[el.get("source")] = fmu
     for el in tree.getroot().iterfind(".//ssd:ParameterBinding[@source]", NS):
         members[el.get("source")] = ssd.parent / el.get("source")
+
     def pack(tmp: Path) -> None:
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr(SSD_FILE, ssd.read_bytes())
@@ -487,8 +550,11 @@ def build_hil_ssp(fmu_dir, output_path):
     from ...fmus.build import FMUS, build_fmu, build_fmus
 
     fmu_dir = Path(fmu_dir)
-    missing = [n for n in ("ReferenceSignal", "ReferenceModel", "EscMracController")
-               if not (fmu_dir / f"{n}.fmu").is_file()]
+    missing = [
+        n
+        for n in ("ReferenceSignal", "ReferenceModel", "EscMracController")
+        if not (fmu_dir / f"{n}.fmu").is_file()
+    ]
     if missing:
         build_fmus(fmu_dir, [n for n in missing if n in FMUS])
     build_fmu(ADAPTER_MODULE, fmu_dir)
@@ -519,12 +585,17 @@ def modelica_ssd() -> bytes:
     root.set("generationTool", "escmrac.fmus.modelica_build")
     system = root.find("ssd:System", NS)
     system.set("name", MODELICA_SYSTEM)
-    system.set("description", "The engraving task with the Plant and the ContactEnvironment compiled from "
-               "Modelica (fmus/modelica/*.mo, escmrac.fmus.modelica_build): an SSP edit only.")
+    system.set(
+        "description",
+        "The engraving task with the Plant and the ContactEnvironment compiled from "
+        "Modelica (fmus/modelica/*.mo, escmrac.fmus.modelica_build): an SSP edit only.",
+    )
     for model, _ in _modelica.PROJECT_MODELS:
         comp = system.find(f"ssd:Elements/ssd:Component[@name='{model}']", NS)
         comp.set("source", f"resources/{model}{_modelica.FMU_SUFFIX}.fmu")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8", pretty_print=True)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(
+        root, encoding="UTF-8", pretty_print=True
+    )
 
 
 def modelica_ssd_path() -> Path:
@@ -556,9 +627,14 @@ def native_ssd(fmi_version: int) -> bytes:
     root.set("generationTool", "escmrac.masters.structure.writer")
     system = root.find("ssd:System", NS)
     system.set("name", name)
-    system.set("description", f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
-               "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only.")
-    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(root, encoding="UTF-8", pretty_print=True)
+    system.set(
+        "description",
+        f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
+        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only.",
+    )
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(
+        root, encoding="UTF-8", pretty_print=True
+    )
 
 
 def native_ssd_path(fmi_version: int) -> Path:
@@ -568,9 +644,12 @@ def native_ssd_path(fmi_version: int) -> Path:
 def build_native_ssp(fmu_dir: str | os.PathLike, output_dir: str | os.PathLike) -> dict[str, Path]:
     """Pack both native systems with the FMUs of ``fmu_dir/native/fmi<v>/`` (escmrac.fmus.native_build)
     into ``output_dir/<system>.ssp``; returns {system name: path}."""
-    return {name: build_ssp(Path(fmu_dir) / "native" / f"fmi{v}", Path(output_dir) / f"{name}.ssp",
-                            native_ssd_path(v))
-            for v, name in NATIVE_SYSTEMS.items()}
+    return {
+        name: build_ssp(
+            Path(fmu_dir) / "native" / f"fmi{v}", Path(output_dir) / f"{name}.ssp", native_ssd_path(v)
+        )
+        for v, name in NATIVE_SYSTEMS.items()
+    }
 
 
 if __name__ == "__main__":

@@ -66,8 +66,15 @@ def late_rms_grid(rows, metric: str = "rms_e_late"):
         counts = np.zeros((len(ds), len(ks)), int)
         for i, d in enumerate(ds):
             for j, k in enumerate(ks):
-                vals = [r[metric] for r in rows if r.get(K_E) == k and r.get(D_E) == d and r.get(MIMO, "") == mode
-                        and r.get("status") == "ok" and _finite(r.get(metric))]
+                vals = [
+                    r[metric]
+                    for r in rows
+                    if r.get(K_E) == k
+                    and r.get(D_E) == d
+                    and r.get(MIMO, "") == mode
+                    and r.get("status") == "ok"
+                    and _finite(r.get(metric))
+                ]
                 counts[i, j] = len(vals)
                 if vals:
                     grid[i, j] = float(np.median(vals))
@@ -79,15 +86,27 @@ def diverged_share(rows, column: str | None = None):
     """(column, {mimo: (g values, share diverged)}) over the runs that finished (ok or diverged)."""
     column = column or _gain_column(rows)
     if column is None or column not in rows[0]:
-        raise ValueError("the diverged-share plot needs the gain g as a column (vary EscMracController.g "
-                         "or EscMracController.g[j])")
+        raise ValueError(
+            "the diverged-share plot needs the gain g as a column (vary EscMracController.g "
+            "or EscMracController.g[j])"
+        )
     out = {}
     for mode in _modes(rows):
-        finished = [r for r in rows if r.get(MIMO, "") == mode and r.get("status") in ("ok", "diverged")
-                    and _finite(_scalar(r.get(column)))]
+        finished = [
+            r
+            for r in rows
+            if r.get(MIMO, "") == mode
+            and r.get("status") in ("ok", "diverged")
+            and _finite(_scalar(r.get(column)))
+        ]
         gs = sorted({_scalar(r[column]) for r in finished})
-        out[mode] = (gs, [float(np.mean([r["status"] == "diverged" for r in finished if _scalar(r[column]) == g]))
-                          for g in gs])
+        out[mode] = (
+            gs,
+            [
+                float(np.mean([r["status"] == "diverged" for r in finished if _scalar(r[column]) == g]))
+                for g in gs
+            ],
+        )
     return column, out
 
 
@@ -99,7 +118,9 @@ def plot_late_rms(rows, path, metric: str | None = None):
     import matplotlib.pyplot as plt
     from matplotlib import patheffects
 
-    metric = metric or next((c for c in rows[0] if c.startswith("rms_e_") and c.endswith("late")), "rms_e_late")
+    metric = metric or next(
+        (c for c in rows[0] if c.startswith("rms_e_") and c.endswith("late")), "rms_e_late"
+    )
     ks, ds, grids = late_rms_grid(rows, metric)
     modes = list(grids)
     finite = np.concatenate([g[np.isfinite(g)] for g, _ in grids.values()])
@@ -108,8 +129,9 @@ def plot_late_rms(rows, path, metric: str | None = None):
     vmin, vmax = float(finite.min()), float(finite.max())
     if vmax <= vmin:
         vmax = vmin * 1.01 + 1e-30
-    fig, axes = plt.subplots(1, len(modes), figsize=(4.2 * len(modes) + 1, 3.8), squeeze=False,
-                             constrained_layout=True)
+    fig, axes = plt.subplots(
+        1, len(modes), figsize=(4.2 * len(modes) + 1, 3.8), squeeze=False, constrained_layout=True
+    )
     norm = matplotlib.colors.LogNorm(vmin=vmin, vmax=vmax) if vmin > 0 else None
     for ax, mode in zip(axes[0], modes):
         grid, counts = grids[mode]
@@ -122,8 +144,16 @@ def plot_late_rms(rows, path, metric: str | None = None):
         for i in range(len(ds)):
             for j in range(len(ks)):
                 text = f"{grid[i, j] * 1e3:.3g} mm\n(n={counts[i, j]})" if counts[i, j] else "none ok"
-                ax.text(j, i, text, ha="center", va="center", fontsize=7, color="w",
-                        path_effects=[patheffects.withStroke(linewidth=1.5, foreground="k")])
+                ax.text(
+                    j,
+                    i,
+                    text,
+                    ha="center",
+                    va="center",
+                    fontsize=7,
+                    color="w",
+                    path_effects=[patheffects.withStroke(linewidth=1.5, foreground="k")],
+                )
     fig.colorbar(im, ax=axes[0].tolist(), label=f"{metric} [m]")
     fig.suptitle(f"{metric}: median over other parameters, ok runs only", fontsize=9)
     fig.savefig(path, dpi=120)
@@ -168,12 +198,17 @@ def summary_plots(table, out_dir) -> list[Path]:
     if _gain_column(rows):
         written.append(plot_diverged_share(rows, out_dir / "diverged_share_over_g.png"))
     if not written:
-        print(f"{table}: no summary plot applies (vary {K_E} and {D_E}, or EscMracController.g)", file=sys.stderr)
+        print(
+            f"{table}: no summary plot applies (vary {K_E} and {D_E}, or EscMracController.g)",
+            file=sys.stderr,
+        )
     return written
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(prog="python -m escmrac.masters.sweep.plots", description=__doc__.split("\n")[0])
+    p = argparse.ArgumentParser(
+        prog="python -m escmrac.masters.sweep.plots", description=__doc__.split("\n")[0]
+    )
     p.add_argument("table", type=Path, help="results.csv of a sweep")
     p.add_argument("--output", type=Path, help="directory for the PNGs (default: the table's)")
     args = p.parse_args(argv)

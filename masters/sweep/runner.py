@@ -51,7 +51,12 @@ HEAD_COLUMNS = ["run_id", "index", "status", "error", "wall_time", "worker"]
 
 #: Outputs the cosim engine records for the metrics (FMU contract names).
 STATE_OUTPUTS = ["Plant.x1", "Plant.v1", "Plant.x2", "Plant.v2"]
-REF_OUTPUTS = ["ReferenceModel.x1_ref", "ReferenceModel.v1_ref", "ReferenceModel.x2_ref", "ReferenceModel.v2_ref"]
+REF_OUTPUTS = [
+    "ReferenceModel.x1_ref",
+    "ReferenceModel.v1_ref",
+    "ReferenceModel.x2_ref",
+    "ReferenceModel.v2_ref",
+]
 CONTROL_OUTPUTS = ["EscMracController.u1", "EscMracController.u2", "EscMracController.J"]
 RECORD = STATE_OUTPUTS + REF_OUTPUTS + CONTROL_OUTPUTS
 
@@ -62,6 +67,7 @@ OUR_COMPONENTS = ("ReferenceSignal", "ReferenceModel", "EscMracController", "Pla
 # --------------------------------------------------------------------------------------------
 # One run (executes in a worker process)
 # --------------------------------------------------------------------------------------------
+
 
 def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
     """Trace of one run, the same for both engines.
@@ -75,8 +81,13 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         from ..monolithic import simulate
 
         tr = simulate(build_scenario(run.values, run.stop_time, run.step_size, run.contact))
-        return {"time": tr.time, "state": tr.state, "ref_state": tr.ref_state, "u": tr.u[:-1],
-                "cost": tr.cost[:-1]}
+        return {
+            "time": tr.time,
+            "state": tr.state,
+            "ref_state": tr.ref_state,
+            "u": tr.u[:-1],
+            "cost": tr.cost[:-1],
+        }
     from ..cosim.execution import run_ssp
 
     if ssp_bytes is None:
@@ -84,21 +95,32 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
     with tempfile.TemporaryDirectory(prefix="escmrac-run-") as tmp:  # private per run
         path = Path(tmp) / "system.ssp"
         path.write_bytes(ssp_bytes)
-        res = run_ssp(path, parameter_set=run.parameter_set, stop_time=run.stop_time,
-                      step_size=run.step_size, algorithm=run.algorithm,
-                      start_values=dict(run.values), record=list(RECORD),
-                      guard=False)  # a diverging run is a row with status "diverged" (its metrics say so)
+        res = run_ssp(
+            path,
+            parameter_set=run.parameter_set,
+            stop_time=run.stop_time,
+            step_size=run.step_size,
+            algorithm=run.algorithm,
+            start_values=dict(run.values),
+            record=list(RECORD),
+            guard=False,
+        )  # a diverging run is a row with status "diverged" (its metrics say so)
     if not res.complete:
         raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
     col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
-    return {"time": np.asarray(res.time, float), "state": col(STATE_OUTPUTS), "ref_state": col(REF_OUTPUTS),
-            "u": col(CONTROL_OUTPUTS[:2])[1:], "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:]}
+    return {
+        "time": np.asarray(res.time, float),
+        "state": col(STATE_OUTPUTS),
+        "ref_state": col(REF_OUTPUTS),
+        "u": col(CONTROL_OUTPUTS[:2])[1:],
+        "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:],
+    }
 
 
 def _inject_fault(run: Run) -> None:
     """Test-only hook (spec key `fault_injection`): make this run fail or kill its process."""
     if run.fault_injection == "raise":
-        raise RuntimeError("fault_injection = \"raise\": deliberate failure of this run")
+        raise RuntimeError('fault_injection = "raise": deliberate failure of this run')
     if run.fault_injection == "exit":
         sys.stderr.flush()
         os._exit(70)  # the worker process dies here, as after a segfault
@@ -124,8 +146,9 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
             trace = simulate_run(run, ssp_bytes)
-            values = run.metrics.evaluate(trace["time"], trace["state"], trace["ref_state"], trace["u"],
-                                          trace["cost"])
+            values = run.metrics.evaluate(
+                trace["time"], trace["state"], trace["ref_state"], trace["u"], trace["cost"]
+            )
         why = values.pop("_why", "")
         row.update(values)
         row["status"] = "diverged" if values["diverged"] else "ok"
@@ -186,14 +209,22 @@ def execute_task(run: Run, payload: str | None = None) -> dict:
     try:
         data = _ssp_bytes(payload)
     except Exception as exc:  # noqa: BLE001
-        return {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display,
-                "status": "error", "error": _error_text(exc), "wall_time": 0.0}
+        return {
+            "run_id": run.run_id,
+            "index": run.index,
+            "worker": _worker_name(),
+            **run.display,
+            "status": "error",
+            "error": _error_text(exc),
+            "wall_time": 0.0,
+        }
     return execute_run(run, data)
 
 
 # --------------------------------------------------------------------------------------------
 # Validation of SSP-based specs (called by sweep_spec.load_spec)
 # --------------------------------------------------------------------------------------------
+
 
 def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
     """(Namespace, base values, contact model) for a spec whose base is the SSP archive at `path`.
@@ -203,27 +234,33 @@ def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
     CONTACT_MODELS), and its parameter values are mapped through MONOLITHIC_TABLE (a value the
     table cannot map is refused, naming it).
     """
-    from .spec import (CONTACT_MODELS, MONOLITHIC_ELEMENTS, UNILATERAL_EXTRA, Namespace,
-                                            monolithic_namespace)
+    from .spec import CONTACT_MODELS, MONOLITHIC_ELEMENTS, UNILATERAL_EXTRA, Namespace, monolithic_namespace
 
     system = _open_system(path, parameter_set)
     if engine == "cosim":
         return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}, "linear"
     comps = system["components"]
-    foreign = [f"{c} ({m})" for c, m in comps.items()
-               if c not in OUR_COMPONENTS or (m != c and not (c == "ContactEnvironment" and m in CONTACT_MODELS))]
+    foreign = [
+        f"{c} ({m})"
+        for c, m in comps.items()
+        if c not in OUR_COMPONENTS or (m != c and not (c == "ContactEnvironment" and m in CONTACT_MODELS))
+    ]
     if foreign or set(comps) != set(OUR_COMPONENTS):
         missing = sorted(set(OUR_COMPONENTS) - set(comps))
-        raise ValueError(f"the monolithic engine runs only our five components ({', '.join(OUR_COMPONENTS)}); "
-                         f"{path.name} has {', '.join(foreign) or 'no others'}"
-                         f"{' and lacks ' + ', '.join(missing) if missing else ''}: use engine = \"cosim\"")
+        raise ValueError(
+            f"the monolithic engine runs only our five components ({', '.join(OUR_COMPONENTS)}); "
+            f"{path.name} has {', '.join(foreign) or 'no others'}"
+            f'{" and lacks " + ", ".join(missing) if missing else ""}: use engine = "cosim"'
+        )
     contact = CONTACT_MODELS[comps["ContactEnvironment"]]
     known = set(MONOLITHIC_ELEMENTS) | (set(UNILATERAL_EXTRA) if contact == "unilateral" else set())
     base = {}
     for name, value in system["values"].items():
         if name not in known:
-            raise ValueError(f"parameter {name!r} of {path.name} has no monolithic equivalent "
-                             f"(MONOLITHIC_TABLE): use engine = \"cosim\"")
+            raise ValueError(
+                f"parameter {name!r} of {path.name} has no monolithic equivalent "
+                f'(MONOLITHIC_TABLE): use engine = "cosim"'
+            )
         base[name] = value
     return monolithic_namespace(contact), base, contact
 
@@ -259,6 +296,7 @@ def _open_system(path: Path, parameter_set: str | None) -> dict:
 # The results table
 # --------------------------------------------------------------------------------------------
 
+
 def _cell(value) -> str:
     if value is None:
         return ""
@@ -286,7 +324,11 @@ class ResultsTable:
         """Rows of an earlier sweep into this table (for --resume); extra columns are kept."""
         with self.path.open(newline="", encoding="utf-8") as f:
             reader = csv.DictReader(f)
-            if not reader.fieldnames or "run_id" not in reader.fieldnames or "status" not in reader.fieldnames:
+            if (
+                not reader.fieldnames
+                or "run_id" not in reader.fieldnames
+                or "status" not in reader.fieldnames
+            ):
                 raise ValueError(f"{self.path}: not a sweep results table (no run_id/status columns)")
             for name in reader.fieldnames:
                 if name not in self.columns:
@@ -315,7 +357,9 @@ class ResultsTable:
         writer = csv.writer(buf, lineterminator="\n")
         writer.writerow(self.columns)
         for row in sorted(self.rows.values(), key=_index_key):
-            writer.writerow([row[c] if isinstance(row.get(c), str) else _cell(row.get(c)) for c in self.columns])
+            writer.writerow(
+                [row[c] if isinstance(row.get(c), str) else _cell(row.get(c)) for c in self.columns]
+            )
         tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
         with tmp.open("w", encoding="utf-8", newline="") as f:
             f.write(buf.getvalue())
@@ -360,6 +404,7 @@ def parse_cell(text: str):
 # Progress
 # --------------------------------------------------------------------------------------------
 
+
 class Progress:
     """A one-line progress bar on a terminal; on a pipe, a line at every 10 % and at the end."""
 
@@ -387,8 +432,10 @@ class Progress:
         rate = self.done / elapsed * 60 if elapsed > 0 else 0.0
         eta = (self.total - self.done) / (self.done / elapsed) if self.done and elapsed > 0 else math.nan
         counts = " ".join(f"{k} {v}" for k, v in self.counts.items() if v)
-        line = (f"sweep [{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total}  {counts}  "
-                f"{rate:.1f} runs/min  " + (f"{elapsed:.1f} s" if final else f"ETA {eta:.0f} s"))
+        line = (
+            f"sweep [{'#' * fill}{'.' * (self.width - fill)}] {self.done}/{self.total}  {counts}  "
+            f"{rate:.1f} runs/min  " + (f"{elapsed:.1f} s" if final else f"ETA {eta:.0f} s")
+        )
         if self._tty:
             self.stream.write("\r" + line + ("\n" if final else ""))
         else:
@@ -399,6 +446,7 @@ class Progress:
 # --------------------------------------------------------------------------------------------
 # The sweep
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass
 class SweepResult:
@@ -419,15 +467,28 @@ def table_columns(spec: SweepSpec) -> list[str]:
 
 
 def _killed_row(run: Run, exc: BaseException) -> dict:
-    return {"run_id": run.run_id, "index": run.index, **run.display, "status": "killed",
-            "error": "KilledWorker: the worker process died while running this run, also when rerun alone "
-                     f"(last on {getattr(getattr(exc, 'last_worker', None), 'address', '?')}; see its log)",
-            "wall_time": math.nan, "worker": getattr(getattr(exc, "last_worker", None), "address", "")}
+    return {
+        "run_id": run.run_id,
+        "index": run.index,
+        **run.display,
+        "status": "killed",
+        "error": "KilledWorker: the worker process died while running this run, also when rerun alone "
+        f"(last on {getattr(getattr(exc, 'last_worker', None), 'address', '?')}; see its log)",
+        "wall_time": math.nan,
+        "worker": getattr(getattr(exc, "last_worker", None), "address", ""),
+    }
 
 
 def _failed_row(run: Run, exc: BaseException) -> dict:
-    return {"run_id": run.run_id, "index": run.index, **run.display, "status": "error",
-            "error": f"Dask: {_error_text(exc)}", "wall_time": math.nan, "worker": ""}
+    return {
+        "run_id": run.run_id,
+        "index": run.index,
+        **run.display,
+        "status": "error",
+        "error": f"Dask: {_error_text(exc)}",
+        "wall_time": math.nan,
+        "worker": "",
+    }
 
 
 #: Dask settings of the local cluster. allowed-failures 0: a run that kills its worker is not
@@ -448,7 +509,9 @@ LOCAL_CLUSTER_CONFIG = {
 DEFAULT_CONNECT_TIMEOUT = 20.0
 
 
-def start_client(scheduler: str | None, workers: int | None, connect_timeout: float = DEFAULT_CONNECT_TIMEOUT):
+def start_client(
+    scheduler: str | None, workers: int | None, connect_timeout: float = DEFAULT_CONNECT_TIMEOUT
+):
     """A Dask client: connected to `scheduler` (waiting at most `connect_timeout` s for it), or on a
     new LocalCluster of `workers` processes."""
     import dask
@@ -463,8 +526,14 @@ def start_client(scheduler: str | None, workers: int | None, connect_timeout: fl
     n = workers or os.cpu_count() or 1
     with dask.config.set(LOCAL_CLUSTER_CONFIG):
         # loopback only, the dashboard too: a Dask scheduler runs whatever a client sends it
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address="127.0.0.1:0", silence_logs=logging.CRITICAL)
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address="127.0.0.1:0",
+            silence_logs=logging.CRITICAL,
+        )
     return Client(cluster), cluster
 
 
@@ -484,15 +553,26 @@ def check_workers(client) -> None:
     try:
         versions = client.run(importlib.metadata.version, "escmrac")
     except importlib.metadata.PackageNotFoundError:
-        raise OSError("a Dask worker has no escmrac installed: install this project on every worker") from None
+        raise OSError(
+            "a Dask worker has no escmrac installed: install this project on every worker"
+        ) from None
     wrong = {w: v for w, v in versions.items() if v != mine}
     if wrong:
         raise OSError(f"Dask workers run other escmrac versions than {mine}: {wrong}")
 
 
-def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | None = None,
-              output=None, resume: bool = False, stream=None, client=None,
-              max_runs: int = DEFAULT_MAX_RUNS, connect_timeout: float = DEFAULT_CONNECT_TIMEOUT) -> SweepResult:
+def run_sweep(
+    spec: SweepSpec,
+    *,
+    scheduler: str | None = None,
+    workers: int | None = None,
+    output=None,
+    resume: bool = False,
+    stream=None,
+    client=None,
+    max_runs: int = DEFAULT_MAX_RUNS,
+    connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+) -> SweepResult:
     """Run every run of `spec` not already done; write output/results.csv; return a summary.
 
     Refuses (ValueError) more than ``max_runs`` runs, and writes nothing until the Dask client is
@@ -503,7 +583,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
     output = Path(output) if output is not None else Path.cwd() / f"sweep-{spec.name}"
     table_path = output / TABLE_NAME
     if table_path.exists() and not resume:
-        raise ValueError(f"{table_path} exists: pass --resume to continue that sweep, or choose another --output")
+        raise ValueError(
+            f"{table_path} exists: pass --resume to continue that sweep, or choose another --output"
+        )
     runs = spec.runs()
     table = ResultsTable(table_path, table_columns(spec))
     if table.path.exists():
@@ -511,8 +593,11 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
     done = table.done()
     todo = [r for r in runs if r.run_id not in done]
     result = SweepResult(table=table.path, skipped=[r.run_id for r in runs if r.run_id in done])
-    print(f"sweep {spec.name}: {len(runs)} runs ({spec.engine}), {len(result.skipped)} already done, "
-          f"{len(todo)} to run -> {table.path}", file=stream)
+    print(
+        f"sweep {spec.name}: {len(runs)} runs ({spec.engine}), {len(result.skipped)} already done, "
+        f"{len(todo)} to run -> {table.path}",
+        file=stream,
+    )
     if not todo:
         result.wall_time = time.monotonic() - t_start
         return result
@@ -528,8 +613,11 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
             check_workers(client)
         result.dashboard = _dashboard(client)
         nworkers = len(client.nthreads())
-        print(f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}"
-              + ("  (no workers yet: the runs wait for them)" if nworkers == 0 else ""), file=stream)
+        print(
+            f"dask: scheduler {client.scheduler.address}, {nworkers} workers, dashboard {result.dashboard}"
+            + ("  (no workers yet: the runs wait for them)" if nworkers == 0 else ""),
+            file=stream,
+        )
         progress = Progress(len(todo), stream)
         if spec.engine == "cosim":
             ssp_ref = f"escmrac-ssp-{spec.ssp_sha256[:16]}-{uuid.uuid4().hex[:8]}"
@@ -561,7 +649,9 @@ def run_sweep(spec: SweepSpec, *, scheduler: str | None = None, workers: int | N
     return result
 
 
-def _run_batch(client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False) -> list[Run]:
+def _run_batch(
+    client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False
+) -> list[Run]:
     """Submit `runs` keeping ≤ limit_per_thread tasks per worker thread in flight; record rows.
 
     Returns the runs that saw KilledWorker (when `alone`, those are recorded as killed instead).
@@ -581,8 +671,14 @@ def _run_batch(client, runs: list[Run], ssp_ref, record, limit_per_thread: int, 
             threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
         while pending and len(inflight) < limit_per_thread * threads["n"]:
             run = pending.popleft()
-            fut = client.submit(execute_task, run, ssp_ref, key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
-                                pure=False, retries=0)
+            fut = client.submit(
+                execute_task,
+                run,
+                ssp_ref,
+                key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
+                pure=False,
+                retries=0,
+            )
             inflight[fut.key] = (run, fut)
             ac.add(fut)
 

@@ -42,12 +42,15 @@ FAULTS = ("none", "raise", "exit")
 SETTINGS = ("stop_time", "step_size", "algorithm", "fault_injection")
 METRIC_GROUPS = ("rms", "peak", "settling_time", "final_J", "control_effort")
 
-_NAME = re.compile(r"^(?P<comp>[A-Za-z_]\w*)\.(?P<var>[A-Za-z_]\w*)(?:\[(?P<index>\s*\d+\s*(?:,\s*\d+\s*)?)\])?$")
+_NAME = re.compile(
+    r"^(?P<comp>[A-Za-z_]\w*)\.(?P<var>[A-Za-z_]\w*)(?:\[(?P<index>\s*\d+\s*(?:,\s*\d+\s*)?)\])?$"
+)
 
 
 # --------------------------------------------------------------------------------------------
 # Parameter namespaces: the names a run may set, per engine
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass(frozen=True)
 class Variable:
@@ -217,6 +220,7 @@ def build_scenario(values: dict, stop_time: float, step_size: float, contact: st
 # Metrics
 # --------------------------------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class Window:
     """A time window of a run: [start, stop] s, or the last `last` s, or the last fraction."""
@@ -292,11 +296,14 @@ class MetricSettings:
                 start, stop = w.bounds(t_end)
                 sel = (time >= start - 1e-12) & (time <= stop + 1e-12)
                 if not np.any(sel):
-                    raise ValueError(f"metrics window {w.name!r} [{start}, {stop}] s holds no sample of the run")
+                    raise ValueError(
+                        f"metrics window {w.name!r} [{start}, {stop}] s holds no sample of the run"
+                    )
                 if "rms" in self.compute:
                     for label, cols in (("e1", [0]), ("e2", [1]), ("e", [0, 1])):
                         out[f"rms_{label}_{w.name}"] = base_metrics.rms_error(
-                            time, e[:, cols], start=start - 1e-12, stop=stop + 1e-12)
+                            time, e[:, cols], start=start - 1e-12, stop=stop + 1e-12
+                        )
                 if "peak" in self.compute:
                     out[f"peak_e1_{w.name}"] = float(np.max(np.abs(e[sel, 0])))
                     out[f"peak_e2_{w.name}"] = float(np.max(np.abs(e[sel, 1])))
@@ -324,14 +331,17 @@ class MetricSettings:
                 out["_why"] = f"non-finite state at t = {time[k]:.6g} s"
             else:
                 k = int(np.argmax(norm > self.diverged_threshold))
-                out["_why"] = (f"|e| = {norm[k]:.3g} m exceeds diverged_threshold "
-                               f"{self.diverged_threshold:.3g} m at t = {time[k]:.6g} s")
+                out["_why"] = (
+                    f"|e| = {norm[k]:.3g} m exceeds diverged_threshold "
+                    f"{self.diverged_threshold:.3g} m at t = {time[k]:.6g} s"
+                )
         return out  # an overflowing error reads inf: honest, and plots skip diverged runs anyway
 
 
 # --------------------------------------------------------------------------------------------
 # Runs and specs
 # --------------------------------------------------------------------------------------------
+
 
 @dataclass
 class Run:
@@ -448,14 +458,20 @@ class SweepSpec:
         ids = {}
         for r in runs:
             if r.run_id in ids:
-                raise ValueError(f"{self.path}: runs {ids[r.run_id]} and {r.index} have identical parameters "
-                                 f"({_short(r.display)}); a sweep must not repeat a run")
+                raise ValueError(
+                    f"{self.path}: runs {ids[r.run_id]} and {r.index} have identical parameters "
+                    f"({_short(r.display)}); a sweep must not repeat a run"
+                )
             ids[r.run_id] = r.index
         return runs
 
     def _make_run(self, index: int, display: dict) -> Run:
-        settings = {"stop_time": self.stop_time, "step_size": self.step_size,
-                    "algorithm": self.algorithm, "fault_injection": "none"}
+        settings = {
+            "stop_time": self.stop_time,
+            "step_size": self.step_size,
+            "algorithm": self.algorithm,
+            "fault_injection": "none",
+        }
         values = dict(self.ssp_base)  # monolithic on an SSP: its parameter set, then the spec
         for name, value in display.items():
             if name in SETTINGS:
@@ -465,11 +481,20 @@ class SweepSpec:
         shown = dict(display)
         shown.setdefault("stop_time", settings["stop_time"])
         shown.setdefault("step_size", settings["step_size"])
-        return Run(index=index, engine=self.engine, stop_time=float(settings["stop_time"]),
-                   step_size=float(settings["step_size"]), algorithm=settings["algorithm"],
-                   fault_injection=settings["fault_injection"], parameter_set=self.parameter_set,
-                   ssp_sha256=self.ssp_sha256, values=values, display=shown, metrics=self.metrics,
-                   contact=self.contact)
+        return Run(
+            index=index,
+            engine=self.engine,
+            stop_time=float(settings["stop_time"]),
+            step_size=float(settings["step_size"]),
+            algorithm=settings["algorithm"],
+            fault_injection=settings["fault_injection"],
+            parameter_set=self.parameter_set,
+            ssp_sha256=self.ssp_sha256,
+            values=values,
+            display=shown,
+            metrics=self.metrics,
+            contact=self.contact,
+        )
 
 
 def _short(d: dict, n: int = 4) -> str:
@@ -492,13 +517,16 @@ def _expand(ns: Namespace, name: str, value) -> dict:
     variables = ns.resolve(name)
     if len(variables) == 1 and _canonical(name) == variables[0].name:
         return {variables[0].name: value}
-    flat = list(np.ravel(np.array(value, dtype=object))) if isinstance(value, list) else [value] * len(variables)
+    flat = (
+        list(np.ravel(np.array(value, dtype=object))) if isinstance(value, list) else [value] * len(variables)
+    )
     return {v.name: x for v, x in zip(variables, flat)}
 
 
 # --------------------------------------------------------------------------------------------
 # Parsing and validation
 # --------------------------------------------------------------------------------------------
+
 
 class _Where:
     """Builds the one-line errors: `file: [section] key: problem`."""
@@ -541,8 +569,12 @@ def _check_value(w, section, key, value, ns: Namespace | None):
             raise w.error(section, key, f"must be one of {', '.join(allowed)}, got {value!r}")
         return value
     if not _NAME.match(_canonical(key)):
-        raise w.error(section, key, "not a parameter name: use Component.variable, Component.var[i] or "
-                      f"one of the settings {', '.join(SETTINGS)}")
+        raise w.error(
+            section,
+            key,
+            "not a parameter name: use Component.variable, Component.var[i] or "
+            f"one of the settings {', '.join(SETTINGS)}",
+        )
     try:
         variables = ns.resolve(key)
     except KeyError as exc:
@@ -553,8 +585,12 @@ def _check_value(w, section, key, value, ns: Namespace | None):
             raise w.error(section, key, f"a scalar parameter takes one value, got a list {value!r}")
         flat = list(np.ravel(np.array(value, dtype=object)))
         if len(flat) != len(variables):
-            raise w.error(section, key, f"needs {len(variables)} values ({variables[0].name} ... "
-                          f"{variables[-1].name}), got {len(flat)}")
+            raise w.error(
+                section,
+                key,
+                f"needs {len(variables)} values ({variables[0].name} ... "
+                f"{variables[-1].name}), got {len(flat)}",
+            )
         return [_check_scalar(w, section, key, x, v.type) for x, v in zip(flat, variables)]
     types = {v.type for v in variables}
     return _check_scalar(w, section, key, value, types.pop() if len(types) == 1 else "Real")
@@ -581,7 +617,9 @@ def _grid_axis(w, key, axis, ns) -> list:
             raise w.error(section, key, "empty list of values")
         values = [_check_value(w, section, key, v, ns) for v in axis]
     elif isinstance(axis, dict):
-        _check_keys(w, section + f"] [{key}", axis, ("start", "stop", "num", "scale"), ("start", "stop", "num"))
+        _check_keys(
+            w, section + f"] [{key}", axis, ("start", "stop", "num", "scale"), ("start", "stop", "num")
+        )
         start = _number(w, section, key + ".start", axis["start"])
         stop = _number(w, section, key + ".stop", axis["stop"])
         num = axis["num"]
@@ -590,12 +628,12 @@ def _grid_axis(w, key, axis, ns) -> list:
         scale = axis.get("scale", "linear")
         if scale == "log":
             if not (start > 0 and stop > 0):
-                raise w.error(section, key, "scale = \"log\" needs start > 0 and stop > 0")
+                raise w.error(section, key, 'scale = "log" needs start > 0 and stop > 0')
             raw = np.geomspace(start, stop, num)
         elif scale == "linear":
             raw = np.linspace(start, stop, num)
         else:
-            raise w.error(section, key + ".scale", f"must be \"linear\" or \"log\", got {scale!r}")
+            raise w.error(section, key + ".scale", f'must be "linear" or "log", got {scale!r}')
         values = [_check_value(w, section, key, float(v), ns) for v in raw]
     else:
         raise w.error(section, key, "an axis is a list of values or a table {start, stop, num[, scale]}")
@@ -620,9 +658,9 @@ def _sample_range(w, key, rg, ns) -> dict:
         raise w.error(section, key, f"needs finite low < high, got low = {lo}, high = {hi}")
     scale = rg.get("scale", "linear")
     if scale not in ("linear", "log"):
-        raise w.error(section, key + ".scale", f"must be \"linear\" or \"log\", got {scale!r}")
+        raise w.error(section, key + ".scale", f'must be "linear" or "log", got {scale!r}')
     if scale == "log" and lo <= 0:
-        raise w.error(section, key, "scale = \"log\" needs low > 0")
+        raise w.error(section, key, 'scale = "log" needs low > 0')
     if key not in SETTINGS:
         try:
             types = {v.type for v in ns.resolve(key)}
@@ -643,13 +681,17 @@ def _windows(w, table) -> tuple:
         if not re.match(r"^[A-Za-z_]\w*$", name):
             raise w.error("metrics.windows", name, "window names must be identifiers (they name columns)")
         if not isinstance(spec, dict):
-            raise w.error("metrics.windows", name, "a window is { start, stop }, { last } or { last_fraction }")
+            raise w.error(
+                "metrics.windows", name, "a window is { start, stop }, { last } or { last_fraction }"
+            )
         _check_keys(w, "metrics.windows", spec, ("start", "stop", "last", "last_fraction"))
         if "last" in spec or "last_fraction" in spec:
             if len(spec) != 1:
                 raise w.error("metrics.windows", name, "give either last, last_fraction, or start/stop")
             if "last" in spec:
-                out.append(Window(name, last=_number(w, "metrics.windows", name + ".last", spec["last"], True)))
+                out.append(
+                    Window(name, last=_number(w, "metrics.windows", name + ".last", spec["last"], True))
+                )
             else:
                 f = _number(w, "metrics.windows", name + ".last_fraction", spec["last_fraction"], True)
                 if f > 1:
@@ -669,11 +711,18 @@ def _metrics(w, table) -> MetricSettings:
     windows = _windows(w, table["windows"]) if "windows" in table else DEFAULT_WINDOWS
     compute = table.get("compute", list(METRIC_GROUPS))
     if not isinstance(compute, list) or any(c not in METRIC_GROUPS for c in compute):
-        raise w.error("metrics", "compute", f"must be a list drawn from {', '.join(METRIC_GROUPS)}, got {compute!r}")
+        raise w.error(
+            "metrics", "compute", f"must be a list drawn from {', '.join(METRIC_GROUPS)}, got {compute!r}"
+        )
     return MetricSettings(
-        windows=windows, compute=tuple(compute),
-        settling_tolerance=_number(w, "metrics", "settling_tolerance", table.get("settling_tolerance", 1e-4), True),
-        diverged_threshold=_number(w, "metrics", "diverged_threshold", table.get("diverged_threshold", 1e-2), True),
+        windows=windows,
+        compute=tuple(compute),
+        settling_tolerance=_number(
+            w, "metrics", "settling_tolerance", table.get("settling_tolerance", 1e-4), True
+        ),
+        diverged_threshold=_number(
+            w, "metrics", "diverged_threshold", table.get("diverged_threshold", 1e-2), True
+        ),
     )
 
 
@@ -686,8 +735,10 @@ def check_run_count(spec: "SweepSpec", max_runs: int | None) -> None:
     """Refuse (ValueError) a spec of more than ``max_runs`` runs, before they are made."""
     n = spec.count()
     if max_runs is not None and n > max_runs:
-        raise ValueError(f"{spec.path}: the sweep has {n} runs, more than --max-runs {max_runs}; "
-                         f"pass --max-runs {n} to run them all")
+        raise ValueError(
+            f"{spec.path}: the sweep has {n} runs, more than --max-runs {max_runs}; "
+            f"pass --max-runs {n} to run them all"
+        )
 
 
 def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_RUNS) -> SweepSpec:
@@ -709,8 +760,13 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
         if section in doc and not isinstance(doc[section], dict):
             raise w.error("", section, "must be a table [" + section + "]")
     head = doc["sweep"]
-    _check_keys(w, "sweep", head, ("name", "engine", "ssp", "parameter_set", "stop_time", "step_size",
-                                   "algorithm"), ("engine", "stop_time"))
+    _check_keys(
+        w,
+        "sweep",
+        head,
+        ("name", "engine", "ssp", "parameter_set", "stop_time", "step_size", "algorithm"),
+        ("engine", "stop_time"),
+    )
     engine = head["engine"]
     if engine not in ENGINES:
         raise w.error("sweep", "engine", f"must be one of {', '.join(ENGINES)}, got {engine!r}")
@@ -733,7 +789,7 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
             raise w.error("sweep", "ssp", f"SSP archive {ssp} not found")
         ssp_bytes = ssp.read_bytes()
     elif engine == "cosim":
-        raise w.error("sweep", "ssp", "the cosim engine needs the base SSP archive (ssp = \"path.ssp\")")
+        raise w.error("sweep", "ssp", 'the cosim engine needs the base SSP archive (ssp = "path.ssp")')
     if parameter_set is not None and ssp is None:
         raise w.error("sweep", "parameter_set", "a parameter set needs an SSP archive (ssp = ...)")
     if ssp is not None:
@@ -764,17 +820,23 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
     sample = None
     if "sample" in doc:
         st = doc["sample"]
-        _check_keys(w, "sample", st, ("method", "count", "seed", "ranges"), ("method", "count", "seed", "ranges"))
+        _check_keys(
+            w, "sample", st, ("method", "count", "seed", "ranges"), ("method", "count", "seed", "ranges")
+        )
         if st["method"] not in ("random", "latin-hypercube"):
-            raise w.error("sample", "method", f"must be \"random\" or \"latin-hypercube\", got {st['method']!r}")
+            raise w.error("sample", "method", f'must be "random" or "latin-hypercube", got {st["method"]!r}')
         for key in ("count", "seed"):
             v = st[key]
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "count" else 0):
                 raise w.error("sample", key, f"must be an integer ≥ {1 if key == 'count' else 0}, got {v!r}")
         if not isinstance(st["ranges"], dict) or not st["ranges"]:
             raise w.error("sample", "ranges", "must be a non-empty table [sample.ranges]")
-        sample = {"method": st["method"], "count": st["count"], "seed": st["seed"],
-                  "ranges": {k: _sample_range(w, k, r, namespace) for k, r in st["ranges"].items()}}
+        sample = {
+            "method": st["method"],
+            "count": st["count"],
+            "seed": st["seed"],
+            "ranges": {k: _sample_range(w, k, r, namespace) for k, r in st["ranges"].items()},
+        }
     cases = []
     raw_cases = doc.get("case", [])
     if not isinstance(raw_cases, list) or not all(isinstance(c, dict) for c in raw_cases):
@@ -786,7 +848,9 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
 
     # A parameter is given in one place only: otherwise which value wins would be a guess.
     owners: dict[str, tuple[str, str]] = {}  # element name -> (section, key)
-    places = [("parameters", fixed), ("grid", grid)] + ([("sample.ranges", sample["ranges"])] if sample else [])
+    places = [("parameters", fixed), ("grid", grid)] + (
+        [("sample.ranges", sample["ranges"])] if sample else []
+    )
 
     def claim(section, key, shared):
         for name in _owned_names(namespace, key):
@@ -811,11 +875,25 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
         metric_settings = _metrics(w, doc["metrics"])
     else:
         metric_settings = MetricSettings()
-    spec = SweepSpec(path=path, name=str(head.get("name", path.stem)), engine=engine, ssp=ssp,
-                     parameter_set=parameter_set, stop_time=stop_time, step_size=step_size,
-                     algorithm=algorithm, fixed=fixed, grid=grid, sample=sample, cases=cases,
-                     metrics=metric_settings, namespace=namespace, ssp_bytes=ssp_bytes, ssp_base=base,
-                     contact=contact)
+    spec = SweepSpec(
+        path=path,
+        name=str(head.get("name", path.stem)),
+        engine=engine,
+        ssp=ssp,
+        parameter_set=parameter_set,
+        stop_time=stop_time,
+        step_size=step_size,
+        algorithm=algorithm,
+        fixed=fixed,
+        grid=grid,
+        sample=sample,
+        cases=cases,
+        metrics=metric_settings,
+        namespace=namespace,
+        ssp_bytes=ssp_bytes,
+        ssp_base=base,
+        contact=contact,
+    )
     check_run_count(spec, max_runs)
     spec.runs()  # expand once here so that a repeated run is a spec error, not a runtime surprise
     return spec

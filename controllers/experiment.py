@@ -1,8 +1,8 @@
 """Controller settings of the device experiment (Sec. IV-B): the paper's q, c, ω verbatim and the
 shipped choices (presets ``*_EXPERIMENT``, docs/choices.md "Device experiment").
 
-The gains g_j come from the documented grid search of `escmrac.masters.experiment` (rerun it with
-``python -m escmrac.masters.experiment``); :data:`G_SEARCH_RESULT` is its result.
+The gains g_j come from the documented grid search of `escmrac.masters.studies.experiment` (rerun it with
+``python -m escmrac.masters.studies.experiment``); :data:`G_SEARCH_RESULT` is its result.
 """
 
 from __future__ import annotations

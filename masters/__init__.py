@@ -5,11 +5,11 @@
 * `escmrac.masters.results` — result files, metrics, figures, the demonstration job;
 * `escmrac.masters.sweep` — batch runs on Dask;
 * `escmrac.masters.monolithic` — the plain numpy loop the co-simulation is checked against;
-* `escmrac.masters.experiment` — the Sec. IV-B device experiment's gain search (reruns the shipped choice);
-* `escmrac.masters.design_check` — the paper's tuning check (Sec. III-B-3) for an SSP's parameter sets;
+* `escmrac.masters.studies` — studies of the method: the Sec. IV-B gain search, the paper's tuning check
+  (Sec. III-B-3) of an SSP's parameter sets, the fair MIMO-vs-SISO comparison (``escmrac study``);
 * `escmrac.masters.errors` — every error the master raises.
 
-Imports go one way: sweep → results → cosim → structure → errors (monolithic is a leaf); the
+Imports go one way: studies → sweep → results → cosim → structure → errors (monolithic is a leaf); the
 command line (`escmrac.cli`) sits on top, and `escmrac.fmus` never imports from here.
 
 The names most users need are re-exported here, imported on first use so that `escmrac --help`

@@ -3,7 +3,7 @@
 import numpy as np
 
 from escmrac.cli import main
-from escmrac.masters.design_check import design_reports
+from escmrac.masters.studies.design_check import design_reports
 
 
 def test_design_prints_the_check_for_every_set_and_which_satisfy_it(built_ssp, capsys):
@@ -18,7 +18,7 @@ def test_design_prints_the_check_for_every_set_and_which_satisfy_it(built_ssp, c
 def test_the_reading_note_is_only_for_sets_that_miss_28():
     from types import SimpleNamespace
 
-    from escmrac.masters.design_check import summary_line
+    from escmrac.masters.studies.design_check import summary_line
 
     def report(name, ok):
         return SimpleNamespace(parameter_set=name, check=SimpleNamespace(satisfied=lambda: ok))

@@ -1,12 +1,12 @@
 """The experiment of Sec. IV-B on the ThrustTube device model through the master (engraving_device.ssp):
-the issue's acceptance figures, and the FMU run against the pure device loop (masters/experiment.py)."""
+the issue's acceptance figures, and the FMU run against the pure device loop (masters/studies/experiment.py)."""
 
 import json
 
 import numpy as np
 import pytest
 
-from escmrac.masters import experiment
+from escmrac.masters.studies import experiment
 from escmrac.masters.cosim.execution import run_ssp
 from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
 
@@ -64,7 +64,7 @@ def test_paper_fig3_starts_at_1_mm_and_falls_below_0_1_mm(built_ssp):
 
 @pytest.mark.slow
 def test_shipped_siso_gains_are_the_documented_search_optimum():
-    # the search of masters/experiment.py rerun (seeded: deterministic): its best is what ships
+    # the search of masters/studies/experiment.py rerun (seeded: deterministic): its best is what ships
     from escmrac.controllers.experiment import G_SEARCH_RESULT
 
     import multiprocessing

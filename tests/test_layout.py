@@ -30,6 +30,7 @@ RANKS = [
     ("escmrac.masters.cosim", 4),
     ("escmrac.masters.results", 5),
     ("escmrac.masters.sweep", 6),
+    ("escmrac.masters.studies", 6),  # studies run sweeps and read systems
     ("escmrac.masters", 6),  # the package's lazy re-exports
     ("escmrac.cli", 7),
     ("escmrac.__main__", 7),

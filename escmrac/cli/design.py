@@ -1,4 +1,4 @@
-"""``escmrac design SSP [-p SET]``: the paper's tuning check; the library is `escmrac.masters.design_check`."""
+"""``escmrac design SSP [-p SET]``: the paper's tuning check; the library is `escmrac.masters.studies.design_check`."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from pathlib import Path
 
 
 def _run(args) -> int:
-    from ..masters.design_check import design_reports, summary_line
+    from ..masters.studies.design_check import design_reports, summary_line
 
     reports = design_reports(args.ssp, args.parameter_set)
     for report in reports:

@@ -130,9 +130,9 @@ SET_DESCRIPTIONS = {
     "siso": "Sec. IV-A simulation with the SISO ESC-MRAC baseline",
     "paper-fig3": "Sec. IV-A simulation started with a 1 mm position error in both directions, as Fig. 3 shows",
     "paper-experiment-device": "Sec. IV-B experiment on the ThrustTube device model: the paper's q, c, omega "
-    "verbatim, MIMO ESC-MRAC + the fixed-gain PD, g from the documented search (masters/experiment.py)",
+    "verbatim, MIMO ESC-MRAC + the fixed-gain PD, g from the documented search (masters/studies/experiment.py)",
     "paper-experiment-siso": "Sec. IV-B experiment, SISO ESC-MRAC baseline with the same PD, g tuned by the "
-    "same documented search (masters/experiment.py)",
+    "same documented search (masters/studies/experiment.py)",
 }
 
 #: Initial 1 mm error of the paper-fig3 set (Fig. 3: "the position tracking error ... approaches 1 mm").

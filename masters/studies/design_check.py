@@ -13,8 +13,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..controllers.escmrac import EscMracController
-from ..controllers.tuning import Condition28, condition_28
+from ...controllers.escmrac import EscMracController
+from ...controllers.tuning import Condition28, condition_28
 
 CONTROLLER = "EscMracController"
 
@@ -36,7 +36,7 @@ class SetReport:
 
 def controller_settings(parameters: dict):
     """EscMracSettings from the controller FMU's parameter values (its own mapping)."""
-    from ..fmus.slaves.escmrac_controller import EscMracController as ControllerSlave
+    from ...fmus.slaves.escmrac_controller import EscMracController as ControllerSlave
 
     slave = ControllerSlave(instance_name="design", resources=None)
     for name, value in parameters.items():
@@ -61,7 +61,7 @@ def set_report(parameter_set: str, parameters: dict) -> SetReport:
 
 def design_reports(path, parameter_set: str | None = None) -> list[SetReport]:
     """One report per parameter set of the system at ``path`` (or only ``parameter_set``)."""
-    from .structure.reader import open_system
+    from ..structure.reader import open_system
 
     with open_system(path) as system:
         names = [parameter_set] if parameter_set else list(system.parameter_sets)

@@ -6,7 +6,7 @@ PD, β, â(0) and the reference model (controllers.presets ``*_EXPERIMENT``); th
 g_j (one value for the loops of u1, one for u2) are chosen for each controller by the same grid
 search on the pure device simulation (`escmrac.fmus.hil.emulator.simulate_device_loop`, the
 device model of the FMU and the emulator), minimising the sum over both directions of the late
-(last 5 s) RMS position error. ``python -m escmrac.masters.experiment`` reruns it and prints the
+(last 5 s) RMS position error. ``python -m escmrac.masters.studies.experiment`` reruns it and prints the
 table; the result is shipped as `escmrac.controllers.experiment.G_SEARCH_RESULT` and written into
 the parameter sets.
 """
@@ -19,8 +19,8 @@ import sys
 
 import numpy as np
 
-from ..controllers import presets
-from ..controllers.experiment import G_SEARCH_RESULT, gains, settings  # noqa: F401  (the shipped choice)
+from ...controllers import presets
+from ...controllers.experiment import G_SEARCH_RESULT, gains, settings  # noqa: F401  (the shipped choice)
 
 #: The search grid: g for the loops of u1 (j = 0..4) × g for the loops of u2 (j = 5..9).
 G_GRID = (1e4, 3e4, 1e5, 3e5)
@@ -30,7 +30,7 @@ LATE = 5.0  # s: the late window is the last LATE seconds
 
 def run(mimo: bool, g=None, stop_time: float = STOP_TIME, seed: int = 0) -> dict:
     """One pure device-simulation run (1 ms) of the experiment."""
-    from ..fmus.hil.emulator import simulate_device_loop
+    from ...fmus.hil.emulator import simulate_device_loop
 
     return simulate_device_loop(
         settings(mimo, g), stop_time, 1e-3, seed=seed, a_star=presets.A_STAR_EXPERIMENT

@@ -14,8 +14,8 @@ the only place a variable is declared. From it this module writes, into
 * ``FMI3.xml``: the same variables as FMI 3.0 (``Float64``/``Int32``/``Boolean``/``String``,
   same names and value references; plus the independent variable ``time`` after them).
 
-The files are committed; ``tests/test_native_codegen.py`` fails when they drift. Regenerate with
-``python -m escmrac.fmus.native_codegen``.
+The files are committed; ``tests/fmus/native/test_native_codegen.py`` fails when they drift.
+Regenerate with ``python -m escmrac.fmus.native_codegen``.
 """
 
 from __future__ import annotations

@@ -1,18 +1,15 @@
-"""Shared pytest fixtures: the FMUs and SSP archives, built once per test session into a temp folder."""
+"""Shared pytest fixtures: the FMUs and SSP archives, built once per test session into a temp folder.
+
+The helper modules the tests share are in tests/helpers/ (on sys.path: pyproject.toml's pytest
+``pythonpath``); the fixtures shared by the tests of one folder are in that folder's conftest.py.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
 import pytest
-
-#: Tries of a test with a wall-clock bound (marker ``realtime``). This virtual machine has periods
-#: in which its host stalls it for several to tens of ms (benchmarks/udp_floor.c, the same loop in
-#: C, then misses 4-48 % of 1 kHz deadlines; docs/master.md): one such stall fails a bound that a
-#: regression fails every time. So a realtime test fails only when all its tries fail, and the
-#: summary counts the reruns ("R"; pytest-rerunfailures).
-REALTIME_TRIES = 3
-
+from realtime_helpers import REALTIME_TRIES
 
 #: The quick tier (``python -m pytest -q``) leaves out the tests marked ``slow``: the long
 #: end-to-end runs and the further cases of a test whose first case is quick. ``--full`` (CI,
@@ -83,7 +80,7 @@ def pytest_collection_modifyitems(config, items):
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
     """{FMU name: path}: the five components (escmrac.fmus.build.build_fmus) and the variant FMUs.
 
-    Built once per source tree (tests/fmu_build_cache.py: a fresh copy for each session).
+    Built once per source tree (tests/helpers/fmu_build_cache.py: a fresh copy for each session).
     """
     from escmrac.fmus.build import build_fmus
     from escmrac.masters.structure.writer import VARIANT_FMUS, build_variant_fmus
@@ -125,7 +122,7 @@ def built_ssp_unilateral(fmu_dir, tmp_path_factory) -> Path:
 def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
     """{identifier: path}: PlantModelica and ContactEnvironmentModelica
     (escmrac.fmus.modelica_build.build_modelica_fmus), built once per source tree (~4 s a build;
-    tests/fmu_build_cache.py: a fresh copy for each session)."""
+    tests/helpers/fmu_build_cache.py: a fresh copy for each session)."""
     pytest.importorskip("pymoca")
     pytest.importorskip("casadi")
     from escmrac.fmus import modelica_build as mb
@@ -136,15 +133,6 @@ def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
         mb.build_modelica_fmus,
         tmp_path_factory.mktemp("modelica_fmus"),
     )
-
-
-def copy_fmus(paths, folder: Path) -> dict[str, Path]:
-    """Copies of the FMU files ``paths`` in ``folder`` (made if missing): {file stem: copy}. For
-    tests that need the session's FMUs side by side in one folder of their own."""
-    import shutil
-
-    folder.mkdir(parents=True, exist_ok=True)
-    return {Path(p).stem: Path(shutil.copy(p, folder / Path(p).name)) for p in paths}
 
 
 @pytest.fixture

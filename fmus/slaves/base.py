@@ -68,7 +68,7 @@ Rules the base class implements:
 * FMU state = every variable's value + ``model_state()`` + mode and time; JSON only.
 
 Two defects of pythonfmu 0.7.0's C++ library (``PySlaveInstance.cpp``) corrupt the importer's
-heap; this class neutralises them (regression tests: ``tests/test_fmus_memory.py``). 0.7.0 is
+heap; this class neutralises them (regression tests: ``tests/fmus/test_fmus_memory.py``). 0.7.0 is
 the newest release; 0.6.x finds only classes declared ``class X(Fmi2Slave)`` and has the
 second defect too.
 

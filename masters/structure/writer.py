@@ -2,8 +2,9 @@
 
 The system files in ``ssp/`` are *generated* from the port contract (docs/DESIGN, below as
 :data:`COMPONENTS`/:data:`CONNECTIONS`) and the paper presets, then committed;
-``tests/test_ssp_files.py`` checks the committed files equal what this module writes, so the files
-cannot drift from the contract. Regenerate with ``python -m escmrac.masters.structure.writer``.
+``tests/masters/structure/test_ssp_files.py`` checks the committed files equal what this module
+writes, so the files cannot drift from the contract. Regenerate with
+``python -m escmrac.masters.structure.writer``.
 
 Choices that make third-party engines run the files unmodified (measured: libcosim 0.0.6 via
 libcosimpy, ecos 0.7.2 via ecospy):

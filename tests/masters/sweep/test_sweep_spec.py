@@ -1,0 +1,291 @@
+"""Sweep specs: run sets (grid, lists, random/LHS with a seed, cases), validation errors, the
+monolithic parameter table, run identity, and the metrics against independent formulas."""
+
+from __future__ import annotations
+
+import math
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from escmrac.controllers import presets
+from escmrac.controllers.design import demodulation_phases
+from escmrac.masters.results import metrics as base_metrics
+from escmrac.masters.sweep.spec import (
+    MONOLITHIC_TABLE,
+    MetricSettings,
+    Window,
+    build_scenario,
+    load_spec,
+    monolithic_namespace,
+)
+
+
+def write(tmp_path, text, name="spec.toml"):
+    p = tmp_path / name
+    p.write_text(textwrap.dedent(text))
+    return p
+
+
+HEAD = """
+[sweep]
+engine = "monolithic"
+stop_time = 1.5
+"""
+
+
+def test_grid_is_the_full_product_of_lists_and_ranges(tmp_path):
+    spec = load_spec(
+        write(
+            tmp_path,
+            HEAD
+            + """
+        [grid]
+        "ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 5 }
+        "ContactEnvironment.d_e" = [0.5, 1.5]
+        "EscMracController.g" = { start = 1e6, stop = 1e9, num = 4, scale = "log" }
+        """,
+        )
+    )
+    runs = spec.runs()
+    assert len(runs) == 5 * 2 * 4
+    ks = sorted({r.values["ContactEnvironment.k_e"] for r in runs})
+    assert ks == pytest.approx([1.0, 1.5, 2.0, 2.5, 3.0])
+    gs = sorted({r.values["EscMracController.g[0]"] for r in runs})
+    assert gs == pytest.approx([1e6, 1e7, 1e8, 1e9], rel=1e-12)
+    # an array name without index sets all ten g_j
+    for r in runs:
+        assert len({r.values[f"EscMracController.g[{j}]"] for j in range(10)}) == 1
+    assert len({r.run_id for r in runs}) == len(runs)
+
+
+def test_latin_hypercube_is_stratified_and_seeded(tmp_path):
+    text = (
+        HEAD
+        + """
+        [sample]
+        method = "latin-hypercube"
+        count = 16
+        seed = 3
+        [sample.ranges]
+        "ContactEnvironment.k_e" = { low = 1.0, high = 3.0 }
+        "EscMracController.g[0]" = { low = 1e6, high = 1e10, scale = "log" }
+        """
+    )
+    runs = load_spec(write(tmp_path, text)).runs()
+    k = np.array([r.values["ContactEnvironment.k_e"] for r in runs])
+    g = np.array([r.values["EscMracController.g[0]"] for r in runs])
+    # one sample in each of the 16 equal strata of each dimension (the LHS property)
+    assert sorted(np.floor((k - 1.0) / 2.0 * 16).astype(int)) == list(range(16))
+    assert sorted(np.floor((np.log10(g) - 6) / 4 * 16).astype(int)) == list(range(16))
+    again = load_spec(write(tmp_path, text, "same.toml")).runs()
+    assert [r.values for r in again] == [r.values for r in runs]
+    other = load_spec(write(tmp_path, text.replace("seed = 3", "seed = 4"), "other.toml")).runs()
+    assert [r.values for r in other] != [r.values for r in runs]
+
+
+def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
+    spec = load_spec(
+        write(
+            tmp_path,
+            HEAD
+            + """
+        [parameters]
+        "EscMracController.c[0]" = 0.25
+        [grid]
+        "EscMracController.mimo" = [true, false]
+        [sample]
+        method = "random"
+        count = 3
+        seed = 1
+        [sample.ranges]
+        "ContactEnvironment.d_e" = { low = 0.2, high = 0.4 }
+        [[case]]
+        stop_time = 1.0
+        [[case]]
+        stop_time = 2.0
+        """,
+        )
+    )
+    runs = spec.runs()
+    assert len(runs) == 2 * 2 * 3
+    assert all(0.2 <= r.values["ContactEnvironment.d_e"] <= 0.4 for r in runs)
+    assert {r.stop_time for r in runs} == {1.0, 2.0}
+    assert all(r.values["EscMracController.c[0]"] == 0.25 for r in runs)
+    assert spec.parameter_columns()[:1] == ["EscMracController.c[0]"]
+
+
+@pytest.mark.parametrize(
+    "body, fragment",
+    [
+        ('[grid]\n"ContactEnvironment.k_x" = [1.0]', "cannot set 'ContactEnvironment.k_x'"),
+        ('[grid]\n"Robot.k_e" = [1.0]', "no component 'Robot'"),
+        ('[grid]\n"Plant.x_start[1]" = [0.0]', "cannot set 'Plant.x_start[1]'"),
+        ('[grid]\n"EscMracController.mimo" = [1.0]', "is Boolean"),
+        ('[grid]\n"ContactEnvironment.k_e" = ["stiff"]', "must be a number"),
+        ('[grid]\n"ContactEnvironment.k_e" = []', "empty list"),
+        ('[grid]\n"ContactEnvironment.k_e" = [1.0, 1.0]', "repeated value"),
+        ('[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2 }', "'num': required key missing"),
+        ('[grid]\n"EscMracController.q" = [[1.0, 2.0]]', "needs 4 values"),
+        (
+            '[parameters]\n"ContactEnvironment.k_e" = 1.0\n[grid]\n"ContactEnvironment.k_e" = [2.0]',
+            "also set in [parameters]",
+        ),
+        ('[parameters]\n"EscMracController.g" = 1e8\n"EscMracController.g[3]" = 1e7', "also set in"),
+        ('[sample]\nmethod = "sobol"\ncount = 2\nseed = 0\nranges = {}', "'method': must be"),
+        (
+            '[sample]\nmethod = "random"\ncount = 2\nseed = 0\n[sample.ranges]\n"EscMracController.mimo" = '
+            "{ low = 0, high = 1 }",
+            "only Real parameters",
+        ),
+        ("[metrics]\nwindows = { late = { last = -1.0 } }", "must be a finite number > 0"),
+        ('[metrics]\ncompute = ["rms", "joy"]', "'compute': must be a list drawn from"),
+        ('[grid]\nalgorithm = ["jacobi"]', "only the cosim engine"),
+        ('[grid]\nfault_injection = ["segfault"]', "must be one of none, raise, exit"),
+        ("[extra]\nx = 1", "'extra': unknown key"),
+        (
+            '[[case]]\n"ContactEnvironment.k_e" = 1.0\n[[case]]\n"ContactEnvironment.k_e" = 1.0',
+            "identical parameters",
+        ),
+    ],
+)
+def test_bad_specs_name_file_key_and_problem(tmp_path, body, fragment):
+    path = write(tmp_path, HEAD + body)
+    with pytest.raises(ValueError) as info:
+        load_spec(path)
+    msg = str(info.value)
+    assert msg.startswith(str(path)), msg
+    assert fragment in msg, msg
+    assert "\n" not in msg
+
+
+def test_head_errors(tmp_path):
+    cases = [
+        ("[sweep]\nstop_time = 1.0\n", "'engine': required key missing"),
+        ('[sweep]\nengine = "fast"\nstop_time = 1.0\n', "must be one of monolithic, cosim"),
+        ('[sweep]\nengine = "cosim"\nstop_time = 1.0\n', "needs the base SSP archive"),
+        ('[sweep]\nengine = "monolithic"\nstop_time = 0\n', "must be a finite number > 0"),
+        ('[sweep]\nengine = "monolithic"\nstop_time = 1.0\nssp = "nowhere.ssp"\n', "not found"),
+        ("[sweep\n", "not valid TOML"),
+    ]
+    for i, (text, fragment) in enumerate(cases):
+        path = write(tmp_path, text, f"h{i}.toml")
+        with pytest.raises(ValueError, match=None) as info:
+            load_spec(path)
+        assert str(info.value).startswith(str(path)) and fragment in str(info.value), str(info.value)
+
+
+def test_monolithic_table_covers_the_fmu_contract_names():
+    ns = monolithic_namespace()
+    names = set(ns.variables)
+    for j in range(10):
+        for p in ("omega", "c", "g", "d", "phi", "a_hat_start"):
+            assert f"EscMracController.{p}[{j}]" in names
+    assert {f"EscMracController.beta[{i}]" for i in range(8)} <= names
+    assert {f"EscMracController.q[{k}]" for k in range(1, 5)} <= names
+    assert {f"Plant.{m}[{i},{j}]" for m in ("M_d", "K_D", "K_P") for i in (1, 2) for j in (1, 2)} <= names
+    assert {"ContactEnvironment.k_e", "ContactEnvironment.d_e", "EscMracController.mimo"} <= names
+    assert set(MONOLITHIC_TABLE) == set(ns.arrays) | {n for n in names if "[" not in n}
+
+
+def test_build_scenario_puts_each_value_where_the_fmu_would():
+    sc = build_scenario(
+        {
+            "ContactEnvironment.k_e": 2.5,
+            "ContactEnvironment.d_e": 0.7,
+            "Plant.K_P[1,2]": 0.3,
+            "Plant.M_d[2,2]": 1.5,
+            "EscMracController.mimo": False,
+            "EscMracController.g[4]": 3e7,
+            "EscMracController.q[1]": 2.0,
+            "EscMracController.beta[5]": 11.0,
+            "ReferenceModel.A_star[2,1]": -14.0,
+        },
+        stop_time=1.0,
+        step_size=2e-3,
+    )
+    assert (sc.k_e, sc.d_e, sc.stop_time, sc.step_size) == (2.5, 0.7, 1.0, 2e-3)
+    assert sc.k_p[0, 1] == 0.3 and sc.k_p[1, 0] == presets.K_P[1, 0]
+    assert sc.m_d[1, 1] == 1.5 and sc.a_star[1, 0] == -14.0
+    c = sc.controller
+    assert c.mimo is False and c.g[4] == 3e7 and c.g[3] == presets.G_DEFAULT[3]
+    assert c.q[0] == 2.0 and c.q[1] == presets.Q_DEFAULT[1] and c.beta[5] == 11.0
+    assert c.phi is None  # auto_phi (the FMU's default): designed from β, q, ω at start
+    sc = build_scenario({"EscMracController.auto_phi": False, "EscMracController.phi[2]": 0.1}, 1.0, 1e-3)
+    expected = demodulation_phases(presets.BETA_DEFAULT, presets.Q_DEFAULT, presets.OMEGA_SIMULATION)
+    assert sc.controller.phi[2] == 0.1
+    assert np.allclose(np.delete(sc.controller.phi, 2), np.delete(expected, 2))
+    with pytest.raises(ValueError, match="cannot set 'Plant.x_start"):
+        build_scenario({"Plant.x_start[1]": 0.0}, 1.0, 1e-3)
+
+
+def test_run_id_depends_on_every_input_only(tmp_path):
+    a = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2\n', "a.toml")).runs()[0]
+    b = load_spec(write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n', "b.toml")).runs()[
+        0
+    ]
+    c = load_spec(
+        write(tmp_path, HEAD + '[parameters]\n"ContactEnvironment.k_e" = 2.0000001\n', "c.toml")
+    ).runs()[0]
+    d = load_spec(
+        write(
+            tmp_path, HEAD.replace("1.5", "1.6") + '[parameters]\n"ContactEnvironment.k_e" = 2.0\n', "d.toml"
+        )
+    ).runs()[0]
+    assert a.run_id == b.run_id  # 2 and 2.0 are the same Real
+    assert len({a.run_id, c.run_id, d.run_id}) == 3
+    # g as an array name and as ten elements: the same run
+    e = load_spec(write(tmp_path, HEAD + '[parameters]\n"EscMracController.g" = 1e8\n', "e.toml")).runs()[0]
+    f_text = HEAD + "[parameters]\n" + "".join(f'"EscMracController.g[{j}]" = 1e8\n' for j in range(10))
+    f = load_spec(write(tmp_path, f_text, "f.toml")).runs()[0]
+    assert e.run_id == f.run_id
+
+
+def test_metrics_match_independent_formulas():
+    rng = np.random.default_rng(0)
+    n = 2001
+    t = np.arange(n) * 1e-3
+    ref = rng.normal(size=(n, 4)) * 1e-3
+    state = ref.copy()
+    e = np.exp(-t / 0.3)[:, None] * np.array([2e-3, -1e-3])
+    state[:, [0, 2]] += e
+    u = rng.normal(size=(n - 1, 2))
+    cost = rng.random(n - 1)
+    ms = MetricSettings(
+        windows=(Window("all"), Window("late", last=0.5), Window("mid", start=0.5, stop=1.0)),
+        settling_tolerance=1e-4,
+        diverged_threshold=1e-2,
+    )
+    out = ms.evaluate(t, state, ref, u, cost)
+    errs = base_metrics.position_errors(state, ref)
+    assert out["rms_e_late"] == pytest.approx(base_metrics.rms_error(t, errs, start=1.5), rel=1e-12)
+    assert out["rms_e1_mid"] == pytest.approx(np.sqrt(np.mean(e[(t >= 0.5) & (t <= 1.0), 0] ** 2)), rel=1e-12)
+    assert out["peak_e_all"] == pytest.approx(base_metrics.peak_error(t, errs), rel=1e-12)
+    assert out["peak_e2_all"] == pytest.approx(1e-3, rel=1e-12)
+    # |e| = sqrt(5) 1e-3 exp(-t/0.3) ≤ 1e-4 from t = 0.3 ln(sqrt(5) 10) on
+    t_settle = 0.3 * math.log(math.sqrt(5) * 10)
+    assert out["settling_time"] == pytest.approx(math.ceil(t_settle / 1e-3) * 1e-3, abs=1.1e-3)
+    assert out["final_J"] == cost[-1]
+    assert out["u_rms_1"] == pytest.approx(np.sqrt(np.mean(u[:, 0] ** 2)))
+    assert out["u_peak"] == np.max(np.abs(u))
+    assert out["diverged"] is False and "_why" not in out
+    state[1500, 2] = np.nan
+    bad = ms.evaluate(t, state, ref, u, cost)
+    assert bad["diverged"] is True and "non-finite state at t = 1.5 s" in bad["_why"]
+    state[1500, 2] = 0.05
+    bad = ms.evaluate(t, state, ref, u, cost)
+    assert bad["diverged"] is True and "exceeds diverged_threshold" in bad["_why"]
+
+
+def test_the_example_spec_is_valid():
+    spec = load_spec(Path(__file__).resolve().parents[3] / "examples" / "sweep.toml")
+    runs = spec.runs()
+    assert len(runs) == 36 and spec.engine == "monolithic"
+    assert {
+        "ContactEnvironment.k_e",
+        "ContactEnvironment.d_e",
+        "EscMracController.mimo",
+        "EscMracController.g",
+    } <= set(spec.parameter_columns())

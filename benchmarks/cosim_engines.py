@@ -10,8 +10,8 @@ ecospy, and the monolithic Python loop (`escmrac.masters.monolithic.simulate`, n
 run the native FMUs' system (FMI 2.0, rows ``native:...``). Every timed run is a subprocess (so that
 ``taskset -c 0`` pins it to one core; the unpinned runs may use both), which first does an untimed
 0.01 s warm-up run (imports, first loads); ``--repeat`` rounds (≥ 5) each run every engine pinned
-and unpinned, interleaved, and the table shows the medians. A run is timed from opening the SSP to the last step
-(archive extraction, instantiation and initialization included; interpreter start and imports
+and unpinned, interleaved, and the table shows the medians. A run is timed from opening the SSP to
+the last step (archive extraction, instantiation and initialization included; interpreter start and imports
 excluded). The last line is JSON with the Gauss-Seidel master's median divided by the others'
 (pinned): ``ratio_to_ecos_pinned``, ``ratio_to_libcosim_pinned``, ``ratio_to_monolithic``,
 ``ratio_to_floor``, ``python_loop_ratio_to_ecos_pinned`` (the fallback loop) and, on the native

@@ -140,12 +140,12 @@ def main(argv=None) -> int:
     main_mode = modes[-1]
     floor = c_floor(args.duration, args.step, args.spin_us, args.rt_priority, build_dir)
     print(
-        f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; cores {os.cpu_count()}"
+        f"{sched}; load average before {load_before[0]:.2f}, after {os.getloadavg()[0]:.2f}; "
+        f"cores {os.cpu_count()}"
     )
     for mode, (stats, extra, wall, error, emu_summary) in measured.items():
-        print(
-            f"-- {'engraving_hil.ssp through the master' if mode == 'system' else 'bare loop: one UDP round trip per step, no FMUs'}"
-        )
+        bare = "bare loop: one UDP round trip per step, no FMUs"
+        print(f"-- {'engraving_hil.ssp through the master' if mode == 'system' else bare}")
         print(format_statistics(stats))
         print(
             f"round trip ms: p50 {extra['rtt_ms_p50']:.3f}  p99 {extra['rtt_ms_p99']:.3f}; wall {wall:.2f} s"
@@ -154,7 +154,8 @@ def main(argv=None) -> int:
             print(f"run stopped early: {error}")
         if "rms_error_mm" in extra:
             print(
-                f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; adapter rejected {extra['adapter_rejected']}, "
+                f"tracking rms |e| {extra['rms_error_mm']:.4f} mm; "
+                f"adapter rejected {extra['adapter_rejected']}, "
                 f"retries {extra['adapter_retries']}; master loop: {extra['loop']}"
             )
         if emu_summary:
@@ -166,7 +167,8 @@ def main(argv=None) -> int:
         print("-- the machine's floor: the same loop in C against a C echo process (benchmarks/udp_floor.c)")
         print(
             f"round trip ms: p50 {floor['c_floor_rtt_p50_ms']:.3f}  p99 {floor['c_floor_rtt_p99_ms']:.3f}  "
-            f"max {floor['c_floor_rtt_max_ms']:.3f}; start jitter ms p99 {floor['c_floor_p99_jitter_ms']:.3f}; "
+            f"max {floor['c_floor_rtt_max_ms']:.3f}; "
+            f"start jitter ms p99 {floor['c_floor_p99_jitter_ms']:.3f}; "
             f"misses {100 * floor['c_floor_miss_rate']:.3f} %"
         )
     stats, extra, wall, error, emu_summary = measured[main_mode]
@@ -246,7 +248,8 @@ def native_hil_ssp(build_dir: Path) -> Path:
 
 
 def measure(mode: str, args, emu_args, build_dir: Path):
-    """One paced run against a fresh emulator: (statistics, extra, wall s, error or None, emulator summary)."""
+    """One paced run against a fresh emulator: (statistics, extra, wall s, error or None, emulator
+    summary)."""
     timer = RealTimeTimer(spin=args.spin_us * 1e-6, max_consecutive_misses=10**9)
     error = None
     with EmulatorProcess(*emu_args) as emu:

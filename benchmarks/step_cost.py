@@ -5,8 +5,8 @@ stepped in 1000-step chunks, interleaved: the floor (``Kernel.floor``: setReal, 
 per FMU from fixed buffers, no connection logic, no recording; on a second set of instances, as
 it feeds them stale inputs), the kernel (``escmrac_run``: connections, recording every output) and
 the Python loop (``Execution._step_gauss_seidel`` plus the recorder), which continue one run
-between them (the same semantics, 20 s for the default 20 chunks). Per step, the minimum over the chunks of each [µs] (the least disturbed by other
-processes) and the median. Run it pinned for stable figures:
+between them (the same semantics, 20 s for the default 20 chunks). Per step, the minimum over the
+chunks of each [µs] (the least disturbed by other processes) and the median. Run it pinned for stable figures:
 
     taskset -c 0 python benchmarks/step_cost.py [--ssp build/ssp/engraving.ssp] [--chunks 20]
 

@@ -145,10 +145,12 @@ def main(argv=None) -> int:
         load1 = os.getloadavg()[0]
         print(f"speedup 1 -> 2 workers: {speedup:.3f} (target >= 1.85)")
         print(
-            f"overhead of 1 worker vs the loop: {overhead * 100:.2f} % = {per_run_ms:.2f} ms/run (target <= 5 %)"
+            f"overhead of 1 worker vs the loop: {overhead * 100:.2f} % = {per_run_ms:.2f} ms/run "
+            "(target <= 5 %)"
         )
         print(
-            f"CPU overhead of 1 worker (client + scheduler + worker processes) vs the loop: {cpu_overhead * 100:.2f} %"
+            "CPU overhead of 1 worker (client + scheduler + worker processes) vs the loop: "
+            f"{cpu_overhead * 100:.2f} %"
         )
         print(f"load average before/after: {load0:.2f}/{load1:.2f} (above ~1 other jobs share the 2 cores)")
         print(

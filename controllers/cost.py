@@ -7,8 +7,6 @@ so J = J1 + J2 with J1 = (q1 e1 + q2 ė1)², J2 = (q3 e2 + q4 ė2)² (Sec. II-B)
 
 from __future__ import annotations
 
-import numpy as np
-
 
 def cost_terms(q, error) -> tuple[float, float]:
     """[J1, J2] for weights q = (q1..q4) and e = [e1, ė1, e2, ė2] [m², with q in 1 and s]."""

@@ -549,7 +549,7 @@ def _check_generated(code: str, functions: dict, n_trials: int = 20) -> None:
     import casadi as ca
 
     env = _runtime_namespace()
-    exec(compile(code, "<generated>", "exec"), env)  # noqa: S102 - our own generated source
+    exec(compile(code, "<generated>", "exec"), env)  # our own generated source
     rng = random.Random(1)
     for name, (fn, scalars) in functions.items():
         for _ in range(n_trials):

@@ -279,7 +279,8 @@ def build_native_fmus(
     to_compile = sum(not _cached_binary(n, pf, compiler, f, cache).is_file() for n, _, pf, f in jobs_list)
     if to_compile:  # a cold cache takes minutes (zig builds its C libraries per target first): say so
         print(
-            f"escmrac: compiling {to_compile} native FMU binaries ({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
+            f"escmrac: compiling {to_compile} native FMU binaries "
+            f"({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
             f"{len(platforms)} platform(s)) into {cache}; the first build takes a few minutes, later "
             "ones reuse them",
             file=sys.stderr,

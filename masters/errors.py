@@ -10,7 +10,8 @@ from typing import Sequence
 
 
 class SspError(ValueError):
-    """A malformed, unsafe or inconsistent SSP input; the message is one line naming file, element, problem."""
+    """A malformed, unsafe or inconsistent SSP input; the message is one line naming file, element,
+    problem."""
 
 
 class AlgebraicLoopError(ValueError):

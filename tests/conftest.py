@@ -30,7 +30,8 @@ def _quick_tier(config) -> bool:
 
 
 def _names(arg: str, nodeid: str) -> bool:
-    """Whether a command-line test id (from the root or from tests/, with or without its case) names ``nodeid``."""
+    """Whether a command-line test id (from the root or from tests/, with or without its case) names
+    ``nodeid``."""
     return any(n == arg or n.endswith("/" + arg) for n in (nodeid, nodeid.split("[")[0]))
 
 

@@ -87,9 +87,9 @@ def add_parser(subparsers) -> None:
         "demo",
         help="build everything, run MIMO and SISO ESC-MRAC on the paper scenario, plot",
         description="Build the FMUs, engraving.ssp and engraving_device.ssp; run the paper's Sec. IV-A "
-        "scenario (MIMO ESC-MRAC and the SISO baseline) and its Sec. IV-B experiment on the ThrustTube device "
-        "model (Gauss-Seidel); write the results and the figures fig3.png, simulation_mimo_vs_siso.png, "
-        "fig5a.png, fig5b.png, fig5c.png and estimates.png.",
+        "scenario (MIMO ESC-MRAC and the SISO baseline) and its Sec. IV-B experiment on the ThrustTube "
+        "device model (Gauss-Seidel); write the results and the figures fig3.png, "
+        "simulation_mimo_vs_siso.png, fig5a.png, fig5b.png, fig5c.png and estimates.png.",
     )
     d.add_argument(
         "--output",

@@ -1,4 +1,5 @@
-"""`escmrac sweep SPEC [--scheduler ADDRESS [--connect-timeout S]] [--workers N] [--output DIR] [--resume] [--plots]`.
+"""`escmrac sweep SPEC [--scheduler ADDRESS [--connect-timeout S]] [--workers N] [--output DIR]
+[--resume] [--plots]`.
 
 Exit status: 0 when every run finished (ok or diverged), 3 when some runs failed (error or
 killed; they are in the table with their error, and `--resume` retries only them), 1 for a bad

@@ -1,4 +1,5 @@
-"""UnilateralContactEnvironment FMU: a stiffer, nonlinear plasticine with unilateral contact (not in the paper).
+"""UnilateralContactEnvironment FMU: a stiffer, nonlinear plasticine with unilateral contact (not in
+the paper).
 
 Wraps `escmrac.fmus.models.environment.UnilateralContact`: in contact only while x1 > 0 (below
 the surface), f_e1 = k_e x1 (1 + x1/depth_scale) + d_e ẋ1 and f_e2 = k_e x2 + d_e ẋ2; no force

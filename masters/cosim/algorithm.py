@@ -35,7 +35,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
-from ..errors import AlgebraicLoopError  # noqa: F401
+from ..errors import AlgebraicLoopError
 
 GAUSS_SEIDEL = "gauss-seidel"
 JACOBI = "jacobi"
@@ -114,28 +114,28 @@ def gauss_seidel(
     """Gauss-Seidel schedule (module docstring). ``feedthrough(link)`` says whether the link's
     source output has direct feedthrough. Ties are broken by the order of ``components``."""
     index = {c: i for i, c in enumerate(components)}
-    ft = frozenset(i for i, l in enumerate(links) if feedthrough(l))
+    ft = frozenset(i for i, link in enumerate(links) if feedthrough(link))
     hard: dict[str, set[str]] = {c: set() for c in components}
     witness: dict[tuple[str, str], Link] = {}
     for i in sorted(ft):
-        l = links[i]
-        if l.src == l.dst:
-            raise AlgebraicLoopError([(l.src, l.output, l.dst, l.input)])
-        hard[l.src].add(l.dst)
-        witness.setdefault((l.src, l.dst), l)
+        link = links[i]
+        if link.src == link.dst:
+            raise AlgebraicLoopError([(link.src, link.output, link.dst, link.input)])
+        hard[link.src].add(link.dst)
+        witness.setdefault((link.src, link.dst), link)
     cycle = _find_cycle(components, hard)
     if cycle:
         raise AlgebraicLoopError([_as_tuple(witness[(a, b)]) for a, b in zip(cycle, cycle[1:] + cycle[:1])])
     # Soft constraints (B before A for a non-feedthrough A.y -> B.u), kept while they close no cycle.
     graph = {c: set(s) for c, s in hard.items()}
     delayed = set()
-    for i, l in enumerate(links):
+    for i, link in enumerate(links):
         if i in ft:
             continue
-        if l.src == l.dst:  # reads its own end-of-step output: the value at t_k is the current one
+        if link.src == link.dst:  # reads its own end-of-step output: the value at t_k is the current one
             continue
-        if l.src in graph[l.dst] or not _reaches(graph, l.src, l.dst):
-            graph[l.dst].add(l.src)
+        if link.src in graph[link.dst] or not _reaches(graph, link.src, link.dst):
+            graph[link.dst].add(link.src)
         else:
             delayed.add(i)
     order = _topological(components, graph, index)
@@ -146,7 +146,7 @@ def jacobi(
     components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool] | None = None
 ) -> Schedule:
     """Jacobi schedule: every input reads the previous macro step's outputs."""
-    ft = frozenset(i for i, l in enumerate(links) if feedthrough and feedthrough(l))
+    ft = frozenset(i for i, link in enumerate(links) if feedthrough and feedthrough(link))
     return Schedule(JACOBI, tuple(components), frozenset(range(len(links))), ft)
 
 
@@ -172,9 +172,9 @@ def initialization_order(
     """
     index = {c: i for i, c in enumerate(components)}
     graph: dict[str, set[str]] = {c: set() for c in components}
-    for l in links:
-        if l.src != l.dst and depends_initially(l):
-            graph[l.src].add(l.dst)
+    for link in links:
+        if link.src != link.dst and depends_initially(link):
+            graph[link.src].add(link.dst)
     sccs = _sccs(components, graph)
     comp_of = {c: n for n, scc in enumerate(sccs) for c in scc}
     cgraph: dict[int, set[int]] = {n: set() for n in range(len(sccs))}
@@ -190,8 +190,8 @@ def initialization_order(
 # --- graph helpers ---------------------------------------------------------------------------
 
 
-def _as_tuple(l: Link) -> tuple[str, str, str, str]:
-    return (l.src, l.output, l.dst, l.input)
+def _as_tuple(link: Link) -> tuple[str, str, str, str]:
+    return (link.src, link.output, link.dst, link.input)
 
 
 def _reaches(graph: dict, start, goal) -> bool:

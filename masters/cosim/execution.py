@@ -42,9 +42,9 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import algorithm as alg
-from ..errors import SimulationError  # noqa: F401
+from ..errors import SimulationError
 from .interrupts import DeferredInterrupt
-from .fmu_cache import clear_fmu_cache, prepared_fmu  # noqa: F401  (public here since 0.1)
+from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 from .slave import _CTYPE, _STATUS, _TRUE, Slave, _LogSink, log  # noqa: F401
 
 
@@ -53,8 +53,8 @@ RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
 
 
 # --- the view of a system this module needs --------------------------------------------------
-# ``escmrac.masters.structure.reader`` (reading/validation) produces `System` objects; the execution reads only
-# these attributes, so systems built in code (tests) work the same.
+# ``escmrac.masters.structure.reader`` (reading/validation) produces `System` objects; the execution
+# reads only these attributes, so systems built in code (tests) work the same.
 
 
 def _system_components(system):
@@ -220,10 +220,10 @@ class Execution:
             )
         self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
         self.schedule = alg.schedule(
-            self.algorithm, names, self.links, lambda l: self.slaves[l.src].feedthrough(l.output)
+            self.algorithm, names, self.links, lambda link: self.slaves[link.src].feedthrough(link.output)
         )
         self.init_order = alg.initialization_order(
-            names, self.links, lambda l: self.slaves[l.src].depends_initially(l.output)
+            names, self.links, lambda link: self.slaves[link.src].depends_initially(link.output)
         )
 
         # the variables fetched after every step: connected sources + recorded variables

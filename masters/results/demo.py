@@ -40,7 +40,8 @@ def run_demo(
         fmu_dir, build_dir / "ssp" / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd"
     )
     log(
-        f"built {len(fmus)} Python FMUs, {len(native_fmu_paths(fmu_dir))} native ones, {ssp_path} and {device_ssp}"
+        f"built {len(fmus)} Python FMUs, {len(native_fmu_paths(fmu_dir))} native ones, "
+        f"{ssp_path} and {device_ssp}"
     )
     results, files, summ = {}, [], {}
     runs = (

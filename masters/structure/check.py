@@ -1,4 +1,5 @@
-"""Checking a :class:`~escmrac.masters.structure.reader.System` against its FMUs, before anything is instantiated.
+"""Checking a :class:`~escmrac.masters.structure.reader.System` against its FMUs, before anything is
+instantiated.
 
 Each FMU's ``modelDescription.xml`` is read with ``fmpy.read_model_description`` (after our own
 hardened parse of it: size limit, no DOCTYPE/entities, see :mod:`.safety`) and compared with
@@ -39,7 +40,8 @@ _KIND_TO_CAUSALITY = {
 
 
 def check_fmu_xml(fmu: Path, label: str) -> None:
-    """Hardened parse of an FMU's modelDescription.xml (size limit, no DOCTYPE/entities) before fmpy reads it."""
+    """Hardened parse of an FMU's modelDescription.xml (size limit, no DOCTYPE/entities) before fmpy
+    reads it."""
     limit = DEFAULT_LIMITS.xml_bytes
     try:
         with zipfile.ZipFile(fmu) as zf:
@@ -157,8 +159,8 @@ class _Checker:
             if not self._said_where_fmus_are and _a_shipped_source(self.system.source):
                 # the .ssd files of the project's ssp/ folder are sources: their FMUs come with the build
                 hint = (
-                    " (the .ssd files in ssp/ are sources, their FMUs come with the build: `escmrac build` packs "
-                    "each with its FMUs into build/ssp/<name>.ssp, which runs)"
+                    " (the .ssd files in ssp/ are sources, their FMUs come with the build: "
+                    "`escmrac build` packs each with its FMUs into build/ssp/<name>.ssp, which runs)"
                 )
                 self._said_where_fmus_are = True
             self.problem(where, f"FMU {comp.source!r} not found{hint}")
@@ -220,7 +222,8 @@ class _Checker:
                     continue
                 if v.causality not in ("parameter", "input") or v.variability == "constant":
                     self.problems.append(
-                        f"{self.label}: {pw}: not a parameter (causality {v.causality!r}, variability {v.variability!r})"
+                        f"{self.label}: {pw}: not a parameter "
+                        f"(causality {v.causality!r}, variability {v.variability!r})"
                     )
                     continue
                 if not value_fits(v.type, value):
@@ -232,7 +235,8 @@ class _Checker:
                 unit = comp.parameter_units.get(name)
                 if unit is not None and self.unit_mismatch(unit, variable_unit(v), fmu_units):
                     self.problems.append(
-                        f"{self.label}: {pw}: unit {unit!r} differs from the FMU variable's unit {variable_unit(v)!r}"
+                        f"{self.label}: {pw}: unit {unit!r} "
+                        f"differs from the FMU variable's unit {variable_unit(v)!r}"
                     )
 
     def check_connections(self, models) -> None:

@@ -652,7 +652,8 @@ def read_ssd(
     confine: Path | None = None,
     limits: Limits = DEFAULT_LIMITS,
 ) -> System:
-    """Read one ``.ssd`` file (FMU and .ssv sources relative to it). ``confine``: refuse sources outside it."""
+    """Read one ``.ssd`` file (FMU and .ssv sources relative to it). ``confine``: refuse sources
+    outside it."""
     ssd = Path(ssd)
     reader = _Reader(ssd, label or str(ssd), confine, limits)
     if not ssd.is_file():

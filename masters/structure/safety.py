@@ -41,7 +41,7 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
-from ..errors import SspError  # noqa: F401  (re-exported: raised by every reader)
+from ..errors import SspError  # re-exported: raised by every reader
 
 MIB = 2**20
 
@@ -144,7 +144,8 @@ def extract_archive(archive: Path, dest: Path, limits: Limits = DEFAULT_LIMITS) 
                             )
                         if total > limits.total_bytes:
                             raise SspError(
-                                f"{archive}: entries decompress to more than {limits.total_bytes} bytes (limit)"
+                                f"{archive}: entries decompress to more than "
+                                f"{limits.total_bytes} bytes (limit)"
                             )
                         out.write(chunk)
             except (

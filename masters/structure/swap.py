@@ -42,7 +42,7 @@ from .check import read_model_description, value_fits, variable_unit
 from .safety import DEFAULT_LIMITS, extract_archive, parse_xml, read_limited, remove_tree
 from .fmi_types import fmi2_typed
 from .units import EXPONENTS, Unit, unit_from_fmpy
-from ..errors import SwapError  # noqa: F401
+from ..errors import SwapError
 from ...fmus.build import write_atomic
 
 __all__ = ["SwapError", "SwapReport", "check_swap", "swap"]

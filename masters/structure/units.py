@@ -1,4 +1,5 @@
-"""Units of SSP (``ssc:Unit``/``ssc:BaseUnit``) and FMI 2.0 (``UnitDefinitions``), and the conversion between them.
+"""Units of SSP (``ssc:Unit``/``ssc:BaseUnit``) and FMI 2.0 (``UnitDefinitions``), and the conversion
+between them.
 
 A unit is the SI base-unit exponents (kg, m, s, A, K, mol, cd, rad) with a ``factor`` and
 ``offset`` such that, as in FMI 2.0 and SSP 1.0,
@@ -65,7 +66,8 @@ def conversion(start: Unit, end: Unit) -> tuple[float, float]:
     """(factor, offset) taking a value in ``start`` to ``end``; ValueError if not convertible."""
     if start.exponents != end.exponents:
         raise ValueError(
-            f"units {start.name!r} ({start.dimension()}) and {end.name!r} ({end.dimension()}) are not convertible"
+            f"units {start.name!r} ({start.dimension()}) and {end.name!r} ({end.dimension()}) "
+            "are not convertible"
         )
     if start.same_as(end):
         return 1.0, 0.0

@@ -153,7 +153,7 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         row.update(values)
         row["status"] = "diverged" if values["diverged"] else "ok"
         row["error"] = f"diverged: {why}" if why else ""
-    except Exception as exc:  # noqa: BLE001 - every failure becomes a row; the sweep goes on
+    except Exception as exc:  # every failure becomes a row; the sweep goes on
         row["status"] = "error"
         row["error"] = _error_text(exc)
     row["wall_time"] = time.perf_counter() - t0
@@ -189,7 +189,7 @@ class SspPayload(WorkerPlugin):
         self.name = name
         self.data = data
 
-    def setup(self, worker):  # noqa: D401 - WorkerPlugin hook; the bytes arrive with the plugin
+    def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
         pass
 
 
@@ -208,7 +208,7 @@ def execute_task(run: Run, payload: str | None = None) -> dict:
     """The Dask task: `execute_run` with the SSP bytes from this worker's payload plugin."""
     try:
         data = _ssp_bytes(payload)
-    except Exception as exc:  # noqa: BLE001
+    except Exception as exc:  # any failure becomes the run's row
         return {
             "run_id": run.run_id,
             "index": run.index,
@@ -280,7 +280,7 @@ def _open_system(path: Path, parameter_set: str | None) -> dict:
         for name, comp in system.components.items():
             try:
                 md = read_model_description(str(comp.fmu_path))
-            except Exception as exc:  # noqa: BLE001 - a broken FMU is a spec problem here
+            except Exception as exc:  # a broken FMU is a spec problem here
                 raise ValueError(f"component {name}: cannot read {comp.source}: {exc}") from None
             cs = md.coSimulation
             out["components"][name] = cs.modelIdentifier if cs is not None else md.modelName
@@ -542,7 +542,7 @@ def _dashboard(client) -> str:
     try:
         services = client.scheduler_info().get("services", {})
         link = client.dashboard_link if "dashboard" in services else None
-    except Exception:  # noqa: BLE001 - informational only
+    except Exception:  # informational only
         link = None
     return link or "unavailable (the scheduler runs without its dashboard; it needs bokeh)"
 
@@ -639,7 +639,7 @@ def run_sweep(
         if ssp_ref is not None:
             try:
                 client.unregister_worker_plugin(ssp_ref)  # free the bytes on a shared cluster
-            except Exception:  # noqa: BLE001 - best effort; the workers may be gone
+            except Exception:  # best effort; the workers may be gone
                 pass
         if own_client:
             client.close()
@@ -693,7 +693,7 @@ def _run_batch(
             else:
                 suspects.append(run)
             row = None
-        except Exception as exc:  # noqa: BLE001 - e.g. the run could not be (un)pickled
+        except Exception as exc:  # e.g. the run could not be (un)pickled
             if client.status not in ("running", "connecting"):
                 raise OSError(f"lost the Dask scheduler ({exc}); rerun with --resume to continue") from None
             row = _failed_row(run, exc)

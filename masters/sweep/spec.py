@@ -743,8 +743,9 @@ def check_run_count(spec: "SweepSpec", max_runs: int | None) -> None:
 
 def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_RUNS) -> SweepSpec:
     """Read and validate a sweep spec. `namespace_for_ssp(path, engine, parameter_set)` -> (Namespace,
-    base values, contact model) is the hook for SSP archives (default: `escmrac.masters.sweep.runner.ssp_namespace`).
-    A spec of more than ``max_runs`` runs is refused before its runs are made (None: no limit)."""
+    base values, contact model) is the hook for SSP archives (default:
+    `escmrac.masters.sweep.runner.ssp_namespace`). A spec of more than ``max_runs`` runs is refused
+    before its runs are made (None: no limit)."""
     path = Path(path)
     w = _Where(path)
     if not path.is_file():

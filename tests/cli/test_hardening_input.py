@@ -217,7 +217,10 @@ def _bind_csv(value: str):
         f'<ssv:String value="{value}"/></ssv:Parameter></ssv:Parameters></ssv:ParameterSet>'
         "</ssd:ParameterValues></ssd:ParameterBinding></ssd:ParameterBindings>"
     )
-    mark = '<ssd:Component name="ReferenceSignal" source="resources/ReferenceSignal.fmu" implementation="CoSimulation">'
+    mark = (
+        '<ssd:Component name="ReferenceSignal" source="resources/ReferenceSignal.fmu" '
+        'implementation="CoSimulation">'
+    )
 
     def edit(text):
         head, tail = text.split(mark)

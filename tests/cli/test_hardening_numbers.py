@@ -60,7 +60,10 @@ def test_infinity_is_accepted_where_the_fmu_default_is_infinite(built_ssp, tmp_p
     "attribute", ['factor="NaN" offset="0.0"', 'factor="1.0" offset="INF"', 'factor="1e999" offset="0.0"']
 )
 def test_non_finite_connection_transformation_is_a_problem(built_ssp, tmp_path, attribute):
-    old = '<ssd:Connection startElement="ReferenceSignal" startConnector="r1" endElement="ReferenceModel" endConnector="r1"/>'
+    old = (
+        '<ssd:Connection startElement="ReferenceSignal" startConnector="r1" '
+        'endElement="ReferenceModel" endConnector="r1"/>'
+    )
 
     def edit(text):
         assert old in text

@@ -132,7 +132,8 @@ def test_a_writer_killed_mid_write_leaves_an_old_complete_set_or_an_incomplete_o
             real(src, dst)
         os.replace = replace
         t = np.arange(2000) * 1e-3
-        files.write_results(RunResult(time=t, values={{"Plant.x1": t}}, metadata={{"status": "completed"}}), {str(out)!r})
+        result = RunResult(time=t, values={{"Plant.x1": t}}, metadata={{"status": "completed"}})
+        files.write_results(result, {str(out)!r})
     """)
     seen = set()
     for kill_at in (1, 2, 3):

@@ -19,7 +19,8 @@ def test_clean_archive_and_fmu(capsys, built_ssp, built_fmus):
     status, out, err = run(capsys, built_ssp, built_fmus["EscMracController"])
     assert status == 0 and err == ""
     assert out == [
-        f"{built_ssp}: 5 components, 20 connections, parameter sets: paper-experiment, paper-fig3, paper-simulation, siso: OK",
+        f"{built_ssp}: 5 components, 20 connections, parameter sets: "
+        "paper-experiment, paper-fig3, paper-simulation, siso: OK",
         f"{built_fmus['EscMracController']}: FMU: OK",
     ]
 

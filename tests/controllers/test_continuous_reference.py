@@ -73,5 +73,6 @@ if __name__ == "__main__":  # print the figures quoted in the notes
         tr = simulate(Scenario(stop_time=STOP, step_size=h))
         ex = continuous_closed_loop(tr.time)
         print(
-            f"h={h}: max|e_h - e_exact| = {np.max(np.abs(tr.error[:, [0, 2]] - ex)):.3e} m, peak |e_exact| = {np.max(np.abs(ex)):.3e} m"
+            f"h={h}: max|e_h - e_exact| = {np.max(np.abs(tr.error[:, [0, 2]] - ex)):.3e} m, "
+            f"peak |e_exact| = {np.max(np.abs(ex)):.3e} m"
         )

@@ -534,7 +534,8 @@ def test_parameters_must_be_ten_finite_values(name, value):
 
 
 def test_distinct_loops_put_the_second_loop_of_a_frequency_in_quadrature():
-    # Sec. IV-A: ω1 = ω6 = 8, ω2 = ω7 = 14 rad/s; distinct loops: loops 6, 7 dither c cos(ω t), the rest c sin(ω t)
+    # Sec. IV-A: ω1 = ω6 = 8, ω2 = ω7 = 14 rad/s; distinct loops: loops 6, 7 dither c cos(ω t),
+    # the rest c sin(ω t)
     t = 0.123
     plain, distinct = EscMracController(), EscMracController(distinct_loops=True)
     plain.esc.k = distinct.esc.k = 123

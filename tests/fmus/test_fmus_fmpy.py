@@ -162,12 +162,11 @@ def test_controller_reproduces_escmrac(open_fmu, case):
     rng = np.random.default_rng(4)
     f = open_fmu("EscMracController", parameters=fmu_params)
     ctrl = EscMracController(EscMracSettings(h=H, **settings))
-    inputs = lambda k: (
-        np.concatenate(
+
+    def inputs(k):
+        return np.concatenate(
             [tr.state[k], tr.ref_state[k][:2], tr.ref_acc[k][:1], tr.ref_state[k][2:], tr.ref_acc[k][1:]]
-        )
-        + rng.normal(0, 2e-5, 10)
-    )
+        ) + rng.normal(0, 2e-5, 10)
 
     def expect(out):
         return np.array([*out.u, out.cost, *out.a_hat])

@@ -8,7 +8,6 @@ first value held before the first sample and last value after the last.
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
 from escmrac.fmus.models.reference import CsvDemonstration, EngravingDemonstration

@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("pymoca")
 pytest.importorskip("casadi")
 
-from escmrac.fmus import modelica_build as mb  # noqa: E402
+from escmrac.fmus import modelica_build as mb
 
 PLANT_MO = mb.MODELICA_DIR / "Plant.mo"
 ENV_MO = mb.MODELICA_DIR / "ContactEnvironment.mo"
@@ -309,7 +309,8 @@ def test_fmus_are_self_contained(modelica_fmus):
 
 @pytest.mark.slow
 def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, minimal_python, tmp_path):
-    """Same driver as tests/fmus/test_fmus_venv.py: bit-identical outputs there (no escmrac, no CasADi) and here."""
+    """Same driver as tests/fmus/test_fmus_venv.py (tests/helpers/venv_driver.py): bit-identical
+    outputs there (no escmrac, no CasADi) and here."""
     from venv_driver import DRIVER, run_driver
 
     fmu_dir = next(iter(modelica_fmus.values())).parent

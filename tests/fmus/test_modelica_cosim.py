@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip("pymoca")
 
-from escmrac.masters.structure import writer  # noqa: E402
+from escmrac.masters.structure import writer
 
 REC = ["Plant.x1", "Plant.x2"]
 

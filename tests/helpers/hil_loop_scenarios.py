@@ -223,7 +223,8 @@ def link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):
     t_err, line = run.first("^escmrac run: error: ")
     assert rc == 1 and t_err is not None, run.lines
     print(
-        f"error {1e3 * (t_err - killed):.1f} ms after the kill, process exit {1e3 * (run.exited - killed):.1f} ms "
+        f"error {1e3 * (t_err - killed):.1f} ms after the kill, "
+        f"process exit {1e3 * (run.exited - killed):.1f} ms "
         f"(after saving the samples);\n{line}"
     )
     realtime_bound(t_err - killed, 0.1, "error line after the emulator was killed:")

@@ -153,7 +153,7 @@ def state_load(path, file):
 def main(argv):
     command, args = argv[0], argv[1:]
     if os.environ.get("IMPOSTOR"):
-        import escmrac  # noqa: F401  (an unrelated package of that name)
+        import escmrac  # an unrelated package of that name
     results = {
         "fmus": simulate_fmus,
         "ssp": simulate_ssps,

@@ -1,4 +1,5 @@
-"""Wall-clock bounds for tests marked ``realtime``: a failure says what was measured and how loaded the machine was.
+"""Wall-clock bounds for tests marked ``realtime``: a failure says what was measured and how loaded
+the machine was.
 
 Such a test still runs in CI; when it fails, its message carries the figure and the load average
 (1, 5, 15 min) and the core count, so a slow run on a busy machine is told from a regression.

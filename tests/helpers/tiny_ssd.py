@@ -51,7 +51,8 @@ def tiny(start_unit="m", end_unit="m", transform="", connection_attrs="", a_extr
           </ssd:Component>
         </ssd:Elements>
         <ssd:Connections>
-          <ssd:Connection startElement="A" startConnector="y" endElement="B" endConnector="u" {connection_attrs}>
+          <ssd:Connection startElement="A" startConnector="y" endElement="B" endConnector="u"
+                          {connection_attrs}>
             {transform}
           </ssd:Connection>
         </ssd:Connections>

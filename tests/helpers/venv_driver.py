@@ -51,7 +51,8 @@ DRIVER = textwrap.dedent("""
     mod = sys.modules.get("escmrac")
     report["escmrac_file"] = getattr(mod, "__file__", None)
     report["bundles"] = sorted({m.__file__ for n, m in sys.modules.items()
-                                if n.startswith("escmrac_") and "." not in n and getattr(m, "__file__", None)})
+                                if n.startswith("escmrac_") and "." not in n
+                                and getattr(m, "__file__", None)})
     report["scipy_loaded"] = "scipy" in sys.modules
     print(json.dumps(report))
 """)

@@ -19,7 +19,8 @@ QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
 
 
 def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
-    """m v' = F − b v (no Coulomb, out of contact): v = F/b (1 − e^{−bt/m}), x = F/b (t − m/b (1 − e^{−bt/m}))."""
+    """m v' = F − b v (no Coulomb, out of contact): v = F/b (1 − e^{−bt/m}),
+    x = F/b (t − m/b (1 − e^{−bt/m}))."""
     p = DeviceParameters(
         mass=(2.0, 0.5),
         viscous=(3.0, 1.5),
@@ -183,7 +184,8 @@ WATCHDOG_PUSH = -3.0  # N on axis 1, above its breakaway friction (away from the
 
 
 def position_after(x0, v0, hold, until):
-    """x1 at ``until`` [s] of the device model from (x0, v0) with WATCHDOG_PUSH held ``hold`` [s], then zero."""
+    """x1 at ``until`` [s] of the device model from (x0, v0) with WATCHDOG_PUSH held ``hold`` [s],
+    then zero."""
     dev = ThrustTubeDevice(DeviceParameters(**QUIET, x0=(x0, v0, 0.0, 0.0)))
     dev.set_force(WATCHDOG_PUSH, 0.0)
     dev.advance(min(hold, until))

@@ -29,8 +29,8 @@ def test_hil_ssd_is_the_simulation_with_plant_and_environment_swapped():
     read = lambda name: etree.parse(str(SYSTEM_DIR / name)).getroot()  # noqa: E731
     sim, hil = read("engraving.ssd"), read("engraving_hil.ssd")
     comps = lambda root: {c.get("name"): c for c in root.iterfind(".//ssd:Component", NS)}  # noqa: E731
-    conns = lambda root: {
-        tuple(c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))  # noqa: E731
+    conns = lambda root: {  # noqa: E731
+        tuple(c.get(k) for k in ("startElement", "startConnector", "endElement", "endConnector"))
         for c in root.iterfind(".//ssd:Connection", NS)
     }
     swapped = {"Plant", "ContactEnvironment"}

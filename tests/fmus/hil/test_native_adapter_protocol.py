@@ -1,5 +1,5 @@
-"""The native HIL protocol (versions 1 and 2) and link (fmus/native/src/hil_protocol.c, hil_link.c) against the
-Python reference (fmus/hil/protocol.py): byte-identical datagrams, the same rejection
+"""The native HIL protocol (versions 1 and 2) and link (fmus/native/src/hil_protocol.c, hil_link.c)
+against the Python reference (fmus/hil/protocol.py): byte-identical datagrams, the same rejection
 reasons, and the link's retry/stale/timeout rules over real loopback UDP (hand-made device)."""
 
 from __future__ import annotations

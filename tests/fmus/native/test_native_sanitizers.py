@@ -1,6 +1,6 @@
-"""Each native model's FMI 2.0 and FMI 3.0 sources, linked with tests/helpers/native_misuse_driver.c and built with
-AddressSanitizer + UndefinedBehaviorSanitizer (leak checking on): a normal run, the FMU state
-functions and every misuse return what docs/fmus.md says, with no memory error, undefined
+"""Each native model's FMI 2.0 and FMI 3.0 sources, linked with tests/helpers/native_misuse_driver.c
+and built with AddressSanitizer + UndefinedBehaviorSanitizer (leak checking on): a normal run, the
+FMU state functions and every misuse return what docs/fmus.md says, with no memory error, undefined
 behaviour or leak."""
 
 from __future__ import annotations

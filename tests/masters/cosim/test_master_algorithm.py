@@ -62,7 +62,7 @@ def test_algebraic_loop_is_refused_naming_every_connection_on_it():
         Link("D", "y", "A", "w"),
     ]
     with pytest.raises(AlgebraicLoopError) as err:
-        gauss_seidel(["A", "B", "C", "D"], links, lambda l: True)
+        gauss_seidel(["A", "B", "C", "D"], links, lambda link: True)
     msg = str(err.value)
     for part in ("A.y -> B.u", "B.y -> C.u", "C.y -> A.u"):
         assert part in msg
@@ -72,13 +72,13 @@ def test_algebraic_loop_is_refused_naming_every_connection_on_it():
 
 def test_self_feedthrough_connection_is_a_loop():
     with pytest.raises(AlgebraicLoopError, match=r"A\.y -> A\.u"):
-        gauss_seidel(["A"], [Link("A", "y", "A", "u")], lambda l: True)
+        gauss_seidel(["A"], [Link("A", "y", "A", "u")], lambda link: True)
 
 
 def test_cycle_with_a_non_feedthrough_edge_drops_a_soft_constraint_and_delays_that_link():
     # A.y -> B.u (soft: B before A), B.y -> A.u (soft: A before B): one must be cut
     links = [Link("A", "y", "B", "u"), Link("B", "y", "A", "u")]
-    s = gauss_seidel(["A", "B"], links, lambda l: False)
+    s = gauss_seidel(["A", "B"], links, lambda link: False)
     assert len(s.delayed) == 1
     kept = 1 - next(iter(s.delayed))
     # the kept constraint is honoured: its reader comes first
@@ -88,11 +88,11 @@ def test_cycle_with_a_non_feedthrough_edge_drops_a_soft_constraint_and_delays_th
 def test_mixed_cycle_keeps_the_feedthrough_edge():
     # A.y (feedthrough) -> B.u: A before B; B.y (no feedthrough) -> A.u would want A before B too
     links = [Link("A", "y", "B", "u"), Link("B", "y", "A", "u")]
-    s = gauss_seidel(["B", "A"], links, lambda l: l.src == "A")
+    s = gauss_seidel(["B", "A"], links, lambda link: link.src == "A")
     assert s.order == ("A", "B") and s.delayed == frozenset()
     # the opposite soft edge (B.y -> A.u with A needing B first) cannot be kept with A.y hard
     links = [Link("A", "y", "B", "u"), Link("B", "z", "C", "u"), Link("C", "y", "A", "w")]
-    s = gauss_seidel(["A", "B", "C"], links, lambda l: l.src == "A")
+    s = gauss_seidel(["A", "B", "C"], links, lambda link: link.src == "A")
     assert s.order.index("A") < s.order.index("B")
 
 
@@ -107,9 +107,10 @@ def test_jacobi_delays_every_link_and_unknown_algorithm_is_refused():
 def test_initialization_order_follows_initial_dependencies_and_tolerates_cycles():
     links = [Link("B", "y", "C", "u"), Link("A", "y", "B", "u"), Link("C", "y", "A", "u")]
     # only A.y and B.y respond to inputs in Initialization Mode: C.y can be read at any time
-    order = initialization_order(["C", "B", "A"], links, lambda l: l.src in ("A", "B"))
+    order = initialization_order(["C", "B", "A"], links, lambda link: link.src in ("A", "B"))
     assert order.index("A") < order.index("B") < order.index("C")
-    order = initialization_order(["C", "B", "A"], links, lambda l: True)  # a cycle: all three, in given order
+    # a cycle: all three, in given order
+    order = initialization_order(["C", "B", "A"], links, lambda link: True)
     assert order == ("C", "B", "A")
 
 
@@ -129,5 +130,5 @@ def test_declared_dependencies_of_the_real_fmus(built_fmus):
     assert init["Plant"]["x1"] == frozenset()
     # with the FMUs' own declarations the schedule is the contract's
     links = engraving_links()
-    s = gauss_seidel(ENGRAVING, links, lambda l: bool(deps[l.src][l.output]))
+    s = gauss_seidel(ENGRAVING, links, lambda link: bool(deps[link.src][link.output]))
     assert s.order == gauss_seidel(ENGRAVING, links, engraving_feedthrough).order

@@ -134,7 +134,8 @@ SSD = """<?xml version="1.0" encoding="UTF-8"?>
       </ssd:Component>
     </ssd:Elements>
     <ssd:Connections>
-      <ssd:Connection startElement="Labeler" startConnector="label" endElement="Consumer" endConnector="text"/>
+      <ssd:Connection startElement="Labeler" startConnector="label"
+                      endElement="Consumer" endConnector="text"/>
       <ssd:Connection startElement="Labeler" startConnector="count" endElement="Consumer" endConnector="n"/>
       <ssd:Connection startElement="Labeler" startConnector="even" endElement="Consumer" endConnector="flag"/>
     </ssd:Connections>

@@ -1,6 +1,7 @@
-"""The execution on small real FMUs (built with the project's pythonfmu base: conftest.py's toy_fmus): stepping
-semantics, multi-rate, integer ticks, linear transformations, initialization exchange, errors and
-partial results, recorder and timer protocol, and the same through ``escmrac run``."""
+"""The execution on small real FMUs (built with the project's pythonfmu base: conftest.py's
+toy_fmus): stepping semantics, multi-rate, integer ticks, linear transformations, initialization
+exchange, errors and partial results, recorder and timer protocol, and the same through
+``escmrac run``."""
 
 from __future__ import annotations
 

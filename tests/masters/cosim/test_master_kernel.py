@@ -3,8 +3,8 @@
 Its twin is ``Execution``'s own Python loop (``run_system(loop="python")``), which the other
 master tests check against the monolithic loop, libcosim and ecos: on every shipped system and on
 the toy FMUs (multi-rate, linear transformations, integer connections, cut links, Jacobi) the
-kernel's samples must be bit-identical to it (the native FMUs' system too), and a failure, a real-time stop and the
-observers' ticks must be the same too.
+kernel's samples must be bit-identical to it (the native FMUs' system too), and a failure, a
+real-time stop and the observers' ticks must be the same too.
 """
 
 from __future__ import annotations

@@ -1,9 +1,12 @@
-"""check_system against the real FMUs: each kind of inconsistency gives one line naming file, element, problem.
+"""check_system against the real FMUs: each kind of inconsistency gives one line naming file, element,
+problem.
 
 The systems are the committed ``ssp/engraving.ssd`` with one edit each (``make_system`` in conftest).
 """
 
 from __future__ import annotations
+
+from typing import Callable
 
 import pytest
 
@@ -70,8 +73,8 @@ def test_causality_mismatch(make_system):
     ssd = make_system(edit)
     problems = problems_of(ssd)
     assert (
-        f"{ssd}: ssd:Connector ContactEnvironment.fe1: declared kind 'input' but the FMU variable has causality 'output'"
-        in problems
+        f"{ssd}: ssd:Connector ContactEnvironment.fe1: "
+        "declared kind 'input' but the FMU variable has causality 'output'" in problems
     )
     assert any(
         "ssd:Connection ContactEnvironment.fe1 -> Plant.fe1" in p and "not an output" in p for p in problems
@@ -103,7 +106,7 @@ def test_type_mismatch_on_a_connector_and_a_connection(make_system):
     )
 
 
-def _x1_in_unit(name: str, base_extra: str = "") -> "Callable[[str], str]":
+def _x1_in_unit(name: str, base_extra: str = "") -> Callable[[str], str]:
     """An .ssd edit: a unit `name` (the metre times `base_extra`'s factor) on ContactEnvironment.x1."""
 
     def edit(text):
@@ -167,7 +170,10 @@ def test_an_fmi3_system_is_checked_in_fmi2_types(make_system, native_fmus):
 
 
 def test_an_input_connected_twice(make_system):
-    extra = '<ssd:Connection startElement="EscMracController" startConnector="u1" endElement="Plant" endConnector="fe1"/>'
+    extra = (
+        '<ssd:Connection startElement="EscMracController" startConnector="u1" '
+        'endElement="Plant" endConnector="fe1"/>'
+    )
     ssd = make_system(lambda t: t.replace("</ssd:Connections>", extra + "</ssd:Connections>"))
     (problem,) = problems_of(ssd)
     assert (
@@ -176,7 +182,10 @@ def test_an_input_connected_twice(make_system):
     )
 
 
-MISMATCHED = '<ssd:Connection startElement="EscMracController" startConnector="alarm" endElement="Plant" endConnector="u2"/>'
+MISMATCHED = (
+    '<ssd:Connection startElement="EscMracController" startConnector="alarm" '
+    'endElement="Plant" endConnector="u2"/>'
+)
 
 
 def _connections_first(*connections: str):
@@ -184,7 +193,8 @@ def _connections_first(*connections: str):
 
     def edit(text):
         text = text.replace(
-            '<ssd:Connection startElement="EscMracController" startConnector="u2" endElement="Plant" endConnector="u2"/>',
+            '<ssd:Connection startElement="EscMracController" startConnector="u2" '
+            'endElement="Plant" endConnector="u2"/>',
             "",
         )
         return text.replace("<ssd:Connections>", "<ssd:Connections>" + "".join(connections) + MISMATCHED, 1)
@@ -196,15 +206,18 @@ def _connections_first(*connections: str):
     "first, reported",
     [
         (
-            '<ssd:Connection startElement="Nobody" startConnector="u1" endElement="Plant" endConnector="fe1"/>',
+            '<ssd:Connection startElement="Nobody" startConnector="u1" '
+            'endElement="Plant" endConnector="fe1"/>',
             "no component named 'Nobody'",
         ),
         (
-            '<ssd:Connection startElement="EscMracController" startConnector="u1" endElement="Nobody" endConnector="fe1"/>',
+            '<ssd:Connection startElement="EscMracController" startConnector="u1" '
+            'endElement="Nobody" endConnector="fe1"/>',
             "no component named 'Nobody'",
         ),
         (
-            '<ssd:Connection startElement="EscMracController" startConnector="u9" endElement="Plant" endConnector="fe1"/>',
+            '<ssd:Connection startElement="EscMracController" startConnector="u9" '
+            'endElement="Plant" endConnector="fe1"/>',
             "declares no connector 'u9'",
         ),
     ],
@@ -232,7 +245,8 @@ def test_a_connection_from_a_connector_the_fmu_lacks_does_not_end_the_checks(mak
             'endElement="ContactEnvironment" endConnector="x1"/>'
         )(
             text.replace(
-                '<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>',
+                '<ssd:Connection startElement="Plant" startConnector="x1" '
+                'endElement="ContactEnvironment" endConnector="x1"/>',
                 "",
             )
         )
@@ -250,7 +264,8 @@ def _integer_link(transformation: str):
 
     def edit(text):
         text = text.replace(
-            '<ssd:Connector name="alarm" kind="output">\n            <ssc:Integer/>\n          </ssd:Connector>',
+            '<ssd:Connector name="alarm" kind="output">\n            <ssc:Integer/>\n'
+            "          </ssd:Connector>",
             '<ssd:Connector name="alarm" kind="output"/>',
         )
         text = text.replace(
@@ -288,7 +303,8 @@ def test_a_linear_transformation_only_on_real(make_system, transformation, refus
         ),
     )
     expected = [
-        f"{ssd}: ssd:Connection EscMracController.alarm -> Plant.mode: a linear transformation on a connection of type Integer"
+        f"{ssd}: ssd:Connection EscMracController.alarm -> Plant.mode: "
+        "a linear transformation on a connection of type Integer"
     ]
     assert problems_of(ssd) == (expected if refused else [])
 
@@ -341,7 +357,8 @@ def test_inline_binding_of_an_unknown_parameter(make_system):
 
 
 def edit_model_description(fmu, edit) -> None:
-    """Rewrite ``fmu``'s modelDescription.xml through ``edit(text) -> text`` (the rest of the archive kept)."""
+    """Rewrite ``fmu``'s modelDescription.xml through ``edit(text) -> text`` (the rest of the archive
+    kept)."""
     import zipfile
 
     with zipfile.ZipFile(fmu) as zf:
@@ -366,7 +383,8 @@ def _variable_edit(name: str, old: str, new: str):
 def test_unconnected_input_without_a_start_value(make_system):
     ssd = make_system(
         lambda t: t.replace(
-            '<ssd:Connection startElement="Plant" startConnector="x1" endElement="ContactEnvironment" endConnector="x1"/>',
+            '<ssd:Connection startElement="Plant" startConnector="x1" '
+            'endElement="ContactEnvironment" endConnector="x1"/>',
             "",
         )
     )
@@ -402,7 +420,8 @@ def test_a_bad_binding_after_repeated_values_is_reported(make_system, set_name):
         at_start=False,
     )
     assert problems_of(ssd) == [
-        f"{ssd}: ssd:Component 'ContactEnvironment': parameter set {set_name!r}: 'k_x': the FMU has no such variable"
+        f"{ssd}: ssd:Component 'ContactEnvironment': parameter set {set_name!r}: "
+        "'k_x': the FMU has no such variable"
     ]
 
 
@@ -465,8 +484,8 @@ def test_a_bound_parameter_in_another_unit_is_reported(make_system):
     )
     problems = problems_of(ssd, "unit")
     assert (
-        f"{ssd}: ssd:Component 'ContactEnvironment': parameter set 'unit': 'k_e': unit 's' differs from the FMU variable's unit 'N/m'"
-        in problems
+        f"{ssd}: ssd:Component 'ContactEnvironment': parameter set 'unit': "
+        "'k_e': unit 's' differs from the FMU variable's unit 'N/m'" in problems
     )
 
 

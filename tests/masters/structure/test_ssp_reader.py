@@ -88,7 +88,10 @@ def test_undefined_unit_is_a_problem(tmp_path):
 
 
 def test_other_transformations_are_refused(tmp_path):
-    mapping = '<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" target="false"/></ssc:BooleanMappingTransformation>'
+    mapping = (
+        '<ssc:BooleanMappingTransformation><ssc:MapEntry source="true" target="false"/>'
+        "</ssc:BooleanMappingTransformation>"
+    )
     with open_system(write(tmp_path, tiny(None, None, mapping))) as system:
         assert any("BooleanMappingTransformation is not supported" in p for p in system.problems)
 
@@ -151,7 +154,10 @@ def test_malformed_xml_is_one_line(tmp_path):
 
 
 def test_wrong_root_element(tmp_path):
-    text = '<?xml version="1.0"?><ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="x"/>'
+    text = (
+        '<?xml version="1.0"?><ssv:ParameterSet '
+        'xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" name="x"/>'
+    )
     with pytest.raises(SspError, match="root element must be ssd:SystemStructureDescription"):
         with open_system(write(tmp_path, text)):
             pass

@@ -210,7 +210,8 @@ def test_doctype_is_refused_even_far_into_the_file():
 def test_entity_in_parameter_file_names_that_file(tmp_path):
     (tmp_path / "p.ssv").write_text(
         '<?xml version="1.0"?>\n<!DOCTYPE ssv:ParameterSet [<!ENTITY v "1">]>\n'
-        '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" version="1.0" '
+        '<ssv:ParameterSet xmlns:ssv="http://ssp-standard.org/SSP1/SystemStructureParameterValues" '
+        'version="1.0" '
         'name="x"><ssv:Parameters><ssv:Parameter name="k"><ssv:Real value="&v;"/></ssv:Parameter>'
         "</ssv:Parameters></ssv:ParameterSet>\n"
     )

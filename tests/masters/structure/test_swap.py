@@ -17,16 +17,17 @@ from lxml import etree
 
 pytest.importorskip("pymoca")
 
-from escmrac import cli  # noqa: E402
-from escmrac.fmus import modelica_build as mb  # noqa: E402
-from escmrac.masters.cosim.execution import run_ssp  # noqa: E402
-from escmrac.masters.structure.swap import SwapError, swap  # noqa: E402
-from fmu_build_cache import cached_build  # noqa: E402
+from escmrac import cli
+from escmrac.fmus import modelica_build as mb
+from escmrac.masters.cosim.execution import run_ssp
+from escmrac.masters.structure.swap import SwapError, swap
+from fmu_build_cache import cached_build
 
 
 @pytest.fixture(scope="module")
 def fmus(built_fmus, modelica_fmus, tmp_path_factory):
-    """Copies of the session's Python and Modelica FMUs in one folder ("dir"), and the Modelica ones by name."""
+    """Copies of the session's Python and Modelica FMUs in one folder ("dir"), and the Modelica ones
+    by name."""
     from fmu_files import copy_fmus
 
     out = tmp_path_factory.mktemp("swap_fmus")
@@ -153,7 +154,10 @@ def test_refuses_an_fmu_that_does_not_fit(fmus, engraving, tmp_path, capsys, cas
     else:  # K_D renamed D: the parameter sets bind K_D[i,j]
         fmu = _variant(tmp_path, "Plant.mo", "Plant", lambda t: re.sub(r"\bK_D\b", "D", t), "NoKD")
         component = "Plant"
-        expected = "missing parameter 'K_D[1,1]' (bound by parameter set(s) paper-experiment, paper-fig3, paper-simulation, siso)"
+        expected = (
+            "missing parameter 'K_D[1,1]' (bound by parameter set(s) "
+            "paper-experiment, paper-fig3, paper-simulation, siso)"
+        )
     out = tmp_path / "new.ssp"
     with pytest.raises(SwapError) as err:
         swap(engraving, component, fmu, out)
@@ -272,7 +276,8 @@ REFUSED = {
         lambda md: _variable(md, "x1", lambda v: v.replace('unit="m"', 'unit="mm"')).replace(
             "<UnitDefinitions>", '<UnitDefinitions>\n    <Unit name="mm" />', 1
         ),
-        "port 'x1' has unit 'mm', expected 'm', and without a BaseUnit definition of both they cannot be converted",
+        "port 'x1' has unit 'mm', expected 'm', "
+        "and without a BaseUnit definition of both they cannot be converted",
     ),
     "constant for a parameter": (  # k_e, bound by every parameter set, made a constant
         lambda md: _variable(

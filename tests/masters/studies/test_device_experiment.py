@@ -1,5 +1,6 @@
-"""The experiment of Sec. IV-B on the ThrustTube device model through the master (engraving_device.ssp):
-the issue's acceptance figures, and the FMU run against the pure device loop (masters/studies/experiment.py)."""
+"""The experiment of Sec. IV-B on the ThrustTube device model through the master
+(engraving_device.ssp): the issue's acceptance figures, and the FMU run against the pure device loop
+(masters/studies/experiment.py)."""
 
 import json
 

@@ -13,7 +13,7 @@ from . import presets
 from .escmrac import EscMracSettings
 
 #: Result of the search: (g for the loops of u1, g for the loops of u2) per controller.
-G_SEARCH_RESULT = {"mimo": (1e4, 3e4), "siso": (1e5, 3e4)}
+G_SEARCH_RESULT = {"mimo": (1e4, 3e4), "siso": (1e4, 3e4)}
 
 
 def gains(g_u1: float, g_u2: float) -> np.ndarray:

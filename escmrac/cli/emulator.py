@@ -28,16 +28,24 @@ def parse_address(text: str, default_host: str = "127.0.0.1") -> tuple[str, int]
 
 #: Device-model options (escmrac.fmus.hil.device.DeviceParameters fields; plasticine: its defaults).
 AXIS_PARAMETERS = ("mass", "viscous", "coulomb", "stiction", "stribeck_velocity", "force_max")
-SCALAR_PARAMETERS = ("encoder_resolution", "velocity_noise", "force_noise", "substep")
+SCALAR_PARAMETERS = (
+    "encoder_resolution",
+    "velocity_noise",
+    "force_noise",
+    "substep",
+    "cross_stiffness",
+    "cross_damping",
+    "gravity",
+)
 
 
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "thrusttube-emulator",
         help="emulate the ThrustTube device for HIL runs (UDP, loopback by default)",
-        description="Play the 2-DoF ThrustTube haptic device of the HIL protocol (docs/hil.md): mass, viscous "
-        "and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, seeded sensor "
-        "noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.",
+        description="Play the 2-DoF ThrustTube haptic device of the HIL protocol (docs/hil.md): mass, "
+        "viscous and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, "
+        "seeded sensor noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.",
     )
     p.add_argument(
         "--bind",
@@ -176,7 +184,8 @@ def _run(args) -> int:
     signal.signal(signal.SIGTERM, stop)
     version = "protocol version 1, UNAUTHENTICATED" if key is None else "protocol version 2 (authenticated)"
     emu.log(
-        f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; watchdog {args.watchdog_ms:g} ms; "
+        f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; "
+        f"watchdog {args.watchdog_ms:g} ms; "
         f"device {json.dumps(asdict(params))}; faults {json.dumps(asdict(faults))})"
     )
     print(f"listening on {emu.address[0]}:{emu.address[1]}", flush=True)

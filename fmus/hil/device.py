@@ -4,14 +4,24 @@ use this one model, so simulation and HIL are the same physics.
 
 Per axis i (1 = normal/depth, 2 = parallel), with the commanded force clamped to the drive limit,
 
-    m_i ẍ_i = sat(u_i, ±F_max,i) − f_fric,i(ẋ_i) − f_e,i(x, ẋ)
+    m_i ẍ_i = sat(u_i, ±F_max,i) − f_fric,i(ẋ_i) − f_e,i(x, ẋ) − f_c,i + m_i g_i
 
     f_fric(v) = b v + sign(v) (F_c + (F_s − F_c) exp(−(v/v_s)²))     (viscous + Stribeck)
+    f_c,1 = k_12 x2 + d_12 ẋ2,   f_c,2 = k_12 x1 + d_12 ẋ1            (mechanical cross-coupling)
+    g_1 = ``gravity`` (the normal axis' weight, positive into the material), g_2 = 0
+
+The cross-coupling is the off-diagonal part of the structure's stiffness and damping: the normal
+axis rides on the parallel carriage through a bracket and a cable carrier, so moving one axis
+loads the other (the diagonal part adds to each axis' own friction and the controller's PD). It
+has the form of the coupling terms a3 x2 + a4 ẋ2, a8 x1 + a9 ẋ1 that MIMO ESC-MRAC adapts (eq. (6)).
+Gravity is 0 by default (normal axis horizontal, or counterbalanced); 9.81 m/s² models a
+vertical normal axis whose weight presses the tool into the material.
 
 Stiction (Karnopp): an axis at rest stays at rest while |sat(u) − f_e| ≤ F_s (the breakaway
 force); a moving axis whose friction would reverse its velocity within a substep stops there.
 f_e is the plasticine of `escmrac.fmus.models.plasticine` (elasto-visco-plastic, unilateral,
-depth-dependent drag). Travel ends are inelastic hard stops with limit switches.
+depth-dependent drag, Coulomb friction of the tool in the groove). Travel ends are inelastic hard
+stops with limit switches.
 
 Integration: semi-implicit Euler with substeps ≤ ``substep`` (forces held over the call), the
 plastic depth by implicit Euler (see the plasticine module). Sensors: encoder positions
@@ -53,6 +63,9 @@ class DeviceParameters:
     velocity_noise: float = 1e-4  # m/s (standard deviation)
     force_noise: float = 0.01  # N (standard deviation)
     substep: float = 2.5e-4  # s
+    cross_stiffness: float = 20.0  # N/m, k_12: off-diagonal structural stiffness between the axes
+    cross_damping: float = 2.0  # N s/m, d_12: off-diagonal structural damping between the axes
+    gravity: float = 0.0  # m/s², acceleration of gravity along +x1 (0: horizontal normal axis)
     x0: tuple = (0.0, 0.0, 0.0, 0.0)  # x1, v1, x2, v2
     plasticine: PlasticineParameters = field(default_factory=PlasticineParameters)
 
@@ -73,6 +86,11 @@ class DeviceParameters:
                 raise ValueError(f"device parameter {name} must be > 0, got {getattr(self, name)!r}")
         if self.velocity_noise < 0 or self.force_noise < 0:
             raise ValueError("noise levels must be >= 0")
+        for name in ("cross_stiffness", "cross_damping", "gravity"):
+            value = float(getattr(self, name))
+            if not math.isfinite(value):
+                raise ValueError(f"device parameter {name} must be finite, got {value!r}")
+            setattr(self, name, value)
         x0 = tuple(float(v) for v in self.x0)
         if len(x0) != 4 or not all(math.isfinite(v) for v in x0):
             raise ValueError(f"x0 must be four finite numbers, got {self.x0!r}")
@@ -132,10 +150,15 @@ class ThrustTubeDevice:
         h = dt / n
         x, v, u = self.x, self.v, self.force
         contact = self.contact
+        k12, d12, weight = p.cross_stiffness, p.cross_damping, p.mass[0] * p.gravity
         for _ in range(n):
             fe = contact.force(x[0], v[0], x[1], v[1])
+            net = (
+                u[0] - fe[0] - k12 * x[1] - d12 * v[1] + weight,
+                u[1] - fe[1] - k12 * x[0] - d12 * v[0],
+            )
             for i in range(2):
-                x[i], v[i] = self._axis_step(i, x[i], v[i], u[i] - fe[i], h)
+                x[i], v[i] = self._axis_step(i, x[i], v[i], net[i], h)
             contact.flow(x[0], x[1], h)
         self.limits = 0
         for i in range(2):

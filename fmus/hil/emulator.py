@@ -19,6 +19,7 @@ synchronously without any transport: the pure simulation the HIL runs are compar
 
 from __future__ import annotations
 
+import collections
 import heapq
 import json
 import random
@@ -309,13 +310,16 @@ def simulate_device_loop(
     a_star=None,
     b_star=None,
     prefilter: bool = True,
+    delay_steps: int = 0,
 ) -> dict:
     """Pure simulation: controller + reference model + this device model in one loop, no transport.
 
     Same sampled-data semantics as `escmrac.masters.monolithic.simulate` with the device in place
     of Plant + ContactEnvironment: at tick k the controller reads the device's sensors y_k
-    (quantised, noisy), u_k is held by the device over [t_k, t_k + h). Returns arrays ``time``,
-    ``state`` (measured), ``ref_state``, ``u``, ``f`` (measured force).
+    (quantised, noisy), u_k is held by the device over [t_k, t_k + h). ``delay_steps`` = d > 0
+    models a sensor and transport delay: the controller reads y_{k−d} (y_0 before t = d h).
+    Returns arrays ``time``, ``state`` (measured at t_k, undelayed), ``ref_state``, ``u``, ``f``
+    (measured force).
     """
     from ...controllers import presets
     from ...controllers.escmrac import EscMracController
@@ -338,12 +342,16 @@ def simulate_device_loop(
         "u": np.zeros((n + 1, 2)),
         "f": np.zeros((n + 1, 2)),
     }
+    if delay_steps < 0 or int(delay_steps) != delay_steps:
+        raise ValueError(f"delay_steps must be an integer >= 0, got {delay_steps!r}")
+    delayed = collections.deque(maxlen=int(delay_steps) + 1)
     ref.r = sig(0.0)
     for k in range(n + 1):
         r_k = sig(k * step_size)
         y = dev.measure()
+        delayed.append(y)
         acc = ref.derivative()[[1, 3]]
-        c = ctrl.step(np.array(y[:4]), ref.state, acc)
+        c = ctrl.step(np.array(delayed[0][:4]), ref.state, acc)
         out["state"][k] = y[:4]
         out["f"][k] = y[4:]
         out["ref_state"][k] = ref.state

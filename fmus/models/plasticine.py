@@ -24,9 +24,13 @@ so steady flow at rate ṗ needs the elastic force F_y(p) (1 + ṗ/v0) (rate-dep
 and unloading is elastic: p never decreases (permanent indentation). With the tool held at depth
 δ the flow stops at p = (k δ − F_y0)/(k + H).
 
-Drag along the surface (ploughing: the groove's cross-section grows with depth):
+Drag along the surface (ploughing: the groove's cross-section grows with depth; Coulomb
+friction μ of the tool's flanks on the groove, proportional to the normal contact force):
 
-    f2 = max(δ, 0) (F_p tanh(ẋ2 / v_p) + b_p ẋ2)   while δ > 0, else 0.
+    f2 = max(δ, 0) (F_p tanh(ẋ2 / v_p) + b_p ẋ2) + μ f1 tanh(ẋ2 / v_p)   while δ > 0, else 0.
+
+Both the tilt and the groove friction couple the directions: f1 depends on x2 through δ, and f2
+on x1 through δ and f1.
 
 Integration: p by implicit Euler (the flow time constant F_y/(k v0) is ~ 1 ms, as short as the
 step), exact for the linear overstress law over a step with δ held.
@@ -51,6 +55,7 @@ class PlasticineParameters:
     plough_damping: float = 300.0  # b_p [N s/m²], velocity-dependent drag per depth
     plough_velocity: float = 1e-3  # v_p [m/s], tanh smoothing of the ploughing force sign
     tilt: float = 5e-3  # [rad], surface tilt against direction 2 (levelling error)
+    groove_friction: float = 0.3  # μ [-], Coulomb friction of the tool in the groove (f2 += μ f1)
 
     def __post_init__(self):
         for f in fields(self):
@@ -85,7 +90,8 @@ class Plasticine:
         f1 = 0.0
         if delta > self.plastic_depth:
             f1 = max(0.0, p.stiffness * (delta - self.plastic_depth) + p.damping * (v1 + p.tilt * v2))
-        f2 = delta * (p.plough_force * math.tanh(v2 / p.plough_velocity) + p.plough_damping * v2)
+        sliding = math.tanh(v2 / p.plough_velocity)
+        f2 = delta * (p.plough_force * sliding + p.plough_damping * v2) + p.groove_friction * f1 * sliding
         return f1, f2
 
     def flow_force(self, rate: float = 0.0) -> float:

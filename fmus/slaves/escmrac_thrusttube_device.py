@@ -35,6 +35,9 @@ SCALARS = {
     "velocity_noise": ("m/s", "standard deviation of the measured velocities' noise"),
     "force_noise": ("N", "standard deviation of the force sensor's noise"),
     "substep": ("s", "integration substep (semi-implicit Euler)"),
+    "cross_stiffness": ("N/m", "mechanical cross-coupling k12: force -k12 x2 on axis 1, -k12 x1 on axis 2"),
+    "cross_damping": ("N.s/m", "mechanical cross-coupling d12: force -d12 v2 on axis 1, -d12 v1 on axis 2"),
+    "gravity": ("m/s2", "gravity along +x1 (into the material); 0 for a horizontal normal axis"),
 }
 PLASTICINE = {  # PlasticineParameters field: (unit, description)
     "stiffness": ("N/m", "elastic contact stiffness k"),
@@ -46,6 +49,7 @@ PLASTICINE = {  # PlasticineParameters field: (unit, description)
     "plough_damping": ("N.s/m2", "velocity-dependent drag per depth b_p"),
     "plough_velocity": ("m/s", "tanh smoothing velocity of the drag v_p"),
     "tilt": ("rad", "surface tilt against axis 2: depth = x1 + tilt x2"),
+    "groove_friction": ("1", "Coulomb friction coefficient of the tool in the groove: f2 += mu f1"),
 }
 START = (("1", "x1", "m"), ("2", "v1", "m/s"), ("3", "x2", "m"), ("4", "v2", "m/s"))
 

@@ -12,8 +12,11 @@ FAR = PlasticineParameters(tilt=0.0)  # the tool never touches: x1 stays < 0 in 
 
 
 def bare_axis(**kw):
-    """Device with pure Coulomb friction (F_s = F_c, b = 0), out of contact, noise-free."""
+    """Device with pure Coulomb friction (F_s = F_c, b = 0), out of contact, noise-free, the axes
+    uncoupled (no cross stiffness or damping)."""
     base = dict(
+        cross_stiffness=0.0,
+        cross_damping=0.0,
         mass=(2.0, 3.0),
         viscous=(0.0, 0.0),
         coulomb=(1.0, 1.5),
@@ -141,3 +144,56 @@ def test_device_engraves_a_groove_it_keeps():
     dev.advance(1.0)
     assert dev.x[0] < 0 and dev.contact.plastic_depth == groove
     assert math.isfinite(dev.x[0]) and dev.contact_force() == (0.0, 0.0)
+
+
+def test_gravity_accelerates_the_free_normal_axis_as_the_closed_form():
+    # vertical normal axis, no drive force: m1 v̇ = m1 g − F_c (pure Coulomb, b = 0), from rest
+    # (m1 g = 19.6 N > F_s = 1 N: it breaks away at once): v(t) = (g − F_c/m1) t
+    dev = bare_axis(gravity=9.81, x0=(-0.015, 0.0, 0.0, 0.0))
+    dev.advance(0.02)
+    assert dev.v[0] == pytest.approx((9.81 - 1.0 / 2.0) * 0.02, rel=1e-3)
+    assert dev.v[1] == 0.0  # gravity acts on the normal axis only
+    still = bare_axis(gravity=0.0, x0=(-0.015, 0.0, 0.0, 0.0))
+    still.advance(0.02)
+    assert still.v == [0.0, 0.0]  # off by default: the axis stays put
+
+
+def test_cross_stiffness_and_damping_load_the_other_axis():
+    # axis 2 held by a huge breakaway force; its position x2 = 5 cm loads axis 1 with −k12 x2
+    k12 = 100.0
+    held = dict(coulomb=(1.0, 1e6), stiction=(1.1, 1e6), x0=(-0.01, 0.0, 0.05, 0.0), substep=1e-4)
+    dev = bare_axis(cross_stiffness=k12, **held)
+    dev.advance(1e-4)  # one substep from rest: Karnopp breakaway against F_s = 1.1 N
+    assert dev.v[0] == pytest.approx(1e-4 * (-k12 * 0.05 + 1.1) / 2.0, rel=1e-12)
+    assert dev.v[1] == 0.0
+    weak = bare_axis(cross_stiffness=20.0, **held)  # 20 N/m × 5 cm = 1 N < F_s: stays stuck
+    weak.advance(0.1)
+    assert weak.v[0] == 0.0 and weak.x[0] == -0.01
+    # cross damping: axis 2 moving at 0.2 m/s pushes axis 1 with −d12 v2
+    dev = bare_axis(cross_damping=10.0, x0=(-0.01, 0.0, 0.0, 0.2), coulomb=(1.0, 1.5), stiction=(1.1, 1.5))
+    dev.advance(1e-5)
+    assert dev.v[0] == pytest.approx(1e-5 * (-10.0 * 0.2 + 1.1) / 2.0, rel=1e-9)
+
+
+def test_groove_friction_adds_mu_times_the_normal_force_to_the_drag():
+    base = dict(tilt=0.0, plough_velocity=1e-3)
+    plain = Plasticine(PlasticineParameters(groove_friction=0.0, **base))
+    rough = Plasticine(PlasticineParameters(groove_friction=0.4, **base))
+    state = (2e-3, 0.0, 0.01, 3e-3)  # 2 mm deep, sliding at 3 mm/s
+    f1, f2 = plain.force(*state)
+    g1, g2 = rough.force(*state)
+    assert g1 == f1 > 0
+    assert g2 - f2 == pytest.approx(0.4 * f1 * math.tanh(3e-3 / 1e-3), rel=1e-12)
+    assert rough.force(-1e-3, 0.0, 0.01, 3e-3) == (0.0, 0.0)  # out of contact: no friction either
+
+
+def test_coupling_defaults_are_the_documented_ones():
+    from pathlib import Path
+
+    d = DeviceParameters()
+    assert (d.cross_stiffness, d.cross_damping, d.gravity) == (20.0, 2.0, 0.0)
+    assert d.plasticine.groove_friction == 0.3
+    choices = (Path(__file__).resolve().parents[3] / "docs" / "choices.md").read_text()
+    for row in ("| cross stiffness k12 | 20 |", "| cross damping d12 | 2 |", "| gravity along x1 | 0 |",
+                "| groove friction μ | 0.3 |"):  # fmt: skip
+        assert row in choices

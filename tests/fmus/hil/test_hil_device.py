@@ -16,6 +16,8 @@ from escmrac.fmus.hil.emulator import DeviceParameters, EmulatorProcess, ThrustT
 from realtime_helpers import realtime_bound
 
 QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
+#: Two independent axes (no mechanical cross-coupling): the closed forms below are per axis.
+UNCOUPLED = dict(cross_stiffness=0.0, cross_damping=0.0)
 
 
 def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
@@ -27,6 +29,7 @@ def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
         coulomb=(0.0, 0.0),
         stiction=(0.0, 0.0),
         travel=((-1, 1), (-1, 1)),
+        **UNCOUPLED,
         **QUIET,
     )
     dev = ThrustTubeDevice(p)
@@ -44,7 +47,9 @@ def test_free_axis_follows_the_closed_form_of_mass_and_viscous_friction():
 
 
 def test_coulomb_friction_sets_the_sliding_speed_and_holds_below_breakaway():
-    p = DeviceParameters(coulomb=(0.1, 0.1), stiction=(0.12, 0.12), travel=((-1, 1), (-1, 1)), **QUIET)
+    p = DeviceParameters(
+        coulomb=(0.1, 0.1), stiction=(0.12, 0.12), travel=((-1, 1), (-1, 1)), **UNCOUPLED, **QUIET
+    )
     dev = ThrustTubeDevice(p)
     dev.set_force(-0.4, 0.1)  # axis 1 above breakaway (0.12 N), axis 2 below
     for _ in range(3000):

@@ -9,7 +9,7 @@ with the PD when ``auto_phi``, quadrature offsets when ``distinct_loops``), and 
   (β_eff = `controllers.escmrac.design_beta`: K_p/â2(0), K_d/â2(0) added to β0, β1 and
   K_p/â7(0), K_d/â7(0) to β4, β5), and, labelled "raw", E of β alone (what (17) gives without PD);
 * steps (ii) and (28) on the PD-augmented E, with the user's w2 (default 1_10) and P2 = I or a
-  searched diagonal positive P2 (`tuning.search_p2`), B_e from â2(0), â7(0) (1 where ≤ 0); a
+  searched diagonal positive P2 (`p2_search.search_p2`), B_e from â2(0), â7(0) (1 where ≤ 0); a
   warning when w2 sums to zero in a direction, and the P2-independent floor of (28)'s residual
   (`tuning.range_residual`);
 * the averaged ESC: each loop's rate λ_j (`design.averaged_rates`) and the eigenvalues of the
@@ -33,14 +33,8 @@ import numpy as np
 from ...controllers import design
 from ...controllers.escmrac import EscMracController, design_beta
 from ...controllers.law import error_matrix
-from ...controllers.tuning import (
-    Condition28,
-    P2Search,
-    condition_28,
-    range_residual,
-    search_p2,
-    w2_direction_sums,
-)
+from ...controllers.tuning import Condition28, condition_28, range_residual, w2_direction_sums
+from .p2_search import P2Search, search_p2
 
 CONTROLLER = "EscMracController"
 P2_MODES = ("identity", "search")

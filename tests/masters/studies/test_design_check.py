@@ -11,6 +11,7 @@ import pytest
 
 from escmrac.cli import main
 from escmrac.controllers import design, presets, tuning
+from escmrac.masters.studies import p2_search
 from escmrac.masters.studies.design_check import design_reports
 
 ROOT = Path(__file__).resolve().parents[3]
@@ -119,7 +120,7 @@ def _case(q=(1.0, 1.0, 1.0, 1.0), d=None):
 def test_p2_search_finds_a_diagonal_positive_p2_that_satisfies_28():
     base = tuning.condition_28(*_case())
     assert not base.satisfied() and base.best_residual > 0.1  # no scalar P2 does it
-    found = tuning.search_p2(*_case())
+    found = p2_search.search_p2(*_case())
     assert found.found
     p = found.p2_diagonal
     assert p.shape == (10,) and np.all(p > 0)
@@ -132,13 +133,13 @@ def test_p2_search_finds_a_diagonal_positive_p2_that_satisfies_28():
 
 def test_p2_search_reports_none_where_28_cannot_hold():
     # q1/q2 = 1/2 ≠ p12/p22 = 1: the left side is outside range(Q B_e), no P2 reaches it
-    found = tuning.search_p2(*_case(q=(1.0, 2.0, 3.0, 4.0)))
+    found = p2_search.search_p2(*_case(q=(1.0, 2.0, 3.0, 4.0)))
     assert not found.found and "range(Q B_e)" in found.note
     # right direction, wrong sign: y_i = ½ Σ p_j d_j < 0 for every p > 0 while 5/8 is needed
-    found = tuning.search_p2(*_case(d=-np.ones(10)))
+    found = p2_search.search_p2(*_case(d=-np.ones(10)))
     assert not found.found and found.relative_residual > 0.5
     # d = 0: m = 0, nothing to search
-    found = tuning.search_p2(*_case(d=np.zeros(10)))
+    found = p2_search.search_p2(*_case(d=np.zeros(10)))
     assert not found.found and "right side is zero" in found.note
 
 

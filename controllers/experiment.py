@@ -7,6 +7,8 @@ The gains g_j come from the documented grid search of `escmrac.masters.studies.e
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from . import presets
@@ -34,3 +36,37 @@ def settings(mimo: bool, g=None) -> EscMracSettings:
         pd_kp=presets.PD_KP_EXPERIMENT,
         pd_kd=presets.PD_KD_EXPERIMENT,
     )
+
+
+def _per_direction(values: dict, name: str) -> np.ndarray:
+    """Ten values, u1's loops from ``name_1`` and u2's from ``name_2``."""
+    return np.repeat([values[f"{name}_1"], values[f"{name}_2"]], 5)
+
+
+def tuned_settings(kind: str, values: dict, fixed: dict | None = None) -> EscMracSettings:
+    """EscMracSettings of a controller ``kind`` (pd | dither | siso | mimo) with tuned ``values``
+    ({} = the shipped Sec. IV-B set of that kind): K_p, K_d as ``kp_1``, ``kp_2``, ``kd_1``, ``kd_2``
+    [N/m, N s/m]; factors ``c_factor_d``, ``omega_factor_d`` on the Sec. IV-B c and ω and gains
+    ``g_d`` for the loops of u_d (d = 1: j = 0..4, d = 2: j = 5..9). ``fixed`` {(name, index):
+    value} holds single settings after that (e.g. {("c", 3): 0.0}). `escmrac study` tunes these
+    (docs/study.md)."""
+    s = settings(mimo=kind != "siso")
+    if kind == "pd":
+        s = replace(s, c=np.zeros(10), adapt=False)
+        if values:
+            s = replace(s, pd_kp=(values["kp_1"], values["kp_2"]), pd_kd=(values["kd_1"], values["kd_2"]))
+    elif kind == "dither":
+        s = replace(s, adapt=False)
+    if kind != "pd" and values:
+        s = replace(
+            s,
+            c=s.c * _per_direction(values, "c_factor"),
+            omega=s.omega * _per_direction(values, "omega_factor"),
+        )
+        if kind in ("siso", "mimo"):
+            s = replace(s, g=_per_direction(values, "g"))
+    for (name, index), value in (fixed or {}).items():
+        array = np.array(getattr(s, name), float)
+        array[index] = value
+        s = replace(s, **{name: tuple(array) if name.startswith("pd_") else array})
+    return s

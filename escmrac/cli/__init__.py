@@ -25,6 +25,7 @@ SUBCOMMAND_MODULES = [
     "escmrac.cli.emulator",
     "escmrac.cli.validate",
     "escmrac.cli.design",
+    "escmrac.cli.study",
 ]
 
 

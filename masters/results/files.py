@@ -47,6 +47,12 @@ def _atomic_write(path: str, write) -> None:
         raise
 
 
+def atomic_write_text(path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically: a reader sees the old file or the whole new one."""
+    data = text.encode()
+    _atomic_write(os.fspath(path), lambda f: f.write(data))
+
+
 def _unlink(path: str) -> None:
     try:
         os.unlink(path)

@@ -1,0 +1,222 @@
+"""`escmrac study`: the spec's checks, the scenario draws, the metrics against hand computations,
+the controller kinds, and a small study end to end on a real Dask local cluster."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+
+import numpy as np
+import pytest
+
+from escmrac.controllers import experiment as shipped
+from escmrac.controllers.experiment import tuned_settings
+from escmrac.masters.studies import comparison
+from escmrac.masters.studies.study_spec import load_study_spec
+
+SMALL = """
+[study]
+name = "small"
+stop_time = 4.0
+budget = 4
+tuning_scenarios = 2
+held_out = 3
+seed = 7
+contact = [1.0, 3.0]
+late = 1.0
+
+[spreads]
+stiffness = 0.5
+friction = 0.5
+velocity_noise = [0.5e-4, 2e-4]
+delay_steps = [0, 2]
+
+[controllers.pd]
+kind = "pd"
+[controllers.mimo]
+kind = "mimo"
+fixed = { "c[3]" = 0.0 }
+pd_from = "pd"
+[controllers.paper-siso]
+kind = "siso"
+tune = false
+"""
+
+
+def write(tmp_path, text, name="spec.toml"):
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    "change,message",
+    [
+        (('kind = "pd"', 'kind = "pid"'), "[controllers.pd] kind: must be one of pd, dither, siso, mimo"),
+        (("budget = 4", "budget = 0"), "[study] budget: must be an integer >= 1"),
+        (("budget = 4", "budget = 2.5"), "[study] budget: must be an integer >= 1"),
+        (("stiffness = 0.5", "stiffness = 1.5"), "[spreads] stiffness: a relative half-width must be < 1"),
+        (("stiffness = 0.5", "stiffnes = 0.5"), "[spreads] stiffnes: unknown key"),
+        (("contact = [1.0, 3.0]", "contact = [3.0, 1.0]"), "[study] contact: needs start < stop"),
+        (('"c[3]" = 0.0', '"c[10]" = 0.0'), "fixed.c[10]: index out of range 0..9"),
+        (('"c[3]" = 0.0', '"q[1]" = 0.0'), "fixed.q[1]: must be SETTING[INDEX]"),
+        (("delay_steps = [0, 2]", "delay_steps = [0, 1.5]"), "[spreads] delay_steps: must be an integer"),
+        (("tuning_scenarios = 2", "tuning_scenarios = 5"), "[study] budget: must be >= tuning_scenarios (5)"),
+        (
+            ('pd_from = "pd"', 'pd_from = "mimo"'),
+            "[controllers.mimo] pd_from: 'mimo' is no tuned pd controller",
+        ),
+    ],
+)
+def test_a_bad_spec_is_refused_naming_file_section_and_key(tmp_path, change, message):
+    path = write(tmp_path, SMALL.replace(*change))
+    with pytest.raises(ValueError) as err:
+        load_study_spec(path)
+    assert str(path) in str(err.value) and message in str(err.value)
+
+
+def test_vary_needs_levels_of_one_length_and_valid_devices(tmp_path):
+    with pytest.raises(ValueError, match=r"\[vary\]: every varied parameter needs the same number"):
+        load_study_spec(write(tmp_path, SMALL + "[vary]\ncross_stiffness = [0.0, 1.0]\ngravity = [0.0]\n"))
+    with pytest.raises(ValueError, match=r"\[vary\] nonsense: unknown device parameter"):
+        load_study_spec(write(tmp_path, SMALL + "[vary]\nnonsense = [0.0, 1.0]\n"))
+    with pytest.raises(ValueError, match="plasticine parameter stiffness must be > 0"):
+        load_study_spec(write(tmp_path, SMALL + '[vary]\n"plasticine.stiffness" = [1.0, 0.0]\n'))
+    spec = load_study_spec(
+        write(tmp_path, SMALL + "[vary]\ncross_stiffness = [0.0, 5.0]\ngravity = [0.0, 9.81]\n")
+    )
+    assert spec.levels == [
+        {"cross_stiffness": 0.0, "gravity": 0.0},
+        {"cross_stiffness": 5.0, "gravity": 9.81},
+    ]
+
+
+def test_held_out_scenarios_are_a_seeded_latin_hypercube_within_the_spreads():
+    spreads = {"stiffness": 0.5, "friction": 0.2, "velocity_noise": (1e-4, 3e-4), "delay_steps": (0, 2)}
+    n = 12
+    a = comparison.draw_scenarios(spreads, n, seed=3)
+    assert a == comparison.draw_scenarios(spreads, n, seed=3)  # deterministic
+    assert a != comparison.draw_scenarios(spreads, n, seed=4)
+    seeds = [s["seed"] for s in a]
+    assert len(set(seeds)) == n and comparison.nominal_scenario(3)["seed"] not in seeds
+    for name, lo, hi in (("stiffness", 0.5, 1.5), ("friction", 0.8, 1.2), ("velocity_noise", 1e-4, 3e-4)):
+        values = np.array([s[name] for s in a])
+        assert np.all((values >= lo) & (values <= hi))
+        # Latin hypercube: exactly one draw in each of the n equal strata of the range
+        strata = np.floor((values - lo) / (hi - lo) * n).astype(int)
+        assert sorted(strata) == list(range(n))
+    delays = [s["delay_steps"] for s in a]
+    assert set(delays) == {0, 1, 2} and all(isinstance(d, int) for d in delays)
+    # the tuning scenarios: the nominal one first, then draws whose noise seeds no held-out one has
+    tuning = comparison.tuning_scenarios(spreads, 4, seed=3)
+    assert tuning[0] == comparison.nominal_scenario(3) and len(tuning) == 4
+    assert not {s["seed"] for s in tuning} & set(seeds)
+    assert all(0.5 <= s["stiffness"] <= 1.5 for s in tuning[1:])
+
+
+def test_metrics_equal_hand_computations():
+    t = np.arange(0, 10.0 + 1e-9, 1e-3)
+    ref = np.zeros((len(t), 4))
+    state = np.zeros_like(ref)
+    state[:, 0] = 2e-4 * np.sin(2 * np.pi * t)  # e1: RMS A/√2 over whole periods, peak A
+    state[:, 2] = np.where(t >= 8.0, 3e-5, 1e-5)  # e2: a step into the late window
+    m = comparison.metrics(t, state, ref, contact=(2.0, 6.0), late=2.0, diverged=1e-3)
+    assert m["contact_rms_1"] == pytest.approx(2e-4 / math.sqrt(2), rel=1e-3)
+    assert m["contact_peak_1"] == pytest.approx(2e-4, rel=1e-6)
+    assert m["contact_rms_2"] == pytest.approx(1e-5) and m["late_rms_2"] == pytest.approx(3e-5)
+    late_rms_1 = math.sqrt(np.mean(state[t >= 8.0, 0] ** 2))
+    contact = (t >= 2.0) & (t <= 6.0)
+    expected = math.sqrt(np.mean(state[contact, 0] ** 2 + 1e-10)) + math.sqrt(late_rms_1**2 + 9e-10)
+    assert m["objective"] == pytest.approx(expected, rel=1e-9) and not m["diverged"]
+    state[5000, 0] = 2e-3  # above the divergence bound: the penalty, flagged
+    m = comparison.metrics(t, state, ref, contact=(2.0, 6.0), late=2.0, diverged=1e-3)
+    assert m["diverged"] and m["objective"] == comparison.PENALTY
+    state[5000, 0] = np.nan
+    assert comparison.metrics(t, state, ref, (2.0, 6.0), 2.0, 1e-3)["objective"] == comparison.PENALTY
+
+
+def test_each_kind_maps_its_tuned_values_onto_the_controller():
+    base = shipped.settings(mimo=True)
+    pd = tuned_settings("pd", {"kp_1": 2e4, "kp_2": 3e4, "kd_1": 50.0, "kd_2": 60.0})
+    assert not pd.adapt and np.all(pd.c == 0) and pd.pd_kp == (2e4, 3e4) and pd.pd_kd == (50.0, 60.0)
+    values = {"c_factor_1": 0.5, "c_factor_2": 2.0, "omega_factor_1": 1.5, "omega_factor_2": 0.75}
+    dither = tuned_settings("dither", values)
+    assert dither.mimo and not dither.adapt
+    np.testing.assert_array_equal(dither.c, base.c * np.repeat([0.5, 2.0], 5))
+    np.testing.assert_array_equal(dither.omega, base.omega * np.repeat([1.5, 0.75], 5))
+    siso = tuned_settings("siso", {**values, "g_1": 10.0, "g_2": 20.0}, {("c", 0): 9.0})
+    assert not siso.mimo and siso.adapt and siso.pd_kp == base.pd_kp  # ESC kinds keep the shipped PD
+    np.testing.assert_array_equal(siso.g, np.repeat([10.0, 20.0], 5))
+    assert siso.c[0] == 9.0 and siso.c[1] == base.c[1] * 0.5  # fixed values win
+    paper = tuned_settings("siso", {})  # untuned: the shipped paper-experiment-siso
+    np.testing.assert_array_equal(paper.g, shipped.settings(mimo=False).g)
+    assert {n for n, *_ in comparison.SEARCH_SPACES["mimo"]} == set(values) | {"g_1", "g_2"}
+
+
+def test_a_scenario_scales_the_material_and_the_friction():
+    p = comparison.scenario_device(
+        {"cross_stiffness": 5.0}, {"stiffness": 1.5, "yield_force": 0.5, "friction": 0.8, "force_noise": 0.02}
+    )
+    d = comparison.scenario_device({}, {})
+    assert p.cross_stiffness == 5.0 and p.force_noise == 0.02
+    assert p.plasticine.stiffness == pytest.approx(1.5 * d.plasticine.stiffness)
+    assert p.plasticine.yield_force == pytest.approx(0.5 * d.plasticine.yield_force)
+    for name in ("viscous", "coulomb", "stiction"):
+        np.testing.assert_allclose(getattr(p, name), 0.8 * np.array(getattr(d, name)))
+
+
+def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
+    from escmrac.cli import main
+
+    spec_path = write(tmp_path, SMALL)
+    out = tmp_path / "out"
+    assert main(["study", str(spec_path), "--output", str(out), "--workers", "2"]) == 0
+    err = capsys.readouterr().err
+    assert "tuning mimo: 4/4 runs" in err and "table" in err
+    for name in ("table.csv", "table.md", "runs.csv", "tuning.csv", "tuned.json", "boxplots.png"):
+        assert (out / name).stat().st_size > 0
+    for ctrl in ("pd", "mimo", "paper-siso"):
+        assert (out / f"fig5c-{ctrl}.png").stat().st_size > 0
+    tuned = {c["controller"]: c for c in json.loads((out / "tuned.json").read_text())["controllers"]}
+    # the same budget for every tuned controller; none for the shipped set
+    assert tuned["pd"]["budget_used"] == tuned["mimo"]["budget_used"] == 4
+    assert tuned["paper-siso"]["budget_used"] == 0 and tuned["paper-siso"]["tuned_values"] == {}
+    assert tuned["mimo"]["settings"]["c"][3] == 0.0  # the fixed value held
+    pd = tuned["pd"]["tuned_values"]  # pd_from: MIMO runs on the PD that pd tuned
+    assert tuned["mimo"]["settings"]["pd_kp"] == [pd["kp_1"], pd["kp_2"]]
+    assert tuned["mimo"]["settings"]["pd_kd"] == [pd["kd_1"], pd["kd_2"]]
+    trials = list(csv.DictReader((out / "tuning.csv").open()))
+    best = min((r for r in trials if r["controller"] == "mimo"), key=lambda r: float(r["objective"]))
+    assert float(best["objective"]) == pytest.approx(tuned["mimo"]["tuning_objective_m"], rel=1e-12)
+    # a held-out row rerun in this process (no Dask) gives the same figures
+    runs = [r for r in csv.DictReader((out / "runs.csv").open()) if r["controller"] == "mimo"]
+    assert len(runs) == 3
+    spec = load_study_spec(spec_path)
+    scenario = comparison.draw_scenarios(spec.spreads, spec.held_out, spec.seed)[1]
+    fixed = {("c", 3): 0.0, ("pd_kp", 0): pd["kp_1"], ("pd_kp", 1): pd["kp_2"]}
+    fixed.update({("pd_kd", 0): pd["kd_1"], ("pd_kd", 1): pd["kd_2"]})
+    case = {
+        "kind": "mimo", "values": tuned["mimo"]["tuned_values"], "fixed": fixed, "device": {},
+        "scenario": scenario, "stop_time": 4.0, "step_size": 1e-3, "contact": (1.0, 3.0), "late": 1.0,
+        "diverged": 5e-3,
+    }  # fmt: skip
+    again = comparison.run_case(case)
+    assert float(runs[1]["objective"]) == pytest.approx(again["objective"], rel=1e-12)
+    assert float(runs[1]["late_rms_1"]) == pytest.approx(again["late_rms_1"], rel=1e-12)
+    md = (out / "table.md").read_text()
+    for ctrl in ("| pd |", "| mimo |", "| paper-siso |"):
+        assert ctrl in md
+    assert "95 % t-interval" in md and "0/3" in md
+
+
+def test_the_interval_is_the_t_interval():
+    from scipy import stats
+
+    from escmrac.masters.studies.report import interval
+
+    x = [1.0, 2.0, 4.0, 7.0]
+    mean, lo, hi = interval(x)
+    ref = stats.t.interval(0.95, len(x) - 1, loc=np.mean(x), scale=stats.sem(x))
+    assert mean == pytest.approx(3.5) and (lo, hi) == pytest.approx(ref)
+    assert math.isnan(interval([1.0])[1]) and interval([math.nan, 2.0, 2.0])[0] == 2.0

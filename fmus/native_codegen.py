@@ -57,6 +57,7 @@ MODELS: dict[str, NativeModel] = {
     "Plant": NativeModel("escmrac.fmus.slaves.escmrac_plant"),
     "ContactEnvironment": NativeModel("escmrac.fmus.slaves.escmrac_contact_environment"),
     "UnilateralContactEnvironment": NativeModel("escmrac.fmus.slaves.escmrac_unilateral_contact"),
+    "ThrustTubeDevice": NativeModel("escmrac.fmus.slaves.escmrac_thrusttube_device"),
     # NaN/inf measurements raise alarm bit 4 and hold the last u (controllers/escmrac.py)
     "EscMracController": NativeModel(
         "escmrac.fmus.slaves.escmrac_controller",

@@ -629,17 +629,38 @@ def native_ssd(fmi_version: int) -> bytes:
     (``native/fmi<v>/<Name>.fmu``), so components, connectors, connections, the parameter sets
     and the default experiment are those of ``engraving.ssd``; the system's name changes.
     """
-    name = NATIVE_SYSTEMS[fmi_version]
-    root = etree.fromstring(ssd_document("engraving"))
+    return _renamed_ssd(
+        "engraving",
+        NATIVE_SYSTEMS[fmi_version],
+        f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
+        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only.",
+    )
+
+
+#: The device experiment with the native FMUs (FMI 2.0): ssp/engraving_device_native.ssd.
+NATIVE_DEVICE_SYSTEM = "engraving_device_native"
+
+
+def native_device_ssd() -> bytes:
+    """``engraving_device.ssd`` with every component (ThrustTubeDevice too) from its native FMI 2.0
+    twin: an SSP edit only, as :func:`native_ssd`."""
+    return _renamed_ssd(
+        "engraving_device",
+        NATIVE_DEVICE_SYSTEM,
+        "The experiment of Sec. IV-B in simulation with the native (C) FMI 2.0 FMUs (fmus/native/, "
+        "escmrac.fmus.native_build; the ThrustTubeDevice twin included): an SSP edit of "
+        "engraving_device.ssd only.",
+    )
+
+
+def _renamed_ssd(base: str, name: str, description: str) -> bytes:
+    """The ``.ssd`` of system ``base`` under another name and description (nothing else changes)."""
+    root = etree.fromstring(ssd_document(base))
     root.set("name", name)
     root.set("generationTool", "escmrac.masters.structure.writer")
     system = root.find("ssd:System", NS)
     system.set("name", name)
-    system.set(
-        "description",
-        f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
-        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only.",
-    )
+    system.set("description", description)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + etree.tostring(
         root, encoding="UTF-8", pretty_print=True
     )
@@ -651,13 +672,19 @@ def native_ssd_path(fmi_version: int) -> Path:
 
 def build_native_ssp(fmu_dir: str | os.PathLike, output_dir: str | os.PathLike) -> dict[str, Path]:
     """Pack both native systems with the FMUs of ``fmu_dir/native/fmi<v>/`` (escmrac.fmus.native_build)
-    into ``output_dir/<system>.ssp``; returns {system name: path}."""
-    return {
+    and :data:`NATIVE_DEVICE_SYSTEM` (FMI 2.0) into ``output_dir/<system>.ssp``; returns
+    {system name: path}."""
+    built = {
         name: build_ssp(
             Path(fmu_dir) / "native" / f"fmi{v}", Path(output_dir) / f"{name}.ssp", native_ssd_path(v)
         )
         for v, name in NATIVE_SYSTEMS.items()
     }
+    name = NATIVE_DEVICE_SYSTEM
+    built[name] = build_ssp(
+        Path(fmu_dir) / "native" / "fmi2", Path(output_dir) / f"{name}.ssp", SYSTEM_DIR / f"{name}.ssd"
+    )
+    return built
 
 
 if __name__ == "__main__":
@@ -666,3 +693,5 @@ if __name__ == "__main__":
     for v in NATIVE_SYSTEMS:
         native_ssd_path(v).write_bytes(native_ssd(v))
         print(native_ssd_path(v))
+    (SYSTEM_DIR / f"{NATIVE_DEVICE_SYSTEM}.ssd").write_bytes(native_device_ssd())
+    print(SYSTEM_DIR / f"{NATIVE_DEVICE_SYSTEM}.ssd")

@@ -131,3 +131,42 @@ def test_fmu_state_restores_the_device_and_its_noise(version, native_fmus, tmp_p
     for s in (straight, slave):
         s.terminate()
         s.freeInstance()
+
+
+def test_committed_native_device_ssd_is_engraving_device_with_another_name():
+    from lxml import etree
+
+    from escmrac.masters.structure import writer
+    from escmrac.masters.structure.reader import NS
+
+    path = writer.SYSTEM_DIR / f"{writer.NATIVE_DEVICE_SYSTEM}.ssd"
+    assert path.read_bytes() == writer.native_device_ssd(), (
+        "stale: run python -m escmrac.masters.structure.writer"
+    )
+    native = etree.parse(str(path)).getroot()
+    python = etree.parse(str(writer.SYSTEM_DIR / "engraving_device.ssd")).getroot()
+    for root in (native, python):  # all but the names and the description: the same system
+        for el in (root, root.find("ssd:System", NS)):
+            for attr in ("name", "description", "generationTool"):
+                el.attrib.pop(attr, None)
+    assert etree.tostring(native) == etree.tostring(python)
+
+
+@pytest.mark.slow
+def test_native_device_system_equals_the_python_fmus(fmu_dir, native_fmus, tmp_path):
+    """``engraving_device_native.ssp`` (every component native, FMI 2.0) against ``engraving_device.ssp``
+    (Python FMUs): the master's paper-experiment run over 2 s, every recorded variable."""
+    from escmrac.masters.cosim.execution import run_ssp
+    from escmrac.masters.structure.writer import NATIVE_DEVICE_SYSTEM, SYSTEM_DIR, build_native_ssp, build_ssp
+
+    python_ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
+    root = next(iter(native_fmus.values())).parents[2]  # <root>/native/fmi<v>/<Name>.fmu
+    native_ssp = build_native_ssp(root, tmp_path / "native")[NATIVE_DEVICE_SYSTEM]
+    python = run_ssp(python_ssp, "paper-experiment", stop_time=2.0)
+    native = run_ssp(native_ssp, "paper-experiment", stop_time=2.0)
+    assert python.complete and native.complete and np.array_equal(native.time, python.time)
+    assert all("native C" in c["generation_tool"] for c in native.metadata["components"].values())
+    assert np.ptp(python["ThrustTubeDevice.x1"]) > 1e-4  # the tool moved into the material
+    assert set(native.values) == set(python.values)
+    for key in python.values:
+        assert np.allclose(native[key], python[key], rtol=1e-9, atol=1e-12), key

@@ -82,7 +82,7 @@ def test_native_device_is_bit_identical_to_the_python_fmu(case, version, native_
         )
 
 
-def _instance(path, version, folder, tag, start):
+def _instance(path, version, folder, tag, start, initialize=True):
     md = read_model_description(str(path), validate=False)
     with zipfile.ZipFile(path) as zf:
         zf.extractall(folder / f"{tag}-{version}")
@@ -99,20 +99,92 @@ def _instance(path, version, folder, tag, start):
     slave.enterInitializationMode()
     vrs = {v.name: v.valueReference for v in md.modelVariables}
     for name, value in start.items():
-        (slave.setInteger if version == 2 else slave.setInt32)([vrs[name]], [value])
-    slave.exitInitializationMode()
+        if isinstance(value, int):
+            (slave.setInteger if version == 2 else slave.setInt32)([vrs[name]], [value])
+        else:
+            (slave.setReal if version == 2 else slave.setFloat64)([vrs[name]], [value])
+    if initialize:
+        slave.exitInitializationMode()
     return slave, vrs
 
 
-def _steps(slave, version, vrs, forces, k0, k1):
+def _steps(slave, version, vrs, forces, k0, k1, h=STEP):
     put = slave.setReal if version == 2 else slave.setFloat64
     get = slave.getReal if version == 2 else slave.getFloat64
     out = []
     for k in range(k0, k1):
         put([vrs["u1"], vrs["u2"]], [float(forces["u1"][k]), float(forces["u2"][k])])
-        slave.doStep(k * STEP, STEP)
+        slave.doStep(k * h, h)
         out.append(get([vrs[n] for n in OUTPUTS[:-1]]))
     return np.array(out)
+
+
+def _python_model(start):
+    """The Python twin's device model (fmus/hil/device.py) with the FMU's parameters ``start``."""
+    from escmrac.fmus.hil.device import ThrustTubeDevice
+    from escmrac.fmus.native_codegen import slave_instance
+
+    slave = slave_instance(NAME)
+    slave.values.update(start)
+    return ThrustTubeDevice(slave.device_parameters(), int(slave["seed"]))
+
+
+@pytest.mark.parametrize(
+    "h,start",
+    [
+        (1e-3, {"seed": 2**31 - 1}),
+        (
+            2e-3,
+            {"seed": -(2**31), "substep": 3e-4, "x_start[2]": 0.05, "x_start[3]": 0.01, "x_start[4]": -0.2},
+        ),
+        (5e-4, {"seed": 1, "mass[1]": 0.9, "plasticine_tilt": 0.0, "plasticine_groove_friction": 0.0}),
+    ],
+    ids=["max-seed", "min-seed-2ms-moving-start", "light-axis-0.5ms"],
+)
+def test_seeds_steps_and_start_states_equal_the_python_model(h, start, native_fmus, tmp_path):
+    """The C model against ThrustTubeDevice in Python: Int32 seeds at both ends, a step that is not
+    a multiple of the substep, a moving start, per-axis parameters; the measurements bit for bit."""
+    forces = _forces("contact")
+    slave, vrs = _instance(native_fmus[(NAME, 2)], 2, tmp_path, "seeds", start)
+    initial = slave.getReal([vrs[n] for n in OUTPUTS[:-1]])
+    native = _steps(slave, 2, vrs, forces, 0, 1500, h)
+    slave.terminate()
+    slave.freeInstance()
+    model = _python_model(start)
+    expected = [[*model.measure(), model.contact.plastic_depth]]
+    for k in range(1500):
+        model.set_force(forces["u1"][k], forces["u2"][k])
+        model.advance(h)
+        expected.append([*model.measure(), model.contact.plastic_depth])
+    assert np.max(np.array(expected)[:, 6]) > 0.0  # in contact
+    assert np.array_equal(np.array([initial, *native]), np.array(expected))
+
+
+@pytest.mark.parametrize(
+    "bad",
+    [
+        {"stiction[1]": 0.5},  # below the Coulomb force
+        {"travel_min[2]": 0.2},  # min >= max
+        {"mass[2]": -1.0},
+        {"stribeck_velocity[1]": 0.0},
+        {"velocity_noise": -1e-3},
+        {"substep": 0.0},
+        {"plasticine_yield_force": 0.0},
+        {"plasticine_damping": -1.0},
+    ],
+    ids=lambda bad: next(iter(bad)),
+)
+@pytest.mark.parametrize("version", [2, 3])
+def test_parameters_the_python_model_refuses_are_refused(bad, version, native_fmus, tmp_path):
+    from fmpy.fmi1 import FMICallException
+
+    with pytest.raises(ValueError):
+        _python_model(bad)
+    slave, _ = _instance(native_fmus[(NAME, version)], version, tmp_path, "bad", bad, initialize=False)
+    with pytest.raises(FMICallException) as info:
+        slave.exitInitializationMode()
+    assert info.value.status == 3  # Error (logged), not Fatal
+    slave.freeInstance()
 
 
 @pytest.mark.parametrize("version", [2, 3])

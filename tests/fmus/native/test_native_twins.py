@@ -35,6 +35,8 @@ CASES = {
     ),
     "ContactEnvironment": ("ContactEnvironment", 2.0, {"k_e": 3.0}, 1e-2),
     "UnilateralContactEnvironment": ("UnilateralContactEnvironment", 2.0, {}, 2e-3),
+    # random forces around the breakaway and the plasticine's yield, noise on (more: test_native_device.py)
+    "ThrustTubeDevice": ("ThrustTubeDevice", 2.0, {"seed": 3}, 4.0),
 }
 
 

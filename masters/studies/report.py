@@ -55,6 +55,12 @@ def _um(mean, lo, hi) -> str:
     return f"{mean * 1e6:.1f} [{lo * 1e6:.1f}, {hi * 1e6:.1f}]"
 
 
+def _counted(runs: list[dict], column: str) -> list[dict]:
+    """The runs a column's statistics count: all for the objective (a diverged run at PENALTY),
+    the runs that held for every other metric (a diverged run's errors are not a tracking figure)."""
+    return runs if column == "objective" else [r for r in runs if not r["diverged"]]
+
+
 def summary_rows(results) -> list[dict]:
     rows = []
     for t in results:
@@ -64,28 +70,43 @@ def summary_rows(results) -> list[dict]:
         row["diverged"] = sum(bool(r["diverged"]) for r in t.runs)
         row["scenarios"] = len(t.runs)
         for c in COLUMNS:
-            row[c], row[f"{c}_lo"], row[f"{c}_hi"] = interval(r[c] for r in t.runs)
+            row[c], row[f"{c}_lo"], row[f"{c}_hi"] = interval(r[c] for r in _counted(t.runs, c))
         rows.append(row)
     return rows
 
 
 def advantage_rows(results) -> list[dict]:
-    """Per level: SISO − MIMO on each held-out scenario (paired; > 0: MIMO better), mean and CI.
+    """Per level: SISO − MIMO on each held-out scenario (paired; > 0: MIMO better), mean and CI;
+    the metrics over the scenarios where both held, the objective over all.
 
-    Uses the first tuned controller of kind siso and of kind mimo at each level."""
+    Pairs each tuned siso controller with the tuned mimo controller of the same name with "siso"
+    replaced by "mimo" (siso-tuned-pd with mimo-tuned-pd); where no name pairs, the first tuned
+    controller of each kind."""
     rows = []
     for level in sorted({t.level for t in results}):
-        here = [t for t in results if t.level == level]
-        siso = next((t for t in here if t.kind == "siso" and t.values), None)
-        mimo = next((t for t in here if t.kind == "mimo" and t.values), None)
-        if not (siso and mimo):
-            continue
-        row = {"level": level, "siso": siso.name, "mimo": mimo.name}
-        for c in COLUMNS:
-            diffs = [a[c] - b[c] for a, b in zip(siso.runs, mimo.runs)]
-            row[c], row[f"{c}_lo"], row[f"{c}_hi"] = interval(diffs)
-        rows.append(row)
+        for siso, mimo in _siso_mimo_pairs([t for t in results if t.level == level]):
+            rows.append(_advantage(level, siso, mimo))
     return rows
+
+
+def _siso_mimo_pairs(here: list) -> list[tuple]:
+    siso = [t for t in here if t.kind == "siso" and t.values]
+    mimo = {t.name: t for t in here if t.kind == "mimo" and t.values}
+    pairs = [
+        (s, mimo[s.name.replace("siso", "mimo")]) for s in siso if s.name.replace("siso", "mimo") in mimo
+    ]
+    if not pairs and siso and mimo:
+        pairs = [(siso[0], next(iter(mimo.values())))]
+    return pairs
+
+
+def _advantage(level: int, siso, mimo) -> dict:
+    row = {"level": level, "siso": siso.name, "mimo": mimo.name}
+    for c in COLUMNS:
+        pairs = zip(siso.runs, mimo.runs)
+        diffs = [a[c] - b[c] for a, b in pairs if c == "objective" or not (a["diverged"] or b["diverged"])]
+        row[c], row[f"{c}_lo"], row[f"{c}_hi"] = interval(diffs)
+    return row
 
 
 def _write_csv(path: Path, rows: list[dict]) -> Path:
@@ -120,13 +141,14 @@ def markdown(spec, results, levels: list[dict]) -> str:
     adv = advantage_rows(results)
     if adv:
         lines += ["", "## MIMO's advantage over SISO (SISO − MIMO, paired; > 0: MIMO better), µm", ""]
-        heads = ["level", *([next(iter(levels[0]))] if levels[0] else []), "objective"]
+        heads = ["level", *([next(iter(levels[0]))] if levels[0] else []), "SISO − MIMO", "objective"]
         heads += [metric_label(m) for m in METRICS]
         lines += ["| " + " | ".join(heads) + " |", "|" + "---|" * len(heads)]
         for row in adv:
             cells = [str(row["level"])]
             if levels[0]:
                 cells.append(level_label(levels[row["level"]]))
+            cells.append(f"{row['siso']} − {row['mimo']}")
             cells += [_um(row[c], row[f"{c}_lo"], row[f"{c}_hi"]) for c in COLUMNS]
             lines.append("| " + " | ".join(cells) + " |")
     lines += [

@@ -67,6 +67,7 @@ def figure5c(tuned, path: Path) -> Path:
 
 def advantage_plot(results, levels: list[dict], path: Path) -> Path | None:
     rows = advantage_rows(results)
+    rows = [r for r in rows if rows and r["siso"] == rows[0]["siso"]]  # one pair across the levels
     if len(rows) < 2:
         return None
     plt = _plt()

@@ -220,3 +220,50 @@ def test_the_interval_is_the_t_interval():
     ref = stats.t.interval(0.95, len(x) - 1, loc=np.mean(x), scale=stats.sem(x))
     assert mean == pytest.approx(3.5) and (lo, hi) == pytest.approx(ref)
     assert math.isnan(interval([1.0])[1]) and interval([math.nan, 2.0, 2.0])[0] == 2.0
+
+
+def _tuned(name, kind, runs):
+    from escmrac.masters.studies.study import Tuned
+
+    values = {f"{n}_{d}": 1.0 for n in ("c_factor", "omega_factor", "g") for d in "12"}
+    return Tuned(0, name, kind, values, {}, 0.0, 3, runs=runs)
+
+
+def _run(objective, late_rms_1, diverged=False):
+    from escmrac.masters.studies.comparison import METRICS
+
+    return {
+        **{m: 0.0 for m in METRICS},
+        "objective": objective,
+        "late_rms_1": late_rms_1,
+        "diverged": diverged,
+    }
+
+
+def test_table_counts_diverged_runs_in_the_objective_only():
+    from escmrac.masters.studies.report import summary_rows
+
+    runs = [_run(1e-4, 1e-5), _run(3e-4, 3e-5), _run(1.0, 0.02, diverged=True)]
+    (row,) = summary_rows([_tuned("siso", "siso", runs)])
+    assert row["diverged"] == 1 and row["scenarios"] == 3
+    assert row["objective"] == pytest.approx((1e-4 + 3e-4 + 1.0) / 3)  # the penalty counts
+    assert row["late_rms_1"] == pytest.approx(2e-5)  # the diverged run's error does not
+
+
+def test_advantage_pairs_siso_and_mimo_by_name_on_the_scenarios_both_held():
+    from escmrac.masters.studies.report import advantage_rows
+
+    a = [_run(4e-4, 4e-5), _run(5e-4, 6e-5), _run(1.0, 0.03, diverged=True)]
+    b = [_run(2e-4, 1e-5), _run(2e-4, 2e-5), _run(2e-4, 1e-5)]
+    results = [
+        _tuned("siso", "siso", b),
+        _tuned("mimo", "mimo", b),
+        _tuned("siso-tuned-pd", "siso", a),
+        _tuned("mimo-tuned-pd", "mimo", b),
+    ]
+    rows = {r["siso"]: r for r in advantage_rows(results)}
+    assert set(rows) == {"siso", "siso-tuned-pd"} and rows["siso-tuned-pd"]["mimo"] == "mimo-tuned-pd"
+    assert rows["siso"]["objective"] == 0.0
+    pair = rows["siso-tuned-pd"]
+    assert pair["late_rms_1"] == pytest.approx(((4e-5 - 1e-5) + (6e-5 - 2e-5)) / 2)
+    assert pair["objective"] == pytest.approx(((4e-4 - 2e-4) + (5e-4 - 2e-4) + (1.0 - 2e-4)) / 3)

@@ -18,6 +18,27 @@ from .escmrac import EscMracSettings
 G_SEARCH_RESULT = {"mimo": (1e4, 3e4), "siso": (1e4, 3e4)}
 
 
+#: The sets `escmrac study examples/study_device.toml` tuned (seed 0; its tuned.json), shipped in
+#: the device systems under their own names: name -> (kind, tuned values, fixed settings), the
+#: arguments of :func:`tuned_settings`. How they compare on held-out scenarios: the README.
+STUDY_SETS: dict[str, tuple[str, dict, dict]] = {
+    # rounded to 3 digits (the tuner's optimum is flat beyond them)
+    "study-pd": ("pd", {"kp_1": 6.97e4, "kp_2": 4.72e4, "kd_1": 63.6, "kd_2": 24.1}, {}),
+    "study-siso": (  # siso-tuned-pd: SISO ESC-MRAC on study-pd's PD
+        "siso",
+        {"c_factor_1": 0.304, "c_factor_2": 3.68, "omega_factor_1": 0.851, "omega_factor_2": 1.59}
+        | {"g_1": 2.85e5, "g_2": 1.17e3},
+        {("pd_kp", 0): 6.97e4, ("pd_kp", 1): 4.72e4, ("pd_kd", 0): 63.6, ("pd_kd", 1): 24.1},
+    ),
+    "study-mimo": (  # mimo-tuned-pd: MIMO ESC-MRAC on study-pd's PD
+        "mimo",
+        {"c_factor_1": 0.125, "c_factor_2": 4.59, "omega_factor_1": 0.901, "omega_factor_2": 1.10}
+        | {"g_1": 7.72e3, "g_2": 1.40e5},
+        {("pd_kp", 0): 6.97e4, ("pd_kp", 1): 4.72e4, ("pd_kd", 0): 63.6, ("pd_kd", 1): 24.1},
+    ),
+}
+
+
 def gains(g_u1: float, g_u2: float) -> np.ndarray:
     return np.array([g_u1] * 5 + [g_u2] * 5, float)
 
@@ -70,3 +91,9 @@ def tuned_settings(kind: str, values: dict, fixed: dict | None = None) -> EscMra
         array[index] = value
         s = replace(s, **{name: tuple(array) if name.startswith("pd_") else array})
     return s
+
+
+def study_settings(name: str) -> EscMracSettings:
+    """EscMracSettings of the shipped study set ``name`` (:data:`STUDY_SETS`)."""
+    kind, values, fixed = STUDY_SETS[name]
+    return tuned_settings(kind, values, fixed)

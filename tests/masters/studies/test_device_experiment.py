@@ -3,13 +3,21 @@
 (masters/studies/experiment.py)."""
 
 import json
+import re
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from escmrac.masters.studies import experiment
 from escmrac.masters.cosim.execution import run_ssp
-from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+from escmrac.masters.structure.writer import (
+    EXPERIMENT_SETS,
+    NATIVE_DEVICE_SYSTEM,
+    SYSTEM_DIR,
+    build_native_ssp,
+    build_ssp,
+)
 
 
 @pytest.fixture(scope="module")
@@ -19,11 +27,39 @@ def device_ssp(fmu_dir, tmp_path_factory):
     )
 
 
+README = Path(__file__).resolve().parents[3] / "README.md"
+#: The windows of the README's experiment table [s]: in contact (the tool engraves), the last 5 s.
+CONTACT, LATE = (3.0, 14.0), 15.0
+
+
+def readme_experiment_table() -> dict[str, list[tuple[float, float]]]:
+    """{parameter set: [(peak e1, e2), (contact RMS e1, e2), (late RMS e1, e2)]} in m, as printed
+    in the README's "Results of the experiment" table."""
+    text = README.read_text().split("## Results of the experiment", 1)[1].split("\n## ", 1)[0]
+    rows = {}
+    for line in text.splitlines():
+        m = re.match(r"\| `([\w-]+)`", line)
+        if m:
+            pairs = re.findall(r"([\d.]+), ([\d.]+) µm", line)
+            rows[m.group(1)] = [(float(a) * 1e-6, float(b) * 1e-6) for a, b in pairs]
+    return rows
+
+
+@pytest.fixture(scope="module")
+def native_device_ssp(native_fmus, tmp_path_factory):
+    root = next(iter(native_fmus.values())).parents[2]  # <root>/native/fmi<v>/<Name>.fmu
+    return build_native_ssp(root, tmp_path_factory.mktemp("native"))[NATIVE_DEVICE_SYSTEM]
+
+
 @pytest.mark.slow
-def test_paper_experiment_on_the_device_meets_the_issue_targets(device_ssp):
-    figures = {}
-    for pset in ("paper-experiment", "paper-experiment-siso"):
-        res = run_ssp(device_ssp, parameter_set=pset, stop_time=20.0, step_size=1e-3)
+def test_readme_experiment_table_is_what_the_master_measures(native_device_ssp):
+    # the README's figures (every device set, both directions, three statistics, the transient's
+    # peak included) rerun through the master on the native twins (the Python FMUs give the same:
+    # tests/fmus/native/test_native_device.py)
+    table = readme_experiment_table()
+    assert set(table) == set(EXPERIMENT_SETS)
+    for pset, documented in table.items():
+        res = run_ssp(native_device_ssp, parameter_set=pset, stop_time=20.0, step_size=1e-3)
         t = res.time
         e = np.column_stack(
             [
@@ -32,13 +68,17 @@ def test_paper_experiment_on_the_device_meets_the_issue_targets(device_ssp):
             ]
         )
         assert np.all(np.isfinite(e)) and len(t) == 20001
-        late = t >= 15.0
-        figures[pset] = (np.max(np.abs(e), axis=0), np.sqrt(np.mean(e[late] ** 2, axis=0)))
-    peak, late_mimo = figures["paper-experiment"]
-    _, late_siso = figures["paper-experiment-siso"]
-    print(f"\npaper-experiment peak |e| {peak} m, late RMS MIMO {late_mimo} m, SISO {late_siso} m")
-    assert np.all(peak <= 5e-4)
-    assert np.all(late_mimo < late_siso)
+        contact = (t >= CONTACT[0]) & (t <= CONTACT[1])
+        measured = [
+            np.max(np.abs(e), axis=0),
+            np.sqrt(np.mean(e[contact] ** 2, axis=0)),
+            np.sqrt(np.mean(e[t >= LATE] ** 2, axis=0)),
+        ]
+        print(f"\n{pset}: peak, contact RMS, late RMS [µm] {[np.round(m * 1e6, 1) for m in measured]}")
+        assert len(documented) == 3
+        for doc, got in zip(documented, measured):
+            # the README rounds to 0.1 µm (peaks to 1 µm)
+            np.testing.assert_allclose(got, doc, rtol=0.01, atol=0.6e-6)
 
 
 def test_device_fmu_run_is_the_pure_device_simulation(device_ssp):

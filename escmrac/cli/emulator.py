@@ -35,9 +35,9 @@ def add_parser(subparsers) -> None:
     p = subparsers.add_parser(
         "thrusttube-emulator",
         help="emulate the ThrustTube device for HIL runs (UDP, loopback by default)",
-        description="Play the 2-DoF ThrustTube haptic device of the HIL protocol (docs/hil.md): mass, viscous "
-        "and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, seeded sensor "
-        "noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.",
+        description="Play the 2-DoF ThrustTube haptic device of the HIL protocol (docs/hil.md): mass, "
+        "viscous and Stribeck friction with stiction per axis, engraving plasticine, encoder quantisation, "
+        "seeded sensor noise, watchdog, fault injection. Prints 'listening on HOST:PORT' when ready.",
     )
     p.add_argument(
         "--bind",
@@ -176,7 +176,8 @@ def _run(args) -> int:
     signal.signal(signal.SIGTERM, stop)
     version = "protocol version 1, UNAUTHENTICATED" if key is None else "protocol version 2 (authenticated)"
     emu.log(
-        f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; watchdog {args.watchdog_ms:g} ms; "
+        f"listening on {emu.address[0]}:{emu.address[1]} ({version}; {sched}; "
+        f"watchdog {args.watchdog_ms:g} ms; "
         f"device {json.dumps(asdict(params))}; faults {json.dumps(asdict(faults))})"
     )
     print(f"listening on {emu.address[0]}:{emu.address[1]}", flush=True)

@@ -17,7 +17,8 @@ see `escmrac.fmus.slaves.base`) and the archive is self-contained:
                                                         under a name unique to their content
 
 so an FMU runs wherever Python with numpy is installed, in any host, beside any other FMU.
-Files are written atomically (temporary file in the target folder, then `os.replace`).
+Files are written atomically (`escmrac.fmus.atomic`: temporary file in the target folder, then
+`os.replace`).
 
 A full build also writes the native (C) twins, FMI 2.0 and FMI 3.0, into ``native/fmi2/`` and
 ``native/fmi3/`` of the same folder (`escmrac.fmus.native_build`).
@@ -31,12 +32,12 @@ from __future__ import annotations
 import importlib
 import inspect
 import os
-import tempfile
 import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+from .atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
 from .python_loader import REAL_LIBRARY, loader_binary
@@ -96,32 +97,6 @@ def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     if not out:
         raise OSError(f"{root}: no pythonfmu binaries found")
     return out
-
-
-def ordinary_mode() -> int:
-    """The mode of an ordinary new file: 0666 less the umask (mkstemp's files are 0600)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def write_atomic(dest: Path, write, suffix: str = ".tmp") -> None:
-    """Call write(tmp_path) then move the result over dest in one step (write raising leaves dest
-    untouched and removes the temporary file). The FMU build, the .ssp writer and swap use it.
-
-    The file gets the permissions of an ordinary new file (0666 less the umask: 0644 usually),
-    not mkstemp's 0600.
-    """
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix, dir=dest.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, ordinary_mode())
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def build_fmu(

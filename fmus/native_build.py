@@ -37,6 +37,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
+from .atomic import write_atomic
 from .native_codegen import FMI_HEADERS, HEADERS, MODELS, NATIVE_DIR, generated_files, model_sources
 
 
@@ -188,10 +189,7 @@ def _compile(
                 f"{name} (FMI {fmi_version}, {target}): compilation failed:\n"
                 f"{' '.join(cmd)}\n{result.stdout}{result.stderr}"
             )
-        cached.parent.mkdir(parents=True, exist_ok=True)
-        tmp_dest = cached.with_suffix(cached.suffix + f".{os.getpid()}.tmp")
-        shutil.copyfile(out, tmp_dest)
-        os.replace(tmp_dest, cached)
+        write_atomic(cached, lambda tmp: shutil.copyfile(out, tmp))
     return cached
 
 
@@ -249,8 +247,6 @@ def build_native_fmus(
     Returns {(name, FMI version): path}. With zig every platform of :data:`PLATFORMS` is built,
     without it only Linux (system cc; a warning is printed to stderr).
     """
-    from .build import write_atomic
-
     names = list(MODELS) if names is None else list(names)
     unknown = [n for n in names if n not in MODELS]
     if unknown:

@@ -34,7 +34,6 @@ import shutil
 import signal
 import subprocess
 import sys
-import tempfile
 import threading
 import time
 from ctypes import POINTER, Structure, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
@@ -42,6 +41,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...fmus.atomic import write_atomic
 from ..errors import SimulationError
 
 SOURCE = Path(__file__).with_name("kernel.c")
@@ -199,16 +199,19 @@ def compile_kernel(source: Path = SOURCE, folder: Path | None = None) -> tuple[P
         if lib.exists():
             return lib, ""
         try:
-            folder.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(suffix=".so", dir=folder)
-            os.close(fd)
-            p = subprocess.run(
-                [*cc, *FLAGS, "-o", tmp, str(source), "-lm"], capture_output=True, text=True, timeout=300
-            )
-            if p.returncode == 0:
-                os.replace(tmp, lib)  # atomic: parallel processes (sweeps) may compile at once
-                return lib, ""
-            os.unlink(tmp)
+
+            def compile_into(tmp, cc=cc):
+                subprocess.run(
+                    [*cc, *FLAGS, "-o", str(tmp), str(source), "-lm"],
+                    capture_output=True,
+                    text=True,
+                    timeout=300,
+                    check=True,
+                )
+
+            write_atomic(lib, compile_into, suffix=".so")  # parallel processes (sweeps) may compile at once
+            return lib, ""
+        except subprocess.CalledProcessError as p:
             problems.append(
                 f"{' '.join(cc)}: {(p.stderr or p.stdout).strip().splitlines()[-1:] or ['failed']}"
             )

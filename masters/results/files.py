@@ -13,38 +13,11 @@ import io
 import json
 import os
 import re
-import tempfile
 
 import numpy as np
 
-from ...fmus.build import ordinary_mode
-
-
-def _temporary(path: str, write) -> str:
-    """Write through ``write(file)`` into a temporary file beside ``path`` (its name carries this
-    process's id, so a later writer can tell a dead writer's leftovers); returns its name."""
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=f".{os.path.basename(path)}.{os.getpid()}.", suffix=".tmp", dir=folder)
-    try:
-        os.fchmod(fd, ordinary_mode())  # mkstemp makes 0600; results are ordinary files
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-    except BaseException:
-        _unlink(tmp)
-        raise
-    return tmp
-
-
-def _atomic_write(path: str, write) -> None:
-    """Write through a temporary file in the same folder and rename it into place."""
-    tmp = _temporary(path, write)
-    try:
-        os.replace(tmp, path)
-    except BaseException:
-        _unlink(tmp)
-        raise
+# the one atomic-write helper (escmrac.fmus.atomic); atomic_write_text and write_atomic re-exported
+from ...fmus.atomic import atomic_write_text, temporary, write_atomic
 
 
 def _unlink(path: str) -> None:
@@ -106,19 +79,20 @@ def write_results(result, folder: str, stem: str = "results") -> dict[str, str]:
     paths = {ext: os.path.join(folder, f"{stem}.{ext}") for ext in ("csv", "npz", "json")}
     text = csv_text(result.time, result.values)
 
-    def npz(f):
-        np.savez(f, time=result.time, **{k: v for k, v in result.values.items()})
+    def npz(tmp):
+        with open(tmp, "wb") as f:  # a file, not a name: np.savez would append ".npz" to the name
+            np.savez(f, time=result.time, **{k: v for k, v in result.values.items()})
 
     temps = {}
     try:
-        temps["csv"] = _temporary(paths["csv"], lambda f: f.write(text.encode("utf-8")))
-        temps["npz"] = _temporary(paths["npz"], npz)
+        temps["csv"] = temporary(paths["csv"], lambda tmp: tmp.write_bytes(text.encode("utf-8")))
+        temps["npz"] = temporary(paths["npz"], npz)
         meta = dict(result.metadata)
         meta["files"] = {k: os.path.basename(p) for k, p in paths.items() if k != "json"}
         meta["sha256"] = {k: _sha256(temps[k]) for k in ("csv", "npz")}
         meta["samples"] = int(len(result.time))
         data = json.dumps(meta, indent=2, sort_keys=True).encode() + b"\n"
-        temps["json"] = _temporary(paths["json"], lambda f: f.write(data))
+        temps["json"] = temporary(paths["json"], lambda tmp: tmp.write_bytes(data))
         _unlink(paths["json"])  # from here until the last rename the set reads as incomplete
         for ext in ("csv", "npz", "json"):
             os.replace(temps.pop(ext), paths[ext])
@@ -154,4 +128,4 @@ def read_csv(path: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     return data[:, 0], {name: data[:, i + 1] for i, name in enumerate(rows[0][1:])}
 
 
-__all__ = ["write_results", "read_csv", "csv_text", "result_set_status"]
+__all__ = ["write_results", "read_csv", "csv_text", "result_set_status", "atomic_write_text", "write_atomic"]

@@ -27,6 +27,7 @@ import os
 
 import numpy as np
 
+from ...fmus.atomic import write_atomic
 from .metrics import MEASURED  # the measured side of the loop, in the order looked for
 
 #: The recorded variables the figures need (connector names of the port contract, DESIGN.md).
@@ -85,16 +86,10 @@ def tracking(result, plant: str | None = None, reference: str = REFERENCE) -> di
 
 def _save(fig, path) -> str:
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    root, ext = os.path.splitext(path)
-    tmp = f"{root}.tmp{os.getpid()}{ext}"  # keep the extension: matplotlib picks the format from it
+    ext = os.path.splitext(path)[1]  # kept by the temporary file: matplotlib picks the format from it
     try:
-        fig.savefig(tmp, dpi=150)
-        os.replace(tmp, path)
+        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=150), suffix=ext)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
         import matplotlib.pyplot as plt
 
         plt.close(fig)

@@ -43,7 +43,7 @@ from .safety import DEFAULT_LIMITS, extract_archive, parse_xml, read_limited, re
 from .fmi_types import fmi2_typed
 from .units import EXPONENTS, Unit, unit_from_fmpy
 from ..errors import SwapError
-from ...fmus.build import write_atomic
+from ...fmus.atomic import write_atomic
 
 __all__ = ["SwapError", "SwapReport", "check_swap", "swap"]
 

@@ -61,7 +61,7 @@ from .reader import (
     open_system,
 )
 from .safety import read_xml
-from ...fmus.build import write_atomic
+from ...fmus.atomic import write_atomic
 
 #: Where the committed system files live (``ssp/`` of the source tree, ``escmrac/ssp`` installed).
 # Two levels above this package in both layouts: <repo>/masters/structure -> <repo>/ssp, and

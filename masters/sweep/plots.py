@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...fmus.atomic import write_atomic
 from .runner import read_table
 
 K_E = "ContactEnvironment.k_e"
@@ -156,7 +157,7 @@ def plot_late_rms(rows, path, metric: str | None = None):
                 )
     fig.colorbar(im, ax=axes[0].tolist(), label=f"{metric} [m]")
     fig.suptitle(f"{metric}: median over other parameters, ok runs only", fontsize=9)
-    fig.savefig(path, dpi=120)
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120), suffix=Path(path).suffix)
     plt.close(fig)
     return Path(path)
 
@@ -180,7 +181,7 @@ def plot_diverged_share(rows, path, column: str | None = None):
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=120), suffix=Path(path).suffix)
     plt.close(fig)
     return Path(path)
 

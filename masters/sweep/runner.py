@@ -43,6 +43,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ...fmus.atomic import atomic_write_text
 from .spec import DEFAULT_MAX_RUNS, Run, SweepSpec, build_scenario, check_run_count
 
 TABLE_NAME = "results.csv"
@@ -360,12 +361,7 @@ class ResultsTable:
             writer.writerow(
                 [row[c] if isinstance(row.get(c), str) else _cell(row.get(c)) for c in self.columns]
             )
-        tmp = self.path.with_name(f".{self.path.name}.{os.getpid()}.tmp")
-        with tmp.open("w", encoding="utf-8", newline="") as f:
-            f.write(buf.getvalue())
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, self.path)
+        atomic_write_text(self.path, buf.getvalue())
         self._flush_cost = time.perf_counter() - t0
         self._last_flush = time.monotonic()
 

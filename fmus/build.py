@@ -29,8 +29,6 @@ Other code builds FMUs with :func:`build_fmus` (the five components) or :func:`b
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import os
 import time
 import zipfile
@@ -40,7 +38,10 @@ from xml.etree import ElementTree as ET
 from .atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
+from .native_build import build_native_fmus
+from .native_codegen import MODELS as NATIVE_MODELS
 from .python_loader import REAL_LIBRARY, loader_binary
+from .slaves.base import slave_class
 
 #: FMU name -> slave module (each with a unique module name).
 FMUS: dict[str, str] = {
@@ -52,24 +53,6 @@ FMUS: dict[str, str] = {
 }
 
 DEFAULT_OUTPUT = Path("build") / "fmus"
-
-
-def slave_class(module_name: str):
-    """The one EscmracSlave subclass defined in `module_name`."""
-    from .slaves.base import EscmracSlave
-
-    module = importlib.import_module(module_name)
-    classes = [
-        obj
-        for obj in vars(module).values()
-        if inspect.isclass(obj)
-        and issubclass(obj, EscmracSlave)
-        and obj is not EscmracSlave
-        and obj.__module__ == module.__name__
-    ]
-    if len(classes) != 1:
-        raise ValueError(f"{module_name}: expected exactly one EscmracSlave subclass, found {len(classes)}")
-    return module, classes[0]
 
 
 def model_description(cls) -> bytes:
@@ -156,10 +139,7 @@ def build_fmus(
         raise ValueError(f"unknown FMU(s) {unknown}; known: {', '.join(FMUS)}")
     built = {name: build_fmu(FMUS[name], output_dir) for name in names}
     if build_native:
-        from .native_build import build_native_fmus
-        from .native_codegen import MODELS
-
-        twins = [n for n in MODELS if n in names or names == list(FMUS)]
+        twins = [n for n in NATIVE_MODELS if n in names or names == list(FMUS)]
         if twins:
             build_native_fmus(output_dir, twins)
     return built

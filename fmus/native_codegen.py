@@ -29,6 +29,7 @@ from xml.etree import ElementTree as ET
 from xml.etree.ElementTree import Element, SubElement
 
 from .. import __version__
+from .slaves.base import BASE_UNIT_ORDER, UNITS, format_value, slave_class
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 
@@ -89,8 +90,6 @@ _INDEXED = re.compile(r"^([A-Za-z_][A-Za-z0-9_]*)\[(\d+)(?:,(\d+))?\]$")
 
 
 def slave_instance(name: str):
-    from .build import slave_class
-
     _, cls = slave_class(MODELS[name].slave_module)
     return cls(instance_name="native-codegen", resources=None)
 
@@ -240,8 +239,6 @@ def fmi2_xml(name: str) -> bytes:
 
 def fmi3_xml(name: str) -> bytes:
     """FMI 3.0 modelDescription: the same variables, value references, units and structure."""
-    from .slaves.base import UNITS, _BASE_UNIT_ORDER, _format_value
-
     slave = slave_instance(name)
     variables = slave.variables
     root = Element(
@@ -285,7 +282,7 @@ def fmi3_xml(name: str) -> bytes:
     for unit_name in used:
         unit = SubElement(units, "Unit", {"name": unit_name})
         exps = UNITS[unit_name]
-        SubElement(unit, "BaseUnit", {k: str(exps[k]) for k in _BASE_UNIT_ORDER if k in exps})
+        SubElement(unit, "BaseUnit", {k: str(exps[k]) for k in BASE_UNIT_ORDER if k in exps})
     cats = SubElement(root, "LogCategories")
     for cat, text in slave.log_categories.items():
         SubElement(cats, "Category", {"name": cat, "description": text.replace("fmi2", "fmi3")})
@@ -314,7 +311,7 @@ def fmi3_xml(name: str) -> bytes:
         if v.unit is not None:
             attrib["unit"] = v.unit
         if v.causality != "output" and v.type != "String":
-            attrib["start"] = _format_value(v.type, v.start)
+            attrib["start"] = format_value(v.type, v.start)
         node = SubElement(mv, _FMI3_TYPE[v.type], attrib)
         if v.causality != "output" and v.type == "String":
             SubElement(node, "Start", {"value": str(v.start)})

@@ -37,7 +37,7 @@ def _c_string(text: str) -> str:
     return f'"{escaped}"'
 
 
-def _compiler() -> list[str]:
+def c_compiler() -> list[str]:
     for name in ("cc", "gcc", "clang"):
         found = shutil.which(name)
         if found:
@@ -68,7 +68,7 @@ def loader_binary(libpython: str | None = None, python: str | None = None) -> by
         )
         out = folder / "loader.so"
         cmd = [
-            *_compiler(),
+            *c_compiler(),
             "-shared",
             "-fPIC",
             "-O2",

@@ -12,6 +12,8 @@ import subprocess
 import tempfile
 from pathlib import Path
 
+from ..python_loader import c_compiler
+
 SOURCE = Path(__file__).resolve().with_name("fmi2_guard.c")
 #: pythonfmu's library beside the guard: the guard's own file name with ``.so`` -> this.
 REAL_SUFFIX = ".pythonfmu.so"
@@ -25,12 +27,10 @@ def real_name(guard_name: str) -> str:
 @functools.lru_cache(maxsize=None)
 def guard_binary() -> bytes:
     """The compiled guard (a Linux shared object), once per process."""
-    from ..python_loader import _compiler
-
     with tempfile.TemporaryDirectory(prefix="escmrac-guard-") as tmp:
         out = Path(tmp) / "guard.so"
         cmd = [
-            *_compiler(),
+            *c_compiler(),
             "-shared",
             "-fPIC",
             "-O2",

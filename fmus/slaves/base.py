@@ -107,6 +107,8 @@ import atexit
 import ctypes
 import datetime
 import functools
+import importlib
+import inspect
 import json
 import math
 import os
@@ -145,7 +147,7 @@ UNITS: dict[str, dict[str, int]] = {
 }
 
 _TYPES = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
-_BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 @dataclass
@@ -162,7 +164,7 @@ class Variable:
     value_reference: int = -1
 
 
-def _format_value(type_: str, value) -> str:
+def format_value(type_: str, value) -> str:
     if type_ == "Real":
         value = float(value)
         if math.isinf(value):
@@ -794,7 +796,7 @@ class EscmracSlave(Fmi2Slave):
             for name in used:
                 unit = SubElement(units, "Unit", {"name": name})
                 exps = UNITS[name]
-                SubElement(unit, "BaseUnit", {k: str(exps[k]) for k in _BASE_UNIT_ORDER if k in exps})
+                SubElement(unit, "BaseUnit", {k: str(exps[k]) for k in BASE_UNIT_ORDER if k in exps})
         cats = SubElement(root, "LogCategories")
         for name, text in self.log_categories.items():
             SubElement(cats, "Category", {"name": name, "description": text})
@@ -824,7 +826,7 @@ class EscmracSlave(Fmi2Slave):
             if v.unit is not None:
                 type_attrib["unit"] = v.unit
             if v.causality != "output":
-                type_attrib["start"] = _format_value(v.type, v.start)
+                type_attrib["start"] = format_value(v.type, v.start)
             SubElement(sv, v.type, type_attrib)
         index = {v.name: v.value_reference + 1 for v in self.variables}
         structure = SubElement(root, "ModelStructure")
@@ -858,6 +860,22 @@ class EscmracSlave(Fmi2Slave):
         return " ".join(str(i) for i in sorted(index[n] for n in names))
 
 
+def slave_class(module_name: str):
+    """(module, the one EscmracSlave subclass defined in `module_name`)."""
+    module = importlib.import_module(module_name)
+    classes = [
+        obj
+        for obj in vars(module).values()
+        if inspect.isclass(obj)
+        and issubclass(obj, EscmracSlave)
+        and obj is not EscmracSlave
+        and obj.__module__ == module.__name__
+    ]
+    if len(classes) != 1:
+        raise ValueError(f"{module_name}: expected exactly one EscmracSlave subclass, found {len(classes)}")
+    return module, classes[0]
+
+
 __all__ = [
     "ENTRY_POINTS",
     "EscmracSlave",
@@ -866,6 +884,7 @@ __all__ = [
     "FmuRefusal",
     "UNITS",
     "Variable",
+    "slave_class",
     "tick",
     "tick_time",
 ]

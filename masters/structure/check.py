@@ -30,6 +30,7 @@ from pathlib import Path
 from .fmi_types import fmi2_typed
 from . import units as ssp_units
 from .safety import DEFAULT_LIMITS, SspError, parse_xml
+from .shipped import SYSTEM_DIR
 
 _KIND_TO_CAUSALITY = {
     "input": "input",
@@ -121,8 +122,6 @@ def _kind_of(value) -> str:
 
 def _a_shipped_source(source) -> bool:
     """Whether ``source`` is one of this project's ``ssp/*.ssd`` files (sources, without FMUs beside them)."""
-    from .writer import SYSTEM_DIR
-
     source = Path(source)
     return source.suffix.lower() == ".ssd" and source.resolve().parent == SYSTEM_DIR.resolve()
 

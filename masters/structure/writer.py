@@ -61,12 +61,8 @@ from .reader import (
     open_system,
 )
 from .safety import read_xml
+from .shipped import SYSTEM_DIR  # re-exported: where the committed system files live
 from ...fmus.atomic import write_atomic
-
-#: Where the committed system files live (``ssp/`` of the source tree, ``escmrac/ssp`` installed).
-# Two levels above this package in both layouts: <repo>/masters/structure -> <repo>/ssp, and
-# site-packages/escmrac/masters/structure -> site-packages/escmrac/ssp.
-SYSTEM_DIR = Path(__file__).resolve().parents[2] / "ssp"
 
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 20.0, 1e-3
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SimulationError
+from .names import split_name  # component names may contain dots (Env.A)
 from .observers import Observer
 
 POSITION_BOUND = 1.0  # m
@@ -38,8 +39,6 @@ class DivergenceGuard(Observer):
         self.bounds = dict(BOUNDS if bounds is None else bounds)
 
     def start(self, execution, n_steps: int) -> None:
-        from .execution import split_name  # component names may contain dots (Env.A)
-
         names, limits, self._units, self._variables = [], [], {}, {}
         for key, i in execution.index.items():
             comp, var = split_name(key, execution.slaves)

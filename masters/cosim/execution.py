@@ -44,8 +44,11 @@ import numpy as np
 from . import algorithm as alg
 from ..errors import SimulationError
 from .interrupts import DeferredInterrupt
+from .names import split_name  # re-exported (__all__)
 from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
-from .slave import _CTYPE, _STATUS, _TRUE, Slave, _LogSink, log  # noqa: F401
+
+# this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
+from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
 
 
 #: Variable types the results hold (as numbers); String values are transferred but not recorded.
@@ -335,7 +338,7 @@ class Execution:
                 ):
                     if vs:
                         port = _typed_port(s, vs, typ)
-                        target.append((s._fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
+                        target.append((s.fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
             # inputs, by type; a Real input may be fed by only one connection (validated upstream)
             real_in, real_src, real_src0, fac, off = [], [], [], [], []
             other: dict[str, tuple[list, list, list]] = {}
@@ -385,7 +388,7 @@ class Execution:
                 fname = {"Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(typ, "fmi2SetInteger")
                 plan.in_other.append(
                     (
-                        s._fn(fname),
+                        s.fn(fname),
                         _typed_port(s, vs, typ),
                         np.array(srcs, dtype=np.intp),
                         np.array(srcs0, dtype=np.intp),
@@ -745,19 +748,6 @@ def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
     ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte)
     buf = (ctype * len(names))()
     return _Port(vr=vr, n=len(names), buf=buf, view=np.frombuffer(buf, dtype=np.dtype(ctype)))
-
-
-def split_name(key: str, components: Mapping[str, Any]) -> tuple[str, str]:
-    """``"Comp.var[3]"`` -> ("Comp", "var[3]"). SSP allows dots in component names (``Env.A``)
-    and FMI in variable names, so the component is the longest component name followed by a dot."""
-    matches = [c for c in components if key.startswith(f"{c}.") and len(key) > len(c) + 1]
-    if not matches:
-        if "." not in key.strip("."):
-            raise ValueError(f"{key!r}: expected COMPONENT.VARIABLE")
-        comp = key.partition(".")[0]
-        raise ValueError(f"{key!r}: no component {comp!r} (have {', '.join(components)})")
-    comp = max(matches, key=len)
-    return comp, key[len(comp) + 1 :]
 
 
 # --- the stable API ----------------------------------------------------------------------------

@@ -22,16 +22,17 @@ from ..structure.fmi_types import FMI3_TYPES, fmi2_typed
 
 log = logging.getLogger("escmrac.fmu")
 
-#: every logger handed to fmpy's logger proxy, alive for the process (see _LogSink)
+#: every logger handed to fmpy's logger proxy, alive for the process (see LogSink)
 _PROXIED_LOGGERS: list = []
 
-_STATUS = ("ok", "warning", "discard", "error", "fatal", "pending")
+#: fmi2Status names by value (fmi3Status has the same values)
+STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
 
 
 # --- FMU logging ---------------------------------------------------------------------------------
 
 
-class _LogSink:
+class LogSink:
     """fmi2CallbackLogger: keeps the last messages per instance, forwards to `logging`."""
 
     def __init__(self):
@@ -88,7 +89,7 @@ class _LogSink:
 
 # --- one FMU instance ------------------------------------------------------------------------
 
-_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
+FMI_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
 _CTYPE = {
     "Real": ctypes.c_double,
     "Integer": ctypes.c_int,
@@ -177,7 +178,7 @@ class Slave:
         return FMI3_FUNCTIONS.get(function, function) if self.fmi_version == 3 else function
 
     # FMI functions with their ctypes signatures as fmpy declared them
-    def _fn(self, name):
+    def fn(self, name):
         fn = self.fmu._functions[self.fmi_name(name)]
         return Fmi3Call(fn, self.fmi_name(name)) if self.fmi_version == 3 else fn
 
@@ -194,7 +195,7 @@ class Slave:
         """The C type of one value of (FMI 2.0 named) type ``typ`` in this FMU's FMI version."""
         return (_CTYPE3 if self.fmi_version == 3 else _CTYPE)[typ]
 
-    def instantiate(self, sink: _LogSink) -> None:
+    def instantiate(self, sink: LogSink) -> None:
         # loggingOn: pythonfmu forwards the slaves' messages only when it is set
         if self.fmi_version == 3:
             self.fmu.instantiate(loggingOn=True, logMessage=sink.fmi3_logger(self.name))

@@ -15,9 +15,9 @@ CHILD = r"""
 import gc, logging, sys
 logging.basicConfig(level=logging.DEBUG, stream=sys.stdout, format="%(name)s %(message)s")
 from fmpy.fmi2 import defaultCallbacks
-from escmrac.masters.cosim.slave import _LogSink
+from escmrac.masters.cosim.slave import LogSink
 
-sink = _LogSink()        # what every run of the master creates
+sink = LogSink()        # what every run of the master creates
 del sink
 gc.collect()             # the run is over, its sink is gone
 for _ in range(3):       # an FMU on fmpy's default callbacks logs a warning

@@ -61,9 +61,6 @@ REF_OUTPUTS = [
 CONTROL_OUTPUTS = ["EscMracController.u1", "EscMracController.u2", "EscMracController.J"]
 RECORD = STATE_OUTPUTS + REF_OUTPUTS + CONTROL_OUTPUTS
 
-#: The components of the engraving system that the monolithic loop implements.
-OUR_COMPONENTS = ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")
-
 
 # --------------------------------------------------------------------------------------------
 # One run (executes in a worker process)
@@ -220,77 +217,6 @@ def execute_task(run: Run, payload: str | None = None) -> dict:
             "wall_time": 0.0,
         }
     return execute_run(run, data)
-
-
-# --------------------------------------------------------------------------------------------
-# Validation of SSP-based specs (called by sweep_spec.load_spec)
-# --------------------------------------------------------------------------------------------
-
-
-def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
-    """(Namespace, base values, contact model) for a spec whose base is the SSP archive at `path`.
-
-    cosim: the settable names are the parameters of the archive's FMUs. monolithic: the archive
-    must hold only our five components (the contact may be either environment FMU of
-    CONTACT_MODELS), and its parameter values are mapped through MONOLITHIC_TABLE (a value the
-    table cannot map is refused, naming it).
-    """
-    from .spec import CONTACT_MODELS, MONOLITHIC_ELEMENTS, UNILATERAL_EXTRA, Namespace, monolithic_namespace
-
-    system = _open_system(path, parameter_set)
-    if engine == "cosim":
-        return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}, "linear"
-    comps = system["components"]
-    foreign = [
-        f"{c} ({m})"
-        for c, m in comps.items()
-        if c not in OUR_COMPONENTS or (m != c and not (c == "ContactEnvironment" and m in CONTACT_MODELS))
-    ]
-    if foreign or set(comps) != set(OUR_COMPONENTS):
-        missing = sorted(set(OUR_COMPONENTS) - set(comps))
-        raise ValueError(
-            f"the monolithic engine runs only our five components ({', '.join(OUR_COMPONENTS)}); "
-            f"{path.name} has {', '.join(foreign) or 'no others'}"
-            f'{" and lacks " + ", ".join(missing) if missing else ""}: use engine = "cosim"'
-        )
-    contact = CONTACT_MODELS[comps["ContactEnvironment"]]
-    known = set(MONOLITHIC_ELEMENTS) | (set(UNILATERAL_EXTRA) if contact == "unilateral" else set())
-    base = {}
-    for name, value in system["values"].items():
-        if name not in known:
-            raise ValueError(
-                f"parameter {name!r} of {path.name} has no monolithic equivalent "
-                f'(MONOLITHIC_TABLE): use engine = "cosim"'
-            )
-        base[name] = value
-    return monolithic_namespace(contact), base, contact
-
-
-def _open_system(path: Path, parameter_set: str | None) -> dict:
-    """{components: {name: model identifier}, parameters: {Comp.var: type}, values: {Comp.var: value}}.
-
-    Settable names are the FMUs' parameters (causality "parameter"); values are those the SSP
-    binds (inline bindings and the chosen parameter set), as the master would apply them.
-    """
-    from fmpy import read_model_description
-
-    from ..structure.reader import open_system
-
-    out = {"components": {}, "parameters": {}, "values": {}}
-    with open_system(path, parameter_set) as system:
-        for name, comp in system.components.items():
-            try:
-                md = read_model_description(str(comp.fmu_path))
-            except Exception as exc:  # a broken FMU is a spec problem here
-                raise ValueError(f"component {name}: cannot read {comp.source}: {exc}") from None
-            cs = md.coSimulation
-            out["components"][name] = cs.modelIdentifier if cs is not None else md.modelName
-            for v in md.modelVariables:
-                if v.causality == "parameter" and v.type in ("Real", "Integer", "Boolean"):
-                    out["parameters"][f"{name}.{v.name}"] = v.type
-            for pname, value in comp.parameters.items():
-                out["values"][f"{name}.{pname}"] = value
-    return out
 
 
 # --------------------------------------------------------------------------------------------

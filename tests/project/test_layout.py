@@ -3,6 +3,11 @@
 Within masters: sweep -> results -> cosim -> structure -> errors (monolithic is a leaf of the
 method, importing only controllers and fmus). Checked by parsing every module's imports (top
 level and inside functions), so a lazy import cannot hide an upward dependency.
+
+Two more rules on the same parse (issue 24): no import cycle between modules (lazy imports
+included: a cycle hidden inside a function is still a cycle), and no private name (one leading
+underscore) of one module used from another, whether imported (``from .slave import _x``) or
+read off an object (``execution._x``, ``ex._x``).
 """
 
 from __future__ import annotations
@@ -74,6 +79,113 @@ def imported(path: Path, name: str, is_package: bool):
 
 
 ALL = list(modules())
+NAMES = {name for _, name, _ in ALL}
+
+
+def module_of(target: str, names=NAMES) -> str:
+    """The module an imported name lives in: `pkg.mod.func` -> `pkg.mod` (longest known prefix)."""
+    while target and target not in names:
+        target = target.rpartition(".")[0]
+    return target
+
+
+def import_graph(files) -> dict[str, dict[str, list[str]]]:
+    """{module: {module it imports: ["path:line", ...]}} over (path, name, is_package) triples."""
+    files = list(files)
+    names = {name for _, name, _ in files}
+    graph: dict[str, dict[str, list[str]]] = {name: {} for name in names}
+    for path, name, is_package in files:
+        for line, target in imported(path, name, is_package):
+            other = module_of(target, names)
+            if other and other != name:
+                where = graph[name].setdefault(other, [])
+                if f"{path.name}:{line}" not in where:
+                    where.append(f"{path.name}:{line}")
+    return graph
+
+
+def cycles(graph: dict[str, dict]) -> list[list[str]]:
+    """The strongly connected components of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return sorted(found)
+
+
+def private(name: str) -> bool:
+    return name.startswith("_") and not (name.startswith("__") and name.endswith("__"))
+
+
+def private_names_defined(tree: ast.AST) -> set[str]:
+    """Private names a module defines: functions, classes, assigned names and attributes, arguments."""
+    out = set()
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef, ast.ClassDef)):
+            out.add(node.name)
+        elif isinstance(node, ast.Name) and isinstance(node.ctx, ast.Store):
+            out.add(node.id)
+        elif isinstance(node, ast.Attribute) and isinstance(node.ctx, ast.Store):
+            out.add(node.attr)
+        elif isinstance(node, ast.arg):
+            out.add(node.arg)
+        elif isinstance(node, ast.alias) and node.asname:
+            out.add(node.asname)
+    return {n for n in out if private(n)}
+
+
+def private_uses(files) -> list[tuple[str, str, str]]:
+    """(module, private name, "path:line") for every use of another module's private name:
+    ``from <escmrac module> import _x``, or ``obj._x`` (obj not self/cls) where this module does
+    not define ``_x`` but another module of the package does (so a third-party library's private
+    names, e.g. ``sys._getframe``, are not counted: they are not the project's to change)."""
+    parsed = [(path, name, ast.parse(path.read_text(), str(path))) for path, name, _ in files]
+    defined = {name: private_names_defined(tree) for _, name, tree in parsed}
+    anywhere = set().union(*defined.values())
+    out = []
+    for path, name, tree in parsed:
+        for node in ast.walk(tree):
+            if isinstance(node, ast.ImportFrom) and (node.level or (node.module or "").startswith("escmrac")):
+                out += [(name, a.name, f"{path.name}:{node.lineno}") for a in node.names if private(a.name)]
+            elif isinstance(node, ast.Attribute) and private(node.attr):
+                if isinstance(node.value, ast.Name) and node.value.id in ("self", "cls"):
+                    continue
+                if node.attr not in defined[name] and node.attr in anywhere:
+                    out.append((name, node.attr, f"{path.name}:{node.lineno}"))
+    return sorted(set(out))
+
+
+#: The one known exception: the C stepping kernel drives `Execution`'s private state. Opening it is
+#: the "one loop" work of issue 24 (done with issue 19's reusable execution): `Execution` owns
+#: stepping and the kernel replaces its inner loop behind a small public interface.
+KNOWN_PRIVATE_USES = {
+    ("escmrac.masters.cosim.kernel", "_ordered_plans"),
+    ("escmrac.masters.cosim.kernel", "_snapshot"),
+    ("escmrac.masters.cosim.kernel", "_fail"),
+}
 
 
 @pytest.mark.parametrize("path,name,is_package", ALL, ids=[m[1] for m in ALL])
@@ -104,3 +216,50 @@ def test_every_package_folder_is_installed():
     assert found <= listed, (
         f"missing from pyproject.toml [tool.setuptools] packages: {sorted(found - listed)}"
     )
+
+
+def test_no_import_cycles():
+    """Lazy imports count: an import inside a function that closes a cycle only hides it."""
+    graph = import_graph(ALL)
+    found = [
+        " <-> ".join(c)
+        + ": "
+        + "; ".join(f"{a} -> {b} ({', '.join(graph[a][b])})" for a in c for b in c if b in graph[a])
+        for c in cycles(graph)
+    ]
+    assert not found, "import cycles (move the shared name into the lower module):\n" + "\n".join(found)
+
+
+def test_the_checker_sees_a_cycle(tmp_path):
+    (tmp_path / "a.py").write_text("from .b import f\n")
+    (tmp_path / "b.py").write_text("def f():\n    from .c import g\n")
+    (tmp_path / "c.py").write_text("def g():\n    from . import a\n")
+    (tmp_path / "d.py").write_text("from .a import f\n")
+    files = [(tmp_path / f"{m}.py", f"escmrac.fmus.{m}", False) for m in "abcd"]
+    assert cycles(import_graph(files)) == [["escmrac.fmus.a", "escmrac.fmus.b", "escmrac.fmus.c"]]
+    assert cycles(import_graph(files[1:])) == []
+
+
+def test_no_private_name_is_used_across_modules():
+    uses = [u for u in private_uses(ALL) if u[:2] not in KNOWN_PRIVATE_USES]
+    assert not uses, (
+        "private names used from another module (make them public or stop using them):\n"
+        + "\n".join(f"{where}: {module} uses {name}" for module, name, where in uses)
+    )
+    still = {u[:2] for u in private_uses(ALL)}
+    assert KNOWN_PRIVATE_USES <= still, (
+        f"no longer used, drop from KNOWN_PRIVATE_USES: {KNOWN_PRIVATE_USES - still}"
+    )
+
+
+def test_the_checker_sees_a_private_name(tmp_path):
+    (tmp_path / "a.py").write_text("_LIMIT = 1\n\n\nclass A:\n    def _go(self):\n        return self._go\n")
+    (tmp_path / "b.py").write_text(
+        "import sys\nfrom .a import _LIMIT, A\n\n\ndef f(x: A):\n    return x._go(), sys._getframe()\n"
+    )
+    files = [(tmp_path / f"{m}.py", f"escmrac.fmus.{m}", False) for m in "ab"]
+    assert private_uses(files) == [
+        ("escmrac.fmus.b", "_LIMIT", "b.py:2"),
+        ("escmrac.fmus.b", "_go", "b.py:6"),
+    ]
+    assert private_uses(files[:1]) == []

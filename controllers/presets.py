@@ -59,7 +59,7 @@ OMEGA_EXPERIMENT = np.array([100.0, 8.0, 14.0, 10.0, 5.0, 230.0, 150.0, 120.0, 4
 BETA_DEFAULT = np.array([25.0, 10.0, 0.0, 0.0, 25.0, 10.0, 0.0, 0.0])
 #: Choice: cost weights q1..q4 of (13) for the simulation.
 Q_DEFAULT = np.array([1.0, 0.2, 1.0, 0.2])
-#: Choice: compensator gain g_j of (10), scaled to J ~ 1e-9..1e-6 m² (see design.scale_gains).
+#: Choice: compensator gain g_j of (10), scaled to J ~ 1e-9..1e-6 m² (see design.gains_for_cost_scale).
 G_DEFAULT = np.full(10, 1e8)
 #: Choice: compensator zero d_j of (10); 0 = pure integrator (no J̇ term in (12)).
 D_DEFAULT = np.zeros(10)

@@ -35,5 +35,5 @@ equation
   annotation(
     experiment(StartTime = 0, StopTime = 20, Interval = 0.001),
     Documentation(info = "<html><p>Impedance plant of eq. (1)/(4) without the environment.
-Port and parameter names follow the escmrac port contract (DESIGN.md).</p></html>"));
+Port and parameter names follow the escmrac port contract (docs/fmus.md).</p></html>"));
 end Plant;

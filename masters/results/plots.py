@@ -30,7 +30,7 @@ import numpy as np
 from ...fmus.atomic import write_atomic
 from .metrics import MEASURED  # the measured side of the loop, in the order looked for
 
-#: The recorded variables the figures need (connector names of the port contract, DESIGN.md).
+#: The recorded variables the figures need (connector names of the port contract, docs/fmus.md).
 PLANT = "Plant"
 REFERENCE = "ReferenceModel"
 PLOT_VARIABLES = [f"{PLANT}.{q}{d}" for d in "12" for q in ("x", "v")] + [

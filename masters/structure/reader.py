@@ -209,7 +209,7 @@ def open_system(path, parameter_set: str | None = None, limits: Limits = DEFAULT
 
 
 def check_system(system: System) -> list[str]:
-    """Every problem of ``system`` against its FMUs' modelDescriptions (see :mod:`.ssp_check`)."""
+    """Every problem of ``system`` against its FMUs' modelDescriptions (see :mod:`.check`)."""
     from .check import check
 
     return check(system)

@@ -1,7 +1,7 @@
 """Writing the engraving system: the ``.ssd``/``.ssv`` files in ``ssp/`` and the packed ``.ssp`` archive.
 
-The system files in ``ssp/`` are *generated* from the port contract (docs/DESIGN, below as
-:data:`COMPONENTS`/:data:`CONNECTIONS`) and the paper presets, then committed;
+The system files in ``ssp/`` are *generated* from the port contract (docs/fmus.md, "Ports and
+parameters"; below as :data:`COMPONENTS`/:data:`CONNECTIONS`) and the paper presets, then committed;
 ``tests/masters/structure/test_ssp_files.py`` checks the committed files equal what this module
 writes, so the files cannot drift from the contract. Regenerate with
 ``python -m escmrac.masters.structure.writer``.
@@ -93,8 +93,8 @@ _REF = [
 #: Units of a_j (eq. 6: regressor x -> N/m, ẋ -> N s/m, z -> kg), as the controller FMU declares them.
 _A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
 
-#: The port contract (DESIGN.md): component -> (inputs, outputs), each [(name, unit, type)]
-#: (unit None: dimensionless or none; type default Real).
+#: The port contract (docs/fmus.md, "Ports and parameters"): component -> (inputs, outputs), each
+#: [(name, unit, type)] (unit None: dimensionless or none; type default Real).
 COMPONENTS: dict[str, tuple[list, list]] = {
     "ReferenceSignal": ([], [("r1", _POS), ("r2", _POS)]),
     "ReferenceModel": ([("r1", _POS), ("r2", _POS)], _REF),

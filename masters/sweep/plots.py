@@ -217,7 +217,7 @@ def main(argv=None) -> int:
         for path in summary_plots(args.table, args.output or args.table.parent):
             print(path)
     except (ValueError, OSError) as exc:
-        print(f"sweep_plots: error: {exc}", file=sys.stderr)
+        print(f"{p.prog}: error: {exc}", file=sys.stderr)
         return 1
     return 0
 

@@ -10,7 +10,7 @@ A spec is a TOML file (format: docs/sweep.md, example: examples/sweep.toml)::
     [metrics]                    windows, settling tolerance, divergence threshold
 
 The runs are the product cases × grid × samples (a missing factor counts as one empty point).
-Parameter names follow the FMU contract (docs: DESIGN.md, "Port contract"): ``Comp.var`` or
+Parameter names follow the FMU port contract (docs/fmus.md, "Ports and parameters"): ``Comp.var`` or
 ``Comp.var[i]`` / ``Comp.var[i,j]``; an array name without its index (``EscMracController.g``)
 sets every element (a scalar is broadcast, a list gives the elements in order). Names without a
 component are run settings: ``stop_time``, ``step_size``, ``algorithm`` and the test-only
@@ -160,7 +160,7 @@ def monolithic_namespace(contact: str = "linear") -> Namespace:
             types[name] = typ
     if contact == "unilateral":
         types.update({name: "Real" for name in UNILATERAL_EXTRA})
-    return Namespace(types, "the monolithic engine (masters/sweep_spec.py MONOLITHIC_TABLE)")
+    return Namespace(types, "the monolithic engine (escmrac.masters.sweep.spec.MONOLITHIC_TABLE)")
 
 
 def build_scenario(values: dict, stop_time: float, step_size: float, contact: str = "linear"):

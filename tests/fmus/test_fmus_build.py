@@ -19,7 +19,7 @@ from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
 from escmrac.fmus.build import FMUS, build_fmus
 
-# The port contract of docs/DESIGN (inputs, outputs), FMI names.
+# The port contract of docs/fmus.md (inputs, outputs), FMI names.
 CONTRACT = {
     "ReferenceSignal": ([], ["r1", "r2"]),
     "ReferenceModel": (["r1", "r2"], ["x1_ref", "v1_ref", "a1_ref", "x2_ref", "v2_ref", "a2_ref"]),

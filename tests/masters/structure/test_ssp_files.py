@@ -1,7 +1,7 @@
 """The committed system files (ssp/*.ssd, ssp/resources/*.ssv) and the packed archives.
 
 References: the SSP 1.0 XML schemas shipped with fmpy (validated here with lxml directly), the
-port contract of DESIGN.md (written out below), the paper presets, each FMU's modelDescription
+port contract of docs/fmus.md (written out below), the paper presets, each FMU's modelDescription
 (read with fmpy), and two independent FMI engines (libcosim, ecos) loading the archive unmodified.
 """
 
@@ -28,7 +28,7 @@ NS = {
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
 }
 
-#: DESIGN.md's data-flow diagram, connection by connection.
+#: The data-flow diagram of docs/architecture.md, connection by connection.
 EXPECTED_CONNECTIONS = {
     ("ReferenceSignal", "r1", "ReferenceModel", "r1"),
     ("ReferenceSignal", "r2", "ReferenceModel", "r2"),

@@ -32,10 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..cosim.algorithm import ALGORITHMS, GAUSS_SEIDEL  # one definition: the master's
 from ..results import metrics as base_metrics
 
 ENGINES = ("monolithic", "cosim")
-ALGORITHMS = ("gauss-seidel", "jacobi")
 #: Test-only fault injection (spec key ``fault_injection``): "raise" raises in the run,
 #: "exit" calls os._exit in the worker process (it dies: Dask reports KilledWorker).
 FAULTS = ("none", "raise", "exit")
@@ -845,7 +845,7 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
         raise w.error("sweep", "engine", f"must be one of {', '.join(ENGINES)}, got {engine!r}")
     stop_time = _number(w, "sweep", "stop_time", head["stop_time"], positive=True)
     step_size = _number(w, "sweep", "step_size", head.get("step_size", 1e-3), positive=True)
-    algorithm = head.get("algorithm", "gauss-seidel")
+    algorithm = head.get("algorithm", GAUSS_SEIDEL)
     if algorithm not in ALGORITHMS:
         raise w.error("sweep", "algorithm", f"must be one of {', '.join(ALGORITHMS)}, got {algorithm!r}")
     parameter_set = head.get("parameter_set")

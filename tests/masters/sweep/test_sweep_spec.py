@@ -12,7 +12,9 @@ import pytest
 
 from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
+from escmrac.masters.cosim import algorithm
 from escmrac.masters.results import metrics as base_metrics
+from escmrac.masters.sweep import spec
 from escmrac.masters.sweep.spec import (
     MONOLITHIC_TABLE,
     MetricSettings,
@@ -289,3 +291,8 @@ def test_the_example_spec_is_valid():
         "EscMracController.mimo",
         "EscMracController.g",
     } <= set(spec.parameter_columns())
+
+
+def test_the_algorithms_are_the_masters():
+    """One definition (issue 24): a spec accepts exactly the master's algorithms, and names them."""
+    assert spec.ALGORITHMS is algorithm.ALGORITHMS

@@ -216,7 +216,7 @@ def search_p2(
     Starts: P2 = I and the best scalar P2 of `condition_28`; found when the relative residual at
     the optimum, re-evaluated by `condition_28`, is ≤ tol. The margin maximised is −residual.
     """
-    from scipy.optimize import least_squares
+    from scipy.optimize import least_squares  # start-up time (scipy: ~1 s), only the P2 search needs it
 
     n = len(omega)
     w2 = np.ones(n) if w2 is None else np.asarray(w2, float)

@@ -35,6 +35,8 @@ import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+import pythonfmu
+
 from .atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
@@ -66,8 +68,6 @@ def model_description(cls) -> bytes:
 def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     """(pythonfmu library, archive name): linux64 keeps it under its own name behind the loader
     (:mod:`escmrac.fmus.python_loader`), the other platforms as ``<id>`` (their builds link Python)."""
-    import pythonfmu
-
     root = Path(pythonfmu.__file__).parent / "resources" / "binaries"
     out = []
     for lib in sorted(root.rglob("*")):

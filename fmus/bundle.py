@@ -30,6 +30,8 @@ import re
 from dataclasses import dataclass
 from pathlib import Path
 
+import pythonfmu
+
 #: Packages bundled into every FMU: package -> which of its modules (None: all *.py).
 BUNDLED_PACKAGES: dict[str, tuple[str, ...] | None] = {
     "escmrac": ("__init__",),
@@ -88,8 +90,6 @@ def rewrite_imports(source: str, package: str, origin: str) -> str:
 
 def _package_sources() -> list[tuple[Path, str]]:
     """(file, path inside the package) of the project code and pythonfmu's runtime."""
-    import pythonfmu
-
     files = []
     for package, modules in BUNDLED_PACKAGES.items():
         folder = Path(importlib.import_module(package).__file__).parent

@@ -41,12 +41,19 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import pprint
 import random
 import re
 import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
+
+import numpy as np
+
+from .. import __version__
+from . import build as fmu_build
+from .slaves.base import UNITS
 
 #: The compiler and the versions measured (pyproject optional dependency ``modelica``).
 #: pymoca 0.12.0 calls ``MX.__div__``, which CasADi 3.8 removed: hence casadi < 3.8.
@@ -102,9 +109,9 @@ class OdeModel:
 
 def require_compiler():
     try:
-        import casadi as ca
-        from pymoca import parser
-        from pymoca.backends.casadi.api import generate_model
+        import casadi as ca  # optional dependency (escmrac[modelica]), refused below when missing
+        from pymoca import parser  # as casadi
+        from pymoca.backends.casadi.api import generate_model  # as casadi
     except ImportError as exc:  # pragma: no cover - depends on the installation
         raise ModelicaBuildError(
             f"the Modelica build needs pymoca=={COMPILER['pymoca']} and casadi=={COMPILER['casadi']} "
@@ -124,8 +131,6 @@ def _element_names(name: str, shape: tuple[int, int]) -> list[tuple[str, tuple[i
 
 
 def _numeric(value, shape, what: str, src: str):
-    import numpy as np
-
     try:
         arr = np.array(value, dtype=float)
     except (TypeError, ValueError):
@@ -494,7 +499,7 @@ def python_function(fn, name: str, arg_names: list[str], scalar_args: tuple[str,
     output (dense, structural zeros included). Only ``_m`` (math) and
     ``_pow`` are referenced; the caller's module defines them.
     """
-    import casadi as ca
+    import casadi as ca  # optional dependency (escmrac[modelica]): callers went through require_compiler
 
     ops = {getattr(ca, n): n for n in dir(ca) if n.startswith("OP_")}
     table = _op_table(ca)
@@ -528,7 +533,7 @@ def python_function(fn, name: str, arg_names: list[str], scalar_args: tuple[str,
 
 def rk4_function(ode: OdeModel):
     """One classical Runge–Kutta step x(t+dt) with u held, as a CasADi SX function."""
-    import casadi as ca
+    import casadi as ca  # optional dependency (escmrac[modelica]): callers went through require_compiler
 
     n_x, n_u, n_p = len(ode.states), len(ode.inputs), len(ode.parameters)
     x, u, p, dt = ca.SX.sym("x", n_x), ca.SX.sym("u", n_u), ca.SX.sym("p", n_p), ca.SX.sym("dt")
@@ -546,7 +551,7 @@ def _check_generated(code: str, functions: dict, n_trials: int = 20) -> None:
 
     ``functions``: name -> (CasADi function, indices of the arguments passed as floats).
     """
-    import casadi as ca
+    import casadi as ca  # optional dependency (escmrac[modelica]): callers went through require_compiler
 
     env = _runtime_namespace()
     exec(compile(code, "<generated>", "exec"), env)  # our own generated source
@@ -608,10 +613,6 @@ class {cls}(ModelicaOdeSlave):
 
 def slave_script(ode: OdeModel, identifier: str, solver_step: float = DEFAULT_SOLVER_STEP) -> str:
     """The pythonfmu slave script (module source) of one Modelica model."""
-    from .. import __version__
-
-    from .slaves.base import UNITS
-
     for var in ode.parameters + ode.inputs + ode.outputs:
         if var.unit is not None and var.unit not in UNITS:
             raise ModelicaBuildError(
@@ -650,8 +651,6 @@ def slave_script(ode: OdeModel, identifier: str, solver_step: float = DEFAULT_SO
         f"{ode.description} (Modelica model {ode.name}, built by escmrac from "
         f"{Path(ode.source).name}; RK4, inputs held over the step)"
     )
-    import pprint
-
     return _SCRIPT.format(
         title=f"{identifier}: FMU slave generated from the Modelica model {ode.name}.",
         version=__version__,
@@ -683,8 +682,6 @@ def build_modelica_fmu(
     (through :func:`escmrac.fmus.build.build_fmu`) and, for the record, the ``.mo`` source
     under ``resources/modelica/``.
     """
-    from . import build as fmu_build
-
     identifier = identifier or model + FMU_SUFFIX
     if not re.fullmatch(r"[A-Za-z_]\w*", identifier):
         raise ModelicaBuildError(f"{identifier!r}: an FMU model identifier must be a C identifier")

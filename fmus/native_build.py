@@ -90,7 +90,7 @@ def _cache_root() -> Path:
 def zig_command() -> list[str] | None:
     """``[python, -m, ziglang]`` when the ziglang package is installed, else None."""
     try:
-        import ziglang  # noqa: F401
+        import ziglang  # noqa: F401  (optional at run time: without zig, the system cc builds Linux only)
     except ImportError:
         return None
     return [sys.executable, "-m", "ziglang"]

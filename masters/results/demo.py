@@ -24,13 +24,14 @@ def run_demo(
 
     Returns {"mimo": RunResult, "siso": RunResult, "files": [paths], "summary": {...}}.
     """
-    from ...fmus.build import build_fmus, native_fmu_paths
-    from ..cosim.execution import run_ssp
-    from ..cosim.interrupts import DeferredInterrupt
-    from ..structure.writer import SYSTEM_DIR, build_ssp, build_variant_fmus
-    from .files import write_results
-    from .metrics import format_summary, metrics_record, run_summary, window
-    from .plots import figure3, figure5ab, figure5c, figure_estimates, measured_component
+    # Imported here for start-up time: escmrac/cli/run.py imports this module for its defaults.
+    from ...fmus.build import build_fmus, native_fmu_paths  # start-up time (pythonfmu)
+    from ..cosim.execution import run_ssp  # start-up time (fmpy)
+    from ..cosim.interrupts import DeferredInterrupt  # start-up time, with execution
+    from ..structure.writer import SYSTEM_DIR, build_ssp, build_variant_fmus  # start-up time (lxml)
+    from .files import write_results  # start-up time (numpy)
+    from .metrics import format_summary, metrics_record, run_summary, window  # start-up time (numpy)
+    from .plots import figure3, figure5ab, figure5c, figure_estimates, measured_component  # start-up time
 
     output, build_dir = Path(output), Path(build_dir)
     fmu_dir = build_dir / "fmus"
@@ -100,7 +101,7 @@ def run_demo(
 def keep_partial(exc: BaseException, output, stem: str) -> None:
     """Write the samples a failed or interrupted run carries (``exc.result``) as
     ``<stem>.partial.*``; ``exc.kept`` is then the CSV path."""
-    from .files import write_results
+    from .files import write_results  # start-up time (numpy), as run_demo
 
     partial = getattr(exc, "result", None)
     if partial is not None and len(partial.time):

@@ -43,10 +43,10 @@ PLOT_LIMIT = 1e6
 
 
 def _mpl():
-    import matplotlib
+    import matplotlib  # start-up time (matplotlib: ~0.5 s), only when a figure is drawn
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up time, as matplotlib
 
     return plt
 
@@ -90,9 +90,7 @@ def _save(fig, path) -> str:
     try:
         write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=150), suffix=ext)
     finally:
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+        _mpl().close(fig)
     return path
 
 

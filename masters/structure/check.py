@@ -62,7 +62,7 @@ def check_fmu_xml(fmu: Path, label: str) -> None:
 
 def read_model_description(fmu: Path, label: str):
     """fmpy's ModelDescription of ``fmu`` (schema-validated), after :func:`check_fmu_xml`."""
-    from fmpy import read_model_description as fmpy_read
+    from fmpy import read_model_description as fmpy_read  # start-up time (fmpy: ~0.3 s)
 
     check_fmu_xml(fmu, label)
     try:

@@ -60,6 +60,7 @@ sources that are URIs.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 import re
@@ -73,6 +74,7 @@ from typing import Iterator
 from lxml import etree
 
 from . import units as ssp_units
+from .check import check
 from .safety import (
     DEFAULT_LIMITS,
     Limits,
@@ -210,8 +212,6 @@ def open_system(path, parameter_set: str | None = None, limits: Limits = DEFAULT
 
 def check_system(system: System) -> list[str]:
     """Every problem of ``system`` against its FMUs' modelDescriptions (see :mod:`.check`)."""
-    from .check import check
-
     return check(system)
 
 
@@ -620,8 +620,6 @@ class _Reader:
 
 def _detached(el):
     """A copy of ``el`` as the root of its own tree (for validating inline parameter sets)."""
-    import copy
-
     return copy.deepcopy(el)
 
 

@@ -210,7 +210,7 @@ def read_xml(path: Path, label: str, limits: Limits = DEFAULT_LIMITS) -> etree._
 
 def schema_dir() -> Path:
     """The SSP 1.0 XML schemas shipped with fmpy (fmpy/ssp/schema)."""
-    import fmpy.ssp
+    import fmpy.ssp  # start-up time (fmpy: ~0.3 s), only to find the schemas
 
     return Path(fmpy.ssp.__file__).parent / "schema"
 

@@ -14,13 +14,13 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SspError
+from .check import check_fmu_xml
+from .reader import check_system, open_system
 
 
 def fmu_problems(path: Path, label: str | None = None) -> list[str]:
     """fmpy's validate_fmu problems of one FMU, each prefixed with ``label`` (default: the path)."""
-    from fmpy.validation import validate_fmu
-
-    from .check import check_fmu_xml
+    from fmpy.validation import validate_fmu  # start-up time (fmpy: ~0.3 s)
 
     label = label or str(path)
     if not path.is_file():
@@ -34,8 +34,6 @@ def fmu_problems(path: Path, label: str | None = None) -> list[str]:
 
 def system_problems(path: Path, parameter_set: str | None = None) -> tuple[list[str], str]:
     """(problems, one-line summary) of an .ssp/.ssd; FMU problems included."""
-    from .reader import check_system, open_system
-
     try:
         with open_system(path, parameter_set) as system:
             problems = check_system(system)

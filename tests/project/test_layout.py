@@ -7,12 +7,16 @@ level and inside functions), so a lazy import cannot hide an upward dependency.
 Two more rules on the same parse (issue 24): no import cycle between modules (lazy imports
 included: a cycle hidden inside a function is still a cycle), and no private name (one leading
 underscore) of one module used from another, whether imported (``from .slave import _x``) or
-read off an object (``execution._x``, ``ex._x``).
+read off an object (``execution._x``, ``ex._x``). Outside `escmrac.cli` (whose per-command imports
+keep start-up fast) an import inside a function says why on its line: an optional dependency, or
+start-up time.
 """
 
 from __future__ import annotations
 
 import ast
+import io
+import tokenize
 from pathlib import Path
 
 import pytest
@@ -263,3 +267,59 @@ def test_the_checker_sees_a_private_name(tmp_path):
         ("escmrac.fmus.b", "_go", "b.py:6"),
     ]
     assert private_uses(files[:1]) == []
+
+
+#: Packages and modules whose imports inside functions do not say why yet: the files other open work
+#: is rewriting (issue 24's one loop with issue 19: cosim and sweep; the writer.py split; the
+#: studies and the HIL work). Remove an entry when its imports are moved up or commented.
+LAZY_IMPORTS_PENDING = (
+    "escmrac.masters.cosim",
+    "escmrac.masters.sweep",
+    "escmrac.masters.studies",
+    "escmrac.fmus.hil",
+    "escmrac.masters.structure.writer",
+)
+
+
+def lazy_imports_without_reason(files) -> list[str]:
+    """ "path:line: import" of every import inside a function with no comment on any of its lines."""
+    found = []
+    for path, name, _ in files:
+        if name == "escmrac.cli" or name.startswith("escmrac.cli."):
+            continue
+        source = path.read_text()
+        commented = {
+            tok.start[0]
+            for tok in tokenize.generate_tokens(io.StringIO(source).readline)
+            if tok.type == tokenize.COMMENT
+        }
+        for fn in ast.walk(ast.parse(source, str(path))):
+            if isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                for node in ast.walk(fn):
+                    if isinstance(node, (ast.Import, ast.ImportFrom)) and not commented & set(
+                        range(node.lineno, node.end_lineno + 1)
+                    ):
+                        found.append(
+                            f"{path.relative_to(ROOT) if path.is_relative_to(ROOT) else path.name}:"
+                            f"{node.lineno}: {ast.unparse(node)}"
+                        )
+    return sorted(set(found))
+
+
+def test_imports_inside_functions_say_why():
+    files = [f for f in ALL if not any(f[1] == p or f[1].startswith(p + ".") for p in LAZY_IMPORTS_PENDING)]
+    found = lazy_imports_without_reason(files)
+    assert not found, (
+        "imports inside functions without a reason on the line (move them to the top, or say: optional "
+        "dependency / start-up time):\n" + "\n".join(found)
+    )
+
+
+def test_the_lazy_import_check_sees_one(tmp_path):
+    (tmp_path / "a.py").write_text(
+        "import os\n\n\ndef f():\n    import json\n    import lxml  # optional dependency\n"
+        "    from fmpy import (  # start-up time\n        read_model_description,\n    )\n"
+    )
+    (tmp_path / "b.py").write_text("def g():\n    import json\n")
+    files = [(tmp_path / "a.py", "escmrac.fmus.a", False), (tmp_path / "b.py", "escmrac.cli.b", False)]
+    assert lazy_imports_without_reason(files) == ["a.py:5: import json"]

@@ -17,7 +17,8 @@ see `escmrac.fmus.slaves.base`) and the archive is self-contained:
                                                         under a name unique to their content
 
 so an FMU runs wherever Python with numpy is installed, in any host, beside any other FMU.
-Files are written atomically (temporary file in the target folder, then `os.replace`).
+Files are written atomically (`escmrac.fmus.atomic`: temporary file in the target folder, then
+`os.replace`).
 
 A full build also writes the native (C) twins, FMI 2.0 and FMI 3.0, into ``native/fmi2/`` and
 ``native/fmi3/`` of the same folder (`escmrac.fmus.native_build`).
@@ -28,18 +29,21 @@ Other code builds FMUs with :func:`build_fmus` (the five components) or :func:`b
 
 from __future__ import annotations
 
-import importlib
-import inspect
 import os
-import tempfile
 import time
 import zipfile
 from pathlib import Path
 from xml.etree import ElementTree as ET
 
+import pythonfmu
+
+from .atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
+from .native_build import build_native_fmus
+from .native_codegen import MODELS as NATIVE_MODELS
 from .python_loader import REAL_LIBRARY, loader_binary
+from .slaves.base import slave_class
 
 #: FMU name -> slave module (each with a unique module name).
 FMUS: dict[str, str] = {
@@ -53,24 +57,6 @@ FMUS: dict[str, str] = {
 DEFAULT_OUTPUT = Path("build") / "fmus"
 
 
-def slave_class(module_name: str):
-    """The one EscmracSlave subclass defined in `module_name`."""
-    from .slaves.base import EscmracSlave
-
-    module = importlib.import_module(module_name)
-    classes = [
-        obj
-        for obj in vars(module).values()
-        if inspect.isclass(obj)
-        and issubclass(obj, EscmracSlave)
-        and obj is not EscmracSlave
-        and obj.__module__ == module.__name__
-    ]
-    if len(classes) != 1:
-        raise ValueError(f"{module_name}: expected exactly one EscmracSlave subclass, found {len(classes)}")
-    return module, classes[0]
-
-
 def model_description(cls) -> bytes:
     """modelDescription.xml of a slave class (start values from a fresh instance)."""
     instance = cls(instance_name="build", resources=None)
@@ -82,8 +68,6 @@ def model_description(cls) -> bytes:
 def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     """(pythonfmu library, archive name): linux64 keeps it under its own name behind the loader
     (:mod:`escmrac.fmus.python_loader`), the other platforms as ``<id>`` (their builds link Python)."""
-    import pythonfmu
-
     root = Path(pythonfmu.__file__).parent / "resources" / "binaries"
     out = []
     for lib in sorted(root.rglob("*")):
@@ -96,32 +80,6 @@ def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     if not out:
         raise OSError(f"{root}: no pythonfmu binaries found")
     return out
-
-
-def ordinary_mode() -> int:
-    """The mode of an ordinary new file: 0666 less the umask (mkstemp's files are 0600)."""
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return 0o666 & ~mask
-
-
-def write_atomic(dest: Path, write, suffix: str = ".tmp") -> None:
-    """Call write(tmp_path) then move the result over dest in one step (write raising leaves dest
-    untouched and removes the temporary file). The FMU build, the .ssp writer and swap use it.
-
-    The file gets the permissions of an ordinary new file (0666 less the umask: 0644 usually),
-    not mkstemp's 0600.
-    """
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=suffix, dir=dest.parent)
-    os.close(fd)
-    try:
-        write(Path(tmp))
-        os.chmod(tmp, ordinary_mode())
-        os.replace(tmp, dest)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def build_fmu(
@@ -181,10 +139,7 @@ def build_fmus(
         raise ValueError(f"unknown FMU(s) {unknown}; known: {', '.join(FMUS)}")
     built = {name: build_fmu(FMUS[name], output_dir) for name in names}
     if build_native:
-        from .native_build import build_native_fmus
-        from .native_codegen import MODELS
-
-        twins = [n for n in MODELS if n in names or names == list(FMUS)]
+        twins = [n for n in NATIVE_MODELS if n in names or names == list(FMUS)]
         if twins:
             build_native_fmus(output_dir, twins)
     return built

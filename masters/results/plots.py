@@ -27,9 +27,10 @@ import os
 
 import numpy as np
 
+from ...fmus.atomic import write_atomic
 from .metrics import MEASURED  # the measured side of the loop, in the order looked for
 
-#: The recorded variables the figures need (connector names of the port contract, DESIGN.md).
+#: The recorded variables the figures need (connector names of the port contract, docs/fmus.md).
 PLANT = "Plant"
 REFERENCE = "ReferenceModel"
 PLOT_VARIABLES = [f"{PLANT}.{q}{d}" for d in "12" for q in ("x", "v")] + [
@@ -42,10 +43,10 @@ PLOT_LIMIT = 1e6
 
 
 def _mpl():
-    import matplotlib
+    import matplotlib  # start-up time (matplotlib: ~0.5 s), only when a figure is drawn
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up time, as matplotlib
 
     return plt
 
@@ -85,19 +86,11 @@ def tracking(result, plant: str | None = None, reference: str = REFERENCE) -> di
 
 def _save(fig, path) -> str:
     path = os.fspath(path)
-    folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    root, ext = os.path.splitext(path)
-    tmp = f"{root}.tmp{os.getpid()}{ext}"  # keep the extension: matplotlib picks the format from it
+    ext = os.path.splitext(path)[1]  # kept by the temporary file: matplotlib picks the format from it
     try:
-        fig.savefig(tmp, dpi=150)
-        os.replace(tmp, path)
+        write_atomic(path, lambda tmp: fig.savefig(tmp, dpi=150), suffix=ext)
     finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        import matplotlib.pyplot as plt
-
-        plt.close(fig)
+        _mpl().close(fig)
     return path
 
 

@@ -30,6 +30,7 @@ from pathlib import Path
 from .fmi_types import fmi2_typed
 from . import units as ssp_units
 from .safety import DEFAULT_LIMITS, SspError, parse_xml
+from .shipped import SYSTEM_DIR
 
 _KIND_TO_CAUSALITY = {
     "input": "input",
@@ -61,7 +62,7 @@ def check_fmu_xml(fmu: Path, label: str) -> None:
 
 def read_model_description(fmu: Path, label: str):
     """fmpy's ModelDescription of ``fmu`` (schema-validated), after :func:`check_fmu_xml`."""
-    from fmpy import read_model_description as fmpy_read
+    from fmpy import read_model_description as fmpy_read  # start-up time (fmpy: ~0.3 s)
 
     check_fmu_xml(fmu, label)
     try:
@@ -121,8 +122,6 @@ def _kind_of(value) -> str:
 
 def _a_shipped_source(source) -> bool:
     """Whether ``source`` is one of this project's ``ssp/*.ssd`` files (sources, without FMUs beside them)."""
-    from .writer import SYSTEM_DIR
-
     source = Path(source)
     return source.suffix.lower() == ".ssd" and source.resolve().parent == SYSTEM_DIR.resolve()
 

@@ -217,7 +217,4 @@ def write_all(spec, results, output: Path) -> list[Path]:
     tuned = output / "tuned.json"
     atomic_write_text(tuned, json.dumps(tuned_json(results), indent=2) + "\n")
     files.append(tuned)
-    from . import study_plots  # matplotlib loads only when figures are written (start-up time)
-
-    files += study_plots.write_figures(results, levels, output)
     return files

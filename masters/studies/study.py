@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from ..sweep.runner import check_workers, start_client
-from . import comparison, report
+from . import comparison, report, study_plots
 from .study_spec import StudySpec
 
 
@@ -146,6 +146,7 @@ def run_study(spec: StudySpec, output: Path | None = None, scheduler=None, worke
         if cluster is not None:
             cluster.close()
     files = report.write_all(spec, results, output)
+    files += study_plots.write_figures(results, spec.levels, output)
     for path in files:
         print(f"wrote {path}", file=log)
     return output, results, time.perf_counter() - start

@@ -192,11 +192,13 @@ def test_design_prints_the_new_sections_for_each_shipped_system(name, capsys):
     for section in (
         "(i)  E Hurwitz",
         "loop rates λ_j [1/s]",
-        "averaged-system eigenvalues [1/s]",
+        "averaged-system eigenvalues",  # [1/s], or "no adapted loop" (study-pd: adaptation off)
         "ω set [rad/s]",
     ):
         assert out.count(section) == sets, section
-    assert out.count("  triad ") >= 3 * sets  # every shipped ω set is a paper set
+    for block in out.split("parameter set '")[1:]:
+        if not block.startswith("study-"):  # the paper's ω sets; the study re-tunes ω per direction
+            assert block.count("  triad ") >= 3, block.split("'")[0]
     if "device" in name or "hil" in name:
         assert "PD-augmented: the error dynamics the controller runs" in out
         assert "raw E (β alone" in out

@@ -150,8 +150,24 @@ class Execution:
         start_values: Mapping[str, Any] | None = None,
         record: Sequence[str] | None = None,
     ):
-        de_start, de_stop, de_step = _default_experiment(system)
         self.system = system
+        self._set_times(start_time, stop_time, step_size)
+        self._set_algorithm(algorithm)
+        self.k = 0
+        self.state = "created"
+        #: a reusable execution (`rearm`) keeps each FMU's values right after instantiation
+        self.reusable = False
+        self._log = _LogSink()
+        self.slaves: dict[str, Slave] = {}
+        try:
+            self._load(start_values or {}, record)
+        except BaseException:
+            self.close()
+            raise
+
+    def _set_times(self, start_time, stop_time, step_size) -> None:
+        """Start, stop and step of the run (None: the system's DefaultExperiment), validated."""
+        de_start, de_stop, de_step = _default_experiment(self.system)
         self.start_time = float(start_time if start_time is not None else (de_start or 0.0))
         step = step_size if step_size is not None else de_step
         if step is None:
@@ -169,18 +185,29 @@ class Execution:
             raise ValueError(f"stop time must be finite, got {self.stop_time}")
         if self.stop_time is not None and self.stop_time < self.start_time:
             raise ValueError(f"stop time {self.stop_time} is before the start time {self.start_time}")
-        self.algorithm = algorithm
+
+    def _set_algorithm(self, algorithm: str) -> None:
         if algorithm not in alg.ALGORITHMS:
             raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(alg.ALGORITHMS)})")
-        self.k = 0
-        self.state = "created"
-        self._log = _LogSink()
-        self.slaves: dict[str, Slave] = {}
-        try:
-            self._load(start_values or {}, record)
-        except BaseException:
-            self.close()
-            raise
+        self.algorithm = algorithm
+        if getattr(self, "links", None) is not None:  # (again, on a rearmed execution)
+            self._schedule()
+
+    def _schedule(self) -> None:
+        names = list(self.slaves)
+        self.schedule = alg.schedule(
+            self.algorithm, names, self.links, lambda link: self.slaves[link.src].feedthrough(link.output)
+        )
+        self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+
+    def _set_start_values(self, start_values: Mapping[str, Any]) -> None:
+        """The system's parameter bindings, then ``start_values`` ``{"Comp.var": value}``."""
+        components = _system_components(self.system)
+        self.start_values: dict[str, dict[str, Any]] = {c.name: _parameters(c) for c in components}
+        for key, value in start_values.items():
+            comp, var = split_name(key, self.slaves)
+            self.slaves[comp].variable(var)
+            self.start_values[comp][var] = value
 
     # -- preparation -------------------------------------------------------------------
     def _load(self, start_values: Mapping[str, Any], record: Sequence[str] | None) -> None:
@@ -190,11 +217,7 @@ class Execution:
                 raise ValueError(f"two components named {comp.name!r}")
             self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, getattr(comp, "step_multiple", 1) or 1)
         names = list(self.slaves)
-        self.start_values: dict[str, dict[str, Any]] = {n: _parameters(c) for n, c in zip(names, components)}
-        for key, value in start_values.items():
-            comp, var = split_name(key, self.slaves)
-            self.slaves[comp].variable(var)
-            self.start_values[comp][var] = value
+        self._set_start_values(start_values)
 
         # connections -> links (the algorithm's view) and typed transfers
         self.connections = []
@@ -219,9 +242,7 @@ class Execution:
                 )
             )
         self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
-        self.schedule = alg.schedule(
-            self.algorithm, names, self.links, lambda link: self.slaves[link.src].feedthrough(link.output)
-        )
+        self._schedule()
         self.init_order = alg.initialization_order(
             names, self.links, lambda link: self.slaves[link.src].depends_initially(link.output)
         )
@@ -289,7 +310,6 @@ class Execution:
         # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
         self.values = np.zeros(2 * max(self.n_values, 1))
         self.text: list[bytes] = [b""] * (2 * len(self.text_index))
-        self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
 
     def _real_batch(self, name: str, names: Sequence[str]):
         """(n, value references, ctypes view of their contiguous slice of `values`)."""
@@ -454,15 +474,18 @@ class Execution:
             raise RuntimeError(f"initialize() called in state {self.state}")
         t0 = self.start_time
         for s in self.slaves.values():
-            try:
-                s.instantiate(self._log)
-            except Exception as exc:
-                self.state = "failed"
-                detail = self._log.last(s.name)
-                raise SimulationError(
-                    f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
-                    + (f": {detail}" if detail else "")
-                ) from None
+            if not s.instantiated:  # a rearmed execution keeps the instances it could reset
+                try:
+                    s.instantiate(self._log)
+                except Exception as exc:
+                    self.state = "failed"
+                    detail = self._log.last(s.name)
+                    raise SimulationError(
+                        f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
+                        + (f": {detail}" if detail else "")
+                    ) from None
+                if self.reusable:
+                    s.fresh = s.snapshot()
             self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
         for name, s in self.slaves.items():
             for var, value in self.start_values[name].items():
@@ -692,6 +715,68 @@ class Execution:
         for j, i in enumerate(src):
             port.buf[j] = text[i]
 
+    # -- another run on the same instances ------------------------------------------------------
+    def rearm(
+        self,
+        *,
+        start_values: Mapping[str, Any] | None = None,
+        step_size: float | None = None,
+        start_time: float | None = None,
+        stop_time: float | None = None,
+        algorithm: str | None = None,
+    ) -> dict[str, str]:
+        """Make this execution ready for another run (state "created") without loading anything.
+
+        Each FMU instance is terminated (after a completed run) and reset (fmi2Reset/fmi3Reset);
+        then every value it exposes must equal what it exposed right after its fresh
+        instantiation (`Slave.snapshot`). An instance whose reset fails, or differs, or that
+        could not be read after instantiation, is freed, and `initialize` instantiates it again
+        from the library already loaded. The run's settings are validated as in ``__init__``;
+        the value array starts from zeros as in a new execution. Returns {component: why} of
+        the instances re-created.
+        """
+        if not self.reusable:
+            raise RuntimeError("rearm() needs an execution made reusable before its first initialize()")
+        self._set_times(start_time, stop_time, step_size)
+        if algorithm is not None and algorithm != self.algorithm:
+            self._set_algorithm(algorithm)
+        self._set_start_values(start_values or {})
+        recreated = {}
+        for s in self.slaves.values():
+            if not s.instantiated:
+                continue
+            why = self._reset(s)
+            if why:
+                recreated[s.name] = why
+                log.info("component %s: instance re-created (%s)", s.name, why)
+                try:
+                    s.free_instance()
+                except Exception:  # it is dropped either way
+                    pass
+                s.instantiated = False
+                s.c = None
+        self._log.messages.clear()  # error reports name this run's messages only
+        self.values[:] = 0.0
+        self.text[:] = [b""] * len(self.text)
+        self.k = 0
+        self.state = "created"
+        return recreated
+
+    def _reset(self, s: Slave) -> str:
+        """Reset one instance; "" if it now exposes its freshly instantiated values, else why not."""
+        if s.fresh is None:
+            return "its values could not be read after instantiation, so a reset cannot be checked"
+        try:
+            if self.state == "initialized":
+                s.terminate()
+            s.reset()
+            now = s.snapshot()
+        except Exception as exc:
+            return f"reset failed: {exc}"
+        if now is None or not _same_values(now, s.fresh):
+            return "after reset its values differ from a fresh instance's"
+        return ""
+
     # -- values ----------------------------------------------------------------------------
     def value(self, name: str) -> float | str:
         """Current value of a fetched variable ``Comp.var`` (connected source or recorded)."""
@@ -736,6 +821,11 @@ class Execution:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def _same_values(a: tuple, b: tuple) -> bool:
+    """Two `Slave.snapshot` results equal, NaN equal to NaN."""
+    return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
 
 
 def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
@@ -822,7 +912,6 @@ def run_system(
     the extracted FMUs are cached per process and removed at exit (:func:`prepared_fmu`).
     """
     from . import kernel as _kernel
-    from .observers import Recorder, run_metadata
 
     wall0 = _time.perf_counter()
     lib = _kernel.choose(loop)
@@ -836,78 +925,114 @@ def run_system(
             start_values=start_values,
             record=record,
         )
-        recorder = Recorder(ex.recorded, output_interval)
-        observers = [recorder, *observers]
-        if guard:  # after the recorder: the offending sample is among those kept
-            from .divergence import DivergenceGuard
-
-            observers.insert(1, DivergenceGuard(divergence_bounds))
-        # numpy warnings of a diverging FMU (overflow, NaN) would only repeat what the guard reports
-        quiet = np.errstate(all="ignore") if guard else contextlib.nullcontext()
-        error: BaseException | None = None
-        try:
-            if ex.stop_time is None:
-                raise ValueError(
-                    "no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD"
-                )
-            n_steps = steps_between(ex.start_time, ex.stop_time, ex.step_size)
-            for s in ex.slaves.values():
-                if s.step_multiple > max(n_steps, 1):
-                    raise ValueError(
-                        f"component {s.name}: step multiple {s.step_multiple} makes its step "
-                        f"({s.step_multiple * ex.step_size:.6g} s) longer than the run "
-                        f"({ex.stop_time - ex.start_time:.6g} s): it would never step"
-                    )
-            recorder.check_size(n_steps, ex.step_size)
-            intr.check()
-            ex.initialize()
-            intr.check()
-            for ob in observers:
-                ob.start(ex, n_steps)
-            due = [(ob, max(1, int(ob.every))) for ob in observers]
-            for ob, every in due:
-                ob.observe(0, ex.start_time)
-            if timer is not None:
-                timer.start(ex.start_time)
-            with quiet:
-                if lib is not None and not ex.text_index:  # String transfers: the Python loop only
-                    _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
-                else:
-                    _python_loop(ex, n_steps, due, timer, intr)
-            intr.check()
-        except BaseException as exc:
-            error = exc
-        finally:
-            status = (
-                "completed"
-                if error is None
-                else ("interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
-            )
-            for ob in observers:
-                try:
-                    ob.stop(ex, status)
-                except Exception as exc:  # an observer must not hide the run's own error
-                    log.warning("observer %s: %s", type(ob).__name__, exc)
-            ex.close()
-        meta = run_metadata(
+        return run_execution(
             ex,
-            status=status,
-            wall_time=_time.perf_counter() - wall0,
-            error=None if error is None else str(error),
-            extra=metadata,
+            lib,
+            intr,
+            wall0=wall0,
+            output_interval=output_interval,
+            observers=observers,
+            timer=timer,
+            metadata=metadata,
+            divergence_bounds=divergence_bounds,
+            guard=guard,
         )
-        meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
-        result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
-        if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
-            error = KeyboardInterrupt()
-        if error is not None:
-            if ex.state != "created" or isinstance(error, SimulationError):
-                try:  # what was recorded before the failure, marked as such
-                    error.result = result
-                except AttributeError:  # pragma: no cover - exceptions without a __dict__
-                    pass
-            raise error
-        return result
+
+
+def run_execution(
+    ex: Execution,
+    lib,
+    intr: DeferredInterrupt,
+    *,
+    wall0: float,
+    output_interval: float | None = None,
+    observers: Sequence = (),
+    timer=None,
+    metadata: Mapping[str, Any] | None = None,
+    divergence_bounds: Mapping[str, float] | None = None,
+    guard: bool = True,
+    keep: bool = False,
+) -> RunResult:
+    """One run of an execution in state "created": initialize, step to its stop time (through the
+    kernel ``lib``, or Python when it is None), observe, and return the result (`run_system`).
+    ``keep``: leave the instances alive for `Execution.rearm` (a `LoadedSystem`) instead of
+    closing the execution."""
+    from . import kernel as _kernel
+    from .observers import Recorder, run_metadata
+
+    recorder = Recorder(ex.recorded, output_interval)
+    observers = [recorder, *observers]
+    if guard:  # after the recorder: the offending sample is among those kept
+        from .divergence import DivergenceGuard
+
+        observers.insert(1, DivergenceGuard(divergence_bounds))
+    # numpy warnings of a diverging FMU (overflow, NaN) would only repeat what the guard reports
+    quiet = np.errstate(all="ignore") if guard else contextlib.nullcontext()
+    error: BaseException | None = None
+    try:
+        if ex.stop_time is None:
+            raise ValueError(
+                "no stop time: give one (--stop-time) or a DefaultExperiment stopTime in the SSD"
+            )
+        n_steps = steps_between(ex.start_time, ex.stop_time, ex.step_size)
+        for s in ex.slaves.values():
+            if s.step_multiple > max(n_steps, 1):
+                raise ValueError(
+                    f"component {s.name}: step multiple {s.step_multiple} makes its step "
+                    f"({s.step_multiple * ex.step_size:.6g} s) longer than the run "
+                    f"({ex.stop_time - ex.start_time:.6g} s): it would never step"
+                )
+        recorder.check_size(n_steps, ex.step_size)
+        intr.check()
+        ex.initialize()
+        intr.check()
+        for ob in observers:
+            ob.start(ex, n_steps)
+        due = [(ob, max(1, int(ob.every))) for ob in observers]
+        for ob, every in due:
+            ob.observe(0, ex.start_time)
+        if timer is not None:
+            timer.start(ex.start_time)
+        with quiet:
+            if lib is not None and not ex.text_index:  # String transfers: the Python loop only
+                _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
+            else:
+                _python_loop(ex, n_steps, due, timer, intr)
+        intr.check()
+    except BaseException as exc:
+        error = exc
+    finally:
+        status = (
+            "completed"
+            if error is None
+            else ("interrupted" if isinstance(error, KeyboardInterrupt) else "failed")
+        )
+        for ob in observers:
+            try:
+                ob.stop(ex, status)
+            except Exception as exc:  # an observer must not hide the run's own error
+                log.warning("observer %s: %s", type(ob).__name__, exc)
+        if not keep:
+            ex.close()
+    meta = run_metadata(
+        ex,
+        status=status,
+        wall_time=_time.perf_counter() - wall0,
+        error=None if error is None else str(error),
+        extra=metadata,
+    )
+    meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
+    result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
+    if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
+        error = KeyboardInterrupt()
+    if error is not None:
+        if ex.state != "created" or isinstance(error, SimulationError):
+            try:  # what was recorded before the failure, marked as such
+                error.result = result
+            except AttributeError:  # pragma: no cover - exceptions without a __dict__
+                pass
+        raise error
+    return result
 
 
 def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:

@@ -15,6 +15,8 @@ import logging
 import os
 from collections import deque
 
+import numpy as np
+
 from . import algorithm as alg
 from ..structure.check import non_finite_refused
 from .fmu_cache import prepared_fmu
@@ -171,6 +173,9 @@ class Slave:
         )
         self.instantiated = False
         self.c = None
+        #: `snapshot` right after the instance was created (kept by reusable executions only)
+        self.fresh: tuple | None = None
+        self._snapshot_vrs: dict[str, list[int]] | None = None
 
     def fmi_name(self, function: str) -> str:
         """The name of FMI 2.0 function ``function`` in this FMU's FMI version."""
@@ -221,6 +226,35 @@ class Slave:
 
     def free_instance(self) -> None:
         getattr(self.fmu, self.fmi_name("fmi2FreeInstance"))(self.c)
+
+    def reset(self) -> None:
+        """fmi2Reset / fmi3Reset (fmpy raises on a status above warning)."""
+        self.fmu.reset()
+
+    def snapshot(self) -> tuple | None:
+        """Every scalar number the FMU exposes (Real, Integer, Boolean variables but time), read
+        through the FMI getters; None if a getter refuses. A reset instance must show the same
+        values as a fresh one (`Execution.rearm`)."""
+        if self._snapshot_vrs is None:
+            by_type: dict[str, list[int]] = {"Real": [], "Integer": [], "Boolean": []}
+            for v in self.variables.values():
+                typ = "Integer" if v.type == "Enumeration" and self.fmi_version == 2 else v.type
+                if typ in by_type and v.causality != "independent" and not getattr(v, "dimensions", None):
+                    by_type[typ].append(v.valueReference)
+            self._snapshot_vrs = by_type
+        getters = (
+            {"Real": "getFloat64", "Integer": "getInt32", "Boolean": "getBoolean"}
+            if self.fmi_version == 3
+            else {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
+        )
+        out = []
+        try:
+            for typ, vrs in self._snapshot_vrs.items():
+                values = getattr(self.fmu, getters[typ])(vrs) if vrs else []
+                out.append(np.asarray(values, dtype=float))
+        except Exception:
+            return None
+        return tuple(out)
 
     def variable(self, name: str):
         v = self.variables.get(name)

@@ -1,21 +1,27 @@
 """Batch runs on Dask distributed: one laptop (a LocalCluster) or a cluster (`dask scheduler`).
 
-Every run of a `SweepSpec` is one Dask task `execute_run(run, ssp_bytes)`, run in a worker
-process with one thread (the FMUs and the numpy loop hold the GIL: processes scale, threads do
-not). The task never raises for a failing run: it returns a result row with status "error" and
-the error text; a run whose worker process dies (segfault, os._exit, out of memory) comes back
-as `KilledWorker` and is recorded with status "killed".
+The runs of a `SweepSpec` go to the workers in chunks: one Dask task `execute_chunk(runs,
+payload)` runs several of them one after the other, sized so that a task lasts about
+`CHUNK_SECONDS` (the scheduler's per-task overhead then stays small). Each worker process has one
+thread (the FMUs and the numpy loop hold the GIL: processes scale, threads do not). A task never
+raises for a failing run: it returns a row with status "error" and the error text, or "diverged"
+when a value left its finite range (`divergence`); a run whose worker process dies (segfault,
+os._exit, out of memory) comes back as `KilledWorker` and is recorded with status "killed".
 
 Robustness rules, and why:
-- The SSP archive travels as bytes in one Dask task (not scattered data): when a worker dies,
-  Dask recomputes a task whose result was lost, whereas lost scattered data is gone for good.
-- Each run writes the bytes to a private temporary directory and instantiates its FMUs there,
-  so no shared filesystem is assumed and runs never share FMU state.
+- The SSP archive travels as bytes in a worker plugin (not scattered data): it reaches workers
+  that join or restart, whereas lost scattered data is gone for good.
+- Each worker writes the bytes once to a private temporary directory and keeps one
+  `LoadedSystem` of the archive (masters/cosim/loaded.py: the SSD read and checked, the FMU
+  libraries loaded and instantiated once); each run resets the instances (fmi2Reset/fmi3Reset) and
+  gets the same result as a fresh run_ssp. An instance whose reset fails or does not bring back
+  a fresh instance's values is re-created. No shared filesystem is assumed.
 - The local cluster sets ``distributed.scheduler.allowed-failures = 0``: a task that kills its
   worker is not retried forever. A scheduler started elsewhere keeps its own setting (default 3).
 - A worker that dies also takes the tasks queued on it; those bystanders get KilledWorker too.
-  At most 2 tasks per worker thread are in flight, and every run that saw KilledWorker is rerun
-  alone at the end ("quarantine"): only a run that kills its worker when alone is "killed".
+  At most 2 tasks per worker thread are in flight, and every run of a chunk that saw KilledWorker
+  is rerun alone at the end ("quarantine"): only a run that kills its worker when alone is
+  "killed". A lost worker thus costs the runs of its chunks (at most `MAX_CHUNK` each), rerun.
 - The table (results.csv) is rewritten atomically (temporary file + rename) as runs finish, at
   most every `flush_interval` s (adaptive to the table size) and always at the end or on Ctrl-C;
   `--resume` keeps rows whose run_id (sha256 of the run's full parameters) is done (ok or
@@ -31,6 +37,7 @@ import json
 import logging
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -43,6 +50,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import SimulationError
 from .spec import DEFAULT_MAX_RUNS, Run, SweepSpec, build_scenario, check_run_count
 
 TABLE_NAME = "results.csv"
@@ -69,13 +77,16 @@ OUR_COMPONENTS = ("ReferenceSignal", "ReferenceModel", "EscMracController", "Pla
 # --------------------------------------------------------------------------------------------
 
 
-def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+def simulate_run(run: Run, ssp_bytes: bytes | None = None, systems: "SystemCache | None" = None) -> dict:
     """Trace of one run, the same for both engines.
 
     time (N+1,), state and ref_state (N+1, 4) at t_k, k = 0..N; u (N, 2) and cost (N,): the
     controller's u_k and J_k for the steps k = 0..N-1, i.e. the force actually held over
     [t_k, t_k+1). The monolithic loop stores u_k at t_k; the master records outputs after each
     macro step, where the controller still holds u_k at t_k+1: both give u_0..u_N-1.
+
+    cosim: the run goes through this process's `LoadedSystem` of the archive (`systems`, the
+    worker plugin's cache, else `PROCESS_SYSTEMS`): loaded once, reset for each run.
     """
     if run.engine == "monolithic":
         from ..monolithic import simulate
@@ -88,23 +99,17 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
             "u": tr.u[:-1],
             "cost": tr.cost[:-1],
         }
-    from ..cosim.execution import run_ssp
-
     if ssp_bytes is None:
         raise ValueError("the cosim engine needs the SSP archive bytes")
-    with tempfile.TemporaryDirectory(prefix="escmrac-run-") as tmp:  # private per run
-        path = Path(tmp) / "system.ssp"
-        path.write_bytes(ssp_bytes)
-        res = run_ssp(
-            path,
-            parameter_set=run.parameter_set,
-            stop_time=run.stop_time,
-            step_size=run.step_size,
-            algorithm=run.algorithm,
-            start_values=dict(run.values),
-            record=list(RECORD),
-            guard=False,
-        )  # a diverging run is a row with status "diverged" (its metrics say so)
+    system = (systems if systems is not None else PROCESS_SYSTEMS).get(run, ssp_bytes)
+    # The master's divergence guard is on: a run whose value leaves its finite range (or the
+    # bounds of divergence.BOUNDS) stops there and is a "diverged" row (execute_run).
+    res = system.run(
+        start_values=dict(run.values),
+        stop_time=run.stop_time,
+        step_size=run.step_size,
+        algorithm=run.algorithm,
+    )
     if not res.complete:
         raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
     col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
@@ -115,6 +120,52 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         "u": col(CONTROL_OUTPUTS[:2])[1:],
         "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:],
     }
+
+
+class SystemCache:
+    """The `LoadedSystem` of each archive a process runs (by SHA-256 and parameter set): loaded at
+    its first run, reused for the next ones, the least recently used closed beyond ``limit``."""
+
+    def __init__(self, limit: int = 4):
+        self.limit = limit
+        self._systems: dict[tuple, object] = {}  # insertion order = least recently used first
+        self._dir: str | None = None
+
+    def get(self, run: Run, ssp_bytes: bytes):
+        from ..cosim.loaded import LoadedSystem
+
+        key = (run.ssp_sha256, run.parameter_set)
+        system = self._systems.pop(key, None)
+        if system is None:
+            if self._dir is None:
+                self._dir = tempfile.mkdtemp(prefix="escmrac-sweep-")
+            path = Path(self._dir) / f"{run.ssp_sha256 or uuid.uuid4().hex}.ssp"
+            if not path.exists():
+                path.write_bytes(ssp_bytes)
+            system = LoadedSystem(path, run.parameter_set, record=list(RECORD))
+        self._systems[key] = system
+        while len(self._systems) > self.limit:
+            self._systems.pop(next(iter(self._systems))).close()
+        return system
+
+    def drop(self, run: Run) -> None:
+        """Close the loaded system of ``run``'s archive (after a failure the master did not expect)."""
+        system = self._systems.pop((run.ssp_sha256, run.parameter_set), None)
+        if system is not None:
+            system.close()
+
+    def close(self) -> None:
+        while self._systems:
+            self._systems.popitem()[1].close()
+        if self._dir is not None:
+            import shutil
+
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+
+
+#: The loaded systems of runs executed outside a Dask worker (tests, benchmarks, a plain loop).
+PROCESS_SYSTEMS = SystemCache()
 
 
 def _inject_fault(run: Run) -> None:
@@ -135,7 +186,22 @@ def _worker_name() -> str:
         return f"pid {os.getpid()}"
 
 
-def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+#: A run failure that is divergence: the master's guard (divergence.py), or an FMU refusing a
+#: non-finite value it was given (native FMUs: "setReal: input fe1 = -inf is not finite") or a step
+#: that would make its state non-finite (the Python plant, the Modelica FMUs). Other FMU errors
+#: (bad parameters, a missing data file) stay errors.
+DIVERGED = re.compile(
+    r"divergence: |input \S+ = \S+ is not finite|refused: .*(?:is not finite|non-finite state)"
+)
+
+
+def divergence(exc: BaseException) -> str:
+    """The message of a run failure that is divergence (it names the quantity and the time), else ""."""
+    text = str(exc).strip().replace("\n", " ")
+    return text if isinstance(exc, SimulationError) and DIVERGED.search(text) else ""
+
+
+def execute_run(run: Run, ssp_bytes: bytes | None = None, systems: SystemCache | None = None) -> dict:
     """The result row of one run. Never raises for a failing run (status "error" instead)."""
     t0 = time.perf_counter()
     row = {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display}
@@ -145,7 +211,7 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         # "diverged"), never as numpy warnings through the progress bar
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
-            trace = simulate_run(run, ssp_bytes)
+            trace = simulate_run(run, ssp_bytes, systems)
             values = run.metrics.evaluate(
                 trace["time"], trace["state"], trace["ref_state"], trace["u"], trace["cost"]
             )
@@ -154,8 +220,14 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         row["status"] = "diverged" if values["diverged"] else "ok"
         row["error"] = f"diverged: {why}" if why else ""
     except Exception as exc:  # every failure becomes a row; the sweep goes on
-        row["status"] = "error"
-        row["error"] = _error_text(exc)
+        why = divergence(exc)
+        if why:  # stopped where a value left its range: no metrics, the quantity and time instead
+            row.update(status="diverged", error=f"diverged: {why}", diverged=True)
+        else:
+            row["status"] = "error"
+            row["error"] = _error_text(exc)
+            if run.engine == "cosim" and not isinstance(exc, (SimulationError, ValueError)):
+                (systems if systems is not None else PROCESS_SYSTEMS).drop(run)  # start afresh
     row["wall_time"] = time.perf_counter() - t0
     return row
 
@@ -179,7 +251,9 @@ except ImportError:  # pragma: no cover - distributed is a dependency
 
 
 class SspPayload(WorkerPlugin):
-    """The SSP archive's bytes, installed on every worker (also on workers that join or restart).
+    """The SSP archive's bytes, installed on every worker (also on workers that join or restart),
+    and the worker's loaded systems of it (`SystemCache`): set up at the worker's first run of the
+    archive, reused by its next runs, closed when the plugin is removed or the worker stops.
 
     A worker plugin rather than a Dask data dependency: the scheduler would place every run on
     the worker that holds the data (locality), and scattered data dies with its worker.
@@ -188,37 +262,58 @@ class SspPayload(WorkerPlugin):
     def __init__(self, name: str, data: bytes):
         self.name = name
         self.data = data
+        self.systems = None
 
     def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
-        pass
+        self.systems = SystemCache()
+
+    def teardown(self, worker):
+        if self.systems is not None:
+            self.systems.close()
+
+    def __getstate__(self):  # the loaded systems stay in their worker process
+        return {"name": self.name, "data": self.data, "systems": None}
 
 
-def _ssp_bytes(name: str | None) -> bytes | None:
+def _payload(name: str | None) -> SspPayload | None:
     if name is None:
         return None
     from distributed import get_worker
 
     try:
-        return get_worker().plugins[name].data
+        return get_worker().plugins[name]
     except KeyError:
         raise RuntimeError(f"this worker has no SSP payload {name!r} (worker plugin missing)") from None
 
 
 def execute_task(run: Run, payload: str | None = None) -> dict:
-    """The Dask task: `execute_run` with the SSP bytes from this worker's payload plugin."""
+    """One run as a Dask task: `execute_run` with the SSP bytes and loaded systems of this worker's
+    payload plugin."""
+    return execute_chunk([run], payload)[0]
+
+
+def execute_chunk(runs: list[Run], payload: str | None = None) -> list[dict]:
+    """The Dask task: the rows of several runs, one after the other on this worker's loaded system."""
     try:
-        data = _ssp_bytes(payload)
-    except Exception as exc:  # any failure becomes the run's row
-        return {
-            "run_id": run.run_id,
-            "index": run.index,
-            "worker": _worker_name(),
-            **run.display,
-            "status": "error",
-            "error": _error_text(exc),
-            "wall_time": 0.0,
-        }
-    return execute_run(run, data)
+        plugin = _payload(payload)
+    except Exception as exc:  # any failure becomes the runs' rows
+        return [
+            {
+                "run_id": run.run_id,
+                "index": run.index,
+                "worker": _worker_name(),
+                **run.display,
+                "status": "error",
+                "error": _error_text(exc),
+                "wall_time": 0.0,
+            }
+            for run in runs
+        ]
+    if plugin is None:
+        return [execute_run(run) for run in runs]
+    if plugin.systems is None:
+        plugin.systems = SystemCache()
+    return [execute_run(run, plugin.data, plugin.systems) for run in runs]
 
 
 # --------------------------------------------------------------------------------------------
@@ -273,6 +368,7 @@ def _open_system(path: Path, parameter_set: str | None) -> dict:
     """
     from fmpy import read_model_description
 
+    from ..structure.fmi_types import FMI3_TYPES
     from ..structure.reader import open_system
 
     out = {"components": {}, "parameters": {}, "values": {}}
@@ -285,8 +381,9 @@ def _open_system(path: Path, parameter_set: str | None) -> dict:
             cs = md.coSimulation
             out["components"][name] = cs.modelIdentifier if cs is not None else md.modelName
             for v in md.modelVariables:
-                if v.causality == "parameter" and v.type in ("Real", "Integer", "Boolean"):
-                    out["parameters"][f"{name}.{v.name}"] = v.type
+                typ = FMI3_TYPES.get(v.type, v.type)  # FMI 3.0 Float64 is a Real, Int32 an Integer
+                if v.causality == "parameter" and typ in ("Real", "Integer", "Boolean"):
+                    out["parameters"][f"{name}.{v.name}"] = typ
             for pname, value in comp.parameters.items():
                 out["values"][f"{name}.{pname}"] = value
     return out
@@ -649,12 +746,24 @@ def run_sweep(
     return result
 
 
+#: Runs are sent to the workers in chunks (one Dask task runs several, on its worker's loaded
+#: system) sized so that a task lasts about this long [s]: the scheduler's ~1 ms per task then
+#: costs under 1 % of the sweep, also on a cluster of many cores.
+CHUNK_SECONDS = 0.15
+#: The most runs in one task (so that a lost worker costs at most this many reruns).
+MAX_CHUNK = 64
+
+
 def _run_batch(
     client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False
 ) -> list[Run]:
-    """Submit `runs` keeping ≤ limit_per_thread tasks per worker thread in flight; record rows.
+    """Submit `runs` in chunks keeping ≤ limit_per_thread tasks per worker thread in flight; record
+    the rows of each chunk as it reports.
 
-    Returns the runs that saw KilledWorker (when `alone`, those are recorded as killed instead).
+    The first tasks hold one run each; then a chunk holds as many runs as last about
+    `CHUNK_SECONDS` by the mean wall time of the runs so far (at most `MAX_CHUNK`, and at most its
+    share of the runs left, so that every worker has work until the end). Returns the runs of the
+    chunks that saw KilledWorker (when `alone`, those are recorded as killed instead).
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
@@ -665,40 +774,53 @@ def _run_batch(
     ac = as_completed()
 
     threads = {"n": 1, "at": -math.inf}
+    pace = {"runs": 0, "seconds": 0.0}  # wall time of the runs reported so far
+
+    def chunk_size() -> int:
+        if alone or not pace["runs"]:
+            return 1
+        per_run = max(pace["seconds"] / pace["runs"], 1e-6)
+        share = math.ceil(len(pending) / (limit_per_thread * threads["n"]))
+        return max(1, min(math.ceil(CHUNK_SECONDS / per_run), share, MAX_CHUNK))
 
     def refill():
         if time.monotonic() - threads["at"] > 2.0:  # the cluster may grow or shrink; ask now and then
             threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
         while pending and len(inflight) < limit_per_thread * threads["n"]:
-            run = pending.popleft()
+            chunk = [pending.popleft() for _ in range(min(chunk_size(), len(pending)))]
             fut = client.submit(
-                execute_task,
-                run,
+                execute_chunk,
+                chunk,
                 ssp_ref,
-                key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
+                key=f"escmrac-runs-{chunk[0].run_id}-{len(chunk)}-{uuid.uuid4().hex[:8]}",
                 pure=False,
                 retries=0,
             )
-            inflight[fut.key] = (run, fut)
+            inflight[fut.key] = (chunk, fut)
             ac.add(fut)
 
     refill()
     for fut in ac:
-        run, _ = inflight.pop(fut.key)
+        chunk, _ = inflight.pop(fut.key)
         try:
-            row = fut.result()
+            rows = fut.result()
         except KilledWorker as exc:
             if alone:
-                record(_killed_row(run, exc))
+                for run in chunk:
+                    record(_killed_row(run, exc))
             else:
-                suspects.append(run)
-            row = None
+                suspects.extend(chunk)
+            rows = []
         except Exception as exc:  # e.g. the run could not be (un)pickled
             if client.status not in ("running", "connecting"):
                 raise OSError(f"lost the Dask scheduler ({exc}); rerun with --resume to continue") from None
-            row = _failed_row(run, exc)
-        if row is not None:
+            rows = [_failed_row(run, exc) for run in chunk]
+        for row in rows:
             record(row)
+            wall = row.get("wall_time")
+            if isinstance(wall, float) and math.isfinite(wall):
+                pace["runs"] += 1
+                pace["seconds"] += wall
         fut.release()
         refill()
     return suspects

@@ -35,6 +35,8 @@ import numpy as np
 from ..results import metrics as base_metrics
 
 ENGINES = ("monolithic", "cosim")
+#: The engine of a spec that names none: the co-simulation master on the archive's FMUs.
+DEFAULT_ENGINE = "cosim"
 ALGORITHMS = ("gauss-seidel", "jacobi")
 #: Test-only fault injection (spec key ``fault_injection``): "raise" raises in the run,
 #: "exit" calls os._exit in the worker process (it dies: Dask reports KilledWorker).
@@ -766,9 +768,9 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
         "sweep",
         head,
         ("name", "engine", "ssp", "parameter_set", "stop_time", "step_size", "algorithm"),
-        ("engine", "stop_time"),
+        ("stop_time",),
     )
-    engine = head["engine"]
+    engine = head.get("engine", DEFAULT_ENGINE)
     if engine not in ENGINES:
         raise w.error("sweep", "engine", f"must be one of {', '.join(ENGINES)}, got {engine!r}")
     stop_time = _number(w, "sweep", "stop_time", head["stop_time"], positive=True)
@@ -790,7 +792,12 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
             raise w.error("sweep", "ssp", f"SSP archive {ssp} not found")
         ssp_bytes = ssp.read_bytes()
     elif engine == "cosim":
-        raise w.error("sweep", "ssp", 'the cosim engine needs the base SSP archive (ssp = "path.ssp")')
+        raise w.error(
+            "sweep",
+            "ssp",
+            'the cosim engine (the default) needs the base SSP archive (ssp = "path.ssp"); '
+            'engine = "monolithic" runs our five components without one',
+        )
     if parameter_set is not None and ssp is None:
         raise w.error("sweep", "parameter_set", "a parameter set needs an SSP archive (ssp = ...)")
     if ssp is not None:

@@ -3,6 +3,8 @@ trajectory run alone, and the comparison of a results row against them."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -81,3 +83,16 @@ def simulate_alone(stop_time, mimo=True, **scenario) -> dict:
     sc.controller.mimo = mimo
     tr = simulate(sc)
     return independent_metrics(tr.time, tr.state, tr.ref_state, tr.u[:-1], tr.cost[:-1])
+
+
+def example_spec(folder, native_ssp) -> Path:
+    """examples/sweep.toml copied into ``folder/examples/`` beside ``folder/build/ssp/
+    engraving_native.ssp`` (a copy of ``native_ssp``): the example as written, its archive where
+    `escmrac build` puts it relative to the example."""
+    import shutil
+
+    repo = Path(__file__).resolve().parents[2]
+    (folder / "examples").mkdir(parents=True, exist_ok=True)
+    (folder / "build" / "ssp").mkdir(parents=True, exist_ok=True)
+    shutil.copy(native_ssp, folder / "build" / "ssp" / "engraving_native.ssp")
+    return Path(shutil.copy(repo / "examples" / "sweep.toml", folder / "examples" / "sweep.toml"))

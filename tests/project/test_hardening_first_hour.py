@@ -132,9 +132,11 @@ def test_readme_outputs_are_ignored_and_code_is_not():
 
 
 @pytest.mark.slow
-def test_example_sweep_shows_the_trade_off_without_divergence_or_warnings(tmp_path):
+def test_example_sweep_shows_the_trade_off_without_divergence_or_warnings(tmp_path, built_native_ssp):
+    from sweep_helpers import example_spec
+
     out = tmp_path / "sweep-example"
-    p = escmrac("sweep", REPO / "examples" / "sweep.toml", "--output", out, "--workers", "2")
+    p = escmrac("sweep", example_spec(tmp_path, built_native_ssp[2]), "--output", out, "--workers", "2")
     assert p.returncode == 0, p.stderr[-2000:]
     assert "Warning" not in p.stderr  # numpy overflow warnings would show through the progress bar
     rows = list(csv.DictReader(open(out / "results.csv")))

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 import textwrap
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -163,7 +162,7 @@ def test_bad_specs_name_file_key_and_problem(tmp_path, body, fragment):
 
 def test_head_errors(tmp_path):
     cases = [
-        ("[sweep]\nstop_time = 1.0\n", "'engine': required key missing"),
+        ("[sweep]\nstop_time = 1.0\n", "the cosim engine (the default) needs the base SSP archive"),
         ('[sweep]\nengine = "fast"\nstop_time = 1.0\n', "must be one of monolithic, cosim"),
         ('[sweep]\nengine = "cosim"\nstop_time = 1.0\n', "needs the base SSP archive"),
         ('[sweep]\nengine = "monolithic"\nstop_time = 0\n', "must be a finite number > 0"),
@@ -279,10 +278,12 @@ def test_metrics_match_independent_formulas():
     assert bad["diverged"] is True and "exceeds diverged_threshold" in bad["_why"]
 
 
-def test_the_example_spec_is_valid():
-    spec = load_spec(Path(__file__).resolve().parents[3] / "examples" / "sweep.toml")
+def test_the_example_spec_is_valid(tmp_path, built_native_ssp):
+    from sweep_helpers import example_spec
+
+    spec = load_spec(example_spec(tmp_path, built_native_ssp[2]))
     runs = spec.runs()
-    assert len(runs) == 36 and spec.engine == "monolithic"
+    assert len(runs) == 36 and spec.engine == "cosim" and spec.ssp.name == "engraving_native.ssp"
     assert {
         "ContactEnvironment.k_e",
         "ContactEnvironment.d_e",

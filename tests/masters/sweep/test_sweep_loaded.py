@@ -1,0 +1,228 @@
+"""The cosim engine of a sweep runs on one loaded system per archive and worker (masters/cosim/
+loaded.py): its rows equal those of fresh `run_ssp` runs; a run stopped because a value left its
+finite range is "diverged" with the quantity and the time; runs go to the workers in chunks."""
+
+from __future__ import annotations
+
+import textwrap
+
+import numpy as np
+import pytest
+from sweep_helpers import WINDOWS
+
+from escmrac.masters.cosim.execution import run_ssp
+from escmrac.masters.errors import SimulationError
+from escmrac.masters.sweep import runner
+from escmrac.masters.sweep.runner import RECORD, SystemCache, divergence, execute_run, read_table, run_sweep
+from escmrac.masters.sweep.spec import load_spec
+
+
+def spec_file(tmp_path, ssp, body, parameter_set="paper-simulation", stop=1.5, name="s.toml"):
+    """A spec without an engine (so: cosim) on `ssp`, with `body` after its [sweep] table."""
+    head = ["[sweep]", f'ssp = "{ssp}"', f'parameter_set = "{parameter_set}"', f"stop_time = {stop}"]
+    spec = tmp_path / name
+    spec.write_text("\n".join(head) + "\n" + textwrap.dedent(body) + WINDOWS)
+    return spec
+
+
+def fresh_row(run, ssp):
+    """The row of `run` from a fresh run_ssp (no loaded system), through the same metrics."""
+    res = run_ssp(
+        ssp,
+        run.parameter_set,
+        stop_time=run.stop_time,
+        step_size=run.step_size,
+        algorithm=run.algorithm,
+        start_values=dict(run.values),
+        record=list(RECORD),
+    )
+    col = lambda names: np.column_stack([res[n] for n in names])  # noqa: E731
+    return run.metrics.evaluate(
+        res.time, col(RECORD[:4]), col(RECORD[4:8]), col(RECORD[8:10])[1:], res[RECORD[10]][1:]
+    )
+
+
+@pytest.mark.parametrize("fmi", [2, 3])
+def test_rows_on_a_loaded_system_equal_fresh_runs(tmp_path, built_native_ssp, fmi):
+    ssp = built_native_ssp[fmi]
+    spec = load_spec(
+        spec_file(
+            tmp_path,
+            ssp,
+            """
+            [grid]
+            "ContactEnvironment.k_e" = [1.0, 3.0]
+            "EscMracController.mimo" = [true, false]
+            algorithm = ["gauss-seidel", "jacobi"]
+            """,
+        )
+    )
+    assert spec.engine == "cosim"  # the default engine
+    systems = SystemCache()
+    try:
+        for run in spec.runs():
+            row = execute_run(run, spec.ssp_bytes, systems)
+            assert row["status"] == "ok", row["error"]
+            expected = fresh_row(run, ssp)
+            expected.pop("_why", None)
+            assert {k: row[k] for k in expected} == expected  # exactly: the trajectories are bit-identical
+        (system,) = systems._systems.values()  # one loaded system served every run
+        assert system.runs == 8 and system.recreated == []
+    finally:
+        systems.close()
+
+
+def test_diverged_runs_are_diverged_with_quantity_and_time(tmp_path, built_native_ssp):
+    """The Sec. IV-B gains on the Sec. IV-A plant, and a contact stiffness of 1e308 N/m, leave the
+    guard's bounds: both are "diverged", naming what left its range and when (not "error"); the
+    runs after them on the same loaded system are exact. (An FMU refusing a non-finite value:
+    test_which_failures_are_divergence.)"""
+    ssp = built_native_ssp[2]
+    spec = load_spec(
+        spec_file(
+            tmp_path,
+            ssp,
+            """
+            [[case]]
+            "ContactEnvironment.k_e" = 1.0
+            [[case]]
+            "ContactEnvironment.k_e" = 1e308
+            [[case]]
+            "ContactEnvironment.k_e" = 2.0
+            """,
+        )
+    )
+    experiment = load_spec(
+        spec_file(tmp_path, ssp, "", parameter_set="paper-experiment", stop=5.0, name="e.toml")
+    )
+    systems = SystemCache()
+    try:
+        rows = [execute_run(r, s.ssp_bytes, systems) for s in (experiment, spec) for r in s.runs()]
+    finally:
+        systems.close()
+    bound, ok1, stiff, ok2 = rows
+    assert bound["status"] == "diverged" and bound["diverged"] is True
+    assert bound["error"].startswith("diverged: divergence: Plant.") and "left the bound" in bound["error"]
+    assert " at t = " in bound["error"]
+    assert stiff["status"] == "diverged" and stiff["error"].startswith("diverged: divergence: Plant.x1 = ")
+    assert " at t = 1.0" in stiff["error"] and stiff["diverged"] is True and "rms_e_all" not in stiff
+    for row, run in ((ok1, spec.runs()[0]), (ok2, spec.runs()[2])):
+        assert row["status"] == "ok"
+        expected = fresh_row(run, ssp)
+        assert row["rms_e_all"] == expected["rms_e_all"] and row["final_J"] == expected["final_J"]
+
+
+FAIL = "component Plant: fmi2DoStep returned error at t = 1 s: "
+
+
+@pytest.mark.parametrize(
+    "message, diverged",
+    [
+        ("divergence: Plant.v1 = 12.5 m/s left the bound |v1| <= 10 m/s at t = 0.031 s (step 31)", True),
+        (
+            "fmi2SetReal returned error at t = 3.2 s: setReal: input fe1 = -inf is not finite",
+            True,
+        ),
+        (FAIL + "doStep at t = 1 s refused: force nan is not finite", True),
+        (FAIL + "PlantModelica: step at t=1.0 refused: non-finite state or output", True),
+        (
+            "fmi2ExitInitializationMode returned error: zero-order hold failed (non-finite A)",
+            False,
+        ),
+        ("component ReferenceSignal: fmi2EnterInitializationMode returned error: r.csv:3: non-finite", False),
+        (FAIL + "out of memory", False),
+    ],
+)
+def test_which_failures_are_divergence(message, diverged):
+    assert bool(divergence(SimulationError(message))) == diverged
+    assert divergence(ValueError(message)) == ""  # a bad input is never divergence
+
+
+def test_an_unexpected_failure_drops_the_loaded_system(tmp_path, built_native_ssp, monkeypatch):
+    ssp = built_native_ssp[2]
+    spec = load_spec(spec_file(tmp_path, ssp, '[grid]\n"ContactEnvironment.k_e" = [1.0, 2.0]\n', stop=0.5))
+    systems = SystemCache()
+    try:
+        first, second = spec.runs()
+        assert execute_run(first, spec.ssp_bytes, systems)["status"] == "ok"
+        loaded = next(iter(systems._systems.values()))
+        monkeypatch.setattr(type(loaded), "run", lambda self, **kw: (_ for _ in ()).throw(OSError("lost")))
+        row = execute_run(second, spec.ssp_bytes, systems)
+        assert row["status"] == "error" and "OSError: lost" in row["error"]
+        assert systems._systems == {}  # the next run loads the archive afresh
+        monkeypatch.undo()
+        assert execute_run(second, spec.ssp_bytes, systems)["status"] == "ok"
+    finally:
+        systems.close()
+
+
+@pytest.mark.slow
+def test_a_sweep_sends_chunks_and_each_worker_keeps_its_loaded_system(
+    tmp_path, built_native_ssp, sweep_client
+):
+    from distributed import get_task_stream
+
+    ssp = built_native_ssp[2]
+    spec = load_spec(
+        spec_file(
+            tmp_path,
+            ssp,
+            '[grid]\n"ContactEnvironment.k_e" = { start = 1.0, stop = 3.0, num = 40 }\n',
+            stop=1.0,
+        )
+    )
+    with get_task_stream(sweep_client) as ts:
+        result = run_sweep(spec, output=tmp_path / "out", client=sweep_client)
+    assert result.counts == {"ok": 40}
+    tasks = [t for t in ts.data if str(t["key"]).startswith("escmrac-runs-")]
+    sizes = [int(str(t["key"]).split("-")[3]) for t in tasks]
+    assert sum(sizes) == 40 and len(tasks) < 40 and max(sizes) > 1, sizes  # several runs per task
+    rows = read_table(tmp_path / "out" / "results.csv")
+    by_index = {r["index"]: r for r in rows}
+    for run in spec.runs()[::13]:
+        expected = fresh_row(run, ssp)
+        assert by_index[run.index]["rms_e_all"] == pytest.approx(expected["rms_e_all"], rel=1e-15)
+
+
+def test_chunk_sizes_follow_the_run_time(monkeypatch):
+    """A fake client: the first tasks hold one run; then chunks last about CHUNK_SECONDS, and never
+    take more than their share of what is left."""
+    import distributed
+
+    from escmrac.masters.sweep.spec import Run
+
+    sizes = []
+
+    class Future:
+        def __init__(self, runs):
+            self.key, self.runs = f"k{len(sizes)}", runs
+
+        def result(self):
+            return [{"run_id": r.run_id, "status": "ok", "wall_time": 0.01} for r in self.runs]
+
+        def release(self):
+            pass
+
+    class Client:
+        status = "running"
+
+        def nthreads(self):
+            return {"w": 1}
+
+        def submit(self, fn, runs, ref, **kw):
+            sizes.append(len(runs))
+            return Future(runs)
+
+    class AsCompleted(list):
+        def add(self, fut):
+            self.append(fut)
+
+    monkeypatch.setattr(distributed, "as_completed", AsCompleted)
+    runs = [
+        Run(i, "cosim", 1.0, 1e-3, "gauss-seidel", "none", None, "x", {"a": i}, {}, None, run_id=str(i))
+        for i in range(100)
+    ]
+    rows = []
+    assert runner._run_batch(Client(), runs, None, rows.append, limit_per_thread=2) == []
+    assert sorted(r["run_id"] for r in rows) == sorted(str(i) for i in range(100))
+    assert sizes[:2] == [1, 1] and max(sizes) == 15 and sizes[-1] < 15  # 0.15 s of 0.01 s runs

@@ -1,0 +1,202 @@
+"""Sweep throughput of the cosim engine on loaded systems, against the kernel-only floor (issue 19).
+
+    python benchmarks/sweep_throughput.py [--runs 48] [--python-runs 8] [--monolithic-runs 4] [--repeats 2]
+
+All figures are measured in this one invocation, side by side, on runs of 20 s at 1 ms:
+
+    native_runs_per_s_per_core    `run_sweep` of engraving_native.ssp on 1 local worker pinned to one
+                                  core: wall time of the sweep call (a new worker plugin, so the
+                                  worker loads the system again: set-up, Dask, metrics and the table
+                                  included; the cluster's start-up not)              target ≥ 40
+    kernel_runs_per_s             the same runs on one already loaded `LoadedSystem` in this process:
+                                  per run the reset, the parameters and the kernel's stepping (no
+                                  Dask, no metrics): the floor of this design
+    ratio_to_kernel               native_runs_per_s_per_core / kernel_runs_per_s      target ≥ 0.7
+    python_runs_per_s_per_core    the same sweep on engraving.ssp (Python FMUs)
+    python_ratio_to_kernel        against the kernel-only loop on the Python FMUs     target ≥ 0.8
+    monolithic_runs_per_s_per_core  the numpy loop's sweep (engine = "monolithic"), for comparison
+    speedup_2_workers             native sweep on 2 workers (one core each) / on 1    target ≥ 1.85
+
+The machine has 2 cores; the client and the scheduler share them with the workers, so other load
+(see the load average printed before and after) lowers every figure. The best of ``--repeats``
+interleaved repeats counts. The last line is JSON.
+"""
+
+from __future__ import annotations
+
+import argparse
+import io
+import json
+import os
+import sys
+import tempfile
+import textwrap
+import time
+from pathlib import Path
+
+from escmrac.masters.cosim.loaded import LoadedSystem
+from escmrac.masters.sweep.runner import RECORD, run_sweep, start_client
+from escmrac.masters.sweep.spec import load_spec
+
+STEP = 1e-3
+
+
+def make_spec(folder: Path, name: str, runs: int, ssp: Path | None, stop: float, engine="cosim") -> Path:
+    head = f'[sweep]\nname = "{name}"\nengine = "{engine}"\nstop_time = {stop}\nstep_size = {STEP}\n'
+    if ssp is not None:
+        head += f'ssp = "{ssp}"\nparameter_set = "paper-simulation"\n'
+    spec = folder / f"{name}.toml"
+    spec.write_text(
+        head
+        + textwrap.dedent(f"""
+        [grid]
+        "ContactEnvironment.k_e" = {{ start = 1.0, stop = 3.0, num = {runs // 2} }}
+        "EscMracController.mimo" = [true, false]
+        """)
+    )
+    return spec
+
+
+class Cluster:
+    """A LocalCluster of single-thread worker processes, each pinned to a core of its own."""
+
+    def __init__(self, workers: int):
+        t0 = time.perf_counter()
+        self.client, self.cluster = start_client(None, workers)
+        self.client.run(__import__, "escmrac.masters.sweep.runner")  # imports done, as on a warm cluster
+        cores = sorted(os.sched_getaffinity(0))
+        for i, address in enumerate(sorted(self.client.nthreads())):
+            core = cores[i % len(cores)]
+            self.client.run(os.sched_setaffinity, 0, {core}, workers=[address])
+        self.startup = time.perf_counter() - t0
+
+    def sweep(self, spec, out: Path) -> float:
+        """Wall time of one `run_sweep` (the worker loads the system anew: a new plugin)."""
+        t0 = time.perf_counter()
+        result = run_sweep(spec, output=out, client=self.client, stream=io.StringIO())
+        wall = time.perf_counter() - t0
+        assert result.failed == 0 and len(result.executed) == len(spec.runs()), result.counts
+        return wall
+
+    def close(self):
+        self.client.close()
+        self.cluster.close()
+
+
+def kernel_loop(spec) -> float:
+    """Wall time of the spec's runs on one already loaded system in this process."""
+    runs = spec.runs()
+    with LoadedSystem(spec.ssp, spec.parameter_set, record=list(RECORD)) as system:
+        system.run(stop_time=1.0)  # loaded and instantiated before the clock starts
+        t0 = time.perf_counter()
+        for run in runs:
+            system.run(
+                start_values=dict(run.values),
+                stop_time=run.stop_time,
+                step_size=run.step_size,
+                algorithm=run.algorithm,
+            )
+        wall = time.perf_counter() - t0
+        assert system.recreated == [], system.recreated
+    return wall
+
+
+def main(argv=None) -> int:
+    import logging
+
+    logging.getLogger("distributed").setLevel(logging.WARNING)
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--runs", type=int, default=48, help="native runs (even, ≥ 48 for the issue's figure)")
+    p.add_argument("--python-runs", type=int, default=8)
+    p.add_argument("--monolithic-runs", type=int, default=4)
+    p.add_argument("--repeats", type=int, default=2, help="interleaved repeats of the native figures")
+    p.add_argument("--stop-time", type=float, default=20.0, help="s per run (the issue's figures: 20)")
+    args = p.parse_args(argv)
+    for n in (args.runs, args.python_runs, args.monolithic_runs):
+        if n < 2 or n % 2:
+            p.error("run counts must be even and ≥ 2")
+    with tempfile.TemporaryDirectory() as tmp:
+        tmp = Path(tmp)
+        from escmrac.fmus.build import build_fmus
+        from escmrac.fmus.native_build import build_native_fmus
+        from escmrac.masters.structure.writer import NATIVE_SYSTEMS, build_native_ssp, build_ssp
+
+        build_fmus(tmp / "fmus")
+        python_ssp = build_ssp(tmp / "fmus", tmp / "engraving.ssp")
+        native_fmus = build_native_fmus(tmp / "native-build")
+        root = next(iter(native_fmus.values())).parents[2]
+        native_ssp = build_native_ssp(root, tmp / "native-ssp")[NATIVE_SYSTEMS[2]]
+        native = load_spec(make_spec(tmp, "native", args.runs, native_ssp, args.stop_time))
+        python = load_spec(make_spec(tmp, "python", args.python_runs, python_ssp, args.stop_time))
+        mono = load_spec(
+            make_spec(tmp, "monolithic", args.monolithic_runs, None, args.stop_time, "monolithic")
+        )
+        load0 = os.getloadavg()[0]
+        print(
+            f"{args.runs} native / {args.python_runs} Python / {args.monolithic_runs} monolithic runs of "
+            f"{args.stop_time} s at {STEP} s; {os.cpu_count()} cores; load average {load0:.2f}; "
+            f"best of {args.repeats}"
+        )
+        clusters = {w: Cluster(w) for w in (1, 2)}
+        times: dict[str, list[float]] = {"kernel": [], 1: [], 2: []}
+        try:
+            for rep in range(args.repeats):  # interleaved: a burst of other load hits all alike
+                times["kernel"].append(kernel_loop(native))
+                for w, cl in clusters.items():
+                    times[w].append(cl.sweep(native, tmp / f"native-{w}-{rep}"))
+            python_kernel = kernel_loop(python)
+            python_sweep = clusters[1].sweep(python, tmp / "python")
+            mono_sweep = clusters[1].sweep(mono, tmp / "monolithic")
+        finally:
+            for cl in clusters.values():
+                cl.close()
+        best = {k: min(v) for k, v in times.items()}
+        n = len(native.runs())
+        native_rate, kernel_rate = n / best[1], n / best["kernel"]
+        python_rate = len(python.runs()) / python_sweep
+        python_kernel_rate = len(python.runs()) / python_kernel
+        mono_rate = len(mono.runs()) / mono_sweep
+        speedup = best[1] / best[2]
+        load1 = os.getloadavg()[0]
+        for label, rate, target in (
+            ("native sweep, 1 worker", native_rate, "≥ 40 runs/s"),
+            ("native kernel-only loop", kernel_rate, ""),
+            ("Python FMU sweep, 1 worker", python_rate, ""),
+            ("Python FMU kernel-only loop", python_kernel_rate, ""),
+            ("monolithic sweep, 1 worker", mono_rate, ""),
+        ):
+            print(f"{label:28s}: {rate:8.2f} runs/s  {1e3 / rate:8.1f} ms/run  {target}")
+        print(
+            f"native: all sweeps 1 worker {', '.join(f'{t:.2f}' for t in times[1])} s, kernel "
+            f"{', '.join(f'{t:.2f}' for t in times['kernel'])} s"
+        )
+        print(
+            f"ratio to the kernel: native {native_rate / kernel_rate:.3f} (target ≥ 0.7), Python "
+            f"{python_rate / python_kernel_rate:.3f} (target ≥ 0.8)"
+        )
+        print(f"speedup 1 -> 2 workers: {speedup:.3f} (target ≥ 1.85)")
+        print(f"load average before/after: {load0:.2f}/{load1:.2f} (above ~1 other jobs share the 2 cores)")
+        print(
+            json.dumps(
+                {
+                    "native_runs_per_s_per_core": round(native_rate, 3),
+                    "kernel_runs_per_s": round(kernel_rate, 3),
+                    "ratio_to_kernel": round(native_rate / kernel_rate, 4),
+                    "python_runs_per_s_per_core": round(python_rate, 4),
+                    "python_ratio_to_kernel": round(python_rate / python_kernel_rate, 4),
+                    "monolithic_runs_per_s_per_core": round(mono_rate, 4),
+                    "speedup_2_workers": round(speedup, 4),
+                    "runs": {"native": n, "python": len(python.runs()), "monolithic": len(mono.runs())},
+                    "stop_time": args.stop_time,
+                    "step_size": STEP,
+                    "repeats": args.repeats,
+                    "startup_s_2_workers": round(clusters[2].startup, 3),
+                    "load_average": [round(load0, 2), round(load1, 2)],
+                }
+            )
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -5,7 +5,7 @@ A spec is a TOML file (format: docs/sweep.md, example: examples/sweep.toml)::
     [sweep]                      engine, base SSP + parameter set, stop time, step size
     [parameters]                 values held for every run
     [grid]                       full-factorial axes: a list of values or {start, stop, num[, scale]}
-    [sample] + [sample.ranges]   random / Latin-hypercube draws with a seed
+    [sample] + [sample.ranges]   random / Latin-hypercube / Sobol' draws with a seed (sampler version)
     [[case]]                     explicit runs (lists of whole parameter tables)
     [metrics]                    windows, settling tolerance, divergence threshold
 
@@ -398,7 +398,7 @@ class SweepSpec:
     algorithm: str
     fixed: dict  # spec-level name -> value
     grid: dict  # spec-level name -> list of values
-    sample: dict | None  # {"method", "count", "seed", "ranges": {name: range}}
+    sample: dict | None  # {"sampler", "method", "count", "seed", "ranges": {name: range}}
     cases: list  # list of {spec-level name: value}
     metrics: MetricSettings
     namespace: Namespace
@@ -427,17 +427,11 @@ class SweepSpec:
         if not self.sample:
             return [{}]
         s = self.sample
-        rng = np.random.default_rng(s["seed"])
-        n = s["count"]
-        points = [{} for _ in range(n)]
-        for name, rg in s["ranges"].items():  # dimensions in file order: reproducible per seed
-            if s["method"] == "latin-hypercube":
-                u = (rng.permutation(n) + rng.random(n)) / n
-            else:
-                u = rng.random(n)
-            for i in range(n):
-                points[i][name] = _from_unit(rg, float(u[i]))
-        return points
+        unit = SAMPLERS[s["sampler"]](s["method"], s["count"], len(s["ranges"]), s["seed"])
+        return [
+            {name: _from_unit(rg, float(u[j])) for j, (name, rg) in enumerate(s["ranges"].items())}
+            for u in unit
+        ]
 
     def grid_points(self) -> list[dict]:
         names = list(self.grid)
@@ -497,6 +491,36 @@ class SweepSpec:
             metrics=self.metrics,
             contact=self.contact,
         )
+
+
+def _unit_escmrac_1(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """The samplers of escmrac 0.1 (hand-written on numpy's default_rng), kept so that a table
+    they wrote resumes with its samples: (n, d) points in [0, 1), dimensions drawn in file order."""
+    rng = np.random.default_rng(seed)
+    out = np.empty((n, d))
+    for j in range(d):
+        out[:, j] = (rng.permutation(n) + rng.random(n)) / n if method == "latin-hypercube" else rng.random(n)
+    return out
+
+
+def _unit_qmc_1(method: str, n: int, d: int, seed: int) -> np.ndarray:
+    """scipy.stats.qmc: Latin hypercube (scrambled, strength 1) or scrambled Sobol', seeded; "random"
+    is numpy's default_rng(seed) uniform. (n, d) points in [0, 1)."""
+    from scipy.stats import qmc
+
+    if method == "latin-hypercube":
+        return qmc.LatinHypercube(d=d, rng=np.random.default_rng(seed)).random(n)
+    if method == "sobol":
+        return qmc.Sobol(d=d, scramble=True, rng=np.random.default_rng(seed)).random_base2(int(math.log2(n)))
+    return np.random.default_rng(seed).random((n, d))
+
+
+#: Sampler versions (``[sample] sampler``): a version's samples for a seed never change, so a table
+#: resumes with the samples it was written with. A spec that names none has "escmrac-1" (the one
+#: tables were written with before versions were named); new specs should name "qmc-1".
+SAMPLERS = {"escmrac-1": _unit_escmrac_1, "qmc-1": _unit_qmc_1}
+SAMPLE_METHODS = {"escmrac-1": ("random", "latin-hypercube"), "qmc-1": ("random", "latin-hypercube", "sobol")}
+DEFAULT_SAMPLER = "escmrac-1"
 
 
 def _short(d: dict, n: int = 4) -> str:
@@ -829,17 +853,35 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
     if "sample" in doc:
         st = doc["sample"]
         _check_keys(
-            w, "sample", st, ("method", "count", "seed", "ranges"), ("method", "count", "seed", "ranges")
+            w,
+            "sample",
+            st,
+            ("method", "count", "seed", "ranges", "sampler"),
+            ("method", "count", "seed", "ranges"),
         )
-        if st["method"] not in ("random", "latin-hypercube"):
-            raise w.error("sample", "method", f'must be "random" or "latin-hypercube", got {st["method"]!r}')
+        sampler = st.get("sampler", DEFAULT_SAMPLER)
+        if sampler not in SAMPLERS:
+            raise w.error("sample", "sampler", f"must be one of {', '.join(SAMPLERS)}, got {sampler!r}")
+        methods = SAMPLE_METHODS[sampler]
+        if st["method"] not in methods:
+            hint = ' (sobol needs sampler = "qmc-1")' if st["method"] == "sobol" else ""
+            raise w.error(
+                "sample",
+                "method",
+                f"must be one of {', '.join(map(repr, methods))}, got {st['method']!r}{hint}",
+            )
         for key in ("count", "seed"):
             v = st[key]
             if isinstance(v, bool) or not isinstance(v, int) or v < (1 if key == "count" else 0):
                 raise w.error("sample", key, f"must be an integer ≥ {1 if key == 'count' else 0}, got {v!r}")
+        if st["method"] == "sobol" and st["count"] & (st["count"] - 1):
+            raise w.error(
+                "sample", "count", f"Sobol' points come in powers of two (1, 2, 4, ...), got {st['count']}"
+            )
         if not isinstance(st["ranges"], dict) or not st["ranges"]:
             raise w.error("sample", "ranges", "must be a non-empty table [sample.ranges]")
         sample = {
+            "sampler": sampler,
             "method": st["method"],
             "count": st["count"],
             "seed": st["seed"],

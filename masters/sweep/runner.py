@@ -292,8 +292,12 @@ def execute_task(run: Run, payload: str | None = None) -> dict:
     return execute_chunk([run], payload)[0]
 
 
-def execute_chunk(runs: list[Run], payload: str | None = None) -> list[dict]:
-    """The Dask task: the rows of several runs, one after the other on this worker's loaded system."""
+def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None = None) -> list[dict]:
+    """The Dask task: the rows of several runs, one after the other on this worker's loaded system.
+
+    With ``topic``, each row of a chunk of several runs is also sent to the client as a Dask event
+    as soon as it is made (`Worker.log_event`): if the worker dies in the middle of the chunk, the
+    runs it finished are kept and only the others are rerun."""
     try:
         plugin = _payload(payload)
     except Exception as exc:  # any failure becomes the runs' rows
@@ -309,11 +313,24 @@ def execute_chunk(runs: list[Run], payload: str | None = None) -> list[dict]:
             }
             for run in runs
         ]
-    if plugin is None:
-        return [execute_run(run) for run in runs]
-    if plugin.systems is None:
-        plugin.systems = SystemCache()
-    return [execute_run(run, plugin.data, plugin.systems) for run in runs]
+    data, systems = (None, None) if plugin is None else (plugin.data, plugin.systems)
+    if plugin is not None and systems is None:
+        systems = plugin.systems = SystemCache()
+    rows = []
+    for run in runs:
+        rows.append(execute_run(run, data, systems))
+        if len(runs) > 1 and topic is not None:  # the client keeps it should this worker die
+            _report(topic, rows[-1])
+    return rows
+
+
+def _report(topic: str, row: dict) -> None:
+    from distributed import get_worker
+
+    try:
+        get_worker().log_event(topic, row)
+    except ValueError:  # not in a worker (a chunk run in the client): the result carries the row
+        pass
 
 
 # --------------------------------------------------------------------------------------------
@@ -669,11 +686,13 @@ def run_sweep(
     client=None,
     max_runs: int = DEFAULT_MAX_RUNS,
     connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    chunk_size: int | None = None,
 ) -> SweepResult:
     """Run every run of `spec` not already done; write output/results.csv; return a summary.
 
     Refuses (ValueError) more than ``max_runs`` runs, and writes nothing until the Dask client is
-    connected (an unreachable scheduler leaves no table behind)."""
+    connected (an unreachable scheduler leaves no table behind). ``chunk_size``: runs per Dask task
+    (default: adaptive, `_run_batch`)."""
     stream = stream if stream is not None else sys.stderr
     t_start = time.monotonic()
     check_run_count(spec, max_runs)
@@ -727,7 +746,7 @@ def run_sweep(
             result.counts[row["status"]] = result.counts.get(row["status"], 0) + 1
             progress.update(row["status"])
 
-        suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2)
+        suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2, fixed_chunk=chunk_size)
         for run in suspects:  # quarantine: alone on the cluster, a bystander now completes
             _run_batch(client, [run], ssp_ref, record, limit_per_thread=1, alone=True)
     finally:
@@ -755,15 +774,18 @@ MAX_CHUNK = 64
 
 
 def _run_batch(
-    client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False
+    client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False, fixed_chunk=None
 ) -> list[Run]:
     """Submit `runs` in chunks keeping ≤ limit_per_thread tasks per worker thread in flight; record
     the rows of each chunk as it reports.
 
     The first tasks hold one run each; then a chunk holds as many runs as last about
     `CHUNK_SECONDS` by the mean wall time of the runs so far (at most `MAX_CHUNK`, and at most its
-    share of the runs left, so that every worker has work until the end). Returns the runs of the
-    chunks that saw KilledWorker (when `alone`, those are recorded as killed instead).
+    share of the runs left, so that every worker has work until the end); ``fixed_chunk`` fixes it.
+    Rows also come as Dask events while a chunk runs (`execute_chunk`): when a chunk sees
+    KilledWorker, only its runs whose rows did not arrive are returned as suspects (when `alone`,
+    those are recorded as killed instead). A row still in flight when the worker died (sent in its
+    last milliseconds) is lost with it, and its run is rerun.
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
@@ -775,9 +797,27 @@ def _run_batch(
 
     threads = {"n": 1, "at": -math.inf}
     pace = {"runs": 0, "seconds": 0.0}  # wall time of the runs reported so far
+    reported: set[str] = set()  # run_ids recorded by this batch (a row may come twice: event, result)
+    early: deque = deque()  # rows of unfinished chunks, sent as Dask events (appended by Dask's thread)
+    topic = f"escmrac-rows-{uuid.uuid4().hex[:12]}"
+    client.subscribe_topic(topic, lambda event: early.append(event[1]))
+
+    def take(row: dict) -> None:
+        if row["run_id"] in reported:
+            return
+        reported.add(row["run_id"])
+        record(row)
+        wall = row.get("wall_time")
+        if isinstance(wall, float) and math.isfinite(wall):
+            pace["runs"] += 1
+            pace["seconds"] += wall
 
     def chunk_size() -> int:
-        if alone or not pace["runs"]:
+        if alone:
+            return 1
+        if fixed_chunk:  # fixed by the caller
+            return fixed_chunk
+        if not pace["runs"]:
             return 1
         per_run = max(pace["seconds"] / pace["runs"], 1e-6)
         share = math.ceil(len(pending) / (limit_per_thread * threads["n"]))
@@ -788,39 +828,50 @@ def _run_batch(
             threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
         while pending and len(inflight) < limit_per_thread * threads["n"]:
             chunk = [pending.popleft() for _ in range(min(chunk_size(), len(pending)))]
+            kind = "rerun" if alone else "runs"  # (task keys: the quarantine's reruns are told apart)
             fut = client.submit(
                 execute_chunk,
                 chunk,
                 ssp_ref,
-                key=f"escmrac-runs-{chunk[0].run_id}-{len(chunk)}-{uuid.uuid4().hex[:8]}",
+                topic,
+                key=f"escmrac-{kind}-{chunk[0].run_id}-{len(chunk)}-{uuid.uuid4().hex[:8]}",
                 pure=False,
                 retries=0,
             )
             inflight[fut.key] = (chunk, fut)
             ac.add(fut)
 
-    refill()
-    for fut in ac:
-        chunk, _ = inflight.pop(fut.key)
-        try:
-            rows = fut.result()
-        except KilledWorker as exc:
-            if alone:
-                for run in chunk:
-                    record(_killed_row(run, exc))
-            else:
-                suspects.extend(chunk)
-            rows = []
-        except Exception as exc:  # e.g. the run could not be (un)pickled
-            if client.status not in ("running", "connecting"):
-                raise OSError(f"lost the Dask scheduler ({exc}); rerun with --resume to continue") from None
-            rows = [_failed_row(run, exc) for run in chunk]
-        for row in rows:
-            record(row)
-            wall = row.get("wall_time")
-            if isinstance(wall, float) and math.isfinite(wall):
-                pace["runs"] += 1
-                pace["seconds"] += wall
-        fut.release()
+    try:
         refill()
+        for fut in ac:
+            chunk, _ = inflight.pop(fut.key)
+            try:
+                rows = fut.result()
+            except KilledWorker as exc:
+                while early:  # the rows the worker finished before it died
+                    take(early.popleft())
+                lost = [run for run in chunk if run.run_id not in reported]
+                if alone:
+                    for run in lost:
+                        record(_killed_row(run, exc))
+                else:
+                    suspects.extend(lost)
+                rows = []
+            except Exception as exc:  # e.g. the run could not be (un)pickled
+                if client.status not in ("running", "connecting"):
+                    raise OSError(
+                        f"lost the Dask scheduler ({exc}); rerun with --resume to continue"
+                    ) from None
+                rows = [_failed_row(run, exc) for run in chunk]
+            for row in rows:
+                take(row)
+            while early:
+                take(early.popleft())
+            fut.release()
+            refill()
+    finally:
+        try:
+            client.unsubscribe_topic(topic)
+        except Exception:  # best effort: the scheduler may be gone
+            pass
     return suspects

@@ -209,7 +209,13 @@ def test_chunk_sizes_follow_the_run_time(monkeypatch):
         def nthreads(self):
             return {"w": 1}
 
-        def submit(self, fn, runs, ref, **kw):
+        def subscribe_topic(self, topic, handler):
+            pass
+
+        def unsubscribe_topic(self, topic):
+            pass
+
+        def submit(self, fn, runs, ref, topic, **kw):
             sizes.append(len(runs))
             return Future(runs)
 
@@ -226,3 +232,36 @@ def test_chunk_sizes_follow_the_run_time(monkeypatch):
     assert runner._run_batch(Client(), runs, None, rows.append, limit_per_thread=2) == []
     assert sorted(r["run_id"] for r in rows) == sorted(str(i) for i in range(100))
     assert sizes[:2] == [1, 1] and max(sizes) == 15 and sizes[-1] < 15  # 0.15 s of 0.01 s runs
+
+
+@pytest.mark.slow
+def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, built_native_ssp, monkeypatch):
+    """A run in the middle of a chunk kills its worker: the runs of that chunk it had finished are
+    kept (their rows came as Dask events); only the others run again, alone (quarantine), and only
+    the killing run ends "killed"."""
+    import distributed
+
+    submitted = []
+    real_submit = distributed.Client.submit
+
+    def submit(self, fn, *args, **kw):
+        if fn is runner.execute_chunk:
+            submitted.append((kw["key"].split("-")[1], [r.index for r in args[0]]))
+        return real_submit(self, fn, *args, **kw)
+
+    monkeypatch.setattr(distributed.Client, "submit", submit)
+    # chunks of 10 runs: the killing run (index 45) is the sixth of its chunk, [40, 49]
+    cases = "".join(f'[[case]]\n"ContactEnvironment.k_e" = {1.0 + i / 10}\n' for i in range(45))
+    cases += '[[case]]\n"ContactEnvironment.k_e" = 9.0\nfault_injection = "exit"\n'
+    cases += "".join(f'[[case]]\n"ContactEnvironment.k_e" = {9.5 + i / 10}\n' for i in range(15))
+    spec = load_spec(spec_file(tmp_path, built_native_ssp[2], cases, stop=0.5))
+    result = run_sweep(spec, output=tmp_path / "out", workers=2, chunk_size=10)
+    assert result.counts == {"ok": 60, "killed": 1}
+    rows = {r["index"]: r for r in read_table(tmp_path / "out" / "results.csv")}
+    assert rows[45]["status"] == "killed" and len(rows) == 61
+    (killing,) = [runs for kind, runs in submitted if kind == "runs" and 45 in runs]
+    reran = [runs[0] for kind, runs in submitted if kind == "rerun"]
+    assert killing == list(range(40, 50)), killing
+    # 40..43 finished and were reported; 44's row may have been in flight when the worker died
+    assert not {40, 41, 42, 43} & set(reran), reran
+    assert {45, 46, 47, 48, 49} <= set(reran) <= {44, 45, 46, 47, 48, 49} | set(range(50, 61)), reran

@@ -8,9 +8,10 @@ All figures are measured in this one invocation, side by side, on runs of 20 s a
                                   core: wall time of the sweep call (a new worker plugin, so the
                                   worker loads the system again: set-up, Dask, metrics and the table
                                   included; the cluster's start-up not)              target ≥ 40
-    kernel_runs_per_s             the same runs on one already loaded `LoadedSystem` in this process:
-                                  per run the reset, the parameters and the kernel's stepping (no
-                                  Dask, no metrics): the floor of this design
+    kernel_runs_per_s             the same runs on one already loaded `LoadedSystem` in this process,
+                                  pinned to the worker's core: per run the reset, the parameters
+                                  and the kernel's stepping (no Dask, no metrics): the floor of
+                                  this design
     ratio_to_kernel               native_runs_per_s_per_core / kernel_runs_per_s      target ≥ 0.7
     python_runs_per_s_per_core    the same sweep on engraving.ssp (Python FMUs)
     python_ratio_to_kernel        against the kernel-only loop on the Python FMUs     target ≥ 0.8
@@ -19,7 +20,9 @@ All figures are measured in this one invocation, side by side, on runs of 20 s a
 
 The machine has 2 cores; the client and the scheduler share them with the workers, so other load
 (see the load average printed before and after) lowers every figure. The best of ``--repeats``
-interleaved repeats counts. The last line is JSON.
+interleaved repeats counts. Each sweep prints how much of its wall time the runs themselves took
+(the rows' wall_time: the run and its metrics), the rest being Dask, the client and the table.
+The last line is JSON.
 """
 
 from __future__ import annotations
@@ -35,7 +38,7 @@ import time
 from pathlib import Path
 
 from escmrac.masters.cosim.loaded import LoadedSystem
-from escmrac.masters.sweep.runner import RECORD, run_sweep, start_client
+from escmrac.masters.sweep.runner import RECORD, read_table, run_sweep, start_client
 from escmrac.masters.sweep.spec import load_spec
 
 STEP = 1e-3
@@ -76,6 +79,12 @@ class Cluster:
         result = run_sweep(spec, output=out, client=self.client, stream=io.StringIO())
         wall = time.perf_counter() - t0
         assert result.failed == 0 and len(result.executed) == len(spec.runs()), result.counts
+        rows = read_table(out / "results.csv")
+        in_runs = sum(r["wall_time"] for r in rows)
+        print(
+            f"  {spec.name} sweep on {len(self.client.nthreads())} worker(s): {wall:.2f} s, of which the "
+            f"runs' own wall time (execute_run: run + metrics) {in_runs:.2f} s summed over workers"
+        )
         return wall
 
     def close(self):
@@ -84,8 +93,18 @@ class Cluster:
 
 
 def kernel_loop(spec) -> float:
-    """Wall time of the spec's runs on one already loaded system in this process."""
+    """Wall time of the spec's runs on one already loaded system in this process, pinned to the
+    first core as the 1-worker sweep's worker is (so that both get the same share of a core)."""
     runs = spec.runs()
+    mine = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(mine)})
+    try:
+        return _kernel_loop(spec, runs)
+    finally:
+        os.sched_setaffinity(0, mine)
+
+
+def _kernel_loop(spec, runs) -> float:
     with LoadedSystem(spec.ssp, spec.parameter_set, record=list(RECORD)) as system:
         system.run(stop_time=1.0)  # loaded and instantiated before the clock starts
         t0 = time.perf_counter()

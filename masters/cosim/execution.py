@@ -500,7 +500,12 @@ class Execution:
                     ) from None
         for s in self.slaves.values():
             self._call(s, "enter_initialization_mode", t0, self.stop_time, t=t0)
-        self._prepare_plans()
+        # A rearmed execution keeps its plan while nothing it holds has changed: the instances (a
+        # re-created one has a new pointer), the step size and the algorithm (the schedule).
+        key = (self.step_size, self.algorithm, tuple(s.c for s in self.slaves.values()))
+        if not (self.reusable and getattr(self, "_plans_key", None) == key):
+            self._prepare_plans()
+            self._plans_key = key
         self._exchange_initial_values(t0)
         for s in self.slaves.values():
             self._call(s, "exitInitializationMode", t=t0)

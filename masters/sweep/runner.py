@@ -266,6 +266,7 @@ class SspPayload(WorkerPlugin):
 
     def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
         self.systems = SystemCache()
+        keep_large_allocations()
 
     def teardown(self, worker):
         if self.systems is not None:
@@ -273,6 +274,31 @@ class SspPayload(WorkerPlugin):
 
     def __getstate__(self):  # the loaded systems stay in their worker process
         return {"name": self.name, "data": self.data, "systems": None}
+
+
+#: glibc mallopt parameters (malloc.h) and the values a sweep worker sets
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20  # glibc's largest (DEFAULT_MMAP_THRESHOLD_MAX on 64-bit)
+TRIM_THRESHOLD = 128 * 2**20
+
+
+def keep_large_allocations() -> bool:
+    """Let this process reuse its large blocks (glibc): a Dask nanny starts its workers with
+    MALLOC_TRIM_THRESHOLD_=65536, which also fixes the mmap threshold at 128 KiB, so each
+    recorded array of a run (20 001 samples: 160 KiB a column, 1.8 MB the recorder) was mapped
+    afresh and page-faulted in: the metrics of a 20 s run took 10 ms instead of 3.4. Reusing
+    blocks up to 32 MiB and trimming the heap only above 128 MiB restores that. True if set
+    (False off glibc)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        return bool(
+            libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+            and libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+        )
+    except (OSError, AttributeError):
+        return False
 
 
 def _payload(name: str | None) -> SspPayload | None:
@@ -314,8 +340,9 @@ def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None
             for run in runs
         ]
     data, systems = (None, None) if plugin is None else (plugin.data, plugin.systems)
-    if plugin is not None and systems is None:
+    if plugin is not None and systems is None:  # (a plugin whose setup did not run here)
         systems = plugin.systems = SystemCache()
+        keep_large_allocations()
     rows = []
     for run in runs:
         rows.append(execute_run(run, data, systems))

@@ -265,3 +265,12 @@ def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, bui
     # 40..43 finished and were reported; 44's row may have been in flight when the worker died
     assert not {40, 41, 42, 43} & set(reran), reran
     assert {45, 46, 47, 48, 49} <= set(reran) <= {44, 45, 46, 47, 48, 49} | set(range(50, 61)), reran
+
+
+def test_workers_keep_their_large_blocks():
+    """glibc's mallopt takes the thresholds (the worker plugin sets them at its setup)."""
+    import platform
+
+    if platform.libc_ver()[0] != "glibc":
+        pytest.skip("mallopt is glibc's")
+    assert runner.keep_large_allocations()

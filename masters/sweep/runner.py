@@ -286,7 +286,7 @@ def keep_large_allocations() -> bool:
     """Let this process reuse its large blocks (glibc): a Dask nanny starts its workers with
     MALLOC_TRIM_THRESHOLD_=65536, which also fixes the mmap threshold at 128 KiB, so each
     recorded array of a run (20 001 samples: 160 KiB a column, 1.8 MB the recorder) was mapped
-    afresh and page-faulted in: the metrics of a 20 s run took 10 ms instead of 3.4. Reusing
+    afresh and page-faulted in: the metrics of a 20 s run took 10–15 ms instead of 3. Reusing
     blocks up to 32 MiB and trimming the heap only above 128 MiB restores that. True if set
     (False off glibc)."""
     import ctypes

@@ -33,45 +33,32 @@ import json
 import os
 import sys
 import tempfile
-import textwrap
 import time
 from pathlib import Path
 
+import sweep_scaling  # benchmarks/: its spec and cluster
+
 from escmrac.masters.cosim.loaded import LoadedSystem
-from escmrac.masters.sweep.runner import RECORD, read_table, run_sweep, start_client
+from escmrac.masters.sweep.runner import RECORD, read_table, run_sweep
 from escmrac.masters.sweep.spec import load_spec
 
 STEP = 1e-3
 
 
 def make_spec(folder: Path, name: str, runs: int, ssp: Path | None, stop: float, engine="cosim") -> Path:
-    head = f'[sweep]\nname = "{name}"\nengine = "{engine}"\nstop_time = {stop}\nstep_size = {STEP}\n'
-    if ssp is not None:
-        head += f'ssp = "{ssp}"\nparameter_set = "paper-simulation"\n'
-    spec = folder / f"{name}.toml"
-    spec.write_text(
-        head
-        + textwrap.dedent(f"""
-        [grid]
-        "ContactEnvironment.k_e" = {{ start = 1.0, stop = 3.0, num = {runs // 2} }}
-        "EscMracController.mimo" = [true, false]
-        """)
-    )
-    return spec
+    """sweep_scaling's spec (k_e × mimo, `runs` runs) in a folder of its own."""
+    (folder / name).mkdir()
+    return sweep_scaling.make_spec(folder / name, runs, stop, engine, ssp)
 
 
-class Cluster:
-    """A LocalCluster of single-thread worker processes, each pinned to a core of its own."""
+class Cluster(sweep_scaling.Cluster):
+    """sweep_scaling's warmed LocalCluster, each worker process pinned to a core of its own."""
 
     def __init__(self, workers: int):
-        t0 = time.perf_counter()
-        self.client, self.cluster = start_client(None, workers)
-        self.client.run(__import__, "escmrac.masters.sweep.runner")  # imports done, as on a warm cluster
+        super().__init__(workers)
         cores = sorted(os.sched_getaffinity(0))
         for i, address in enumerate(sorted(self.client.nthreads())):
-            core = cores[i % len(cores)]
-            self.client.run(os.sched_setaffinity, 0, {core}, workers=[address])
-        self.startup = time.perf_counter() - t0
+            self.client.run(os.sched_setaffinity, 0, {cores[i % len(cores)]}, workers=[address])
 
     def sweep(self, spec, out: Path) -> float:
         """Wall time of one `run_sweep` (the worker loads the system anew: a new plugin)."""
@@ -82,14 +69,10 @@ class Cluster:
         rows = read_table(out / "results.csv")
         in_runs = sum(r["wall_time"] for r in rows)
         print(
-            f"  {spec.name} sweep on {len(self.client.nthreads())} worker(s): {wall:.2f} s, of which the "
-            f"runs' own wall time (execute_run: run + metrics) {in_runs:.2f} s summed over workers"
+            f"  {spec.path.parent.name} sweep on {len(self.client.nthreads())} worker(s): {wall:.2f} s, "
+            f"of which the runs' own wall time (run + metrics) {in_runs:.2f} s summed over workers"
         )
         return wall
-
-    def close(self):
-        self.client.close()
-        self.cluster.close()
 
 
 def kernel_loop(spec) -> float:

@@ -20,9 +20,9 @@ All figures are measured in this one invocation, side by side, on runs of 20 s a
 
 The machine has 2 cores; the client and the scheduler share them with the workers, so other load
 (see the load average printed before and after) lowers every figure. The best of ``--repeats``
-interleaved repeats counts. Each sweep prints how much of its wall time the runs themselves took
-(the rows' wall_time: the run and its metrics), the rest being Dask, the client and the table.
-The last line is JSON.
+(``--python-repeats``) interleaved repeats counts. Each sweep prints how much of its wall time the
+runs themselves took (the rows' wall_time: the run and its metrics), the rest being Dask, the
+client and the table. The last line is JSON.
 """
 
 from __future__ import annotations
@@ -112,6 +112,7 @@ def main(argv=None) -> int:
     p.add_argument("--python-runs", type=int, default=8)
     p.add_argument("--monolithic-runs", type=int, default=4)
     p.add_argument("--repeats", type=int, default=2, help="interleaved repeats of the native figures")
+    p.add_argument("--python-repeats", type=int, default=2, help="the same for the Python FMU figures")
     p.add_argument("--stop-time", type=float, default=20.0, help="s per run (the issue's figures: 20)")
     args = p.parse_args(argv)
     for n in (args.runs, args.python_runs, args.monolithic_runs):
@@ -146,8 +147,11 @@ def main(argv=None) -> int:
                 times["kernel"].append(kernel_loop(native))
                 for w, cl in clusters.items():
                     times[w].append(cl.sweep(native, tmp / f"native-{w}-{rep}"))
-            python_kernel = kernel_loop(python)
-            python_sweep = clusters[1].sweep(python, tmp / "python")
+            python_kernel, python_sweep = [], []
+            for rep in range(args.python_repeats):
+                python_kernel.append(kernel_loop(python))
+                python_sweep.append(clusters[1].sweep(python, tmp / f"python-{rep}"))
+            python_kernel, python_sweep = min(python_kernel), min(python_sweep)
             mono_sweep = clusters[1].sweep(mono, tmp / "monolithic")
         finally:
             for cl in clusters.values():

@@ -40,6 +40,7 @@ import os
 import re
 import sys
 import tempfile
+import threading
 import time
 import traceback
 import uuid
@@ -123,8 +124,10 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None, systems: "SystemCache
 
 
 class SystemCache:
-    """The `LoadedSystem` of each archive a process runs (by SHA-256 and parameter set): loaded at
-    its first run, reused for the next ones, the least recently used closed beyond ``limit``."""
+    """The `LoadedSystem` of each archive a process runs (by SHA-256 and parameter set, and per
+    thread: a worker run with --nthreads > 1 never shares instances between two runs at once):
+    loaded at its first run, reused for the next ones, the least recently used closed beyond
+    ``limit``."""
 
     def __init__(self, limit: int = 4):
         self.limit = limit
@@ -134,14 +137,16 @@ class SystemCache:
     def get(self, run: Run, ssp_bytes: bytes):
         from ..cosim.loaded import LoadedSystem
 
-        key = (run.ssp_sha256, run.parameter_set)
+        key = (run.ssp_sha256, run.parameter_set, threading.get_ident())  # a thread's own instances
         system = self._systems.pop(key, None)
         if system is None:
             if self._dir is None:
                 self._dir = tempfile.mkdtemp(prefix="escmrac-sweep-")
             path = Path(self._dir) / f"{run.ssp_sha256 or uuid.uuid4().hex}.ssp"
-            if not path.exists():
-                path.write_bytes(ssp_bytes)
+            if not path.exists():  # written whole, then renamed: another thread may read it
+                part = path.with_name(f".{path.name}.{threading.get_ident()}")
+                part.write_bytes(ssp_bytes)
+                os.replace(part, path)
             system = LoadedSystem(path, run.parameter_set, record=list(RECORD))
         self._systems[key] = system
         while len(self._systems) > self.limit:
@@ -150,7 +155,7 @@ class SystemCache:
 
     def drop(self, run: Run) -> None:
         """Close the loaded system of ``run``'s archive (after a failure the master did not expect)."""
-        system = self._systems.pop((run.ssp_sha256, run.parameter_set), None)
+        system = self._systems.pop((run.ssp_sha256, run.parameter_set, threading.get_ident()), None)
         if system is not None:
             system.close()
 
@@ -310,12 +315,6 @@ def _payload(name: str | None) -> SspPayload | None:
         return get_worker().plugins[name]
     except KeyError:
         raise RuntimeError(f"this worker has no SSP payload {name!r} (worker plugin missing)") from None
-
-
-def execute_task(run: Run, payload: str | None = None) -> dict:
-    """One run as a Dask task: `execute_run` with the SSP bytes and loaded systems of this worker's
-    payload plugin."""
-    return execute_chunk([run], payload)[0]
 
 
 def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None = None) -> list[dict]:

@@ -138,6 +138,36 @@ def test_which_failures_are_divergence(message, diverged):
     assert divergence(ValueError(message)) == ""  # a bad input is never divergence
 
 
+def test_threads_get_loaded_systems_of_their_own(tmp_path, built_native_ssp):
+    """A worker with several threads: two runs at once never share instances, and both are exact."""
+    import threading
+
+    ssp = built_native_ssp[2]
+    spec = load_spec(
+        spec_file(tmp_path, ssp, '[grid]\n"ContactEnvironment.k_e" = [1.0, 2.0, 3.0, 4.0]\n', stop=1.0)
+    )
+    runs = spec.runs()
+    systems = SystemCache()
+    rows = {}
+
+    def work(mine):
+        for run in mine:
+            rows[run.index] = execute_run(run, spec.ssp_bytes, systems)
+
+    try:
+        threads = [threading.Thread(target=work, args=(runs[i::2],)) for i in range(2)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert len(systems._systems) == 2  # one loaded system per thread
+    finally:
+        systems.close()
+    for run in runs:
+        expected = fresh_row(run, ssp)
+        assert rows[run.index]["rms_e_all"] == expected["rms_e_all"], run.index
+
+
 def test_an_unexpected_failure_drops_the_loaded_system(tmp_path, built_native_ssp, monkeypatch):
     ssp = built_native_ssp[2]
     spec = load_spec(spec_file(tmp_path, ssp, '[grid]\n"ContactEnvironment.k_e" = [1.0, 2.0]\n', stop=0.5))

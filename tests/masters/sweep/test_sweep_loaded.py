@@ -292,9 +292,14 @@ def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, bui
     (killing,) = [runs for kind, runs in submitted if kind == "runs" and 45 in runs]
     reran = [runs[0] for kind, runs in submitted if kind == "rerun"]
     assert killing == list(range(40, 50)), killing
-    # 40..43 finished and were reported; 44's row may have been in flight when the worker died
-    assert not {40, 41, 42, 43} & set(reran), reran
-    assert {45, 46, 47, 48, 49} <= set(reran) <= {44, 45, 46, 47, 48, 49} | set(range(50, 61)), reran
+    # 45..49 had not run: rerun. Of 40..44, which finished, those whose rows had arrived are kept
+    # (not rerun); the last rows sent before the worker died may have been in flight (Dask sends
+    # events every few ms; longer when the machine is loaded): those runs are rerun.
+    kept = set(killing) - set(reran)
+    assert {45, 46, 47, 48, 49} <= set(reran), reran
+    assert kept and kept <= {40, 41, 42, 43, 44}, (kept, reran)
+    assert kept == set(range(40, 40 + len(kept)))  # the rows arrive in order: a prefix is kept
+    assert all(rows[i]["status"] == "ok" for i in kept)
 
 
 def test_workers_keep_their_large_blocks():

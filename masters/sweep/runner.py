@@ -1,21 +1,27 @@
 """Batch runs on Dask distributed: one laptop (a LocalCluster) or a cluster (`dask scheduler`).
 
-Every run of a `SweepSpec` is one Dask task `execute_run(run, ssp_bytes)`, run in a worker
-process with one thread (the FMUs and the numpy loop hold the GIL: processes scale, threads do
-not). The task never raises for a failing run: it returns a result row with status "error" and
-the error text; a run whose worker process dies (segfault, os._exit, out of memory) comes back
-as `KilledWorker` and is recorded with status "killed".
+The runs of a `SweepSpec` go to the workers in chunks: one Dask task `execute_chunk(runs,
+payload)` runs several of them one after the other, sized so that a task lasts about
+`CHUNK_SECONDS` (the scheduler's per-task overhead then stays small). Each worker process has one
+thread (the FMUs and the numpy loop hold the GIL: processes scale, threads do not). A task never
+raises for a failing run: it returns a row with status "error" and the error text, or "diverged"
+when a value left its finite range (`divergence`); a run whose worker process dies (segfault,
+os._exit, out of memory) comes back as `KilledWorker` and is recorded with status "killed".
 
 Robustness rules, and why:
-- The SSP archive travels as bytes in one Dask task (not scattered data): when a worker dies,
-  Dask recomputes a task whose result was lost, whereas lost scattered data is gone for good.
-- Each run writes the bytes to a private temporary directory and instantiates its FMUs there,
-  so no shared filesystem is assumed and runs never share FMU state.
+- The SSP archive travels as bytes in a worker plugin (not scattered data): it reaches workers
+  that join or restart, whereas lost scattered data is gone for good.
+- Each worker writes the bytes once to a private temporary directory and keeps one
+  `LoadedSystem` of the archive (masters/cosim/loaded.py: the SSD read and checked, the FMU
+  libraries loaded and instantiated once); each run resets the instances (fmi2Reset/fmi3Reset) and
+  gets the same result as a fresh run_ssp. An instance whose reset fails or does not bring back
+  a fresh instance's values is re-created. No shared filesystem is assumed.
 - The local cluster sets ``distributed.scheduler.allowed-failures = 0``: a task that kills its
   worker is not retried forever. A scheduler started elsewhere keeps its own setting (default 3).
 - A worker that dies also takes the tasks queued on it; those bystanders get KilledWorker too.
-  At most 2 tasks per worker thread are in flight, and every run that saw KilledWorker is rerun
-  alone at the end ("quarantine"): only a run that kills its worker when alone is "killed".
+  At most 2 tasks per worker thread are in flight, and every run of a chunk that saw KilledWorker
+  is rerun alone at the end ("quarantine"): only a run that kills its worker when alone is
+  "killed". A lost worker thus costs the runs of its chunks (at most `MAX_CHUNK` each), rerun.
 - The table (results.csv) is rewritten atomically (temporary file + rename) as runs finish, at
   most every `flush_interval` s (adaptive to the table size) and always at the end or on Ctrl-C;
   `--resume` keeps rows whose run_id (sha256 of the run's full parameters) is done (ok or
@@ -31,8 +37,10 @@ import json
 import logging
 import math
 import os
+import re
 import sys
 import tempfile
+import threading
 import time
 import traceback
 import uuid
@@ -44,6 +52,7 @@ from pathlib import Path
 import numpy as np
 
 from ...fmus.atomic import atomic_write_text
+from ..errors import SimulationError
 from .spec import DEFAULT_MAX_RUNS, Run, SweepSpec, build_scenario, check_run_count
 
 TABLE_NAME = "results.csv"
@@ -67,13 +76,16 @@ RECORD = STATE_OUTPUTS + REF_OUTPUTS + CONTROL_OUTPUTS
 # --------------------------------------------------------------------------------------------
 
 
-def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+def simulate_run(run: Run, ssp_bytes: bytes | None = None, systems: "SystemCache | None" = None) -> dict:
     """Trace of one run, the same for both engines.
 
     time (N+1,), state and ref_state (N+1, 4) at t_k, k = 0..N; u (N, 2) and cost (N,): the
     controller's u_k and J_k for the steps k = 0..N-1, i.e. the force actually held over
     [t_k, t_k+1). The monolithic loop stores u_k at t_k; the master records outputs after each
     macro step, where the controller still holds u_k at t_k+1: both give u_0..u_N-1.
+
+    cosim: the run goes through this process's `LoadedSystem` of the archive (`systems`, the
+    worker plugin's cache, else `PROCESS_SYSTEMS`): loaded once, reset for each run.
     """
     if run.engine == "monolithic":
         from ..monolithic import simulate
@@ -86,23 +98,17 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
             "u": tr.u[:-1],
             "cost": tr.cost[:-1],
         }
-    from ..cosim.execution import run_ssp
-
     if ssp_bytes is None:
         raise ValueError("the cosim engine needs the SSP archive bytes")
-    with tempfile.TemporaryDirectory(prefix="escmrac-run-") as tmp:  # private per run
-        path = Path(tmp) / "system.ssp"
-        path.write_bytes(ssp_bytes)
-        res = run_ssp(
-            path,
-            parameter_set=run.parameter_set,
-            stop_time=run.stop_time,
-            step_size=run.step_size,
-            algorithm=run.algorithm,
-            start_values=dict(run.values),
-            record=list(RECORD),
-            guard=False,
-        )  # a diverging run is a row with status "diverged" (its metrics say so)
+    system = (systems if systems is not None else PROCESS_SYSTEMS).get(run, ssp_bytes)
+    # The master's divergence guard is on: a run whose value leaves its finite range (or the
+    # bounds of divergence.BOUNDS) stops there and is a "diverged" row (execute_run).
+    res = system.run(
+        start_values=dict(run.values),
+        stop_time=run.stop_time,
+        step_size=run.step_size,
+        algorithm=run.algorithm,
+    )
     if not res.complete:
         raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
     col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
@@ -113,6 +119,56 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         "u": col(CONTROL_OUTPUTS[:2])[1:],
         "cost": np.asarray(res[CONTROL_OUTPUTS[2]], float)[1:],
     }
+
+
+class SystemCache:
+    """The `LoadedSystem` of each archive a process runs (by SHA-256 and parameter set, and per
+    thread: a worker run with --nthreads > 1 never shares instances between two runs at once):
+    loaded at its first run, reused for the next ones, the least recently used closed beyond
+    ``limit``."""
+
+    def __init__(self, limit: int = 4):
+        self.limit = limit
+        self._systems: dict[tuple, object] = {}  # insertion order = least recently used first
+        self._dir: str | None = None
+
+    def get(self, run: Run, ssp_bytes: bytes):
+        from ..cosim.loaded import LoadedSystem
+
+        key = (run.ssp_sha256, run.parameter_set, threading.get_ident())  # a thread's own instances
+        system = self._systems.pop(key, None)
+        if system is None:
+            if self._dir is None:
+                self._dir = tempfile.mkdtemp(prefix="escmrac-sweep-")
+            path = Path(self._dir) / f"{run.ssp_sha256 or uuid.uuid4().hex}.ssp"
+            if not path.exists():  # written whole, then renamed: another thread may read it
+                part = path.with_name(f".{path.name}.{threading.get_ident()}")
+                part.write_bytes(ssp_bytes)
+                os.replace(part, path)
+            system = LoadedSystem(path, run.parameter_set, record=list(RECORD))
+        self._systems[key] = system
+        while len(self._systems) > self.limit:
+            self._systems.pop(next(iter(self._systems))).close()
+        return system
+
+    def drop(self, run: Run) -> None:
+        """Close the loaded system of ``run``'s archive (after a failure the master did not expect)."""
+        system = self._systems.pop((run.ssp_sha256, run.parameter_set, threading.get_ident()), None)
+        if system is not None:
+            system.close()
+
+    def close(self) -> None:
+        while self._systems:
+            self._systems.popitem()[1].close()
+        if self._dir is not None:
+            import shutil
+
+            shutil.rmtree(self._dir, ignore_errors=True)
+            self._dir = None
+
+
+#: The loaded systems of runs executed outside a Dask worker (tests, benchmarks, a plain loop).
+PROCESS_SYSTEMS = SystemCache()
 
 
 def _inject_fault(run: Run) -> None:
@@ -133,7 +189,22 @@ def _worker_name() -> str:
         return f"pid {os.getpid()}"
 
 
-def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
+#: A run failure that is divergence: the master's guard (divergence.py), or an FMU refusing a
+#: non-finite value it was given (native FMUs: "setReal: input fe1 = -inf is not finite") or a step
+#: that would make its state non-finite (the Python plant, the Modelica FMUs). Other FMU errors
+#: (bad parameters, a missing data file) stay errors.
+DIVERGED = re.compile(
+    r"divergence: |input \S+ = \S+ is not finite|refused: .*(?:is not finite|non-finite state)"
+)
+
+
+def divergence(exc: BaseException) -> str:
+    """The message of a run failure that is divergence (it names the quantity and the time), else ""."""
+    text = str(exc).strip().replace("\n", " ")
+    return text if isinstance(exc, SimulationError) and DIVERGED.search(text) else ""
+
+
+def execute_run(run: Run, ssp_bytes: bytes | None = None, systems: SystemCache | None = None) -> dict:
     """The result row of one run. Never raises for a failing run (status "error" instead)."""
     t0 = time.perf_counter()
     row = {"run_id": run.run_id, "index": run.index, "worker": _worker_name(), **run.display}
@@ -143,7 +214,7 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         # "diverged"), never as numpy warnings through the progress bar
         with warnings.catch_warnings(), np.errstate(all="ignore"):
             warnings.simplefilter("ignore", RuntimeWarning)
-            trace = simulate_run(run, ssp_bytes)
+            trace = simulate_run(run, ssp_bytes, systems)
             values = run.metrics.evaluate(
                 trace["time"], trace["state"], trace["ref_state"], trace["u"], trace["cost"]
             )
@@ -152,8 +223,14 @@ def execute_run(run: Run, ssp_bytes: bytes | None = None) -> dict:
         row["status"] = "diverged" if values["diverged"] else "ok"
         row["error"] = f"diverged: {why}" if why else ""
     except Exception as exc:  # every failure becomes a row; the sweep goes on
-        row["status"] = "error"
-        row["error"] = _error_text(exc)
+        why = divergence(exc)
+        if why:  # stopped where a value left its range: no metrics, the quantity and time instead
+            row.update(status="diverged", error=f"diverged: {why}", diverged=True)
+        else:
+            row["status"] = "error"
+            row["error"] = _error_text(exc)
+            if run.engine == "cosim" and not isinstance(exc, (SimulationError, ValueError)):
+                (systems if systems is not None else PROCESS_SYSTEMS).drop(run)  # start afresh
     row["wall_time"] = time.perf_counter() - t0
     return row
 
@@ -177,7 +254,9 @@ except ImportError:  # pragma: no cover - distributed is a dependency
 
 
 class SspPayload(WorkerPlugin):
-    """The SSP archive's bytes, installed on every worker (also on workers that join or restart).
+    """The SSP archive's bytes, installed on every worker (also on workers that join or restart),
+    and the worker's loaded systems of it (`SystemCache`): set up at the worker's first run of the
+    archive, reused by its next runs, closed when the plugin is removed or the worker stops.
 
     A worker plugin rather than a Dask data dependency: the scheduler would place every run on
     the worker that holds the data (locality), and scattered data dies with its worker.
@@ -186,37 +265,96 @@ class SspPayload(WorkerPlugin):
     def __init__(self, name: str, data: bytes):
         self.name = name
         self.data = data
+        self.systems = None
 
     def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
-        pass
+        self.systems = SystemCache()
+        keep_large_allocations()
+
+    def teardown(self, worker):
+        if self.systems is not None:
+            self.systems.close()
+
+    def __getstate__(self):  # the loaded systems stay in their worker process
+        return {"name": self.name, "data": self.data, "systems": None}
 
 
-def _ssp_bytes(name: str | None) -> bytes | None:
+#: glibc mallopt parameters (malloc.h) and the values a sweep worker sets
+_M_TRIM_THRESHOLD, _M_MMAP_THRESHOLD = -1, -3
+MMAP_THRESHOLD = 32 * 2**20  # glibc's largest (DEFAULT_MMAP_THRESHOLD_MAX on 64-bit)
+TRIM_THRESHOLD = 128 * 2**20
+
+
+def keep_large_allocations() -> bool:
+    """Let this process reuse its large blocks (glibc): a Dask nanny starts its workers with
+    MALLOC_TRIM_THRESHOLD_=65536, which also fixes the mmap threshold at 128 KiB, so each
+    recorded array of a run (20 001 samples: 160 KiB a column, 1.8 MB the recorder) was mapped
+    afresh and page-faulted in: the metrics of a 20 s run took 10–15 ms instead of 3. Reusing
+    blocks up to 32 MiB and trimming the heap only above 128 MiB restores that. True if set
+    (False off glibc)."""
+    import ctypes
+
+    try:
+        libc = ctypes.CDLL(None)
+        return bool(
+            libc.mallopt(_M_MMAP_THRESHOLD, MMAP_THRESHOLD)
+            and libc.mallopt(_M_TRIM_THRESHOLD, TRIM_THRESHOLD)
+        )
+    except (OSError, AttributeError):
+        return False
+
+
+def _payload(name: str | None) -> SspPayload | None:
     if name is None:
         return None
     from distributed import get_worker
 
     try:
-        return get_worker().plugins[name].data
+        return get_worker().plugins[name]
     except KeyError:
         raise RuntimeError(f"this worker has no SSP payload {name!r} (worker plugin missing)") from None
 
 
-def execute_task(run: Run, payload: str | None = None) -> dict:
-    """The Dask task: `execute_run` with the SSP bytes from this worker's payload plugin."""
+def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None = None) -> list[dict]:
+    """The Dask task: the rows of several runs, one after the other on this worker's loaded system.
+
+    With ``topic``, each row of a chunk of several runs is also sent to the client as a Dask event
+    as soon as it is made (`Worker.log_event`): if the worker dies in the middle of the chunk, the
+    runs it finished are kept and only the others are rerun."""
     try:
-        data = _ssp_bytes(payload)
-    except Exception as exc:  # any failure becomes the run's row
-        return {
-            "run_id": run.run_id,
-            "index": run.index,
-            "worker": _worker_name(),
-            **run.display,
-            "status": "error",
-            "error": _error_text(exc),
-            "wall_time": 0.0,
-        }
-    return execute_run(run, data)
+        plugin = _payload(payload)
+    except Exception as exc:  # any failure becomes the runs' rows
+        return [
+            {
+                "run_id": run.run_id,
+                "index": run.index,
+                "worker": _worker_name(),
+                **run.display,
+                "status": "error",
+                "error": _error_text(exc),
+                "wall_time": 0.0,
+            }
+            for run in runs
+        ]
+    data, systems = (None, None) if plugin is None else (plugin.data, plugin.systems)
+    if plugin is not None and systems is None:  # (a plugin whose setup did not run here)
+        systems = plugin.systems = SystemCache()
+        keep_large_allocations()
+    rows = []
+    for run in runs:
+        rows.append(execute_run(run, data, systems))
+        if len(runs) > 1 and topic is not None:  # the client keeps it should this worker die
+            _report(topic, rows[-1])
+    return rows
+
+
+def _report(topic: str, row: dict) -> None:
+    from distributed import get_worker
+
+    try:
+        get_worker().log_event(topic, row)
+    except ValueError:  # not in a worker (a chunk run in the client): the result carries the row
+        pass
 
 
 # --------------------------------------------------------------------------------------------
@@ -494,11 +632,13 @@ def run_sweep(
     client=None,
     max_runs: int = DEFAULT_MAX_RUNS,
     connect_timeout: float = DEFAULT_CONNECT_TIMEOUT,
+    chunk_size: int | None = None,
 ) -> SweepResult:
     """Run every run of `spec` not already done; write output/results.csv; return a summary.
 
     Refuses (ValueError) more than ``max_runs`` runs, and writes nothing until the Dask client is
-    connected (an unreachable scheduler leaves no table behind)."""
+    connected (an unreachable scheduler leaves no table behind). ``chunk_size``: runs per Dask task
+    (default: adaptive, `_run_batch`)."""
     stream = stream if stream is not None else sys.stderr
     t_start = time.monotonic()
     check_run_count(spec, max_runs)
@@ -552,7 +692,7 @@ def run_sweep(
             result.counts[row["status"]] = result.counts.get(row["status"], 0) + 1
             progress.update(row["status"])
 
-        suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2)
+        suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2, fixed_chunk=chunk_size)
         for run in suspects:  # quarantine: alone on the cluster, a bystander now completes
             _run_batch(client, [run], ssp_ref, record, limit_per_thread=1, alone=True)
     finally:
@@ -571,12 +711,27 @@ def run_sweep(
     return result
 
 
-def _run_batch(
-    client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False
-) -> list[Run]:
-    """Submit `runs` keeping ≤ limit_per_thread tasks per worker thread in flight; record rows.
+#: Runs are sent to the workers in chunks (one Dask task runs several, on its worker's loaded
+#: system) sized so that a task lasts about this long [s]: the scheduler's ~1 ms per task then
+#: costs under 1 % of the sweep, also on a cluster of many cores.
+CHUNK_SECONDS = 0.15
+#: The most runs in one task (so that a lost worker costs at most this many reruns).
+MAX_CHUNK = 64
 
-    Returns the runs that saw KilledWorker (when `alone`, those are recorded as killed instead).
+
+def _run_batch(
+    client, runs: list[Run], ssp_ref, record, limit_per_thread: int, alone: bool = False, fixed_chunk=None
+) -> list[Run]:
+    """Submit `runs` in chunks keeping ≤ limit_per_thread tasks per worker thread in flight; record
+    the rows of each chunk as it reports.
+
+    The first tasks hold one run each; then a chunk holds as many runs as last about
+    `CHUNK_SECONDS` by the mean wall time of the runs so far (at most `MAX_CHUNK`, and at most its
+    share of the runs left, so that every worker has work until the end); ``fixed_chunk`` fixes it.
+    Rows also come as Dask events while a chunk runs (`execute_chunk`): when a chunk sees
+    KilledWorker, only its runs whose rows did not arrive are returned as suspects (when `alone`,
+    those are recorded as killed instead). A row still in flight when the worker died (sent in its
+    last milliseconds) is lost with it, and its run is rerun.
     """
     from distributed import as_completed
     from distributed.scheduler import KilledWorker
@@ -587,40 +742,82 @@ def _run_batch(
     ac = as_completed()
 
     threads = {"n": 1, "at": -math.inf}
+    pace = {"runs": 0, "seconds": 0.0}  # wall time of the runs reported so far
+    reported: set[str] = set()  # run_ids recorded by this batch (a row may come twice: event, result)
+    early: deque = deque()  # rows of unfinished chunks, sent as Dask events (appended by Dask's thread)
+    topic = f"escmrac-rows-{uuid.uuid4().hex[:12]}"
+    client.subscribe_topic(topic, lambda event: early.append(event[1]))
+
+    def take(row: dict) -> None:
+        if row["run_id"] in reported:
+            return
+        reported.add(row["run_id"])
+        record(row)
+        wall = row.get("wall_time")
+        if isinstance(wall, float) and math.isfinite(wall):
+            pace["runs"] += 1
+            pace["seconds"] += wall
+
+    def chunk_size() -> int:
+        if alone:
+            return 1
+        if fixed_chunk:  # fixed by the caller
+            return fixed_chunk
+        if not pace["runs"]:
+            return 1
+        per_run = max(pace["seconds"] / pace["runs"], 1e-6)
+        share = math.ceil(len(pending) / (limit_per_thread * threads["n"]))
+        return max(1, min(math.ceil(CHUNK_SECONDS / per_run), share, MAX_CHUNK))
 
     def refill():
         if time.monotonic() - threads["at"] > 2.0:  # the cluster may grow or shrink; ask now and then
             threads["n"], threads["at"] = sum(client.nthreads().values()) or 1, time.monotonic()
         while pending and len(inflight) < limit_per_thread * threads["n"]:
-            run = pending.popleft()
+            chunk = [pending.popleft() for _ in range(min(chunk_size(), len(pending)))]
+            kind = "rerun" if alone else "runs"  # (task keys: the quarantine's reruns are told apart)
             fut = client.submit(
-                execute_task,
-                run,
+                execute_chunk,
+                chunk,
                 ssp_ref,
-                key=f"escmrac-run-{run.run_id}-{uuid.uuid4().hex[:8]}",
+                topic,
+                key=f"escmrac-{kind}-{chunk[0].run_id}-{len(chunk)}-{uuid.uuid4().hex[:8]}",
                 pure=False,
                 retries=0,
             )
-            inflight[fut.key] = (run, fut)
+            inflight[fut.key] = (chunk, fut)
             ac.add(fut)
 
-    refill()
-    for fut in ac:
-        run, _ = inflight.pop(fut.key)
-        try:
-            row = fut.result()
-        except KilledWorker as exc:
-            if alone:
-                record(_killed_row(run, exc))
-            else:
-                suspects.append(run)
-            row = None
-        except Exception as exc:  # e.g. the run could not be (un)pickled
-            if client.status not in ("running", "connecting"):
-                raise OSError(f"lost the Dask scheduler ({exc}); rerun with --resume to continue") from None
-            row = _failed_row(run, exc)
-        if row is not None:
-            record(row)
-        fut.release()
+    try:
         refill()
+        for fut in ac:
+            chunk, _ = inflight.pop(fut.key)
+            try:
+                rows = fut.result()
+            except KilledWorker as exc:
+                while early:  # the rows the worker finished before it died
+                    take(early.popleft())
+                lost = [run for run in chunk if run.run_id not in reported]
+                if alone:
+                    for run in lost:
+                        record(_killed_row(run, exc))
+                else:
+                    suspects.extend(lost)
+                rows = []
+            except Exception as exc:  # e.g. the run could not be (un)pickled
+                if client.status not in ("running", "connecting"):
+                    raise OSError(
+                        f"lost the Dask scheduler ({exc}); rerun with --resume to continue"
+                    ) from None
+                rows = [_failed_row(run, exc) for run in chunk]
+            for row in rows:
+                take(row)
+            while early:
+                take(early.popleft())
+            fut.release()
+            refill()
+    finally:
+        try:
+            client.unsubscribe_topic(topic)
+        except Exception:  # best effort: the scheduler may be gone
+            pass
     return suspects

@@ -109,15 +109,21 @@ class ThrustTubeDevice:
 
     def __init__(self, params: DeviceParameters | None = None, seed: int = 0):
         self.p = params or DeviceParameters()
-        self.contact = Plasticine(self.p.plasticine)
+        self.home()  # x, v at x0; force (the applied drive force, held between commands) zero
+        self.time = 0.0
+        self.rng = random.Random(seed)
+
+    def home(self) -> None:
+        """Back to the start: axes at rest at ``x0`` (the tool tip on the surface, x1 = 0 by default),
+        drives off, a fresh plasticine block; the device clock runs on. What the device program does
+        when a new session opens, as a real bench homes its axes before an experiment."""
         x0 = self.p.x0
         self.x = [x0[0], x0[2]]
         self.v = [x0[1], x0[3]]
-        self.force = [0.0, 0.0]  # applied drive force, held between commands
-        self.time = 0.0
+        self.force = [0.0, 0.0]
         self.limits = 0
         self.clamped = False
-        self.rng = random.Random(seed)
+        self.contact = Plasticine(self.p.plasticine)
 
     def set_force(self, u1: float, u2: float) -> None:
         """Command the drives; each force is clamped to ±force_max (``clamped`` says so)."""

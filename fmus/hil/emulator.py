@@ -7,6 +7,10 @@ Stribeck friction with stiction, drive force limits, travel limits, encoder, see
 plasticine), so simulation and HIL are the same physics. It advances in wall-clock time between
 datagrams with the last command's force held (zero while disabled).
 
+Each new session starts at home: when a HELLO opens one, the device is homed (axes at rest at
+``DeviceParameters.x0``, the tool tip on the surface; a fresh plasticine block), so a second run
+against the same emulator starts where the system's start values say, as on a real bench.
+
 Safety modelled as on the real device: a watchdog zeroes the force when valid commands stop
 (zero force at most ``watchdog_ms`` after the last one, logged with CLOCK_MONOTONIC time stamps so
 another process can measure it), FAULT/FINAL commands zero it at once, e-stop and drive faults
@@ -179,7 +183,14 @@ class Emulator:
             self._reject(reason, peer, now)
             return
         if cmd.session != old_session:
-            self.log(f"session {cmd.session:#010x} opened by {peer[0]}:{peer[1]}", now)
+            self._advance_to(now)
+            x1, _, x2, _ = self.device.state
+            self.device.home()  # a new session starts where the system's start values say
+            self.log(
+                f"session {cmd.session:#010x} opened by {peer[0]}:{peer[1]}: device homed from "
+                f"x1 = {x1 * 1e3:.4g} mm, x2 = {x2 * 1e3:.4g} mm to x0",
+                now,
+            )
         elif cmd.seq > old_seq + 1:
             self.counters.gaps += cmd.seq - old_seq - 1
         if self.faults.drop_commands and self.fault_rng.random() < self.faults.drop_commands:

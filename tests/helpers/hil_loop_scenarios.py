@@ -149,30 +149,34 @@ def no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
 
 def hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset):
     """The device sets against the emulator in real time agree with the pure device simulation
-    (the same device model): RMS error ratio within 0.8–1.25 (issue 12)."""
-    stop = 5.0
+    (the same device model): RMS error ratio within 0.8–1.25."""
     with EmulatorProcess(*EMU_RT) as emu:
-        r = subprocess.run(
-            run_args(
-                hil_ssp,
-                emu.port,
-                tmp_path,
-                "--stop-time",
-                str(stop),
-                *STALLS_DO_NOT_STOP,
-                *LINK_WAITS_THROUGH_STALLS,
-                pset=pset,
-            ),
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
-        summary = emu.stop()
+        tracking_run(hil_ssp, tmp_path, emu, pset)
+
+
+def tracking_run(hil_ssp, out, emu, pset, stop=5.0):
+    """One real-time run against ``emu`` that must track like the pure simulation; returns the
+    measured state (columns x1, v1, x2, v2)."""
+    r = subprocess.run(
+        run_args(
+            hil_ssp,
+            emu.port,
+            out,
+            "--stop-time",
+            str(stop),
+            *STALLS_DO_NOT_STOP,
+            *LINK_WAITS_THROUGH_STALLS,
+            pset=pset,
+        ),
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     print(r.stdout)
-    meta = json.loads((tmp_path / "results.json").read_text())
+    meta = json.loads((out / "results.json").read_text())
     rt = meta["realtime"]
-    assert rt["steps"] == 5000 and rt["factor"] == 1.0 and meta["wall_time_s"] >= stop
+    assert rt["steps"] == round(stop / 1e-3) and rt["factor"] == 1.0 and meta["wall_time_s"] >= stop
     for key in ("latency_ms", "jitter_ms"):
         assert set(rt[key]) == {"mean", "p50", "p99", "max"}
     assert "deadline_misses" in rt and "miss_rate" in rt
@@ -180,7 +184,7 @@ def hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset):
     assert order.index("EscMracController") < order.index(
         "ThrustTubeAdapter"
     )  # u_k reaches the device in step k
-    data = np.load(tmp_path / "results.npz")
+    data = np.load(out / "results.npz")
     col = lambda name: data[name]  # noqa: E731
     state = np.column_stack([col(f"ThrustTubeAdapter.{n}") for n in ("x1", "v1", "x2", "v2")])
     ref = np.column_stack([col(f"ReferenceModel.{n}") for n in ("x1_ref", "v1_ref", "x2_ref", "v2_ref")])
@@ -190,15 +194,26 @@ def hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset):
 
     pure = simulate_device_loop(controller_settings(hil_ssp, pset), stop, a_star=presets.A_STAR_EXPERIMENT)
     sim = metrics.rms_error(pure["time"], metrics.position_errors(pure["state"], pure["ref_state"]))
-    print(
-        f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f}); "
-        f"emulator {summary}"
-    )
+    print(f"rms |e|: HIL {hil * 1e3:.4f} mm, pure simulation {sim * 1e3:.4f} mm (ratio {hil / sim:.3f})")
     assert x_in_contact(state)  # the run did engrave: the tool went into the material
     assert 0.8 <= hil / sim, hil / sim  # not better than the loop without a link
     realtime_bound(hil / sim, 1.25, "rms |e| of the HIL run over the pure simulation's", "x")
     assert int(col("ThrustTubeAdapter.status")[-1]) & 0xFF00 == 0  # no adapter fault
-    assert summary["rejected"] == 0
+    assert int(col("ThrustTubeAdapter.device_rejected")[-1]) == 0  # the device rejected nothing, so far
+    return state
+
+
+def second_run_against_one_emulator_starts_at_home(hil_ssp, tmp_path, pset="paper-experiment"):
+    """Two runs in a row against one emulator: the device program homes the device when the second
+    session opens, so the second run starts at the system's start values (x = 0, the tool tip on the
+    surface) and tracks like the first, not from where the first run left the tool (issue 23)."""
+    with EmulatorProcess(*EMU_RT) as emu:
+        first = tracking_run(hil_ssp, tmp_path / "first", emu, pset, stop=2.0)
+        assert np.abs(first[-1, [0, 2]]).max() > 1e-4, first[-1]  # the first run left the tool off home
+        second = tracking_run(hil_ssp, tmp_path / "second", emu, pset, stop=2.0)
+        log = emu.log()
+    assert np.abs(second[0, [0, 2]]).max() < 1e-5, second[0]  # within an encoder count or so of x0
+    assert log.count("device homed from") == 2, log
 
 
 def link_loss_stops_the_run_within_100_ms_with_a_clear_error(hil_ssp, tmp_path):

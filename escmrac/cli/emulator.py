@@ -96,6 +96,13 @@ def add_parser(subparsers) -> None:
     p.add_argument("--duration", type=float, default=None, help="exit after this many seconds")
     p.add_argument("--log", default=None, help="append the event log here (default stderr)")
     p.add_argument(
+        "-v",
+        "--verbose",
+        action="store_true",
+        help="log every watchdog trip with its time stamps (default: the first of each session, "
+        "then their count when the session ends)",
+    )
+    p.add_argument(
         "--rt-priority",
         type=int,
         default=0,
@@ -175,6 +182,7 @@ def _run(args) -> int:
         key,
         catch_up_ms=args.catch_up_ms,
         spin_ms=args.spin_ms,
+        verbose=args.verbose,
     )
     sched = set_realtime_priority(args.rt_priority)
 
@@ -194,6 +202,7 @@ def _run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        emu.end_session_log(emu.filter.session)
         emu.log("stopped: " + json.dumps(emu.summary()))
         print(json.dumps(emu.summary()), flush=True)
         emu.close()

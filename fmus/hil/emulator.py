@@ -80,6 +80,7 @@ class Emulator:
         key: bytes | None = None,
         catch_up_ms: float = 0.25,
         spin_ms: float = 0.0,
+        verbose: bool = False,
     ):
         if not watchdog_ms > 0 or not 0 <= watchdog_lead_ms < watchdog_ms:
             raise ValueError(
@@ -122,6 +123,8 @@ class Emulator:
         self.enabled = False
         self.latched = 0  # STATUS_FAULT | STATUS_ESTOP once they occurred
         self.trips = 0
+        self.verbose = verbose  # every watchdog trip in the log; else the first of a session and a count
+        self._session_trips = 0
         self._pending = []  # (send time, n, datagram, peer) for delayed replies
         self._n = 0
         self._logged = dict.fromkeys(proto.REASONS, 0)
@@ -157,12 +160,26 @@ class Emulator:
         self.enabled = False
         self.tripped = True
         self.trips += 1
+        self._session_trips += 1
+        if not self.verbose and self._session_trips > 1:
+            return  # counted; said when the session ends (end_session_log)
         gap = now - self.last_command
+        more = "" if self.verbose else " (later trips of this session are counted; --verbose logs each)"
         self.log(
             f"watchdog_trip last_command={self.last_command:.6f} zeroed={now:.6f} gap_ms={gap * 1e3:.3f}"
-            f" limit_ms={self.watchdog * 1e3:g}: no command, force zeroed",
+            f" limit_ms={self.watchdog * 1e3:g}: no command, force zeroed{more}",
             now,
         )
+
+    def end_session_log(self, session: int | None, now: float | None = None) -> None:
+        """The count of ``session``'s watchdog trips, where the log did not show each of them."""
+        if self._session_trips > 1 and not self.verbose and session is not None:
+            self.log(
+                f"session {session:#010x}: watchdog tripped {self._session_trips} times "
+                "(--verbose logs each)",
+                now,
+            )
+        self._session_trips = 0
 
     def _reject(self, reason: str, peer, now: float) -> None:
         self.counters.reject(reason)
@@ -183,6 +200,7 @@ class Emulator:
             self._reject(reason, peer, now)
             return
         if cmd.session != old_session:
+            self.end_session_log(old_session, now)  # the previous session's trips, if it never closed
             self._advance_to(now)
             x1, _, x2, _ = self.device.state
             self.device.home()  # a new session starts where the system's start values say
@@ -217,6 +235,7 @@ class Emulator:
             self.enabled = True
         self._reply(cmd, peer, now)
         if cmd.flags & proto.FLAG_FINAL:
+            self.end_session_log(cmd.session, now)
             self.filter.close()
             self.last_command = self._due = self._last_t = None
             self.log(f"session {cmd.session:#010x} closed", now)

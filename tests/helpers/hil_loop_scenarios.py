@@ -292,7 +292,7 @@ def frozen_device_gets_the_zero_force_command(hil_ssp, tmp_path):
 
 
 def master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(hil_ssp, tmp_path):
-    with EmulatorProcess(*EMU_RT) as emu:
+    with EmulatorProcess(*EMU_RT, "--verbose") as emu:  # every watchdog trip logged: the last is measured
         run = subprocess.Popen(
             run_args(
                 hil_ssp,

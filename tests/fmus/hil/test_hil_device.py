@@ -152,7 +152,7 @@ def watchdog_trips(log: str):
 def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
     # the device program runs its watchdog at real-time priority (as a drive's firmware does);
     # without the privilege the emulator says so in its log and runs normally
-    with EmulatorProcess("--rt-priority", "50") as emu:
+    with EmulatorProcess("--rt-priority", "50", "--verbose") as emu:  # every trip logged
         c = Client(emu.port)
         try:
             c.send(0.0, flags=proto.FLAG_HELLO)
@@ -344,3 +344,25 @@ def test_estop_disables_the_force_and_is_reported():
     assert s.status & proto.STATUS_ESTOP and not s.status & proto.STATUS_ENABLED
     assert s2.status & proto.STATUS_ESTOP and abs(s2.v1 - v0) < 1e-3  # 2 N for 3 ms would add 6 mm/s
     assert "e-stop pressed" in log
+
+
+@pytest.mark.parametrize("verbose", [False, True])
+def test_watchdog_trips_are_logged_once_per_session_unless_verbose(verbose):
+    """A late master trips the watchdog over and over: the log says the first trip of the session
+    in full and the count when it ends, not a line a trip (--verbose: a line a trip)."""
+    trips = 8
+    with EmulatorProcess(*(["--verbose"] if verbose else [])) as emu:
+        c = Client(emu.port)
+        try:
+            c.send(0.0, flags=proto.FLAG_HELLO)
+            for k in range(1, trips + 1):
+                assert c.send(k * 1e-3, u1=-0.01) is not None
+                time.sleep(0.03)  # far beyond the 5 ms watchdog: one trip each
+            c.send((trips + 1) * 1e-3, flags=proto.FLAG_FINAL)
+        finally:
+            c.close()
+        summary = emu.stop()
+        log = emu.log()
+    assert summary["watchdog_trips"] == trips, summary
+    assert len(watchdog_trips(log)) == (trips if verbose else 1), log
+    assert (f"session 0x0000002a: watchdog tripped {trips} times" in log) is not verbose, log

@@ -39,6 +39,7 @@ import math
 import os
 import select
 import socket
+import stat
 import struct
 import time
 import zlib
@@ -148,14 +149,33 @@ class State:
         )
 
 
+def _file_kind(mode: int) -> str:
+    kinds = (
+        (stat.S_ISDIR, "a directory"),
+        (stat.S_ISFIFO, "a FIFO (named pipe)"),
+        (stat.S_ISCHR, "a character device"),
+        (stat.S_ISBLK, "a block device"),
+        (stat.S_ISSOCK, "a socket"),
+    )
+    return next((what for test, what in kinds if test(mode)), "not a regular file")
+
+
 def load_key(path) -> bytes:
     """The pre-shared key in the file ``path`` (its bytes, surrounding white space removed; at
     least MIN_KEY_BYTES, e.g. 64 hex digits from :func:`make_key`). Refused (ValueError) when the
-    file is missing, too short, or readable by group or others (a key anyone can read is none)."""
+    file is missing, not a regular file (a FIFO, a directory, a device: checked before it is opened,
+    and opened without blocking, so nothing hangs), too short, or readable by group or others (a key
+    anyone can read is none). Messages name the file, never the key."""
     path = os.fspath(path)
     try:
         st = os.stat(path)
-        with open(path, "rb") as f:
+        if not stat.S_ISREG(st.st_mode):
+            raise ValueError(f"HIL key file {path}: {_file_kind(st.st_mode)}, not a regular file")
+        fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_NOCTTY", 0))
+        with os.fdopen(fd, "rb") as f:
+            st = os.fstat(f.fileno())  # what was opened (it may have been swapped since the stat)
+            if not stat.S_ISREG(st.st_mode):
+                raise ValueError(f"HIL key file {path}: {_file_kind(st.st_mode)}, not a regular file")
             key = f.read(4096).strip()
     except OSError as exc:
         raise ValueError(f"HIL key file {path}: {exc.strerror or exc}") from None

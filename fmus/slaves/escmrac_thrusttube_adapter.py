@@ -34,6 +34,21 @@ from escmrac.fmus.slaves.base import EscmracSlave, Fmi2Status
 _MALFORMED = tuple(r for r in proto.MALFORMED_REASONS if r != "bad_version")
 
 
+def no_device_message(address, port, why, key_path: str) -> str:
+    """Nothing valid came back to HELLO: the link's reason, and the likely causes (the key file by
+    its path, never the key: a device under another key drops every datagram and answers nothing)."""
+    key = (
+        f"; a wrong key looks like this (the device drops datagrams whose tag its key does not match): "
+        f"is the key file {key_path} the one the device program reads?"
+        if key_path
+        else ""
+    )
+    return (
+        f"no device answering at {address}:{port} ({why}): the device answered nothing valid{key}; "
+        "is the device program (or `escmrac thrusttube-emulator`) running there, and idle?"
+    )
+
+
 class ThrustTubeAdapter(EscmracSlave):
     model_identifier = "ThrustTubeAdapter"
     description = (
@@ -178,7 +193,7 @@ class ThrustTubeAdapter(EscmracSlave):
         Failing here does not raise (pythonfmu would turn an exception into fmi2Fatal): the
         adapter is left in fault, logs why, and its first doStep refuses with that message.
         """
-        key = None
+        key, path = None, ""
         if self["protocol_version"] == 2:
             path = self["key_file"] or os.environ.get(proto.KEY_ENV, "")
             if not path:
@@ -205,10 +220,7 @@ class ThrustTubeAdapter(EscmracSlave):
         try:
             state = self.link.exchange(self.start_time, 0.0, 0.0, proto.FLAG_HELLO, refused_is_lost=False)
         except proto.LinkLost as exc:
-            return self._init_fault(
-                f"no device answering at {self['address']}:{self['port']} ({exc}); is the "
-                "device program (or `escmrac thrusttube-emulator`) running there, and idle?"
-            )
+            return self._init_fault(no_device_message(self["address"], self["port"], exc, path))
         self.link.receive_timeout = self["receive_timeout"]
         self._publish(state, 0)
 

@@ -127,12 +127,13 @@ static void openLink(ModelInstance *comp) {
     HilState s;
     unsigned char key[HIL_MAX_KEY_BYTES];
     size_t key_len = 0;
+    const char *path = "";
     if (!link) {
         initFault(comp, "out of memory", HIL_ADAPTER_LINK_LOST);
         return;
     }
     if (m->protocol_version == HIL_VERSION_AUTH) {
-        const char *path = *m->key_file ? m->key_file : getenv(HIL_KEY_ENV);
+        path = *m->key_file ? m->key_file : getenv(HIL_KEY_ENV);
         if (!path || !*path) {
             free(link);
             initFault(comp, "no HIL key: set key_file (or $" HIL_KEY_ENV ") to the device's key file, or "
@@ -156,8 +157,15 @@ static void openLink(ModelInstance *comp) {
     hil_link_set_key(link, key, key_len);
     memset(key, 0, sizeof key);
     if (hil_link_exchange(link, comp->startTime, 0.0, 0.0, HIL_FLAG_HELLO, 0, &s, msg, sizeof msg)) {
-        snprintf(message, sizeof message, "no device answering at %.200s:%d (%.400s); is the device program (or "
-                 "`escmrac thrusttube-emulator`) running there, and idle?", m->address, (int)m->port, msg);
+        /* nothing valid came back: a device under another key drops every datagram (the key file by
+         * its path, never the key) */
+        char why[300] = "";
+        if (*path)
+            snprintf(why, sizeof why, "; a wrong key looks like this (the device drops datagrams whose tag its "
+                     "key does not match): is the key file %.120s the one the device program reads?", path);
+        snprintf(message, sizeof message, "no device answering at %.60s:%d (%.120s): the device answered nothing "
+                 "valid%s; is the device program (or `escmrac thrusttube-emulator`) running there, and idle?",
+                 m->address, (int)m->port, msg, why);
         initFault(comp, message, HIL_ADAPTER_LINK_LOST);
         return;
     }

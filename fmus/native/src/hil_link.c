@@ -177,6 +177,17 @@ int hil_link_set_key(HilLink *link, const unsigned char *key, size_t key_len) {
     return 0;
 }
 
+#ifndef _WIN32
+static const char *file_kind(mode_t mode) {
+    if (S_ISDIR(mode)) return "a directory";
+    if (S_ISFIFO(mode)) return "a FIFO (named pipe)";
+    if (S_ISCHR(mode)) return "a character device";
+    if (S_ISBLK(mode)) return "a block device";
+    if (S_ISSOCK(mode)) return "a socket";
+    return "not a regular file";
+}
+#endif
+
 static int is_space(unsigned char c) { return c == ' ' || (c >= 9 && c <= 13); } /* bytes.strip() */
 
 int hil_load_key(const char *path, unsigned char key[HIL_MAX_KEY_BYTES], size_t *key_len, char *msg,
@@ -185,13 +196,33 @@ int hil_load_key(const char *path, unsigned char key[HIL_MAX_KEY_BYTES], size_t 
     size_t n, start = 0;
     FILE *f;
 #ifndef _WIN32
+    /* A regular file, checked before it is opened and opened without blocking: a FIFO, a
+     * directory or a device named as the key file is refused at once, never waited on. */
     struct stat st;
+    int fd;
     if (stat(path, &st) != 0) {
         snprintf(msg, msg_size, "HIL key file %s: %s", path, strerror(errno));
         return -1;
     }
-#endif
+    if (!S_ISREG(st.st_mode)) {
+        snprintf(msg, msg_size, "HIL key file %s: %s, not a regular file", path, file_kind(st.st_mode));
+        return -1;
+    }
+    fd = open(path, O_RDONLY | O_NONBLOCK | O_NOCTTY);
+    if (fd < 0) {
+        snprintf(msg, msg_size, "HIL key file %s: %s", path, strerror(errno));
+        return -1;
+    }
+    if (fstat(fd, &st) != 0 || !S_ISREG(st.st_mode)) { /* swapped since the stat */
+        close(fd);
+        snprintf(msg, msg_size, "HIL key file %s: not a regular file", path);
+        return -1;
+    }
+    f = fdopen(fd, "rb");
+    if (!f) close(fd);
+#else
     f = fopen(path, "rb");
+#endif
     if (!f) {
         snprintf(msg, msg_size, "HIL key file %s: %s", path, strerror(errno));
         return -1;

@@ -227,6 +227,9 @@ def _adapter_messages(adapter_fmu, port, monkeypatch, steps=1, **parameters):
             if isinstance(value, str):
                 val = (ctypes.c_char_p * 1)(value.encode())
                 return f.fn("fmi2SetString", ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)(vr, 1, val)
+            if isinstance(value, float):
+                val = (ctypes.c_double * 1)(value)
+                return f.fn("fmi2SetReal", ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)(vr, 1, val)
             val = (ctypes.c_int * 1)(value)
             return f.fn("fmi2SetInteger", ctypes.c_void_p, ctypes.c_size_t, ctypes.c_void_p)(vr, 1, val)
 
@@ -288,3 +291,72 @@ def test_adapter_fault_messages_name_what_and_where_and_later_steps_repeat_them(
     assert status == discard
     assert any(f"t = 0 s: {reason}; zero force commanded, run stopped" in m for m in messages), messages
     assert any(f"t = 0.001 s: step refused, adapter in fault: {reason}" in m for m in messages), messages
+
+
+# key files that are no regular file: refused at once, never waited on (issue 23)
+
+
+@pytest.fixture(params=["fifo", "directory", "device"])
+def odd_key_file(request, tmp_path):
+    """A FIFO (open() for reading would block until a writer comes), a directory, a device file."""
+    if request.param == "fifo":
+        path = tmp_path / "hil.key"
+        os.mkfifo(path, 0o600)
+        return str(path), "a FIFO (named pipe), not a regular file"
+    if request.param == "directory":
+        path = tmp_path / "keys"
+        path.mkdir(mode=0o700)
+        return str(path), "a directory, not a regular file"
+    return "/dev/zero", "a character device, not a regular file"
+
+
+def test_load_key_refuses_an_odd_file_within_1_s(odd_key_file):
+    path, problem = odd_key_file
+    start = time.monotonic()
+    with pytest.raises(ValueError) as exc:
+        proto.load_key(path)
+    assert time.monotonic() - start < 1.0
+    assert str(exc.value) == f"HIL key file {path}: {problem}"
+
+
+def test_emulator_refuses_an_odd_key_file_with_one_line(odd_key_file):
+    path, problem = odd_key_file
+    cmd = [sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0"]
+    start = time.monotonic()
+    r = subprocess.run([*cmd, "--key-file", path], capture_output=True, text=True, timeout=30)
+    took = time.monotonic() - start
+    start = time.monotonic()
+    subprocess.run([*cmd, "--help"], capture_output=True, timeout=30)  # the same start-up, no key file
+    baseline = time.monotonic() - start
+    assert r.returncode != 0 and "Traceback" not in r.stderr, r.stderr
+    assert f"HIL key file {path}: {problem}" in r.stderr, r.stderr
+    assert took < baseline + 1.0, (took, baseline)  # the key file itself costs less than a second
+
+
+def test_adapter_refuses_an_odd_key_file_within_1_s(adapter_fmu, odd_key_file, monkeypatch):
+    path, problem = odd_key_file
+    start = time.monotonic()
+    status, messages, discard = _adapter_messages(adapter_fmu, 9, monkeypatch, key_file=path)
+    assert time.monotonic() - start < 1.0
+    assert status == discard
+    assert any(f"step refused, adapter in fault: HIL key file {path}: {problem}" in m for m in messages), (
+        messages
+    )
+
+
+def test_adapter_under_a_wrong_key_names_the_key_file_never_the_key(
+    adapter_fmu, key_file, tmp_path, monkeypatch
+):
+    other = proto.make_key(tmp_path / "other.key")
+    with EmulatorProcess("--key-file", str(key_file)) as emu:
+        status, messages, discard = _adapter_messages(
+            adapter_fmu, emu.port, monkeypatch, key_file=str(other), connect_timeout=0.2
+        )
+        summary = emu.stop()
+    assert summary["rejected_bad_mac"] >= 1, summary
+    assert status == discard
+    text = "\n".join(messages)
+    assert "the device answered nothing valid" in text and "a wrong key looks like this" in text, text
+    assert f"is the key file {other} the one the device program reads?" in text, text
+    for secret in (proto.load_key(other), proto.load_key(key_file)):
+        assert secret.decode() not in text

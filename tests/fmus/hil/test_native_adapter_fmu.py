@@ -172,7 +172,7 @@ def test_v2_is_the_default_and_reads_the_key_from_the_environment(adapter_fmu, k
     assert summary["rejected"] == 0 and summary["accepted"] >= 21, summary
 
 
-def test_v2_with_another_key_is_refused(adapter_fmu, key_file, tmp_path):
+def test_v2_with_another_key_is_refused(adapter_fmu, key_file, tmp_path, capfd):
     other = proto.make_key(tmp_path / "other.key")
     with EmulatorProcess("--key-file", key_file) as emu:
         fmu = Adapter(adapter_fmu, port=emu.port, protocol_version=2, key_file=other, connect_timeout=0.2)
@@ -184,6 +184,10 @@ def test_v2_with_another_key_is_refused(adapter_fmu, key_file, tmp_path):
             fmu.close()
         summary = emu.stop()
     assert summary["accepted"] == 0 and summary["rejected_bad_mac"] >= 1, summary
+    out = capfd.readouterr().out  # fmpy's default logger prints the FMU's messages
+    assert "the device answered nothing valid" in out and "a wrong key looks like this" in out, out[-2000:]
+    assert f"is the key file {other} the one the device program reads?" in out, out[-2000:]
+    assert proto.load_key(other).decode() not in out and proto.load_key(key_file).decode() not in out
 
 
 def test_v2_against_a_v1_device_is_refused(adapter_fmu, key_file):
@@ -198,15 +202,31 @@ def test_v2_against_a_v1_device_is_refused(adapter_fmu, key_file):
     assert summary["accepted"] == 0 and summary["rejected_bad_version"] >= 1, summary
 
 
-@pytest.mark.parametrize("mode, problem", [(0o644, "readable by others"), (None, "No such file")])
-def test_v2_refuses_an_unusable_key_file_at_the_first_step(
-    adapter_fmu, key_file, mode, problem, tmp_path, capfd
+@pytest.mark.parametrize(
+    "kind, problem",
+    [
+        ("mode 644", "readable by others"),
+        ("missing", "No such file"),
+        ("fifo", "a FIFO (named pipe), not a regular file"),  # open() for reading would wait for a writer
+        ("directory", "a directory, not a regular file"),
+        ("device", "a character device, not a regular file"),
+    ],
+)
+def test_v2_refuses_an_unusable_key_file_at_the_first_step_within_1_s(
+    adapter_fmu, key_file, kind, problem, tmp_path, capfd
 ):
-    path = key_file if mode is not None else str(tmp_path / "missing.key")
-    if mode is not None:
-        import os
+    import os
 
-        os.chmod(path, mode)
+    path = {"mode 644": key_file, "fifo": str(tmp_path / "fifo.key"), "device": "/dev/zero"}.get(
+        kind, str(tmp_path / "missing.key")
+    )
+    if kind == "mode 644":
+        os.chmod(path, 0o644)
+    elif kind == "fifo":
+        os.mkfifo(path, 0o600)
+    elif kind == "directory":
+        os.mkdir(path, 0o700)
+    start = time.monotonic()
     fmu = Adapter(adapter_fmu, port=9, protocol_version=2, key_file=path)
     try:
         assert fmu.get("status") & proto.ADAPTER_BAD_INPUT
@@ -214,6 +234,7 @@ def test_v2_refuses_an_unusable_key_file_at_the_first_step(
         assert fmu.step(0.0) == 2
     finally:
         fmu.close()
+    assert time.monotonic() - start < 1.0
     out = capfd.readouterr().out  # fmpy's default logger prints the FMU's messages
     assert f"HIL key file {path}: {problem}" in out and "step refused" in out, out[-2000:]
 

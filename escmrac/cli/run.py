@@ -3,8 +3,10 @@
 ``escmrac run SSP [--parameter-set NAME] [--start-value COMP.VAR=VALUE ...] [--stop-time T]
 [--step-size H] [--algorithm gauss-seidel|jacobi] [--output DIR] [--plot]`` validates the system
 (`escmrac.masters.structure.reader.check_system`: every problem printed, nothing instantiated if any), runs it
-with `escmrac.masters.cosim.execution.run_system`, and writes ``DIR/results.csv|.npz|.json`` (see
-`escmrac.masters.results.files.write_results`) and with ``--plot`` ``DIR/fig3.png``.
+with `escmrac.masters.cosim.execution.run_system`, and writes ``DIR/results.npz`` (every recorded
+column as a float64 array; ``--csv``: ``DIR/results.csv`` too) and ``DIR/results.json`` (metadata,
+metrics, the unit of every column; see `escmrac.masters.results.files.write_results`), removing
+an earlier run's stale files there, and with ``--plot`` ``DIR/fig3.png``.
 
 ``escmrac demo [--output results/demo]`` builds the FMUs, ``engraving.ssp`` and
 ``engraving_device.ssp`` and runs the paper's two scenarios (`escmrac.masters.results.demo`): Sec. IV-A
@@ -79,6 +81,12 @@ def add_parser(subparsers) -> None:
     p.add_argument(
         "--plot", action="store_true", help="also write DIR/fig3.png (paper Fig. 3: state tracking)"
     )
+    p.add_argument(
+        "--csv",
+        action="store_true",
+        help="also write DIR/results.csv (text, repr-exact; slow for long runs: minutes for millions "
+        "of samples); the default DIR/results.npz is numpy.load's",
+    )
     p.add_argument("--quiet", "-q", action="store_true", help="no progress display")
     add_realtime_arguments(p)
     p.set_defaults(func=_run)
@@ -135,6 +143,20 @@ def _observers(quiet: bool):
     return [] if quiet or not sys.stderr.isatty() else [Progress()]
 
 
+def _stderr(line: str) -> None:
+    print(f"escmrac run: {line}", file=sys.stderr)
+
+
+def _units(system) -> dict[str, str]:
+    """``Comp.var`` -> the unit its SSD connector declares (where it declares one)."""
+    return {
+        f"{name}.{c.name}": c.unit
+        for name, comp in system.components.items()
+        for c in comp.connectors.values()
+        if c.unit
+    }
+
+
 def _run(args) -> int:
     from ..masters.structure import reader as ssp
     from ..masters.cosim.execution import SimulationError, run_system
@@ -155,6 +177,12 @@ def _run(args) -> int:
         raise ValueError(f"{out}: output exists and is not a folder")
     extra = {"ssp": os.path.abspath(args.ssp), "parameter_set": args.parameter_set}
     with ssp.open_system(args.ssp, args.parameter_set) as system:
+        formats = ("npz", "csv") if args.csv else ("npz",)
+        units = _units(system)
+
+        def save(res):
+            return write_results(res, out, formats=formats, units=units, say=_stderr)
+
         problems = ssp.check_system(system)
         if problems:
             for p in problems:
@@ -187,10 +215,7 @@ def _run(args) -> int:
                     partial.metadata["realtime"] = timer.statistics()
             where = ""
             if partial is not None and len(partial.time):
-                where = (
-                    f"; samples up to t = {partial.time[-1]:.6g} s kept in "
-                    + write_results(partial, out)["csv"]
-                )
+                where = f"; samples up to t = {partial.time[-1]:.6g} s kept in " + save(partial)["npz"]
                 if args.plot:
                     where += _plot_partial(partial, out)
             if isinstance(exc, KeyboardInterrupt):
@@ -206,7 +231,7 @@ def _run(args) -> int:
             partial = getattr(exc, "result", None)
             if partial is None or isinstance(exc, ValueError):
                 raise
-            where = write_results(partial, out)["csv"] if len(partial.time) else ""
+            where = save(partial)["npz"] if len(partial.time) else ""
             _err("run", f"{exc}" + (f"; samples so far kept in {where}" if where else ""))
             return 1
     with DeferredInterrupt() as intr:  # a finished run's files are written whole, Ctrl-C or not
@@ -220,13 +245,12 @@ def _run(args) -> int:
         if summ is not None:  # the engraving task's tracking figures, printed and in results.json
             late = window(result.time)  # 5 s, or the whole of a shorter run
             result.metadata["metrics"] = metrics_record(summ, late)
-        paths = write_results(result, out)
+        paths = save(result)
         if summ is not None:
             print(format_summary(summ, late))
         print(
             f"{result.metadata['steps_completed']} steps to t = {result.metadata['time_reached']:.6g} s "
-            f"in {result.metadata['wall_time_s']:.2f} s ({args.algorithm}); wrote {paths['csv']}, "
-            f"{paths['npz']}, {paths['json']}"
+            f"in {result.metadata['wall_time_s']:.2f} s ({args.algorithm}); wrote {', '.join(paths.values())}"
         )
     if intr.pending:
         print(

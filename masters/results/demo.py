@@ -17,6 +17,10 @@ DEFAULT_DEMO_OUTPUT = Path("results") / "demo"
 DEFAULT_BUILD = Path("build")
 
 
+#: The demo's runs are short (tens of thousands of samples): CSV beside NPZ, for a spreadsheet.
+DEMO_FORMATS = ("npz", "csv")
+
+
 def run_demo(
     output=DEFAULT_DEMO_OUTPUT, build_dir=DEFAULT_BUILD, stop_time=None, observers=(), log=print
 ) -> dict:
@@ -63,7 +67,7 @@ def run_demo(
         late = window(r.time)
         r.metadata["metrics"] = metrics_record(summ[label], late)  # the printed figures, in results.json too
         with DeferredInterrupt() as intr:  # a finished run's files are written whole, Ctrl-C or not
-            files += list(write_results(r, output, label).values())
+            files += list(write_results(r, output, label, formats=DEMO_FORMATS).values())
         intr.check()
         log(
             f"{label} ({pset}): {r.metadata['steps_completed']} steps in {r.metadata['wall_time_s']:.2f} s; "
@@ -106,6 +110,6 @@ def keep_partial(exc: BaseException, output, stem: str) -> None:
     partial = getattr(exc, "result", None)
     if partial is not None and len(partial.time):
         try:
-            exc.kept = write_results(partial, output, stem)["csv"]
+            exc.kept = write_results(partial, output, stem, formats=DEMO_FORMATS)["csv"]
         except AttributeError:  # pragma: no cover - exceptions without a __dict__
             pass

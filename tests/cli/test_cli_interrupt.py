@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 from signal_helpers import default_sigint
 
-from escmrac.masters.results.files import read_csv
+from escmrac.masters.results.files import read_results
 
 TRIES = 20
 
@@ -61,12 +61,12 @@ def check_outcome(p, folder: Path, stems) -> str:
     assert p.returncode == 130, (p.returncode, p.stderr)
     assert "interrupted" in p.stderr and "Traceback" not in p.stderr and "returned" not in p.stderr, p.stderr
     for stem in stems:
-        for csv in sorted(folder.glob(f"{stem}*.csv")):
-            t, cols = read_csv(csv)
-            meta = json.loads(csv.with_suffix(".json").read_text())
+        for data in sorted(folder.glob(f"{stem}*.npz")):
+            t, cols = read_results(data)
+            meta = json.loads(data.with_suffix(".json").read_text())
             assert meta["status"] in ("interrupted", "completed") and meta["samples"] == len(t) >= 1
             assert all(len(c) == len(t) for c in cols.values())
-            if ".partial" in csv.name:
+            if ".partial" in data.name:
                 assert meta["status"] == "interrupted"
     return "interrupted"
 

@@ -154,6 +154,7 @@ def test_component_name_with_a_dot_runs_and_is_addressable(built_ssp, tmp_path):
         "--record",
         "Env.A.fe1",
         "Plant.x1",
+        "--csv",
         "-o",
         out,
         "-q",
@@ -241,7 +242,7 @@ def test_archive_cannot_make_an_fmu_read_a_host_file(built_ssp, tmp_path):
 
 
 def test_data_file_inside_the_archive_or_from_the_command_line_is_used(built_ssp, tmp_path):
-    from escmrac.masters.results.files import read_csv
+    from escmrac.masters.results.files import read_results
 
     csv = b"time,r1,r2\n0,0.001,0.002\n1,0.001,0.002\n"
     ssp = repack(
@@ -255,7 +256,7 @@ def test_data_file_inside_the_archive_or_from_the_command_line_is_used(built_ssp
         "run", ssp, "--stop-time", "0.01", "--record", "ReferenceSignal.r1", "-o", out, "-q", cwd=tmp_path
     )
     assert p.returncode == 0, p.stderr
-    assert read_csv(out / "results.csv")[1]["ReferenceSignal.r1"][0] == 0.001
+    assert read_results(out / "results.npz")[1]["ReferenceSignal.r1"][0] == 0.001
     host = tmp_path / "mine.csv"
     host.write_bytes(csv.replace(b"0.001", b"0.003"))
     p = escmrac(
@@ -273,4 +274,4 @@ def test_data_file_inside_the_archive_or_from_the_command_line_is_used(built_ssp
         cwd=tmp_path,
     )
     assert p.returncode == 0, p.stderr
-    assert read_csv(out / "results.csv")[1]["ReferenceSignal.r1"][0] == 0.003
+    assert read_results(out / "results.npz")[1]["ReferenceSignal.r1"][0] == 0.003

@@ -11,7 +11,7 @@ import math
 import pytest
 from cli_runs import escmrac, one_error_line, repack
 
-from escmrac.masters.results.files import read_csv
+from escmrac.masters.results.files import read_results
 
 SSV = "resources/ContactEnvironment.paper-simulation.ssv"
 
@@ -119,12 +119,12 @@ def test_a_run_whose_results_stop_being_finite_fails_and_keeps_its_samples(built
     t_fail = float(err.split(" at t = ")[1].split(" s")[0])
     meta = json.loads((out / "results.partial.json").read_text())
     assert meta["status"] == "failed" and name in meta["error"]
-    t, cols = read_csv(out / "results.partial.csv")
+    t, cols = read_results(out / "results.partial.npz")
     assert t[-1] == pytest.approx(t_fail) and 0.5 < t_fail < 3.0
     bad = cols[name] if name in cols else None
     if bad is not None:  # the offending sample is the last one kept, the earlier ones are fine
         assert not (abs(bad[-1]) <= 1.0) and all(math.isfinite(x) for x in bad[:-1])
-    assert not (out / "results.csv").exists()
+    assert not (out / "results.npz").exists()
 
 
 def test_gauss_seidel_divergence_is_a_failed_run_too(built_ssp, tmp_path):

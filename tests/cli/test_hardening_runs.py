@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 from signal_helpers import default_sigint
 
-from escmrac.masters.results.files import read_csv, result_set_status, write_results
+from escmrac.masters.results.files import read_results, result_set_status, write_results
 
 CLI = [sys.executable, "-m", "escmrac.cli"]
 
@@ -50,7 +50,7 @@ def test_ctrl_c_during_run_is_interrupted_with_samples(built_ssp, tmp_path, dela
     assert "escmrac run: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
     meta = json.loads((out / "results.partial.json").read_text())
     assert meta["status"] == "interrupted"
-    t, cols = read_csv(out / "results.partial.csv")
+    t, cols = read_results(out / "results.partial.npz")
     assert len(t) == meta["samples"] > 1 and np.all(np.isfinite(cols["Plant.x1"]))
     assert result_set_status(out, "results.partial") == "complete"
 
@@ -106,14 +106,35 @@ def test_result_set_is_complete_only_as_a_whole(tmp_path):
     paths = write_results(_result(), tmp_path)
     assert result_set_status(tmp_path) == "complete"
     meta = json.loads(open(paths["json"]).read())
-    assert set(meta["sha256"]) == {"csv", "npz"}
-    # a new CSV beside the old JSON (what a kill between the renames used to leave): incomplete
+    assert set(meta["digests"]) == {"npz"}  # the default format alone
+    assert meta["units"] == {"time": "s", "Plant.x1": "", "Plant.x2": ""}
+    # another run's data file beside the old JSON (what a kill between the renames used to leave)
     write_results(_result(80), tmp_path / "other")
-    os.replace(tmp_path / "other" / "results.csv", paths["csv"])
+    os.replace(tmp_path / "other" / "results.npz", paths["npz"])
     assert result_set_status(tmp_path) == "incomplete"
     os.unlink(paths["json"])
     assert result_set_status(tmp_path) == "incomplete"
     assert result_set_status(tmp_path / "nothing-here") == "missing"
+
+
+def test_a_folder_holds_one_result_set_stale_files_are_removed_saying_so(tmp_path):
+    said = []
+    write_results(_result(10, status="failed"), tmp_path)  # a failed run: results.partial.*
+    write_results(_result(30), tmp_path, formats=("npz", "csv"))  # an earlier run with --csv
+    assert not list(tmp_path.glob("results.partial.*")), sorted(os.listdir(tmp_path))  # removed, ...
+    (tmp_path / f".results.npz.{2**22 + 1}.abc.tmp").write_bytes(b"x")  # a killed writer's (no such pid)
+    write_results(_result(20), tmp_path, say=said.append)  # the default format alone
+    assert sorted(os.listdir(tmp_path)) == ["results.json", "results.npz"]
+    assert len(said) == 1 and "results.csv" in said[0] and f".results.npz.{2**22 + 1}.abc.tmp" in said[0], (
+        said
+    )
+    assert result_set_status(tmp_path) == "complete" and len(read_results(tmp_path / "results.npz")[0]) == 20
+    # a failed run after a complete one keeps the complete set (it is still the last result)
+    write_results(_result(5, status="failed"), tmp_path, say=said.append)
+    assert (
+        result_set_status(tmp_path) == "complete"
+        and result_set_status(tmp_path, "results.partial") == "complete"
+    )
 
 
 def test_a_writer_killed_mid_write_leaves_an_old_complete_set_or_an_incomplete_one(tmp_path):
@@ -136,13 +157,13 @@ def test_a_writer_killed_mid_write_leaves_an_old_complete_set_or_an_incomplete_o
         files.write_results(result, {str(out)!r})
     """)
     seen = set()
-    for kill_at in (1, 2, 3):
+    for kill_at in (1, 2):  # before the data file's rename, before the JSON's
         p = subprocess.run([sys.executable, "-c", script], env={**os.environ, "KILL_AT": str(kill_at)})
         assert p.returncode == -signal.SIGKILL
         status = result_set_status(out)
         seen.add(status)
         if status == "complete":  # then it is the old set, whole
-            assert len(read_csv(out / "results.csv")[0]) == 10
+            assert len(read_results(out / "results.npz")[0]) == 10
     assert "incomplete" in seen
     leftovers = [n for n in os.listdir(out) if n.endswith(".tmp")]
     assert leftovers  # the killed writers' temporary files ...

@@ -52,6 +52,7 @@ def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
             "Plant.x2",
             "--output-interval",
             "0.01",
+            "--csv",
         )
         == 0
     )
@@ -65,6 +66,7 @@ def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
     assert meta["status"] == "completed" and meta["parameter_set"] == "paper-simulation"
     assert meta["ssp"] == str(built_ssp.resolve()) and meta["steps_completed"] == 500
     assert meta["versions"]["fmpy"] == "0.3.32" and meta["wall_time_s"] > 0
+    assert meta["units"]["time"] == "s" and meta["units"]["Plant.x1"] == "m"  # from the SSD's connectors
     assert (out / "fig3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "500 steps to t = 0.5 s" in capsys.readouterr().out
 

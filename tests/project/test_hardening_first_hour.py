@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from escmrac.masters.results.files import read_csv
+from escmrac.masters.results.files import read_results
 
 REPO = Path(__file__).resolve().parents[2]
 
@@ -51,7 +51,7 @@ def test_run_prints_metrics_with_their_meaning_and_stores_them(built_ssp, tmp_pa
     assert "norm of the error vector [e1, e2]" in p.stdout and "peak |e|" in p.stdout
     meta = json.loads((out / "results.json").read_text())
     # the stored figures, recomputed from the CSV: |e| is the norm over both directions
-    t, cols = read_csv(out / "results.csv")
+    t, cols = read_results(out / "results.npz")
     e = np.column_stack([cols[f"Plant.x{d}"] - cols[f"ReferenceModel.x{d}_ref"] for d in "12"])
     norm = np.sqrt(e[:, 0] ** 2 + e[:, 1] ** 2)
     values = meta["metrics"]["values"]

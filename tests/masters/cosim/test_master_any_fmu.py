@@ -240,7 +240,10 @@ def fmpy_reference(ssp: Path, tmp: Path) -> dict[str, list]:
 
 def test_string_integer_boolean_ports_run_and_agree_with_fmpy(labels_ssp, tmp_path, caplog):
     out = tmp_path / "run"
-    assert cli.main(["run", str(labels_ssp), "--step-size", str(H), "--output", str(out), "--quiet"]) == 0
+    assert (
+        cli.main(["run", str(labels_ssp), "--step-size", str(H), "--output", str(out), "--quiet", "--csv"])
+        == 0
+    )
     notices = [r.getMessage() for r in caplog.records if "not recording" in r.getMessage()]
     assert len(notices) == 1 and "Labeler.label" in notices[0] and "Consumer.echo" in notices[0], notices
     with open(out / "results.csv", newline="") as f:

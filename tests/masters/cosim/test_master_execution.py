@@ -15,7 +15,7 @@ from toy_system import system
 
 from escmrac.masters.cosim.algorithm import AlgebraicLoopError
 from escmrac.masters.cosim.execution import SimulationError, run_system
-from escmrac.masters.results.files import read_csv, write_results
+from escmrac.masters.results.files import read_csv, read_results, write_results
 
 
 def test_time_is_integer_ticks_not_accumulated(toy_fmus):
@@ -175,7 +175,6 @@ def test_fmu_error_stops_the_run_naming_component_and_time_keeps_partial_results
     assert not part.complete
     paths = write_results(part, tmp_path / "out")
     assert sorted(p.name for p in (tmp_path / "out").iterdir()) == [
-        "results.partial.csv",
         "results.partial.json",
         "results.partial.npz",
     ]
@@ -228,7 +227,7 @@ def test_recorder_interval_and_csv_header(toy_fmus, tmp_path):
     r = run_system(s, record=["A.y", "A.n"], output_interval=0.3, start_values={"A.u": 2.0})
     assert np.allclose(r.time, [0.0, 0.3, 0.6, 0.9, 1.2])
     assert np.allclose(r["A.y"], 2.0 * r.time, atol=1e-12)
-    paths = write_results(r, tmp_path)
+    paths = write_results(r, tmp_path, formats=("npz", "csv"))
     header = Path(paths["csv"]).read_text().splitlines()[0]
     assert header == "time,A.y,A.n"
     t, cols = read_csv(paths["csv"])
@@ -341,9 +340,9 @@ def test_cli_failed_run_exits_1_with_one_line_and_keeps_partial_results(toy_fmus
     assert cli("run", ssd, "-o", out, "-q", "-s", "Bad.u=1") == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("escmrac run: error: component Bad: fmi2DoStep")
-    assert "Traceback" not in err[0] and "results.partial.csv" in err[0]
-    assert not (out / "results.csv").exists()
-    t, cols = read_csv(out / "results.partial.csv")
+    assert "Traceback" not in err[0] and "results.partial.npz" in err[0]
+    assert not (out / "results.npz").exists()
+    t, cols = read_results(out / "results.partial.npz")
     assert np.allclose(t, [0, 0.1, 0.2, 0.3, 0.4]) and np.allclose(cols["Bad.y"], t)
 
 
@@ -373,7 +372,7 @@ def test_cli_run_start_values_and_parameters_from_the_ssd(toy_fmus, tmp_path, ca
     )
     out = tmp_path / "out"
     assert cli("run", ssd, "-o", out, "-q", "--start-value", "A.u=2", "--record", "A.y", "G.y") == 0
-    t, cols = read_csv(out / "results.csv")
+    t, cols = read_results(out / "results.npz")
     assert np.allclose(cols["A.y"], 1.5 + 2 * t, atol=1e-12)
     assert np.allclose(cols["G.y"][1:], 4 * cols["A.y"][:-1], atol=1e-12)
     meta = json.loads((out / "results.json").read_text())

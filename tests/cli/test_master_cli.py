@@ -9,7 +9,7 @@ import sys
 import numpy as np
 import pytest
 
-from escmrac.masters.results.files import read_csv
+from escmrac.masters.results.files import read_csv, read_results
 
 
 def cli(*args) -> int:
@@ -99,8 +99,8 @@ def test_start_value_changes_the_run(built_ssp, tmp_path):
     args = ["-p", "paper-simulation", "--stop-time", "3", "-q", "--record", "Plant.x1"]
     assert cli("run", built_ssp, *args, "-o", base) == 0
     assert cli("run", built_ssp, *args, "-o", stiff, "-s", "ContactEnvironment.k_e=200") == 0
-    _, a = read_csv(base / "results.csv")
-    _, b = read_csv(stiff / "results.csv")
+    _, a = read_results(base / "results.npz")
+    _, b = read_results(stiff / "results.npz")
     assert b["Plant.x1"][-1] < a["Plant.x1"][-1]
     assert json.loads((stiff / "results.json").read_text())["start_values"]["ContactEnvironment.k_e"] == "200"
 

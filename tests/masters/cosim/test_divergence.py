@@ -21,7 +21,7 @@ def test_sec_iv_b_gains_on_the_sec_iv_a_plant_stop_with_the_quantity_and_time(bu
     assert rc == 1 and "Traceback" not in err
     line = next(ln for ln in err.splitlines() if ln.startswith("escmrac run: error: divergence: "))
     assert "Plant." in line and "left the bound" in line and " at t = " in line
-    assert (out / "results.partial.csv").is_file() and (out / "fig3.partial.png").is_file()
+    assert (out / "results.partial.json").is_file() and (out / "fig3.partial.png").is_file()
     data = np.load(out / "results.partial.npz")
     t_fail = float(line.split(" at t = ")[1].split(" s")[0])
     assert data["time"][-1] == pytest.approx(t_fail) and 0 < t_fail < 20  # every sample up to the failure

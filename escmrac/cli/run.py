@@ -93,11 +93,15 @@ def add_parser(subparsers) -> None:
 
     d = subparsers.add_parser(
         "demo",
-        help="build everything, run MIMO and SISO ESC-MRAC on the paper scenario, plot",
-        description="Build the FMUs, engraving.ssp and engraving_device.ssp; run the paper's Sec. IV-A "
-        "scenario (MIMO ESC-MRAC and the SISO baseline) and its Sec. IV-B experiment on the ThrustTube "
-        "device model (Gauss-Seidel); write the results and the figures fig3.png, "
-        "simulation_mimo_vs_siso.png, fig5a.png, fig5b.png, fig5c.png and estimates.png.",
+        help="build the FMUs and two SSP archives, run MIMO and SISO ESC-MRAC on the paper's scenarios, plot",
+        description="Build the FMUs (Python and native) and two SSP archives, engraving.ssp and "
+        "engraving_device.ssp (`escmrac build` builds every archive); run the paper's Sec. IV-A "
+        "scenario (MIMO ESC-MRAC and the SISO baseline; Fig. 3's run from a 1 mm initial error) and "
+        "its Sec. IV-B experiment on the ThrustTube device model (Gauss-Seidel); write each run's "
+        "samples and metrics as <run>.npz, <run>.csv and <run>.json (runs mimo, siso, fig3, "
+        "experiment_mimo, experiment_siso) "
+        "and the figures fig3.png, simulation_mimo_vs_siso.png, fig5a.png, fig5b.png, fig5c.png and "
+        "estimates.png.",
     )
     d.add_argument(
         "--output",
@@ -112,7 +116,7 @@ def add_parser(subparsers) -> None:
         type=Path,
         default=DEFAULT_BUILD,
         metavar="DIR",
-        help=f"where the FMUs and the .ssp are built (default: {DEFAULT_BUILD})",
+        help=f"where the FMUs and the two .ssp archives are built (default: {DEFAULT_BUILD})",
     )
     d.add_argument(
         "--stop-time", type=float, default=None, metavar="T", help="stop time [s] (default: 20 s, the SSD's)"

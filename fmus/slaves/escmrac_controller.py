@@ -47,7 +47,11 @@ _REGRESSOR = ("x1", "dx1/dt", "z1", "x2", "dx2/dt", "x2", "dx2/dt", "z2", "x1", 
 #: native twin: fmus/native/EscMracController/model.c, the same rule.)
 ALARM_LOG_INTERVAL = 1.0
 _ALARMS = (
-    (ALARM_COST, "J above j_max"),
+    (
+        ALARM_COST,
+        "J above j_max (J = J1 + J2, the weighted squared tracking error of Eq. (13) the ESC "
+        "minimises, exceeded the alarm bound j_max: the tracking is poor)",
+    ),
     (ALARM_ESTIMATE, "|a_hat_j| reached a_hat_max (clipped)"),
     (ALARM_INPUT, "non-finite measurement: adaptation frozen, last u held"),
     (ALARM_SATURATED, "|u_i| clipped at u_max"),

@@ -68,7 +68,8 @@ class LogSink:
         # Errors end up in the SimulationError message (`last`); warnings are worth showing as
         # they come (e.g. a controller alarm); the rest is debug output.
         level = logging.WARNING if status in (1, 2) else logging.DEBUG
-        log.log(level, "%s: %s", name, text)
+        # many FMUs (these among them) begin their messages with their instance name: not twice
+        log.log(level, "%s", text if text.startswith(f"{name}: ") else f"{name}: {text}")
 
     def fmi3_logger(self, instance: str):
         """fmi3LogMessageCallback for one instance (FMI 3.0 passes no instance name, and the

@@ -11,6 +11,8 @@ import pytest
 
 from escmrac.masters.results.files import read_csv, read_results
 
+CLI_HELP_DEMO = [sys.executable, "-m", "escmrac.cli", "demo", "--help"]
+
 
 def cli(*args) -> int:
     from escmrac.cli import main
@@ -126,6 +128,10 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
         "simulation_mimo_vs_siso.png",
     ]
     assert names == sorted(figures + [f"{r}.{x}" for r in runs for x in ("csv", "json", "npz")])
+    # escmrac demo --help says what it builds and writes, every file of it
+    help_text = " ".join(subprocess.run(CLI_HELP_DEMO, capture_output=True, text=True).stdout.split())
+    assert "two SSP archives, engraving.ssp and engraving_device.ssp" in help_text, help_text
+    assert "<run>.npz, <run>.csv and <run>.json" in help_text and all(r in help_text for r in runs + figures)
     for f in figures:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (build / "ssp" / "engraving.ssp").is_file() and (build / "fmus" / "Plant.fmu").is_file()

@@ -96,12 +96,15 @@ Status modelSetStepSize(ModelInstance *comp, double h) {
 }
 
 static void logNewAlarms(ModelInstance *comp, double t, int alarm) {
-    static const char *const reasons[4] = {"J above j_max", "|a_hat_j| reached a_hat_max (clipped)",
+    static const char *const reasons[4] = {"J above j_max (J = J1 + J2, the weighted squared tracking error of "
+                                           "Eq. (13) the ESC minimises, exceeded the alarm bound j_max: the "
+                                           "tracking is poor)",
+                                           "|a_hat_j| reached a_hat_max (clipped)",
                                            "non-finite measurement: adaptation frozen, last u held",
                                            "|u_i| clipped at u_max"};
     Internal *in = INTERNAL(comp, Internal);
     int fresh = alarm & ~in->alarmLogged, bit;
-    char text[320] = "";
+    char text[512] = "";
     size_t used = 0;
     if (alarm == in->alarmLogged) return;
     in->alarmLogged = alarm;

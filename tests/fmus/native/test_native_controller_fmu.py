@@ -27,6 +27,12 @@ from fmpy_fmu import CTRL_IN, CTRL_OUT
 
 TOL = 1e-10
 
+#: what both controllers log for alarm 9 (bits 1 and 8)
+ALARM_9 = (
+    "alarm 9: J above j_max (J = J1 + J2, the weighted squared tracking error of Eq. (13) the ESC "
+    "minimises, exceeded the alarm bound j_max: the tracking is poor); |u_i| clipped at u_max"
+)
+
 
 @pytest.fixture(scope="module")
 def python_controller(tmp_path_factory):
@@ -168,9 +174,7 @@ def test_new_alarms_are_logged_as_warnings_as_the_python_fmu(open_fmu):
         f.slave.doStep(2e-3, 1e-3)
         logged[kind] = [m.split(": ", 1)[1] for s, m in f.messages if s == 1]  # without the instance name
     assert logged["native"] == logged["python"]
-    assert (
-        len(logged["native"]) == 2 and "alarm 9: J above j_max; |u_i| clipped at u_max" in logged["native"][0]
-    )
+    assert len(logged["native"]) == 2 and ALARM_9 in logged["native"][0]
 
 
 def test_a_toggling_alarm_is_logged_once_a_second_as_the_python_fmu(open_fmu):
@@ -193,7 +197,7 @@ def test_a_toggling_alarm_is_logged_once_a_second_as_the_python_fmu(open_fmu):
     assert alarms["native"] == alarms["python"] and alarms["native"][:4] == [9, 0, 9, 0]
     assert logged["native"] == logged["python"]
     assert [m.split(" s:")[0] for m in logged["native"]] == ["t = 0", "t = 1", "t = 2"], logged["native"]
-    assert all("alarm 9: J above j_max; |u_i| clipped at u_max" in m for m in logged["native"])
+    assert all(ALARM_9 in m for m in logged["native"])
 
 
 def status_of(call):

@@ -32,3 +32,20 @@ def test_a_message_after_the_masters_run_reaches_a_live_logger():
     # the slot points at the master's (kept) logger: the message arrives formatted, as a warning
     assert "escmrac.fmu later: still here 42" in p.stdout, p.stdout[-500:]
     assert p.stdout.rstrip().endswith("survived")
+
+
+def test_a_message_that_names_its_instance_is_shown_with_the_name_once(caplog):
+    # "EscMracController: EscMracController: t = 0 s: alarm 1: ..." was the master's prefix on the
+    # FMU's own; a message without the name still gets it
+    import logging
+
+    from escmrac.masters.cosim.slave import LogSink
+
+    sink = LogSink()
+    with caplog.at_level(logging.WARNING, logger="escmrac.fmu"):
+        sink._log(None, b"EscMracController", 1, b"logStatusWarning", b"EscMracController: t = 0 s: alarm 1")
+        sink._log(None, b"Plant", 1, b"logStatusWarning", b"t = 0 s: something")
+    assert [r.getMessage() for r in caplog.records] == [
+        "EscMracController: t = 0 s: alarm 1",
+        "Plant: t = 0 s: something",
+    ]

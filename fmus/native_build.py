@@ -33,7 +33,7 @@ import subprocess
 import sys
 import tempfile
 import zipfile
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -239,14 +239,26 @@ def _check_generated(names) -> None:
             raise NativeBuildError(f"fmus/native/{rel} is stale: run python -m escmrac.fmus.native_codegen")
 
 
+def _say(line: str) -> None:
+    print(line, file=sys.stderr, flush=True)
+
+
 def build_native_fmus(
-    output_dir: str | os.PathLike, names=None, jobs: int = 2, cache_dir: str | os.PathLike | None = None
+    output_dir: str | os.PathLike,
+    names=None,
+    jobs: int | None = None,
+    cache_dir: str | os.PathLike | None = None,
+    progress=_say,
 ) -> dict[tuple[str, int], Path]:
     """Write ``output_dir/native/fmi2/<Name>.fmu`` and ``output_dir/native/fmi3/<Name>.fmu``.
 
     Returns {(name, FMI version): path}. With zig every platform of :data:`PLATFORMS` is built,
-    without it only Linux (system cc; a warning is printed to stderr).
+    without it only Linux (system cc; a warning is printed to stderr). Binaries not in the cache
+    are compiled ``jobs`` at a time (default: one per core), and ``progress`` (default: a line on
+    stderr) is told of each as it is done: ``escmrac: native binary 3/49 done (Plant, FMI 2.0,
+    x86_64-windows-gnu)``.
     """
+    jobs = jobs or os.cpu_count() or 1
     names = list(MODELS) if names is None else list(names)
     unknown = [n for n in names if n not in MODELS]
     if unknown:
@@ -272,18 +284,31 @@ def build_native_fmus(
                 if platform is not None and version not in platform.folder:
                     continue
                 jobs_list.append((name, version, platform, files))
-    to_compile = sum(not _cached_binary(n, pf, compiler, f, cache).is_file() for n, _, pf, f in jobs_list)
+    uncached = [not _cached_binary(n, pf, compiler, f, cache).is_file() for n, _, pf, f in jobs_list]
+    to_compile = sum(uncached)
     if to_compile:  # a cold cache takes minutes (zig builds its C libraries per target first): say so
-        print(
+        progress(
             f"escmrac: compiling {to_compile} native FMU binaries "
             f"({len(names)} FMU{'' if len(names) == 1 else 's'}, FMI 2.0 and 3.0, "
-            f"{len(platforms)} platform(s)) into {cache}; the first build takes a few minutes, later "
-            "ones reuse them",
-            file=sys.stderr,
-            flush=True,
+            f"{len(platforms)} platform(s)) into {cache}, {min(jobs, to_compile)} at a time; the first "
+            "build takes a few minutes, later ones reuse them"
         )
+    binaries: list[Path | None] = [None] * len(jobs_list)
+    done = 0
     with ThreadPoolExecutor(max_workers=max(1, jobs)) as pool:
-        binaries = list(pool.map(lambda j: _compile(j[0], j[1], j[2], compiler, j[3], cache), jobs_list))
+        futures = {
+            pool.submit(_compile, name, version, platform, compiler, files, cache): i
+            for i, (name, version, platform, files) in enumerate(jobs_list)
+        }
+        for future in as_completed(futures):
+            i = futures[future]
+            binaries[i] = future.result()
+            if uncached[i]:
+                done += 1
+                name, version, platform, _ = jobs_list[i]
+                target = platform.zig_target if platform else "host cc"
+                what = f"{name}, FMI {version}.0, {target}"
+                progress(f"escmrac: native binary {done}/{to_compile} done ({what})")
     per_fmu: dict[tuple[str, int], list[tuple[Path, str]]] = {}
     for (name, version, platform, _), binary in zip(jobs_list, binaries):
         folder = platform.folder[version] if platform else {2: "linux64", 3: "x86_64-linux"}[version]

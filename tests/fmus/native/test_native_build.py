@@ -41,11 +41,17 @@ def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, caps
     first = native_build.build_native_fmus(tmp_path / "one", ["ContactEnvironment"], cache_dir=cache)
     stamps = {p: p.stat().st_mtime_ns for p in cache.rglob("ContactEnvironment.*")}
     assert len(stamps) == 7  # 3 FMI 2 + 4 FMI 3 platforms
-    # a cold cache is said before the minutes it may take; a warm one says nothing
-    assert (
-        f"escmrac: compiling 7 native FMU binaries (1 FMU, FMI 2.0 and 3.0, 4 platform(s)) into {cache}"
-        in capsys.readouterr().err
-    )
+    # a cold cache is said before the minutes it may take, with each binary as it is done; a warm
+    # one says nothing
+    err = capsys.readouterr().err.splitlines()
+    assert err[0].startswith(
+        f"escmrac: compiling 7 native FMU binaries (1 FMU, FMI 2.0 and 3.0, 4 platform(s)) into {cache}, "
+    ), err
+    done = [ln for ln in err if ln.startswith("escmrac: native binary ")]
+    assert [ln.split()[3] for ln in done] == [f"{k}/7" for k in range(1, 8)], err
+    targets = {(p.zig_target, v) for p in native_build.PLATFORMS for v in p.folder}
+    said = {(ln.rsplit(", ", 1)[1].rstrip(")"), int(ln.split("FMI ")[1][0])) for ln in done}
+    assert said == targets and all("(ContactEnvironment, FMI " in ln for ln in done), err
 
     def no_compiler(*args, **kwargs):
         raise AssertionError("compiled again although nothing changed")

@@ -346,6 +346,25 @@ def test_cli_failed_run_exits_1_with_one_line_and_keeps_partial_results(toy_fmus
     assert np.allclose(t, [0, 0.1, 0.2, 0.3, 0.4]) and np.allclose(cols["Bad.y"], t)
 
 
+def test_cli_a_run_after_a_failed_one_leaves_one_result_set_and_says_so(toy_fmus, tmp_path, capsys):
+    out = tmp_path / "out"
+    bad = write_ssd(tmp_path / "bad", toy_fmus, [("Bad", "ToyClock", {"fail_at": 0.35})], [])
+    assert cli("run", bad, "-o", out, "-q", "-s", "Bad.u=1") == 1
+    good = write_ssd(tmp_path / "good", toy_fmus, [("Bad", "ToyClock", {})], [])
+    capsys.readouterr()
+    assert cli("run", good, "-o", out, "-q", "-s", "Bad.u=1") == 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == [
+        f"escmrac run: removed stale result files from {out}: results.partial.json, results.partial.npz"
+    ], err
+    assert sorted(p.name for p in out.iterdir()) == ["results.json", "results.npz"]
+    meta = json.loads((out / "results.json").read_text())
+    assert meta["units"]["time"] == "s" and set(meta["units"]) == {
+        "time",
+        *read_results(out / "results.npz")[1],
+    }
+
+
 def test_cli_algebraic_loop_exits_1_naming_it_and_writes_nothing(toy_fmus, tmp_path, capsys):
     ssd = write_ssd(
         tmp_path / "sys",

@@ -71,3 +71,9 @@ def test_frozen_device_gets_the_zero_force_command(native_hil_ssp, tmp_path):
 @pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
 def test_master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(native_hil_ssp, tmp_path):
     scenarios.master_killed_mid_run_the_watchdog_zeroes_the_force_within_5_ms(native_hil_ssp, tmp_path)
+
+
+@pytest.mark.slow
+@pytest.mark.realtime  # the scenarios of test_hil_loop.py: wall-clock bounds
+def test_a_second_run_against_one_emulator_starts_at_home(native_hil_ssp, tmp_path):
+    scenarios.second_run_against_one_emulator_starts_at_home(native_hil_ssp, tmp_path)

@@ -9,7 +9,9 @@ import sys
 import numpy as np
 import pytest
 
-from escmrac.masters.results.files import read_csv
+from escmrac.masters.results.files import read_csv, read_results
+
+CLI_HELP_DEMO = [sys.executable, "-m", "escmrac.cli", "demo", "--help"]
 
 
 def cli(*args) -> int:
@@ -52,6 +54,7 @@ def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
             "Plant.x2",
             "--output-interval",
             "0.01",
+            "--csv",
         )
         == 0
     )
@@ -65,6 +68,7 @@ def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
     assert meta["status"] == "completed" and meta["parameter_set"] == "paper-simulation"
     assert meta["ssp"] == str(built_ssp.resolve()) and meta["steps_completed"] == 500
     assert meta["versions"]["fmpy"] == "0.3.32" and meta["wall_time_s"] > 0
+    assert meta["units"]["time"] == "s" and meta["units"]["Plant.x1"] == "m"  # from the SSD's connectors
     assert (out / "fig3.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert "500 steps to t = 0.5 s" in capsys.readouterr().out
 
@@ -97,8 +101,8 @@ def test_start_value_changes_the_run(built_ssp, tmp_path):
     args = ["-p", "paper-simulation", "--stop-time", "3", "-q", "--record", "Plant.x1"]
     assert cli("run", built_ssp, *args, "-o", base) == 0
     assert cli("run", built_ssp, *args, "-o", stiff, "-s", "ContactEnvironment.k_e=200") == 0
-    _, a = read_csv(base / "results.csv")
-    _, b = read_csv(stiff / "results.csv")
+    _, a = read_results(base / "results.npz")
+    _, b = read_results(stiff / "results.npz")
     assert b["Plant.x1"][-1] < a["Plant.x1"][-1]
     assert json.loads((stiff / "results.json").read_text())["start_values"]["ContactEnvironment.k_e"] == "200"
 
@@ -124,6 +128,10 @@ def test_demo_writes_results_and_both_figures(tmp_path, capsys):
         "simulation_mimo_vs_siso.png",
     ]
     assert names == sorted(figures + [f"{r}.{x}" for r in runs for x in ("csv", "json", "npz")])
+    # escmrac demo --help says what it builds and writes, every file of it
+    help_text = " ".join(subprocess.run(CLI_HELP_DEMO, capture_output=True, text=True).stdout.split())
+    assert "two SSP archives, engraving.ssp and engraving_device.ssp" in help_text, help_text
+    assert "<run>.npz, <run>.csv and <run>.json" in help_text and all(r in help_text for r in runs + figures)
     for f in figures:
         assert (out / f).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert (build / "ssp" / "engraving.ssp").is_file() and (build / "fmus" / "Plant.fmu").is_file()

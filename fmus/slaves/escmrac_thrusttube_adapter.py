@@ -137,11 +137,12 @@ class ThrustTubeAdapter(EscmracSlave):
         self.link = None
         self.faulted = 0
         self.fault_message = ""
+        self.refusals = 0  # steps refused since the fault: only the first is logged
 
     # -- parameters -> link ---------------------------------------------------------------
     def build(self):
         self._close_link(final=True)
-        self.faulted, self.fault_message = 0, ""  # new parameters: connect anew
+        self.faulted, self.fault_message, self.refusals = 0, "", 0  # new parameters: connect anew
         self.force_limit = (self["force_limit[1]"], self["force_limit[2]"])
         self.position_limits = (
             (self["position_min[1]"], self["position_max[1]"]),
@@ -226,10 +227,13 @@ class ThrustTubeAdapter(EscmracSlave):
     def advance(self, t, h):
         if self.faulted:
             self._zero(t)
-            self.log(
-                f"{self.instance_name}: t = {t:.6g} s: step refused, adapter in fault: {self.fault_message}",
-                Fmi2Status.error,
-            )
+            self.refusals += 1
+            if self.refusals == 1:  # once: a host that retries must not fill its log
+                self.log(
+                    f"{self.instance_name}: t = {t:.6g} s: step refused, adapter in fault: "
+                    f"{self.fault_message} (later steps are refused without a log line)",
+                    Fmi2Status.error,
+                )
             return False
         bits = 0
         u = [self.values["u1"], self.values["u2"]]

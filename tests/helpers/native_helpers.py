@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
 import socket
 from pathlib import Path
 
@@ -21,6 +22,29 @@ def shared_tool(*parts: str) -> Path:
     if not path.is_file():
         pytest.skip(f"{path} not found: ../shared/tools is only on the developers' and CI machines")
     return path
+
+
+def run_fmusim(fmu, options, out, stop_time: float = 2.0, step: float = 1e-3, timeout: float = 120):
+    """Reference-FMUs fmusim on ``fmu`` (co-simulation, ``options`` before the FMU, output to ``out``)."""
+    fmusim = shared_tool("fmusim", "fmusim")
+    return subprocess.run(
+        [
+            str(fmusim),
+            "--interface-type",
+            "cs",
+            *options,
+            "--stop-time",
+            repr(stop_time),
+            "--output-interval",
+            repr(step),
+            "--output-file",
+            str(out),
+            str(fmu),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+    )
 
 
 def random_inputs(names, stop_time: float, step: float, seed: int = 0, scale=1.0) -> np.ndarray | None:

@@ -26,6 +26,7 @@
 
 typedef struct {
     uint32_t faulted;   /* adapter fault bits, sticky */
+    uint32_t refusals;  /* steps refused since the fault: only the first one is logged */
     char faultMessage[768];
 } Internal;
 
@@ -204,7 +205,9 @@ Status modelStep(ModelInstance *comp, double t, double h) {
     (void)h;
     if (in->faulted) {
         zeroForce(comp, t);
-        logError(comp, "%s: t = %.6g s: step refused, adapter in fault: %s", comp->instanceName, t, in->faultMessage);
+        if (in->refusals++ == 0) /* once: a host that retries must not fill its log */
+            logError(comp, "%s: t = %.6g s: step refused, adapter in fault: %s (later steps are refused "
+                     "without a log line)", comp->instanceName, t, in->faultMessage);
         return Discard;
     }
     if (!LINK(comp)) /* a restored FMU state rebuilt the adapter: the device session is gone */

@@ -64,6 +64,8 @@ typedef struct ModelInstance {
     int built;               /* modelBuild ran for the current parameters */
     int parametersChanged;
     int stale;               /* outputs must be recomputed (modelEvaluate) before a get */
+    int terminateRequested;  /* a step was discarded for good (a fault): the host must stop
+                              * (fmi2Terminated true, FMI 3 terminateSimulation true) */
     ModelData data;          /* every variable, in the order of config.h */
     void *internal;          /* the model's own state: modelInternalSize bytes, no pointers */
     void *resources;         /* the model's non-state resources (file tables, sockets) */

@@ -49,7 +49,7 @@ struct FmuState {
     uint32_t magic;
     ModelState state;
     double startTime, time, stepSize;
-    int built, parametersChanged, stale;
+    int built, parametersChanged, stale, terminateRequested;
     ModelData data;
     /* modelInternalSize bytes of the model's internal block follow */
 };
@@ -103,6 +103,7 @@ static void initialState(ModelInstance *comp) {
     comp->built = 0;
     comp->parametersChanged = 1;
     comp->stale = 1;
+    comp->terminateRequested = 0;
 }
 
 ModelInstance *createModelInstance(const char *instanceName, const char *instantiationToken,
@@ -227,7 +228,10 @@ Status doStep(ModelInstance *comp, double currentTime, double h) {
     }
     s = modelStep(comp, currentTime, h);
     if (s >= Error) return fail(comp, s);
-    if (s == Discard) return s;
+    if (s == Discard) { /* the models discard only on a fault that later steps cannot undo */
+        comp->terminateRequested = 1;
+        return s;
+    }
     comp->time = currentTime + h;
     return s;
 }
@@ -462,6 +466,7 @@ Status getFmuState(ModelInstance *comp, FmuState **state) {
     s->built = comp->built;
     s->parametersChanged = comp->parametersChanged;
     s->stale = comp->stale;
+    s->terminateRequested = comp->terminateRequested;
     s->data = comp->data;
     memcpy(stateInternal(s), comp->internal, modelInternalSize);
     *state = s;
@@ -501,6 +506,7 @@ Status setFmuState(ModelInstance *comp, FmuState *s) {
     comp->built = s->built;
     comp->parametersChanged = s->parametersChanged;
     comp->stale = s->stale;
+    comp->terminateRequested = s->terminateRequested;
     comp->data = s->data;
     memcpy(comp->internal, stateInternal(s), modelInternalSize);
     return OK;

@@ -236,7 +236,7 @@ fmi2Status fmi2GetIntegerStatus(fmi2Component c, const fmi2StatusKind s, fmi2Int
 fmi2Status fmi2GetBooleanStatus(fmi2Component c, const fmi2StatusKind s, fmi2Boolean *value) {
     ENTER("fmi2GetBooleanStatus", MASK_ANY);
     if (s != fmi2Terminated || !value) return fmi2Discard;
-    *value = fmi2False; /* the FMU never asks to end the simulation */
+    *value = comp->terminateRequested ? fmi2True : fmi2False; /* after a Discard that is for good (4.2.3) */
     return fmi2OK;
 }
 

@@ -11,7 +11,7 @@ import pytest
 from fmpy.validation import validate_fmu
 
 from escmrac.fmus.native_codegen import MODELS
-from native_helpers import device_for, exported_functions, fmi_functions, shared_tool
+from native_helpers import device_for, exported_functions, fmi_functions, run_fmusim, shared_tool
 
 FMUS = [(name, version) for name in MODELS for version in (2, 3)]
 ARCHITECTURES = {
@@ -65,27 +65,9 @@ def test_fmu_compliance_checker_reports_no_error(name, native_fmus, tmp_path):
 
 @pytest.mark.parametrize("name,version", FMUS)
 def test_fmusim_runs_every_fmu(name, version, native_fmus, tmp_path):
-    fmusim = shared_tool("fmusim", "fmusim")
     out = tmp_path / "out.csv"
     with device_for(name) as options:
-        result = subprocess.run(
-            [
-                str(fmusim),
-                "--interface-type",
-                "cs",
-                *options,
-                "--stop-time",
-                "2",
-                "--output-interval",
-                "1e-3",
-                "--output-file",
-                str(out),
-                str(native_fmus[(name, version)]),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=120,
-        )
+        result = run_fmusim(native_fmus[(name, version)], options, out)
     assert result.returncode == 0, result.stdout + result.stderr
     lines = out.read_text().strip().splitlines()
     assert len(lines) == 2002  # header + t = 0, 1 ms, ..., 2 s

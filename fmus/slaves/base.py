@@ -770,12 +770,7 @@ class EscmracSlave(Fmi2Slave):
             {
                 "fmiVersion": "2.0",
                 "modelName": self.modelName,
-                "guid": "{%s}"
-                % uuid.uuid5(
-                    uuid.NAMESPACE_URL,
-                    f"escmrac/{__version__}/{self.modelName}/"
-                    f"{[(v.name, v.type, v.causality) for v in self.variables]}",
-                ),
+                "guid": "",  # set last: the fingerprint of the rest (model_fingerprint)
                 "description": self.description,
                 "author": self.author,
                 "version": self.version,
@@ -850,6 +845,7 @@ class EscmracSlave(Fmi2Slave):
                     "Unknown",
                     {"index": str(index[v.name]), "dependencies": self._indices(v, deps, index, None)},
                 )
+        root.set("guid", model_fingerprint(root))
         return root
 
     def _indices(self, var: Variable, names, index, causality) -> str:
@@ -858,6 +854,25 @@ class EscmracSlave(Fmi2Slave):
             if known is None or known.causality == "output" or (causality and known.causality != causality):
                 raise ValueError(f"{self.modelName}: {var.name} cannot depend on {n!r}")
         return " ".join(str(i) for i in sorted(index[n] for n in names))
+
+
+#: The attributes a model fingerprint leaves out: the fingerprint itself and the build's date.
+FINGERPRINT_EXCLUDED = ("guid", "instantiationToken", "generationDateAndTime")
+
+
+def model_fingerprint(root: Element) -> str:
+    """``{uuid5}`` over a modelDescription without its guid/instantiationToken (and build date).
+
+    Two FMUs whose descriptions differ in anything (FMI version, capabilities, generation tool,
+    variables) get different tokens, so a host that caches FMUs by GUID never mixes them up; the
+    same description gets the same token on every build."""
+
+    def canonical(node: Element, top: bool) -> list:
+        attrib = sorted((k, v) for k, v in node.attrib.items() if not (top and k in FINGERPRINT_EXCLUDED))
+        return [node.tag, attrib, (node.text or "").strip(), [canonical(c, False) for c in node]]
+
+    text = json.dumps(canonical(root, True), separators=(",", ":"))
+    return "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL, "escmrac-model-description:" + text)
 
 
 def slave_class(module_name: str):

@@ -9,8 +9,10 @@
 #include <string.h>
 
 #if FMI_VERSION == 3
+#define INSTANTIATION_TOKEN INSTANTIATION_TOKEN_FMI3
 #include "fmi3Functions.h"
 #else
+#define INSTANTIATION_TOKEN INSTANTIATION_TOKEN_FMI2
 #include "fmi2Functions.h"
 #endif
 #include "model.h"
@@ -29,7 +31,7 @@ static void logger(fmi3InstanceEnvironment env, fmi3Status status, fmi3String ca
     if (status >= fmi3Error) logged++;
 }
 static Instance instantiate(const char *token) {
-    return fmi3InstantiateCoSimulation("driver", token, "", false, false, false, false, NULL, 0, NULL, logger, NULL);
+    return fmi3InstantiateCoSimulation("driver", token, "/tmp/", false, false, false, false, NULL, 0, NULL, logger, NULL);
 }
 static int instantiateModelExchange(void) {
     return fmi3InstantiateModelExchange("x", INSTANTIATION_TOKEN, "", false, false, NULL, logger) != NULL;
@@ -67,7 +69,7 @@ static void logger(fmi2ComponentEnvironment env, fmi2String name, fmi2Status sta
 }
 static fmi2CallbackFunctions callbacks = {logger, NULL, NULL, NULL, NULL};
 static Instance instantiate(const char *token) {
-    return fmi2Instantiate("driver", fmi2CoSimulation, token, "", &callbacks, fmi2False, fmi2False);
+    return fmi2Instantiate("driver", fmi2CoSimulation, token, "file:///tmp/", &callbacks, fmi2False, fmi2False);
 }
 static int instantiateModelExchange(void) {
     return fmi2Instantiate("x", fmi2ModelExchange, INSTANTIATION_TOKEN, "", &callbacks, fmi2False, fmi2False) != NULL;

@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="3.0" modelName="ContactEnvironment" instantiationToken="{0971bef3-b367-592b-8c02-ea4934a5d1f0}" description="Isotropic linear contact environment f_e = k_e x + d_e x' (Sec. II-A)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="ContactEnvironment" instantiationToken="{86223182-cd6e-50a9-918e-bc0059dd2253}" description="Isotropic linear contact environment f_e = k_e x + d_e x' (Sec. II-A)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="ContactEnvironment" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false" />
   <UnitDefinitions>
     <Unit name="N">

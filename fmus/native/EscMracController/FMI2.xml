@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="2.0" modelName="EscMracController" guid="{c2b700b3-2f07-588a-82dd-b78710350ca5}" description="MIMO ESC-MRAC (Sec. III-B): computed-torque law (8)-(9) with parameters tuned by perturbation extremum seeking (10)-(12) on the cost (13)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="EscMracController" guid="{389f3448-2998-5a74-af36-cb266c438a17}" description="MIMO ESC-MRAC (Sec. III-B): computed-torque law (8)-(9) with parameters tuned by perturbation extremum seeking (10)-(12) on the cost (13)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="EscMracController" needsExecutionTool="false" canHandleVariableCommunicationStepSize="false" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="fmi2Functions.c" />

@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="3.0" modelName="Plant" instantiationToken="{99df480a-8b83-539d-9ea7-0df5e6684ace}" description="End-effector impedance (1): M_d x'' + K_D x' + K_P x = u - f_e, exact zero-order hold" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="Plant" instantiationToken="{cfe47d6a-18d3-566d-a9bb-ad5c12b16604}" description="End-effector impedance (1): M_d x'' + K_D x' + K_P x = u - f_e, exact zero-order hold" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="Plant" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false" />
   <UnitDefinitions>
     <Unit name="N">

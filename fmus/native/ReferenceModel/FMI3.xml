@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="3.0" modelName="ReferenceModel" instantiationToken="{de259862-6cec-57c3-a607-8a5e32a32769}" description="Reference model (5) x*' = A* x* + B* M r with prefilter M (exact zero-order hold)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="ReferenceModel" instantiationToken="{c643c49b-c1c4-5f7d-9c34-1e43a9debdb7}" description="Reference model (5) x*' = A* x* + B* M r with prefilter M (exact zero-order hold)" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="ReferenceModel" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false" />
   <UnitDefinitions>
     <Unit name="1">

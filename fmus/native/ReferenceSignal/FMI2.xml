@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="2.0" modelName="ReferenceSignal" guid="{1e1a717f-13d5-5b54-919b-bea6646201ad}" description="Desired path r(t) of the engraving task: built-in demonstration (depth 0-2-3-1 mm, 5 cm sweep, 20 s) or a CSV demonstration" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="ReferenceSignal" guid="{4af96b5b-5dd7-5f41-a499-7a7ae6d8a452}" description="Desired path r(t) of the engraving task: built-in demonstration (depth 0-2-3-1 mm, 5 cm sweep, 20 s) or a CSV demonstration" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="ReferenceSignal" needsExecutionTool="false" canHandleVariableCommunicationStepSize="false" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="fmi2Functions.c" />

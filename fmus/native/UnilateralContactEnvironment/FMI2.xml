@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="2.0" modelName="UnilateralContactEnvironment" guid="{74a0840a-244b-52a3-be6b-773624a352be}" description="Unilateral nonlinear contact: f_e1 = k_e x1 (1 + x1/depth_scale) + d_e x1' for x1 &gt; 0, else 0" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="UnilateralContactEnvironment" guid="{a8be4965-c1dd-55c3-bdfe-fbb3365df694}" description="Unilateral nonlinear contact: f_e1 = k_e x1 (1 + x1/depth_scale) + d_e x1' for x1 &gt; 0, else 0" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="UnilateralContactEnvironment" needsExecutionTool="false" canHandleVariableCommunicationStepSize="false" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="fmi2Functions.c" />

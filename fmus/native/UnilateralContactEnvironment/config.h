@@ -8,7 +8,8 @@
 
 #define MODEL_IDENTIFIER UnilateralContactEnvironment
 #define MODEL_IDENTIFIER_STRING "UnilateralContactEnvironment"
-#define INSTANTIATION_TOKEN "{74a0840a-244b-52a3-be6b-773624a352be}"
+#define INSTANTIATION_TOKEN_FMI2 "{a8be4965-c1dd-55c3-bdfe-fbb3365df694}"
+#define INSTANTIATION_TOKEN_FMI3 "{7ca00f69-fcbe-5460-b4dd-0073c7a02ccc}"
 #define N_VARIABLES 9
 #define STRING_CAPACITY 4096
 #define DEFAULT_STEP_SIZE 0.001

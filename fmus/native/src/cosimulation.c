@@ -43,7 +43,8 @@ static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"}
 
 /* -- FMU state ----------------------------------------------------------------------------- */
 #define STATE_MAGIC 0x45534d52u /* "ESMR" */
-#define SERIAL_HEADER "escmrac-native-fmu-state-1 " MODEL_IDENTIFIER_STRING " " INSTANTIATION_TOKEN
+#define SERIAL_HEADER "escmrac-native-fmu-state-1 " MODEL_IDENTIFIER_STRING " " INSTANTIATION_TOKEN_FMI2 \
+    " " INSTANTIATION_TOKEN_FMI3
 
 struct FmuState {
     uint32_t magic;
@@ -111,6 +112,7 @@ ModelInstance *createModelInstance(const char *instanceName, const char *instant
                                    LogFunction log, void *logContext) {
     ModelInstance probe;
     ModelInstance *comp;
+    const char *expected;
     memset(&probe, 0, sizeof probe);
     probe.instanceName = (char *)(instanceName ? instanceName : "?");
     probe.log = log;
@@ -119,9 +121,11 @@ ModelInstance *createModelInstance(const char *instanceName, const char *instant
         logError(&probe, "instantiate: missing instance name");
         return NULL;
     }
-    if (!instantiationToken || strcmp(instantiationToken, INSTANTIATION_TOKEN) != 0) {
-        logError(&probe, "instantiate: token %s is not this FMU's %s (modelDescription of another FMU?)",
-                 instantiationToken ? instantiationToken : "(null)", INSTANTIATION_TOKEN);
+    expected = fmiVersion == 2 ? INSTANTIATION_TOKEN_FMI2 : INSTANTIATION_TOKEN_FMI3;
+    if (!instantiationToken || strcmp(instantiationToken, expected) != 0) {
+        logError(&probe, "instantiate: %s \"%s\" is not this FMU's \"%s\" (modelDescription of another FMU?)",
+                 fmiVersion == 2 ? "GUID" : "instantiationToken", instantiationToken ? instantiationToken : "(null)",
+                 expected);
         return NULL;
     }
     comp = (ModelInstance *)calloc(1, sizeof *comp);

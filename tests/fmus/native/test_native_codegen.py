@@ -80,7 +80,7 @@ def test_native_variables_equal_the_python_twin(name, version, tmp_path):
         # FMI 2.0 inputs have no `initial`; FMI 3.0 writes none either: compare what both state
         assert n[:5] == p[:5] and n[6:] == p[6:], f"{name} FMI {version}: {n[0]}: {n} != {p}"
     assert _structure(native) == _structure(python)
-    assert native.guid == python.guid
+    assert native.guid != python.guid  # each modelDescription's own fingerprint (test_fmu_guids.py)
     assert native.coSimulation.modelIdentifier == python.coSimulation.modelIdentifier == name
 
 

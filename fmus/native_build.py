@@ -206,19 +206,26 @@ def rebuild_command(name: str, os_name: str) -> str:
 
 
 def build_description(name: str) -> bytes:
+    """FMI 3.0 sources/buildDescription.xml: one BuildConfiguration per platform of :data:`PLATFORMS`
+    (an importer links every library of the configuration it picks: Winsock only for Windows)."""
     sources = "\n".join(f'      <SourceFile name="{s}"/>' for s in model_sources(name, 3))
-    return (
-        f'<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
-        f'  <BuildConfiguration modelIdentifier="{name}">\n'
-        f'    <SourceFileSet language="C99" compilerOptions="-O2 -ffp-contract=off -fvisibility=hidden">\n'
-        f"{sources}\n    </SourceFileSet>\n"
-        f'    <Library name="m" description="libm (Linux; part of libc elsewhere)"/>\n'
-        + "".join(
-            f'    <Library name="{lib}" description="{os_name} only"/>\n'
-            for os_name, libs in sorted(MODELS[name].libraries.items())
-            for lib in libs
+    options = "-O2 -ffp-contract=off -fvisibility=hidden"
+    configurations = []
+    for platform in PLATFORMS:
+        os_name = _os_of(platform)
+        libraries = [("m", "libm")] if os_name == "linux" else []
+        libraries += [(lib, f"{os_name} system library") for lib in MODELS[name].libraries.get(os_name, ())]
+        configurations.append(
+            f'  <BuildConfiguration modelIdentifier="{name}" platform="{platform.folder[3]}">\n'
+            f'    <SourceFileSet language="C99" compilerOptions="{options}">\n'
+            f"{sources}\n    </SourceFileSet>\n"
+            + "".join(f'    <Library name="{lib}" description="{text}"/>\n' for lib, text in libraries)
+            + "  </BuildConfiguration>\n"
         )
-        + "  </BuildConfiguration>\n</fmiBuildDescription>\n"
+    return (
+        '<?xml version="1.0" encoding="UTF-8"?>\n<fmiBuildDescription fmiVersion="3.0">\n'
+        + "".join(configurations)
+        + "</fmiBuildDescription>\n"
     ).encode()
 
 

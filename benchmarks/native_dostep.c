@@ -44,7 +44,7 @@ int main(int argc, char **argv) {
         steps = atol(argv[3]);
         runs = atol(argv[4]);
         for (i = 0; i < nin; i++) vr[i] = (fmi2ValueReference)atol(argv[5 + i]);
-        c = fmi2Instantiate("bench", fmi2CoSimulation, argv[2], "", &callbacks, fmi2False, fmi2False);
+        c = fmi2Instantiate("bench", fmi2CoSimulation, argv[2], "file:///tmp/", &callbacks, fmi2False, fmi2False);
         if (!c) { fprintf(stderr, "instantiate failed\n"); return 2; }
         fmi2SetupExperiment(c, fmi2False, 0.0, 0.0, fmi2False, 0.0);
         fmi2EnterInitializationMode(c);

@@ -12,6 +12,7 @@ see `escmrac.fmus.slaves.base`) and the archive is self-contained:
     binaries/linux64/libpythonfmu-export.pythonfmu.so   ... in front of pythonfmu's Python-embedding library
     binaries/win64/<id>.dll                             pythonfmu's library for Windows
     resources/slavemodule.txt                           the slave module's name
+    resources/guid.txt                                  the modelDescription's guid (the C guard checks it)
     resources/<slave>_<hash>.py                         the slave module (a stub, escmrac.fmus.bundle)
     resources/escmrac_<hash>/...                        the project code and pythonfmu's runtime,
                                                         under a name unique to their content
@@ -55,6 +56,11 @@ FMUS: dict[str, str] = {
 }
 
 DEFAULT_OUTPUT = Path("build") / "fmus"
+
+
+#: The file in resources/ holding the FMU's guid: fmus/guard/fmi2_guard.c refuses another (hosts such as
+#: fmpy.simulate_fmu unzip resources/ and binaries/ only, not modelDescription.xml).
+GUID_FILE = "guid.txt"
 
 
 def model_description(cls) -> bytes:
@@ -108,6 +114,7 @@ def build_fmu(
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zf:
             zf.writestr("modelDescription.xml", xml)
             zf.writestr("resources/slavemodule.txt", slave_name)
+            zf.writestr(f"resources/{GUID_FILE}", ET.fromstring(xml).get("guid"))
             info = zipfile.ZipInfo(f"binaries/linux64/{identifier}.so", time.localtime()[:6])
             info.external_attr = 0o755 << 16  # rwxr-xr-x when extracted with permissions
             zf.writestr(info, loader, zipfile.ZIP_DEFLATED)

@@ -6,6 +6,8 @@
  * FMU's loader (binaries/linux64/<id>.so, fmus/python_loader.c) and pythonfmu's library, which it
  * loads from beside itself (its own name with .so -> .pythonfmu.so), and:
  *
+ *   - refuses, with a log line and NULL, fmi2Instantiate with a NULL or empty instance name or
+ *     resource location, one that is no folder, or a GUID that is not the FMU's (resources/guid.txt);
  *   - refuses, with fmi2Error and a log line, calls outside the FMI 2.0 state machine: doStep
  *     before fmi2ExitInitializationMode, in Initialization Mode or after fmi2Terminate, a second
  *     fmi2Terminate (or one before Initialization Mode), setup/enter/exit out of order, a set
@@ -174,13 +176,98 @@ EXPORT void finalizePythonInterpreter(void) {
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
 
+/* The folder a file: URI names, percent-decoded (file:///a/b, file:/a/b, file://localhost/a/b);
+ * 0 and the reason in why when it is none. */
+static int uri_path(const char *uri, char *out, size_t size, char *why, size_t nwhy) {
+    const char *p;
+    size_t n = 0;
+    if (strncmp(uri, "file:", 5) != 0) {
+        snprintf(why, nwhy, "resource location \"%.200s\" is not a file: URI", uri);
+        return 0;
+    }
+    p = uri + 5;
+    if (strncmp(p, "//localhost/", 12) == 0) p += 11;
+    else if (strncmp(p, "///", 3) == 0) p += 2;
+    else if (strncmp(p, "//", 2) == 0) {
+        snprintf(why, nwhy, "resource location \"%.200s\" names another host", uri);
+        return 0;
+    }
+    for (; *p; p++) {
+        int c = (unsigned char)*p;
+        if (c == '%') {
+            unsigned v;
+            if (!p[1] || !p[2] || sscanf(p + 1, "%2x", &v) != 1 || v == 0) {
+                snprintf(why, nwhy, "resource location \"%.200s\" has a bad or NUL percent-escape", uri);
+                return 0;
+            }
+            c = (int)v;
+            p += 2;
+        }
+        if (n + 1 >= size) {
+            snprintf(why, nwhy, "resource location too long");
+            return 0;
+        }
+        out[n++] = (char)c;
+    }
+    out[n] = '\0';
+    if (!n) {
+        snprintf(why, nwhy, "resource location \"%.200s\" names no folder", uri);
+        return 0;
+    }
+    return 1;
+}
+
+/* The FMU's guid: resources/guid.txt, written by the build (escmrac.fmus.build.GUID_FILE; hosts
+ * such as fmpy.simulate_fmu unzip only resources/ and binaries/); 0 and why when unreadable. */
+static int own_guid(const char *resources, char *guid, size_t size, char *why, size_t nwhy) {
+    char dir[4096], path[4200];
+    size_t n, len;
+    FILE *f;
+    if (!uri_path(resources, dir, sizeof dir, why, nwhy)) return 0;
+    len = strlen(dir);
+    while (len > 1 && dir[len - 1] == '/') dir[--len] = '\0';
+    snprintf(path, sizeof path, "%s/guid.txt", dir);
+    if (!(f = fopen(path, "rb"))) {
+        snprintf(why, nwhy, "cannot read %.3000s (resource location \"%.300s\": not this FMU's resources?)",
+                 path, resources);
+        return 0;
+    }
+    n = fread(guid, 1, size - 1, f);
+    fclose(f);
+    guid[n] = '\0';
+    while (n && (guid[n - 1] == '\n' || guid[n - 1] == '\r')) guid[--n] = '\0';
+    if (!n) {
+        snprintf(why, nwhy, "%.3000s is empty", path);
+        return 0;
+    }
+    return 1;
+}
+
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
     typedef fmi2Component (*F)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
                                fmi2Boolean, fmi2Boolean);
+    char why[4096], expected[256];
     REAL(F, fmi2Instantiate);
     if (!functions) return NULL;
+    why[0] = '\0';
+    if (!instanceName || !*instanceName)
+        snprintf(why, sizeof why, "fmi2Instantiate refused: %s instance name", instanceName ? "empty" : "NULL");
+    else if (!resources || !*resources)
+        snprintf(why, sizeof why, "fmi2Instantiate refused: %s resource location (fmuResourceLocation)",
+                 resources ? "empty" : "NULL");
+    else if (!own_guid(resources, expected, sizeof expected, why, sizeof why)) {
+        char reason[4096];
+        snprintf(reason, sizeof reason, "fmi2Instantiate refused: %s", why);
+        snprintf(why, sizeof why, "%s", reason);
+    } else if (!guid || strcmp(guid, expected) != 0)
+        snprintf(why, sizeof why, "fmi2Instantiate refused: GUID \"%.200s\" is not this FMU's \"%s\" "
+                 "(modelDescription of another FMU?)", guid ? guid : "(null)", expected);
+    if (why[0]) {
+        emit(functions, instanceName ? instanceName : "?", fmi2Error, "logStatusError", why);
+        return NULL;
+    }
     if (!fmi2Instantiate_real) {
         emit(functions, instanceName, fmi2Fatal, "logStatusFatal",
              real_error[0] ? real_error : "fmi2_guard: pythonfmu library not found");
@@ -282,6 +369,11 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
     REAL(F, fmi2DoStep);
     Guard *g = c;
     if (g->mode != STEP) return refuse(g, "fmi2DoStep", "in Step Mode (after fmi2ExitInitializationMode, before fmi2Terminate)");
+    if (h != h || t != t) {
+        say(g, fmi2Error, "fmi2DoStep refused: the %s is NaN (not a number)", t != t ? "communication point" :
+            "communication step size");
+        return fmi2Error;
+    }
     if (!(h > 0.0)) {
         say(g, fmi2Error, "fmi2DoStep refused: communication step size %g at t = %g must be > 0", h, t);
         return fmi2Error;

@@ -379,6 +379,11 @@ class EscmracSlave(Fmi2Slave):
         self._types: list[str] = []
         self._vrs_of_type: dict[str, set[int]] = {t: set() for t in _TYPES.values()}
         self._real_inputs: dict[int, str] = {}  # value reference -> name
+        self._real_outputs: list[str] = []  # checked finite after every step (never returned with OK)
+        self._nonfinite_refused = False  # a step or initialization was refused for a non-finite output
+        self._discarded = (
+            False  # the last step returned fmi2Discard (the adapter's fault: no step succeeds again)
+        )
         self._real_names: dict[int, str] = {}  # value reference -> name, every Real variable
         self._parameter_names: list[str] = []
         self.mode = "instantiated"  # instantiated | initialization | step | terminated
@@ -431,6 +436,8 @@ class EscmracSlave(Fmi2Slave):
             self._real_names[var.value_reference] = var.name
             if var.causality == "input":
                 self._real_inputs[var.value_reference] = var.name
+            elif var.causality == "output":
+                self._real_outputs.append(var.name)
         self.values[var.name] = var.start
         return var
 
@@ -548,6 +555,8 @@ class EscmracSlave(Fmi2Slave):
                     raise FmuRefusal(
                         f"{self.modelName}: parameter {var.name!r} is fixed after initialization"
                     )
+                if type_ == "Real" and math.isnan(float(value)):  # as the native FMUs
+                    raise FmuRefusal(f"{self.modelName}: parameter {var.name} = NaN")
                 self._params_changed = True
             values[names[vr]] = _coerce(type_, value)
         if self.mode != "step":
@@ -563,12 +572,29 @@ class EscmracSlave(Fmi2Slave):
                     self._run_deferred()
                 names, values = self._real_names, self.values
                 try:
-                    return [values[names[vr]] for vr in vrs]
+                    result = [values[names[vr]] for vr in vrs]
                 except KeyError:
-                    pass  # not (all) Real variables: the checked path below says which
-            return self._get(vrs, "Real")
+                    result = None  # not (all) Real variables: the checked path below says which
+                if result is not None:
+                    if self._nonfinite_refused:
+                        self._refuse_nonfinite(vrs, result)
+                    return result
+            result = self._get(vrs, "Real")
+            if self._nonfinite_refused:
+                self._refuse_nonfinite(vrs, result)
+            return result
         except BaseException as exc:
             raise self._fatal(exc)
+
+    def _refuse_nonfinite(self, vrs, values) -> None:
+        """After a refused non-finite output, a get of it is refused too (never returned with OK)."""
+        for vr, value in zip(vrs, values):
+            var = self.variables[vr]
+            if var.causality == "output" and not math.isfinite(value):
+                raise FmuRefusal(
+                    f"{self.modelName}: output {var.name} = {value!r} is not finite (the step or "
+                    "initialization that made it was refused)"
+                )
 
     def get_integer(self, vrs):
         try:
@@ -636,6 +662,7 @@ class EscmracSlave(Fmi2Slave):
     def exit_initialization_mode(self):
         try:
             self._refresh()
+            self._check_outputs("exitInitializationMode")
             self.mode = "step"
         except BaseException as exc:
             raise self._fatal(exc)
@@ -645,9 +672,24 @@ class EscmracSlave(Fmi2Slave):
             if self.mode != "step":  # an importer that skipped exitInitializationMode
                 self._refresh()
                 self.mode = "step"
+            if not math.isfinite(current_time) or not math.isfinite(step_size):
+                raise FmuRefusal(
+                    f"{self.modelName}: doStep({current_time!r}, {step_size!r}): the communication point and "
+                    "the step size must be numbers (not NaN) and finite"
+                )
+            if not self._discarded and abs(current_time - self.time) > 1e-6 * step_size + 1e-12 * abs(
+                self.time
+            ):
+                raise FmuRefusal(
+                    f"{self.modelName}: doStep({current_time!r}, {step_size!r}): the communication point is "
+                    f"not the last one reached, {self.time!r} (time cannot go back or jump ahead)"
+                )
             ok = self.advance(current_time, step_size)
             if ok is False:
+                self._discarded = True  # a fault: later steps are the model's to refuse, wherever they are
                 return False
+            self._check_outputs(f"doStep({current_time!r}, {step_size!r})")
+            self._discarded = False
             self.time = current_time + step_size
             return True
         except BaseException as exc:
@@ -655,6 +697,18 @@ class EscmracSlave(Fmi2Slave):
 
     def terminate(self):
         self.mode = "terminated"
+
+    def _check_outputs(self, where: str) -> None:
+        """FmuRefusal if a Real output is not finite: an output is never returned non-finite with OK."""
+        values = self.values
+        for name in self._real_outputs:
+            if not math.isfinite(values[name]):
+                self._nonfinite_refused = True
+                inputs = "; ".join(f"{n} = {values[n]!r}" for n in self._real_inputs.values()) or "none"
+                raise FmuRefusal(
+                    f"{self.modelName}: {where}: output {name} = {values[name]!r} is not finite: refused; "
+                    f"the inputs ({inputs}) or parameters are outside what the model can compute"
+                )
 
     def _fatal(self, exc: BaseException) -> BaseException:
         """The exception to raise from an entry point for ``exc`` (pythonfmu makes it fmi2Fatal).

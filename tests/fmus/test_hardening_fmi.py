@@ -139,13 +139,13 @@ def test_set_fmu_state_with_a_freed_state_does_not_crash_the_host(built_fmus, tm
         from hardening_fmu import RawFmu
         f = RawFmu({str(built_fmus["Plant"])!r}, "plant")
         f.setup(); f.enter(); f.exit()
-        for _ in range(50):
+        for k in range(50):
             status, state = f.get_state()
             token = state.value
             f.free_state(state)
             state.value = token
             assert f.set_state(state) == 3, "expected fmi2Error"
-            assert f.do_step(0.0, 1e-3) == 0
+            assert f.do_step(k * 1e-3, 1e-3) == 0  # from the last point reached
         f.close()
         print("survived")
     """)

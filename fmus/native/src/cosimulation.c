@@ -118,7 +118,12 @@ ModelInstance *createModelInstance(const char *instanceName, const char *instant
     probe.log = log;
     probe.logContext = logContext;
     if (!instanceName || !*instanceName) {
-        logError(&probe, "instantiate: missing instance name");
+        logError(&probe, "instantiate: %s instance name", instanceName ? "empty" : "NULL");
+        return NULL;
+    }
+    /* FMI 2.0: a URI, always given; FMI 3.0: a path, or NULL where the importer has none (2.3.1) */
+    if ((fmiVersion == 2 && !resourceLocation) || (resourceLocation && !*resourceLocation)) {
+        logError(&probe, "instantiate: %s resource location", resourceLocation ? "empty" : "NULL");
         return NULL;
     }
     expected = fmiVersion == 2 ? INSTANTIATION_TOKEN_FMI2 : INSTANTIATION_TOKEN_FMI3;
@@ -178,6 +183,40 @@ static Status build(ModelInstance *comp) {
     return s;
 }
 
+/* "name = value; ..." of the Real variables of one causality, into buf. */
+static void listValues(const ModelInstance *comp, Causality causality, char *buf, size_t size) {
+    size_t used = 0;
+    int vr;
+    buf[0] = '\0';
+    for (vr = 0; vr < N_VARIABLES && used + 2 < size; vr++) {
+        const VariableInfo *v = &modelVariables[vr];
+        if (v->type != TYPE_REAL || v->causality != causality) continue;
+        used += (size_t)snprintf(buf + used, size - used, "%s%s = %.17g", used ? "; " : "", v->name,
+                                 *(const double *)((const char *)&comp->data + v->offset));
+    }
+    if (used >= size) buf[size - 1] = '\0';
+}
+
+/* Error if a Real output is not finite (never returned with OK): names it and what made it. */
+static Status checkOutputs(ModelInstance *comp, const char *where) {
+    int vr;
+    for (vr = 0; vr < N_VARIABLES; vr++) {
+        const VariableInfo *v = &modelVariables[vr];
+        double x;
+        char inputs[400], parameters[400];
+        if (v->type != TYPE_REAL || v->causality != CAUSALITY_OUTPUT) continue;
+        x = *(const double *)((const char *)&comp->data + v->offset);
+        if (isfinite(x)) continue;
+        listValues(comp, CAUSALITY_INPUT, inputs, sizeof inputs);
+        listValues(comp, CAUSALITY_PARAMETER, parameters, sizeof parameters);
+        logError(comp, "%s: output %s = %g is not finite: refused; the inputs (%s) or parameters (%s) are "
+                 "outside what the model can compute", where, v->name, x, *inputs ? inputs : "none",
+                 *parameters ? parameters : "none");
+        return Error;
+    }
+    return OK;
+}
+
 /* Bring the outputs up to date with the inputs and parameters (before the first doStep). */
 static Status refresh(ModelInstance *comp) {
     Status s = OK, e;
@@ -188,6 +227,7 @@ static Status refresh(ModelInstance *comp) {
     e = modelEvaluate(comp);
     if (e > s) s = e;
     if (s >= Error) return fail(comp, s);
+    if (checkOutputs(comp, "initialization") >= Error) return fail(comp, Error);
     comp->stale = 0;
     return s;
 }
@@ -216,8 +256,20 @@ Status exitInitializationMode(ModelInstance *comp) {
 
 Status doStep(ModelInstance *comp, double currentTime, double h) {
     Status s;
-    if (!isfinite(currentTime) || !isfinite(h) || !(h > 0.0)) {
-        logError(comp, "doStep(%.17g, %.17g): the step size must be finite and positive", currentTime, h);
+    if (!isfinite(currentTime)) {
+        logError(comp, "doStep(%.17g, %.17g): the communication point %s", currentTime, h,
+                 isnan(currentTime) ? "is NaN (not a number)" : "must be finite");
+        return fail(comp, Error);
+    }
+    if (!isfinite(h) || !(h > 0.0)) {
+        logError(comp, "doStep(%.17g, %.17g): the step size %s", currentTime, h,
+                 isnan(h) ? "is NaN (not a number)" : "must be finite and positive");
+        return fail(comp, Error);
+    }
+    /* after a discarding fault the model refuses every step anyway (and commands its safe state again) */
+    if (!comp->terminateRequested && fabs(currentTime - comp->time) > STEP_TOLERANCE * h + 1e-12 * fabs(comp->time)) {
+        logError(comp, "doStep(%.17g, %.17g): the communication point is not the last one reached, %.17g "
+                 "(time cannot go back or jump ahead)", currentTime, h, comp->time);
         return fail(comp, Error);
     }
     if (comp->stepSize == 0.0) {
@@ -232,6 +284,7 @@ Status doStep(ModelInstance *comp, double currentTime, double h) {
     }
     s = modelStep(comp, currentTime, h);
     if (s >= Error) return fail(comp, s);
+    if (s < Discard && checkOutputs(comp, "doStep") >= Error) return fail(comp, Error);
     if (s == Discard) { /* the models discard only on a fault that later steps cannot undo */
         comp->terminateRequested = 1;
         return s;
@@ -255,6 +308,21 @@ static int checkReference(ModelInstance *comp, const char *function, uint32_t vr
     if (modelVariables[vr].type != type) {
         logError(comp, "%s: value reference %u (%s) is a %s variable, not %s", function, (unsigned)vr,
                  modelVariables[vr].name, TYPE_NAMES[modelVariables[vr].type], TYPE_NAMES[type]);
+        return 0;
+    }
+    return 1;
+}
+
+/* Error for a non-finite output: after a refused step or initialization its value stays, and an
+ * output is never returned non-finite with OK. */
+static int finiteOutputs(ModelInstance *comp, const char *function, const uint32_t vr[], size_t n,
+                         const double value[]) {
+    size_t i;
+    for (i = 0; i < n; i++) {
+        if (vr[i] >= N_VARIABLES || modelVariables[vr[i]].causality != CAUSALITY_OUTPUT || isfinite(value[i]))
+            continue;
+        logError(comp, "%s: output %s = %g is not finite (the step or initialization that made it was refused)",
+                 function, modelVariables[vr[i]].name, value[i]);
         return 0;
     }
     return 1;
@@ -286,9 +354,16 @@ static Status prepareGet(ModelInstance *comp) {
         return s;                                                                            \
     }
 
-GETTER(getReal, double, TYPE_REAL)
+static GETTER(getRealValues, double, TYPE_REAL)
 GETTER(getInteger, int32_t, TYPE_INTEGER)
 GETTER(getBoolean, int, TYPE_BOOLEAN)
+
+Status getReal(ModelInstance *comp, const uint32_t vr[], size_t n, double value[]) {
+    Status s = getRealValues(comp, vr, n, value);
+    if (s >= Error) return s;
+    if (!finiteOutputs(comp, "getReal", vr, n, value)) return fail(comp, Error);
+    return s;
+}
 
 Status getString(ModelInstance *comp, const uint32_t vr[], size_t n, const char *value[]) {
     size_t i;

@@ -67,6 +67,7 @@ typedef struct {
     fmi2CallbackFunctions ours;  /* given to pythonfmu: our logger, environment = this guard */
     char *name;
     int refused;                 /* the last call's fatal was a harmless refusal */
+    int logging;                 /* the importer's loggingOn: pythonfmu always logs (below) */
     State *states;
     size_t n_states, cap_states;
 } Guard;
@@ -149,6 +150,7 @@ static void relay(fmi2ComponentEnvironment env, fmi2String name, fmi2Status stat
         emit(&g->user, name, status, category, clean);
         return;
     }
+    if (status == fmi2OK && !g->logging) return; /* the importer asked for no debug log */
     emit(&g->user, name, status, category, buf);
 }
 
@@ -280,7 +282,10 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
     g->ours.logger = relay;
     g->ours.componentEnvironment = g;
     g->name = strdup(instanceName ? instanceName : "");
-    g->inner = fmi2Instantiate_real(instanceName, fmuType, guid, resources, &g->ours, visible, loggingOn);
+    /* pythonfmu logging always on: with it off, pythonfmu drops the message of a refusal, which the
+     * guard needs to report it as fmi2Error (not fmi2Fatal) with its reason */
+    g->logging = loggingOn ? 1 : 0;
+    g->inner = fmi2Instantiate_real(instanceName, fmuType, guid, resources, &g->ours, visible, 1);
     if (!g->inner) {
         free(g->name);
         free(g);
@@ -309,7 +314,8 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
     typedef fmi2Status (*F)(fmi2Component, fmi2Boolean, size_t, const fmi2String[]);
     REAL(F, fmi2SetDebugLogging);
     Guard *g = c;
-    return outcome(g, fmi2SetDebugLogging_real(g->inner, on, n, categories));
+    g->logging = on ? 1 : 0;
+    return outcome(g, fmi2SetDebugLogging_real(g->inner, 1, n, categories)); /* see fmi2Instantiate */
 }
 
 /* ---- life cycle --------------------------------------------------------------------------- */

@@ -168,8 +168,8 @@ def log(message) -> None:
 
 
 def expect_refused(what: str, got: int) -> None:
-    if got < ERROR:
-        violations.append(f"{what}: status {got}, expected an error")
+    if got != ERROR:  # not OK, and not Fatal either: the instance is still there to free
+        violations.append(f"{what}: status {got}, expected an error ({ERROR})")
 
 
 def expect_null(what: str, host: Host, c) -> None:

@@ -197,3 +197,23 @@ def test_coupling_defaults_are_the_documented_ones():
     for row in ("| cross stiffness k12 | 20 |", "| cross damping d12 | 2 |", "| gravity along x1 | 0 |",
                 "| groove friction μ | 0.3 |"):  # fmt: skip
         assert row in choices
+
+
+def test_the_device_loops_delay_holds_the_measurement_back_d_steps():
+    # simulate_device_loop(delay_steps=d): the controller reads y_{k-d}; 0 is the loop as before
+    import numpy as np
+
+    from escmrac.controllers import experiment, presets
+    from escmrac.fmus.hil.emulator import simulate_device_loop
+
+    def run(**kw):
+        s = experiment.settings(True)
+        return simulate_device_loop(s, 2.0, 1e-3, a_star=presets.A_STAR_EXPERIMENT, **kw)
+
+    plain, zero, two = run(), run(delay_steps=0), run(delay_steps=2)
+    np.testing.assert_array_equal(zero["u"], plain["u"])
+    assert not np.array_equal(two["u"], plain["u"])  # the delay acts
+    np.testing.assert_array_equal(two["u"][0], plain["u"][0])  # both read y_0 at t = 0
+    for bad in (-1, 1.5):
+        with pytest.raises(ValueError, match="delay_steps"):
+            run(delay_steps=bad)

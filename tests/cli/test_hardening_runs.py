@@ -1,8 +1,7 @@
-"""Interrupted and killed runs (issue 13): Ctrl-C during `escmrac run` / `escmrac demo` ends as
-"interrupted", exit 130, samples kept; a result set is written as a whole and a reader tells a
-complete set from one a kill interrupted; the output folder is checked before running; a sweep
-with an unreachable scheduler leaves no table; a huge grid needs --max-runs. Real processes,
-real signals, real FMUs."""
+"""Killed runs and result sets (issue 13; Ctrl-C: test_cli_interrupt.py): a result set is
+written as a whole and a reader tells a complete set from one a kill interrupted; the output
+folder is checked before running; a sweep with an unreachable scheduler leaves no table; a huge
+grid needs --max-runs. Real processes, real signals, real FMUs."""
 
 from __future__ import annotations
 
@@ -16,81 +15,13 @@ import time
 
 import numpy as np
 import pytest
-from signal_helpers import default_sigint
 
 from escmrac.masters.results.files import read_results, result_set_status, write_results
 
 CLI = [sys.executable, "-m", "escmrac.cli"]
 
 
-def interrupt_after(args, seconds: float, tmp_path) -> tuple[subprocess.CompletedProcess, float]:
-    """Run the command, send it SIGINT after `seconds` of wall time, wait for it."""
-    proc = subprocess.Popen(
-        [*CLI, *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=default_sigint,
-    )
-    time.sleep(seconds)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
-
-
-@pytest.mark.one_case_quick
-@pytest.mark.parametrize("delay", [2.0, 2.7, 3.4, 4.1])
-def test_ctrl_c_during_run_is_interrupted_with_samples(built_ssp, tmp_path, delay):
-    out = tmp_path / "o"
-    p = interrupt_after(
-        ["run", built_ssp, "-p", "paper-simulation", "--stop-time", "200", "-q", "-o", out], delay, tmp_path
-    )
-    assert p.returncode == 130, p.stderr[-2000:]
-    assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
-    assert "escmrac run: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
-    meta = json.loads((out / "results.partial.json").read_text())
-    assert meta["status"] == "interrupted"
-    t, cols = read_results(out / "results.partial.npz")
-    assert len(t) == meta["samples"] > 1 and np.all(np.isfinite(cols["Plant.x1"]))
-    assert result_set_status(out, "results.partial") == "complete"
-
-
-def interrupt_after_line(args, marker: str, seconds: float) -> subprocess.CompletedProcess:
-    """Run the command, send it SIGINT `seconds` after its stdout first shows `marker`, wait for it.
-    The moment is a phase of the command (not a wall time from its start, which a loaded machine
-    spends still building), so the outcome does not depend on the machine's load."""
-    proc = subprocess.Popen(
-        [*CLI, *map(str, args)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        preexec_fn=default_sigint,
-        env={**os.environ, "PYTHONUNBUFFERED": "1"},
-    )
-    seen = []
-    for line in proc.stdout:
-        seen.append(line)
-        if marker in line:
-            break
-    time.sleep(seconds)
-    proc.send_signal(signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    return subprocess.CompletedProcess(proc.args, proc.returncode, "".join(seen) + out, err)
-
-
-@pytest.mark.slow
-def test_ctrl_c_during_demo_is_interrupted_with_samples(tmp_path):
-    out = tmp_path / "demo"
-    # 3 s after the build: inside the first run (200 s of simulated time), past its initialization
-    p = interrupt_after_line(
-        ["demo", "--output", out, "--build-dir", tmp_path / "build", "--stop-time", "200", "-q"],
-        "built ",
-        3.0,
-    )
-    assert p.returncode == 130, p.stderr[-2000:]
-    assert "fatal" not in p.stderr and "KeyboardInterrupt" not in p.stderr, p.stderr[-2000:]
-    assert "escmrac demo: interrupted; samples up to t = " in p.stderr, p.stderr[-2000:]
-    assert json.loads((out / "mimo.partial.json").read_text())["status"] == "interrupted"
+# Ctrl-C during `run` and `demo` at chosen points: tests/cli/test_cli_interrupt.py.
 
 
 def _result(n=50, status="completed"):

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 from realtime_helpers import REALTIME_TRIES
+from serial_lock import hold
 
 #: The quick tier (``python -m pytest -q``) leaves out the tests marked ``slow``: the long
 #: end-to-end runs and the further cases of a test whose first case is quick. ``--full`` (CI,
@@ -23,6 +24,23 @@ def pytest_addoption(parser):
         action="store_true",
         help="the whole suite: also the tests marked slow (CI and the README's test command run it)",
     )
+
+
+class _WorkerCounts:
+    """Under pytest-xdist the workers collect: the controller takes the quick tier's count from them."""
+
+    def __init__(self, config):
+        self.config = config
+
+    def pytest_testnodedown(self, node, error):
+        count = getattr(node, "workeroutput", {}).get("quick_deselected")
+        if count is not None:
+            self.config.stash[QUICK_DESELECTED] = count
+
+
+def pytest_configure(config):
+    if config.pluginmanager.hasplugin("xdist") and not hasattr(config, "workerinput"):
+        config.pluginmanager.register(_WorkerCounts(config), "escmrac-worker-counts")
 
 
 def _quick_tier(config) -> bool:
@@ -66,6 +84,8 @@ def pytest_collection_modifyitems(config, items):
             and not any(_names(arg, item.nodeid) for arg in named)
         ]
         config.stash[QUICK_DESELECTED] = len(slow)
+        if hasattr(config, "workeroutput"):  # a pytest-xdist worker: the controller prints the line
+            config.workeroutput["quick_deselected"] = len(slow)
         if slow:
             config.hook.pytest_deselected(items=slow)
             dropped = set(map(id, slow))
@@ -75,6 +95,15 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if item.get_closest_marker("realtime") is not None and item.get_closest_marker("flaky") is None:
             item.add_marker(pytest.mark.flaky(reruns=REALTIME_TRIES - 1, reruns_delay=2))
+
+
+@pytest.hookimpl(hookwrapper=True)
+def pytest_runtest_protocol(item, nextitem):
+    """Under pytest-xdist, a ``realtime`` or ``serial`` test runs alone (tests/helpers/serial_lock.py);
+    the lock covers the whole protocol, so a session fixture another test builds waits too."""
+    serial = item.get_closest_marker("realtime") is not None or item.get_closest_marker("serial") is not None
+    with hold(serial):
+        yield
 
 
 @pytest.fixture(scope="session")

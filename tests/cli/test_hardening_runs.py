@@ -187,6 +187,7 @@ def test_unreachable_scheduler_leaves_no_table(tmp_path):
         )
 
 
+@pytest.mark.slow
 def test_a_huge_grid_needs_max_runs(tmp_path):
     spec = tmp_path / "s.toml"
     spec.write_text(SPEC.format(n=1000))  # 10^6 runs

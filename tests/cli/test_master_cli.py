@@ -35,6 +35,7 @@ def test_usage_error_exits_2():
     assert p.returncode == 2 and "invalid choice" in p.stderr
 
 
+@pytest.mark.slow
 def test_run_writes_results_metadata_and_figure(built_ssp, tmp_path, capsys):
     out = tmp_path / "res"
     assert (

@@ -114,6 +114,7 @@ def test_papers_reference_model_needs_the_prefilter():
     assert np.allclose(g @ m, np.eye(2))
 
 
+@pytest.mark.slow
 def test_fixed_law_with_true_parameters_tracks_within_a_micrometre(monolithic_run):
     tr = monolithic_run("fixed")
     assert np.max(np.abs(tr.error[:, [0, 2]])) <= 1e-6
@@ -160,6 +161,7 @@ def test_each_esc_loop_alone_finds_its_true_parameter(j, reference_regressor_rms
     assert abs(tr.a_hat[-1, j] - presets.A_TRUE[j]) <= 0.02 * presets.A_TRUE[j]
 
 
+@pytest.mark.slow
 def test_default_scenario_meets_the_tracking_targets_and_beats_siso(monolithic_run):
     mimo = monolithic_run("mimo")
     siso = monolithic_run("siso")

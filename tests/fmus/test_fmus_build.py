@@ -207,6 +207,7 @@ def _imported_top_levels(source: str) -> set[str]:
     return tops
 
 
+@pytest.mark.slow
 def test_build_command_writes_atomically(tmp_path, capsys):
     out = tmp_path / "fmus"
     assert cli.main(["build", "--output", str(out)]) == 0

@@ -92,7 +92,7 @@ def test_each_fmu_steps_in_engine(fmus, engine, name):
         assert abs(got[key] - value) <= TOL * max(1.0, abs(value)), (key, got[key], value)
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("engine", ENGINES)
 def test_closed_loop_in_engine_matches_jacobi_reference(fmus, engine):
     stop = 3.0  # through the first depth change and into the sweep

@@ -7,7 +7,7 @@ from pathlib import Path
 
 CONFTEST = Path(__file__).resolve().parents[1] / "conftest.py"
 #: The helper modules tests/conftest.py imports at its top, copied beside it.
-CONFTEST_HELPERS = [Path(__file__).with_name("realtime_helpers.py")]
+CONFTEST_HELPERS = [Path(__file__).with_name(n) for n in ("realtime_helpers.py", "serial_lock.py")]
 
 
 def run_inner(pytester, body: str, *args: str):
@@ -17,6 +17,7 @@ def run_inner(pytester, body: str, *args: str):
         shutil.copy(helper, pytester.path / helper.name)
     pytester.makeini(
         "[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n"
+        "    serial: alone\n"
     )
     pytester.makepyfile(test_inner=body)
     return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider", *args)

@@ -44,6 +44,7 @@ def test_build_lists_every_fmu_and_ssp_it_writes(tmp_path):
     assert written <= listed_paths, f"written but not listed: {sorted(written - listed_paths)}"
 
 
+@pytest.mark.slow
 def test_run_prints_metrics_with_their_meaning_and_stores_them(built_ssp, tmp_path):
     out = tmp_path / "res"
     p = escmrac("run", built_ssp, "-p", "paper-simulation", "--stop-time", "1.5", "-o", out, "-q")

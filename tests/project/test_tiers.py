@@ -4,6 +4,7 @@ named by its id runs them."""
 
 from __future__ import annotations
 
+import pytest
 from inner_pytest import run_inner
 
 pytest_plugins = ["pytester"]
@@ -79,3 +80,15 @@ def test_a_test_named_by_its_id_runs_though_slow(pytester):
         "test_cases[further]",
     }
     assert passed(run(pytester, "test_inner.py::test_cases")) == {"test_cases[first]", "test_cases[further]"}
+
+
+def test_under_xdist_the_tiers_hold_and_the_quick_tier_still_says_so(pytester):
+    pytest.importorskip("xdist")
+    quick = run_inner(pytester, BODY, "-n", "2")
+    quick.assert_outcomes(passed=3)
+    quick.stdout.fnmatch_lines(
+        ["quick tier: 4 tests marked slow were deselected; --full runs the whole suite*"]
+    )
+    full = run_inner(pytester, BODY, "-n", "2", "--full")
+    full.assert_outcomes(passed=7)
+    assert "quick tier" not in full.stdout.str()

@@ -20,6 +20,9 @@ import pytest
 from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import EmulatorProcess
 
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = pytest.mark.serial
+
 
 @pytest.fixture
 def key_file(tmp_path):
@@ -107,6 +110,7 @@ def test_emulator_needs_a_key_or_the_explicit_v1_flag(tmp_path):
         assert "UNAUTHENTICATED" in emu.log()
 
 
+@pytest.mark.slow
 def test_authenticated_link_runs_against_the_emulator(key_file, key):
     with EmulatorProcess("--key-file", str(key_file)) as emu:
         link = proto.DeviceLink("127.0.0.1", emu.port, receive_timeout=0.5, retry_interval=0.0, key=key)
@@ -138,6 +142,7 @@ def _answer(sock, key):
         return None
 
 
+@pytest.mark.slow
 def test_a_stranger_without_the_key_cannot_take_over_after_the_watchdog(key_file, key):
     with EmulatorProcess("--key-file", str(key_file), "--watchdog-ms", "5") as emu:
         link = proto.DeviceLink("127.0.0.1", emu.port, receive_timeout=0.5, key=key)
@@ -174,6 +179,7 @@ def test_takeover_from_another_address_works_with_the_key(key_file, key):
         assert f"session {second.session:#010x} opened" in emu.log()
 
 
+@pytest.mark.slow
 def test_replayed_datagrams_are_refused(key_file, key):
     with EmulatorProcess("--key-file", str(key_file), "--watchdog-ms", "5") as emu:
         sock = _stranger(emu.port)  # an authorised adapter whose datagrams an attacker records

@@ -15,6 +15,9 @@ from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import DeviceParameters, EmulatorProcess, ThrustTubeDevice
 from realtime_helpers import realtime_bound
 
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = pytest.mark.serial
+
 QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
 #: Two independent axes (no mechanical cross-coupling): the closed forms below are per axis.
 UNCOUPLED = dict(cross_stiffness=0.0, cross_damping=0.0)
@@ -148,6 +151,7 @@ def watchdog_trips(log: str):
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.realtime
 def test_watchdog_zeroes_the_force_within_5_ms_of_the_last_command():
     # the device program runs its watchdog at real-time priority (as a drive's firmware does);
@@ -233,6 +237,7 @@ def measured_hold(watchdog_ms):
     return 0.5 * (lo + hi), band, later.x1, tol
 
 
+@pytest.mark.slow
 @pytest.mark.realtime
 def test_watchdog_measured_on_the_device_motion_zeroes_the_force_within_5_ms():
     # Independent of the emulator's own log: where the axis coasted to after the commands
@@ -244,6 +249,7 @@ def test_watchdog_measured_on_the_device_motion_zeroes_the_force_within_5_ms():
     realtime_bound(hold * 1e3, 5.0, "force zeroed (from the device's motion)", "ms after the last command")
 
 
+@pytest.mark.slow
 def test_watchdog_measurement_sees_a_50_ms_watchdog():
     # The same measurement against a device whose watchdog is 50 ms: it must tell it from 5 ms
     # (the 5 ms test's check fails here) and find the hold near 50 ms - the 1 ms wake-up lead.
@@ -291,6 +297,7 @@ def test_a_quick_answer_is_the_same_physics(answering, caught_up):
     assert (last.x1, last.v1, last.x2, last.v2) == pytest.approx(dev.state, rel=1e-3, abs=1e-7)
 
 
+@pytest.mark.slow
 def test_fault_injection_is_survived_by_the_link_and_counted():
     args = [
         "--seed",
@@ -327,6 +334,7 @@ def test_fault_injection_is_survived_by_the_link_and_counted():
     assert summary["rejected"] == 0 and summary["accepted"] == 301 + c.retries + 1
 
 
+@pytest.mark.slow
 def test_estop_disables_the_force_and_is_reported():
     with EmulatorProcess("--estop-at", "0.5") as emu:
         c = Client(emu.port)

@@ -17,7 +17,8 @@ from escmrac.masters.structure.reader import NS
 from escmrac.masters.structure.writer import SYSTEM_DIR, build_hil_ssp
 
 #: Both ends read the key of protocol version 2 from $ESCMRAC_HIL_KEY_FILE (conftest.py's hil_key).
-pytestmark = pytest.mark.usefixtures("hil_key")
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = [pytest.mark.usefixtures("hil_key"), pytest.mark.serial]
 
 
 @pytest.fixture(scope="module")

@@ -15,6 +15,9 @@ from hil_adapter import Adapter
 from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import EmulatorProcess
 
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = pytest.mark.serial
+
 
 @pytest.fixture(scope="module")
 def adapter_fmu(native_fmus):
@@ -56,6 +59,7 @@ def paced_steps(fmu, n, u1, u2=0.0):
     return n, 0
 
 
+@pytest.mark.slow
 def test_against_the_emulator_moves_the_tool_and_ends_with_final(adapter_fmu):
     """0.5 s at 1 kHz against the emulator process: a push above the breakaway force of axis 2
     (1.65 N, fmus/hil/device.py) moves the tool, no fault, the emulator rejects nothing, and

@@ -17,7 +17,8 @@ from escmrac.masters.structure.writer import HIL_SSD, SYSTEM_DIR, build_ssp
 
 NATIVE = ("EscMracController", "ThrustTubeAdapter")
 #: Both ends read the v2 key from $ESCMRAC_HIL_KEY_FILE (conftest.py's hil_key), as in test_hil_loop.py.
-pytestmark = pytest.mark.usefixtures("hil_key")
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = [pytest.mark.usefixtures("hil_key"), pytest.mark.serial]
 
 
 @pytest.fixture(scope="module")
@@ -44,6 +45,7 @@ def test_the_archive_holds_the_native_fmus(native_hil_ssp):
             assert "native C" in md.generationTool, md.generationTool
 
 
+@pytest.mark.slow
 def test_no_device_answering_is_one_clear_line(native_hil_ssp, tmp_path):
     scenarios.no_device_answering_is_one_clear_line(native_hil_ssp, tmp_path)
 

@@ -31,7 +31,11 @@ from realtime_helpers import realtime_bound
 
 from escmrac.fmus.hil import protocol as proto
 
-pytestmark = pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc) and no ziglang package")
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = [
+    pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc) and no ziglang package"),
+    pytest.mark.serial,
+]
 
 
 @pytest.fixture(scope="module")

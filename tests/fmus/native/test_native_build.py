@@ -14,6 +14,7 @@ from escmrac.fmus.build import FMUS, build_fmus, native_fmu_paths
 from escmrac.fmus.native_codegen import MODELS
 
 
+@pytest.mark.slow
 def test_full_build_writes_the_native_fmus_beside_the_python_ones(tmp_path):
     python = build_fmus(tmp_path)
     assert set(python) == set(FMUS)  # the return value lists the Python FMUs only
@@ -65,6 +66,7 @@ def test_unchanged_sources_reuse_the_cached_binaries(tmp_path, monkeypatch, caps
             assert {n: a.read(n) for n in a.namelist()} == {n: b.read(n) for n in b.namelist()}
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(
     not sys.platform.startswith("linux") or shutil.which("cc") is None,
     reason="the fallback is the system cc on Linux",

@@ -42,7 +42,7 @@ def test_one_configuration_per_platform_with_its_own_libraries(name):
     assert "ws2_32" not in str(ET.tostring(configurations["x86_64-linux"]))
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["ThrustTubeAdapter", *[n for n in MODELS if n != "ThrustTubeAdapter"]])
 def test_sources_compile_on_linux_with_the_descriptions_own_instructions(name, native_fmus, tmp_path):
     cc = shutil.which("cc")

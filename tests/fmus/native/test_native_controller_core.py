@@ -95,7 +95,7 @@ def test_designed_phases_equal_python(lib):
         assert np.max(np.abs(np.array(phi[:]) - demodulation_phases(beta, q, omega))) <= 1e-13
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "name",
     [
@@ -113,6 +113,7 @@ def test_parameter_sets_closed_loop_equal(lib, name):
     assert np.all(np.isfinite(final))
 
 
+@pytest.mark.slow
 def test_mimo_and_siso_differ(lib):
     """The MIMO/SISO switch reaches the C law: the two runs are not the same loop."""
     a = lockstep(lib, settings_from_parameters(parameter_set("paper-simulation")), stop=5.0)[3]
@@ -120,6 +121,7 @@ def test_mimo_and_siso_differ(lib):
     assert np.max(np.abs(a - b)) > 1e-6
 
 
+@pytest.mark.slow
 def test_fixed_law_pd_saturation_and_compensator_zero(lib):
     s = EscMracSettings(adapt=False, pd_kp=(30.0, 20.0), pd_kd=(2.0, 1.0), u_max=0.008)
     _, alarms, _ = assert_equal_runs(lib, s, stop=5.0)
@@ -134,7 +136,7 @@ def test_fixed_law_pd_saturation_and_compensator_zero(lib):
     assert any(a & 2 for a in alarms) and any(a & 1 for a in alarms)
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("mimo", [True, False])
 def test_distinct_loops_and_designed_phases_with_the_pd(lib, mimo):
     """Quadrature dithers for the loops sharing ω (8 and 14 rad/s), and φ designed for β with the

@@ -94,7 +94,7 @@ def lockstep(open_fmu, parameters, stop=20.0, h=1e-3, corrupt=None):
     return worst, [n for _, n in alarms], plant.state
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["paper-simulation", "siso", "hil", "device-paper-experiment"])
 def test_parameter_set_closed_loop_equal_to_the_python_fmu(open_fmu, name):
     worst, _, final = lockstep(open_fmu, parameter_set(name))

@@ -19,7 +19,7 @@ READ = [f"Plant::{n}" for n in ("x1", "v1", "x2", "v2")] + [
 ]
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("engine,version", [("libcosim", 2), ("ecos", 2), ("ecos", 3)])
 def test_native_loop_equals_python_loop_in_the_engine(engine, version, built_fmus, native_fmus):
     run = {"libcosim": run_libcosim, "ecos": run_ecos}[engine]

@@ -17,6 +17,9 @@ from escmrac.fmus.native_build import source_files
 from escmrac.fmus.native_codegen import MODELS
 from native_helpers import device_for
 
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = pytest.mark.serial
+
 DRIVER = Path(__file__).resolve().parents[2] / "helpers" / "native_misuse_driver.c"
 
 

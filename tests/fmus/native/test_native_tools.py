@@ -14,6 +14,16 @@ from escmrac.fmus.native_codegen import MODELS
 from native_helpers import device_for, exported_functions, fmi_functions, run_fmusim, shared_tool
 
 FMUS = [(name, version) for name in MODELS for version in (2, 3)]
+
+
+def _with_device(name, *rest):
+    """A case whose FMU is the ThrustTubeAdapter talks to an emulator over UDP with a 20 ms link:
+    alone under pytest-xdist (tests/helpers/serial_lock.py)."""
+    marks = [pytest.mark.serial] if name == "ThrustTubeAdapter" else []
+    return pytest.param(name, *rest, marks=marks, id="-".join(map(str, (name, *rest))))
+
+
+FMUS_LINKED = [_with_device(name, version) for name, version in FMUS]
 ARCHITECTURES = {
     2: {"linux64": "x86_64", "win64": "x86_64", "darwin64": "x86_64"},
     3: {
@@ -28,7 +38,7 @@ ARCHITECTURES = {
 FIXED_STEP_WARNING = "FMU does not support variable communication stepsize"
 
 
-@pytest.mark.parametrize("name", list(MODELS))
+@pytest.mark.parametrize("name", [_with_device(name) for name in MODELS])
 def test_fmu_compliance_checker_reports_no_error(name, native_fmus, tmp_path):
     checker = shared_tool("fmucheck", "fmuCheck.linux64")
     log = tmp_path / "check.log"
@@ -63,7 +73,7 @@ def test_fmu_compliance_checker_reports_no_error(name, native_fmus, tmp_path):
     assert 2.0 - 1e-9 <= float(rows[-1].split(",")[0]) <= 2.0 + 1.5e-3  # ran to the stop time
 
 
-@pytest.mark.parametrize("name,version", FMUS)
+@pytest.mark.parametrize("name,version", FMUS_LINKED)
 def test_fmusim_runs_every_fmu(name, version, native_fmus, tmp_path):
     out = tmp_path / "out.csv"
     with device_for(name) as options:

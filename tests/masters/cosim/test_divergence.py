@@ -43,6 +43,7 @@ def test_non_finite_value_is_named():
         guard.check(500, 0.5)
 
 
+@pytest.mark.slow
 def test_plotting_a_diverged_run_never_crashes(tmp_path):
     t = np.linspace(0, 1, 101)
     values = {}

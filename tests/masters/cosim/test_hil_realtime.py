@@ -13,6 +13,9 @@ from realtime_helpers import realtime_bound
 
 from escmrac.masters.cosim.realtime import RealTimeError, RealTimeTimer, format_statistics
 
+# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+pytestmark = pytest.mark.serial
+
 H = 1e-3
 
 
@@ -96,6 +99,7 @@ def run_cli(*args):
     )
 
 
+@pytest.mark.slow
 def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
     r = run_cli(
         str(built_ssp),
@@ -125,6 +129,7 @@ def test_run_realtime_writes_latency_statistics(built_ssp, tmp_path):
     assert meta["wall_time_s"] >= 0.5  # paced: not faster than real time
 
 
+@pytest.mark.slow
 def test_run_realtime_that_cannot_keep_up_stops_with_one_line(built_ssp, tmp_path):
     # 1000x real time leaves 1 µs per step: every step misses
     r = run_cli(

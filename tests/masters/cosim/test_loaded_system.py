@@ -61,7 +61,7 @@ def test_native_runs_on_a_loaded_system_equal_fresh_runs(built_native_ssp, fmi, 
     check_sequence(built_native_ssp[fmi], "paper-simulation", 3.0, algorithms)
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("algorithms", [("gauss-seidel",), ("jacobi",), ("gauss-seidel", "jacobi")])
 def test_python_runs_on_a_loaded_system_equal_fresh_runs(built_ssp, algorithms):
     check_sequence(built_ssp, "paper-simulation", 0.6, algorithms)

@@ -10,7 +10,7 @@ from engraving_engines import STOP, N, X, ecos_positions, libcosim_positions
 from escmrac.masters.cosim.execution import run_ssp
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("parameter_set,run", [("paper-simulation", "mimo"), ("siso", "siso")])
 def test_gauss_seidel_reproduces_the_monolithic_loop(gauss_seidel_run, monolithic_run, parameter_set, run):
     # Claimed exact (README: 0.0 m difference): the same float operations in the same order.

@@ -37,7 +37,7 @@ def both(run, *args, **kw):
     return run(*args, loop="kernel", **kw), run(*args, loop="python", **kw)
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "algorithm,parameter_set,stop",
     [
@@ -59,6 +59,7 @@ def test_engraving_unilateral_is_bit_identical(built_ssp_unilateral):
     assert_identical(*both(run_ssp, built_ssp_unilateral, "paper-simulation", stop_time=5.0))
 
 
+@pytest.mark.slow
 def test_engraving_modelica_is_bit_identical(fmu_dir, modelica_fmus, tmp_path):
     from fmu_files import copy_fmus
 
@@ -88,7 +89,7 @@ def test_native_engraving_is_bit_identical(built_ssp, native_fmus, tmp_path, alg
     assert np.ptp(a["Plant.x2"]) > 1e-4
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("parameter_set", ["paper-experiment", "paper-experiment-siso"])
 def test_engraving_device_is_bit_identical(fmu_dir, tmp_path, parameter_set):
     from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
@@ -293,6 +294,7 @@ def run_child(ssp, out, tmp_path, cc, env=()):
     return json.loads(p.stdout.strip().splitlines()[-1])["loop"], p.stderr, np.load(out)
 
 
+@pytest.mark.slow
 def test_without_a_compiler_the_master_says_so_once_and_steps_in_python(built_ssp, tmp_path):
     loop, err, got = run_child(built_ssp, tmp_path / "r.npz", tmp_path, "false")
     lines = [line for line in err.splitlines() if "C compiler" in line]

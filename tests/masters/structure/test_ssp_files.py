@@ -226,6 +226,7 @@ def test_build_is_atomic_and_leaves_no_temporary_files(fmu_dir, tmp_path):
     assert sorted(p.name for p in out.parent.iterdir()) == ["engraving.ssp"]
 
 
+@pytest.mark.slow
 def test_escmrac_build_packs_the_systems(tmp_path, capsys):
     from escmrac.cli import main
 
@@ -267,6 +268,7 @@ def test_libcosim_loads_the_archive_unmodified(built_ssp):
     assert np.isfinite(r1)
 
 
+@pytest.mark.slow
 def test_ecos_applies_the_parameter_sets_by_name(built_ssp):
     ecos = pytest.importorskip("ecospy.EcosSimulation")
     for pset, mimo in (("paper-simulation", True), ("siso", False)):

@@ -319,6 +319,7 @@ def test_refuses_what_the_module_doc_excludes(fmus, engraving, tmp_path, case):
     assert not (tmp_path / "new.ssp").exists()
 
 
+@pytest.mark.slow
 def test_fmi3_twins_swap_in_beside_fmi2_components_and_run_as_before(engraving, native_fmus, tmp_path):
     """FMI 3.0 types are compared under their FMI 2.0 names (Float64 is Real): the native FMI 3.0
     Plant and ContactEnvironment replace the Python FMUs of the FMI 2.0 system, and the mixed

@@ -150,6 +150,7 @@ def test_cli_p2_search_on_a_shipped_set(capsys):
     assert "condition (28) NOT satisfied" in out
 
 
+@pytest.mark.slow
 def test_w2_summing_to_zero_warns_that_28_holds_vacuously(capsys):
     assert main(["design", str(DEVICE), "-p", "paper-experiment", "--w2", "1,-1,0,0,0,2,0,0,-2,0"]) == 0
     out = capsys.readouterr().out
@@ -183,6 +184,7 @@ def test_averaged_matrix_diagonal_is_each_loops_rate():
     np.testing.assert_allclose(m[:5, 5:], 0.0, atol=1e-12)  # no cross β: directions apart
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("name", SHIPPED)
 def test_design_prints_the_new_sections_for_each_shipped_system(name, capsys):
     assert main(["design", str(ROOT / "ssp" / name)]) == 0

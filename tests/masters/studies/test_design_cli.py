@@ -1,11 +1,13 @@
 """`escmrac design SSP [-p SET]`: the paper's tuning check printed for the shipped parameter sets."""
 
 import numpy as np
+import pytest
 
 from escmrac.cli import main
 from escmrac.masters.studies.design_check import design_reports
 
 
+@pytest.mark.slow
 def test_design_prints_the_check_for_every_set_and_which_satisfy_it(built_ssp, capsys):
     assert main(["design", str(built_ssp)]) == 0
     out = capsys.readouterr().out

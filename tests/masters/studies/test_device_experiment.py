@@ -118,6 +118,7 @@ def test_shipped_siso_gains_are_the_documented_search_optimum():
     assert best == G_SEARCH_RESULT["siso"] and len(rows) == len(experiment.G_GRID) ** 2
 
 
+@pytest.mark.slow
 def test_escmrac_run_of_the_device_system_prints_and_stores_the_tracking_figures(
     device_ssp, tmp_path, capsys
 ):

@@ -166,6 +166,7 @@ def test_a_scenario_scales_the_material_and_the_friction():
         np.testing.assert_allclose(getattr(p, name), 0.8 * np.array(getattr(d, name)))
 
 
+@pytest.mark.slow
 def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
     from escmrac.cli import main
 

@@ -72,6 +72,7 @@ def test_rows_on_a_loaded_system_equal_fresh_runs(tmp_path, built_native_ssp, fm
         systems.close()
 
 
+@pytest.mark.slow
 def test_diverged_runs_are_diverged_with_quantity_and_time(tmp_path, built_native_ssp):
     """The Sec. IV-B gains on the Sec. IV-A plant, and a contact stiffness of 1e308 N/m, leave the
     guard's bounds: both are "diverged", naming what left its range and when (not "error"); the
@@ -138,6 +139,7 @@ def test_which_failures_are_divergence(message, diverged):
     assert divergence(ValueError(message)) == ""  # a bad input is never divergence
 
 
+@pytest.mark.slow
 def test_threads_get_loaded_systems_of_their_own(tmp_path, built_native_ssp):
     """A worker with several threads: two runs at once never share instances, and both are exact."""
     import threading

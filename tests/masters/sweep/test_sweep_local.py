@@ -122,6 +122,7 @@ def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_p
     assert second[err["run_id"]]["status"] == "error" and second[killed["run_id"]]["status"] == "killed"
 
 
+@pytest.mark.slow
 def test_resume_keeps_ok_and_diverged_rows_and_reruns_the_others(tmp_path, sweep_client):
     # docs/sweep.md: --resume continues a sweep; finished runs (ok or diverged) are kept as they
     # are, every other row (error, killed, or missing) runs again. The table is edited by hand to

@@ -84,6 +84,7 @@ def test_diverged_share_over_g(table):
     assert shares[False][1] == [0.0, 0.0, 1.0]
 
 
+@pytest.mark.slow
 def test_summary_plots_write_both_pngs(table, tmp_path):
     paths = summary_plots(table, tmp_path)
     assert sorted(p.name for p in paths) == ["diverged_share_over_g.png", "late_rms_mimo_siso.png"]

@@ -1,0 +1,48 @@
+"""Tests that must run alone while pytest-xdist runs the others in parallel.
+
+A test with a wall-clock bound or a real-time link (marked ``realtime`` or ``serial``) measures
+the machine: a neighbour test stepping FMUs on the other core would fail it for nothing. Under
+xdist every test takes a readers-writer lock shared by the run's workers (``flock`` on files
+named after the run's uid): an ordinary test holds it shared, a serial one exclusive, so a
+serial test starts when the running ones have ended and nothing starts beside it. A turnstile
+(taken briefly by every test, held by a waiting serial one) keeps a stream of ordinary tests
+from starving it. Without xdist (one process) the lock is not taken.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import tempfile
+from pathlib import Path
+
+
+def _lock_files() -> tuple[Path, Path] | None:
+    uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    if not uid or not os.environ.get("PYTEST_XDIST_WORKER"):
+        return None
+    base = Path(tempfile.gettempdir()) / f"escmrac-pytest-{uid}"
+    return base.with_suffix(".turnstile"), base.with_suffix(".lock")
+
+
+@contextlib.contextmanager
+def hold(serial: bool):
+    """Hold the run's lock for one test: exclusive if ``serial``, shared otherwise."""
+    files = _lock_files()
+    if files is None:
+        yield
+        return
+    with open(files[0], "a+") as turnstile, open(files[1], "a+") as lock:
+        fcntl.flock(turnstile, fcntl.LOCK_EX)
+        try:
+            fcntl.flock(lock, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
+        finally:
+            if not serial:
+                fcntl.flock(turnstile, fcntl.LOCK_UN)
+        try:
+            if serial:
+                fcntl.flock(turnstile, fcntl.LOCK_UN)
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)

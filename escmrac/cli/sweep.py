@@ -9,6 +9,7 @@ spec or an unreachable scheduler (one line on stderr).
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from pathlib import Path
 
@@ -77,15 +78,21 @@ def _run(args) -> int:
             f"--connect-timeout must be a finite number of seconds > 0, got {args.connect_timeout!r}"
         )
     spec = load_spec(args.spec, max_runs=max_runs)
-    result = run_sweep(
-        spec,
-        scheduler=args.scheduler,
-        workers=args.workers,
-        output=args.output,
-        resume=args.resume,
-        max_runs=max_runs,
-        connect_timeout=timeout,
-    )
+    try:
+        result = run_sweep(
+            spec,
+            scheduler=args.scheduler,
+            workers=args.workers,
+            output=args.output,
+            resume=args.resume,
+            max_runs=max_runs,
+            connect_timeout=timeout,
+        )
+    except KeyboardInterrupt as exc:
+        print(
+            f"escmrac sweep: interrupted{_resume_hint(args, getattr(exc, 'result', None))}", file=sys.stderr
+        )
+        return 130
     counts = ", ".join(f"{v} {k}" for k, v in sorted(result.counts.items())) or "nothing to run"
     print(f"sweep {spec.name}: {counts} in {result.wall_time:.1f} s; table {result.table}", file=sys.stderr)
     if args.plots:
@@ -94,3 +101,16 @@ def _run(args) -> int:
         for path in summary_plots(result.table, result.table.parent):
             print(f"plot: {path}", file=sys.stderr)
     return 3 if result.failed else 0
+
+
+def _resume_hint(args, result) -> str:
+    """Where the recorded runs are and the command that runs the others (``--resume``)."""
+    if result is None or not Path(result.table).exists():
+        return " before any run was recorded"
+    command = ["escmrac", "sweep", str(args.spec), "--output", str(Path(result.table).parent), "--resume"]
+    if args.scheduler:
+        command += ["--scheduler", args.scheduler]
+    elif args.workers:
+        command += ["--workers", str(args.workers)]
+    done = len(result.executed) + len(result.skipped)
+    return f"; {done} runs recorded in {result.table}; to run the others: {shlex.join(command)}"

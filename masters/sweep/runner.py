@@ -30,6 +30,7 @@ Robustness rules, and why:
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import importlib.metadata
 import io
@@ -38,6 +39,7 @@ import logging
 import math
 import os
 import re
+import signal
 import sys
 import tempfile
 import threading
@@ -584,7 +586,7 @@ def start_client(
             raise OSError(f"cannot connect to the Dask scheduler at {scheduler}: {exc}") from None
         return client, None
     n = workers or os.cpu_count() or 1
-    with dask.config.set(LOCAL_CLUSTER_CONFIG):
+    with dask.config.set(LOCAL_CLUSTER_CONFIG), _children_ignore_ctrl_c():
         # loopback only, the dashboard too: a Dask scheduler runs whatever a client sends it
         cluster = LocalCluster(
             n_workers=n,
@@ -594,7 +596,33 @@ def start_client(
             dashboard_address="127.0.0.1:0",
             silence_logs=logging.CRITICAL,
         )
-    return Client(cluster), cluster
+    client = Client(cluster)
+    client.register_plugin(IgnoreCtrlC(), name="escmrac-ignore-ctrl-c")  # workers that restart later
+    return client, cluster
+
+
+@contextlib.contextmanager
+def _children_ignore_ctrl_c():
+    """The local cluster's worker processes start with SIGINT ignored (an ignored signal stays
+    ignored across exec). A terminal's Ctrl-C reaches the whole process group: the workers would
+    die mid-task with tracebacks of their own, while the sweep (this process) is the one that
+    stops them, keeping the table. A Ctrl-C during the cluster's start-up is not seen."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
+
+
+class IgnoreCtrlC(WorkerPlugin):
+    """SIGINT ignored in a local worker process, also one the nanny restarts after a crash."""
+
+    def setup(self, worker):  # WorkerPlugin hook, in the worker process' main thread
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _dashboard(client) -> str:
@@ -695,10 +723,13 @@ def run_sweep(
         suspects = _run_batch(client, todo, ssp_ref, record, limit_per_thread=2, fixed_chunk=chunk_size)
         for run in suspects:  # quarantine: alone on the cluster, a bystander now completes
             _run_batch(client, [run], ssp_ref, record, limit_per_thread=1, alone=True)
+    except KeyboardInterrupt as exc:
+        exc.result = result  # the runs recorded so far (the CLI says how to resume)
+        raise
     finally:
         if output.is_dir():
             table.flush(force=True)
-        if ssp_ref is not None:
+        if ssp_ref is not None and cluster is None:  # our own cluster closes with the bytes
             try:
                 client.unregister_worker_plugin(ssp_ref)  # free the bytes on a shared cluster
             except Exception:  # best effort; the workers may be gone

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import csv
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -213,13 +214,17 @@ def test_interrupted_sweep_keeps_finished_runs(tmp_path, sweep_client):
             if table.exists() and len(table.read_text().splitlines()) >= 1 + 3:
                 break
             time.sleep(0.05)
-        proc.send_signal(signal.SIGINT)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the workers get it too
         log = proc.communicate(timeout=60)[0].decode()
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     assert proc.returncode == 130, log
+    assert "Traceback" not in log and "Error" not in log, log  # not from the workers, not from Dask
+    line = next(x for x in log.splitlines() if x.startswith("escmrac sweep: interrupted"))
+    hinted = shlex.split(line.split("to run the others: ", 1)[1])
+    assert hinted == ["escmrac", "sweep", str(spec), "--output", str(out), "--resume", "--workers", "2"], line
     with table.open() as f:
         kept = list(csv.DictReader(f))
     assert 3 <= len(kept) < 30, log  # 30 runs: not all done before the interrupt even on an idle machine

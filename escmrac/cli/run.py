@@ -161,6 +161,19 @@ def _units(system) -> dict[str, str]:
     }
 
 
+def _device_links(system) -> list[str]:
+    """The components whose FMU is a HIL adapter (a device in real time at its far end)."""
+    from fmpy import read_model_description
+
+    from ..masters.cosim.realtime import DEVICE_ADAPTERS
+
+    return [
+        name
+        for name, comp in system.components.items()
+        if read_model_description(str(comp.fmu_path), validate=False).modelName in DEVICE_ADAPTERS
+    ]
+
+
 def _run(args) -> int:
     from ..masters.structure import reader as ssp
     from ..masters.cosim.execution import SimulationError, run_system
@@ -194,6 +207,15 @@ def _run(args) -> int:
             _err("run", f"{args.ssp}: {len(problems)} problem(s); nothing was run")
             return 1
         check_writable(out)
+        devices = _device_links(system) if timer is not None and timer.factor != 1.0 else []
+        if devices:
+            _err(
+                "run",
+                f"{', '.join(devices)} links to a device that runs in real time: --realtime-factor must "
+                f"be 1 with it, got {timer.factor:g} (the device cannot slow down; a slower master samples "
+                "it at the wrong rate); nothing was run",
+            )
+            return 1
         try:
             result = run_system(
                 system,

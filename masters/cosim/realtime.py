@@ -38,6 +38,12 @@ def _summary(values_s) -> dict:
     return {"mean": float(a.mean()), "p50": float(p50), "p99": float(p99), "max": float(a.max())}
 
 
+#: Model names of the FMUs whose far end is a device that runs in real time (the HIL adapters): a
+#: run that holds one must run at real-time factor 1 (the device cannot slow down: at 0.5 each
+#: 1 ms step of the master would see 2 ms of the device's motion).
+DEVICE_ADAPTERS = ("ThrustTubeAdapter",)
+
+
 class RealTimeTimer:
     """Paces `sleep_until(t)` calls to wall clock at `factor` × real time and keeps statistics.
 
@@ -133,8 +139,8 @@ class RealTimeTimer:
         return RealTimeError(
             f"real-time: {self.consecutive} consecutive deadline misses up to t = {t:.6g} s (last step's "
             f"work {self.latency[-1] * 1e3:.3f} ms for a {period * 1e3:.3f} ms period at real-time factor "
-            f"{self.factor:g}); this system cannot keep real time here: lower the real-time factor "
-            f"or allow more consecutive misses"
+            f"{self.factor:g}); this system cannot keep real time here: allow more consecutive misses, "
+            f"use native FMUs, or (without a device in the loop) lower the real-time factor"
         )
 
     @property

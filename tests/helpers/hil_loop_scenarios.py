@@ -147,6 +147,37 @@ def no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
     assert len(errors) == 1 and f"no device answering at 127.0.0.1:{port}" in errors[0]
 
 
+def a_realtime_factor_other_than_1_is_refused_before_the_device_hears_anything(hil_ssp, tmp_path):
+    """The device runs in real time: a master at another factor would sample it at the wrong
+    rate. Refused with one line, and not one datagram reaches the device's port."""
+    import socket
+
+    device = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    device.bind(("127.0.0.1", 0))
+    device.settimeout(0.2)
+    try:
+        port = device.getsockname()[1]
+        for factor in ("0.5", "2"):
+            r = subprocess.run(
+                run_args(hil_ssp, port, tmp_path, "--stop-time", "1", "--realtime-factor", factor),
+                capture_output=True,
+                text=True,
+                timeout=120,
+            )
+            assert r.returncode == 1 and "Traceback" not in r.stderr, r.stderr
+            errors = [ln for ln in r.stderr.splitlines() if ln.startswith("escmrac run: error: ")]
+            assert len(errors) == 1, r.stderr
+            assert "ThrustTubeAdapter links to a device that runs in real time" in errors[0], errors
+            assert f"--realtime-factor must be 1 with it, got {factor}" in errors[0], errors
+        try:
+            data = device.recv(2048)
+        except TimeoutError:
+            data = None
+        assert data is None, "a datagram reached the device"
+    finally:
+        device.close()
+
+
 def hil_run_at_1khz_tracks_like_the_pure_simulation(hil_ssp, tmp_path, pset):
     """The device sets against the emulator in real time agree with the pure device simulation
     (the same device model): RMS error ratio within 0.8–1.25."""

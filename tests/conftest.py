@@ -102,7 +102,7 @@ def pytest_runtest_protocol(item, nextitem):
     """Under pytest-xdist, a ``realtime`` or ``serial`` test runs alone (tests/helpers/serial_lock.py);
     the lock covers the whole protocol, so a session fixture another test builds waits too."""
     serial = item.get_closest_marker("realtime") is not None or item.get_closest_marker("serial") is not None
-    with hold(serial):
+    with hold(serial, getattr(item.config, "workerinput", {}).get("testrunuid")):
         yield
 
 

@@ -13,23 +13,24 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
-import os
 import tempfile
 from pathlib import Path
 
 
-def _lock_files() -> tuple[Path, Path] | None:
-    uid = os.environ.get("PYTEST_XDIST_TESTRUNUID")
-    if not uid or not os.environ.get("PYTEST_XDIST_WORKER"):
+def _lock_files(run_id: str | None) -> tuple[Path, Path] | None:
+    if not run_id:
         return None
-    base = Path(tempfile.gettempdir()) / f"escmrac-pytest-{uid}"
+    base = Path(tempfile.gettempdir()) / f"escmrac-pytest-{run_id}"
     return base.with_suffix(".turnstile"), base.with_suffix(".lock")
 
 
 @contextlib.contextmanager
-def hold(serial: bool):
-    """Hold the run's lock for one test: exclusive if ``serial``, shared otherwise."""
-    files = _lock_files()
+def hold(serial: bool, run_id: str | None):
+    """Hold the lock of xdist run ``run_id`` (None: not an xdist worker, no lock) for one test:
+    exclusive if ``serial``, shared otherwise. The id comes from the worker's own config, not
+    from the environment: an inner pytest that a test starts inherits the worker's environment,
+    and would wait for its parent's lock."""
+    files = _lock_files(run_id)
     if files is None:
         yield
         return

@@ -116,6 +116,12 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
     assert {r.stop_time for r in runs} == {1.0, 2.0}
     assert all(r.values["EscMracController.c[0]"] == 0.25 for r in runs)
     assert spec.parameter_columns()[:1] == ["EscMracController.c[0]"]
+    # docs/sweep.md: numbered in the nesting order cases × grid points × samples (samples fastest)
+    assert [r.index for r in runs] == list(range(12))
+    assert [r.stop_time for r in runs] == [1.0] * 6 + [2.0] * 6
+    assert [r.values["EscMracController.mimo"] for r in runs] == ([True] * 3 + [False] * 3) * 2
+    d = [r.values["ContactEnvironment.d_e"] for r in runs]
+    assert d[0:3] == d[3:6] == d[6:9] == d[9:12] and len(set(d[0:3])) == 3
 
 
 @pytest.mark.parametrize(
@@ -297,3 +303,46 @@ def test_the_example_spec_is_valid(tmp_path, built_native_ssp):
 def test_the_algorithms_are_the_masters():
     """One definition (issue 24): a spec accepts exactly the master's algorithms, and names them."""
     assert spec.ALGORITHMS is algorithm.ALGORITHMS
+
+
+def test_the_documented_defaults_of_a_spec(tmp_path):
+    """docs/sweep.md: `name` defaults to the file's stem, `step_size` to 1 ms; `compute` to all
+    metrics; the windows to `all` (the whole run) and `late` (the last 25 %)."""
+    s = load_spec(write(tmp_path, HEAD, "my-sweep.toml"))
+    assert s.name == "my-sweep"
+    (run,) = s.runs()
+    assert run.step_size == 1e-3 and run.stop_time == 1.5
+    cols = s.metrics.columns()
+    for w in ("all", "late"):
+        for stat in ("rms", "peak"):
+            assert {f"{stat}_e1_{w}", f"{stat}_e2_{w}", f"{stat}_e_{w}"} <= set(cols), cols
+    assert {"settling_time", "final_J", "u_rms_1", "u_rms_2", "u_peak", "diverged"} <= set(cols)
+    # the late window is the last quarter: e1 = 1 mm there and 0 before, so its RMS is 1 mm exactly,
+    # and the whole run's is 1 mm * sqrt(share of samples in the last quarter)
+    n = 2001
+    t = np.arange(n) * 1e-3  # 0 .. 2 s: the last 25 % is t >= 1.5 s
+    ref = np.zeros((n, 4))
+    state = ref.copy()
+    state[t >= 1.5 - 1e-12, 0] = 1e-3
+    out = s.metrics.evaluate(t, state, ref, np.zeros((n - 1, 2)), np.zeros(n - 1))
+    assert out["rms_e1_late"] == pytest.approx(1e-3, rel=1e-12)
+    assert out["peak_e1_late"] == 1e-3 and out["rms_e2_late"] == 0.0
+    assert out["rms_e1_all"] == pytest.approx(1e-3 * math.sqrt(501 / 2001), rel=1e-12)
+
+
+def test_settling_time_is_nan_when_never_settled_and_last_fraction_is_the_tail():
+    """docs/sweep.md: `settling_time` is NaN if |e| never stays within the tolerance to the end;
+    a window `{ last_fraction = f }` is the last f of the run."""
+    n = 1001
+    t = np.arange(n) * 1e-3  # 0 .. 1 s
+    ref = np.zeros((n, 4))
+    state = ref.copy()
+    state[:, 0] = 1e-3  # |e| = 1 mm throughout: above the 1e-4 m tolerance to the end
+    state[t >= 0.9 - 1e-12, 2] = 2e-5  # e2 only in the last 10 %
+    ms = MetricSettings(windows=(Window("tail", last_fraction=0.1),), settling_tolerance=1e-4)
+    out = ms.evaluate(t, state, ref, np.zeros((n - 1, 2)), np.zeros(n - 1))
+    assert math.isnan(out["settling_time"])
+    assert out["rms_e2_tail"] == pytest.approx(2e-5, rel=1e-12) and out["peak_e2_tail"] == 2e-5
+    state[t >= 0.5 - 1e-12, 0] = 0.0  # within the tolerance from t = 0.5 s on
+    out = ms.evaluate(t, state, ref, np.zeros((n - 1, 2)), np.zeros(n - 1))
+    assert out["settling_time"] == pytest.approx(0.5, abs=1e-12)

@@ -155,3 +155,37 @@ def test_run_realtime_that_cannot_keep_up_stops_with_one_line(built_ssp, tmp_pat
     assert "Traceback" not in r.stderr
     partial = json.loads((tmp_path / "results.partial.json").read_text())
     assert partial["realtime"]["deadline_misses"] == 3 and partial["status"] == "failed"
+
+
+def test_ten_consecutive_misses_stop_a_run_by_default():
+    """docs/hil.md: `--max-misses N` (default 10) misses in a row stop the run with "real-time: N
+    consecutive deadline misses". A fake clock makes every step 1 ms late, deterministically."""
+    from escmrac.cli import build_parser
+    from escmrac.cli.run import timer_from_args
+
+    class LateClock:  # each reading 2 ms after the last: every 1 ms step ends 1 ms late
+        now = 0.0
+
+        def __call__(self):
+            self.now += 2e-3
+            return self.now
+
+    def late_steps(timer):
+        timer.start(0.0)
+        for k in range(100):
+            try:
+                timer.sleep_until((k + 1) * H)
+            except RealTimeError as exc:
+                return k + 1, str(exc)
+        return None, ""
+
+    n, message = late_steps(RealTimeTimer(clock=LateClock()))
+    assert n == 10 and message.startswith("real-time: 10 consecutive deadline misses"), (n, message)
+    args = build_parser().parse_args(["run", "x.ssp", "--realtime"])
+    timer = timer_from_args(args)
+    timer.clock = LateClock()
+    assert late_steps(timer)[0] == 10  # what `escmrac run --realtime` paces with
+    args = build_parser().parse_args(["run", "x.ssp", "--realtime", "--max-misses", "3"])
+    timer = timer_from_args(args)
+    timer.clock = LateClock()
+    assert late_steps(timer)[0] == 3

@@ -467,6 +467,35 @@ def test_alarm_bits_are_the_documented_numbers():
     assert both.alarm == 1 + 8  # bits OR together
 
 
+def test_the_choices_of_docs_choices_md_are_the_defaults():
+    """docs/choices.md, typed in: the Sec. IV-A split (k_e = 2 N/m, d_e = 1 N s/m, M_d = I), β, q, g,
+    d, â(0) and the SISO loops of the default controller; the device experiment's β, PD, â(0), d
+    and shipped g (the first loops are u1's, j = 0..4, the others u2's)."""
+    from escmrac.controllers import experiment
+
+    sc = Scenario()
+    assert (sc.k_e, sc.d_e) == (2.0, 1.0) and np.array_equal(sc.m_d, np.eye(2))
+    s = EscMracSettings()
+    assert s.beta.tolist() == [25.0, 10.0, 0.0, 0.0, 25.0, 10.0, 0.0, 0.0]
+    assert s.q.tolist() == [1.0, 0.2, 1.0, 0.2]
+    assert s.g.tolist() == [1e8] * 10 and s.d.tolist() == [0.0] * 10
+    assert s.a_hat_start.tolist() == [1.5, 1.0, 0.7, 0.0, 0.0, 1.5, 1.0, 0.7, 0.0, 0.0]
+    assert s.mimo is True and s.distinct_loops is False and s.phi is None  # φ designed
+    assert presets.SISO_INDICES.tolist() == [0, 1, 2, 5, 6, 7]
+    for mimo in (True, False):
+        e = experiment.settings(mimo)
+        assert e.mimo is mimo
+        assert e.beta.tolist() == [100.0, 20.0, 0.0, 0.0, 100.0, 20.0, 0.0, 0.0]
+        assert tuple(e.pd_kp) == (1e4, 1e4) and tuple(e.pd_kd) == (200.0, 200.0)
+        assert e.a_hat_start.tolist() == [0.0, 0.0, 1.8, 0.0, 0.0, 0.0, 0.0, 3.0, 0.0, 0.0]
+        assert e.d.tolist() == [0.0] * 10
+        assert e.g.tolist() == [1e4] * 5 + [3e4] * 5  # shipped: (1e4, 3e4) for MIMO and SISO
+    # A* of the experiment: decoupled, critically damped at 10 rad/s (a double pole at −10 per direction)
+    a = presets.A_STAR_EXPERIMENT
+    assert a[0, 2] == a[0, 3] == a[1, 2] == a[1, 3] == a[2, 0] == a[2, 1] == a[3, 0] == a[3, 1] == 0.0
+    np.testing.assert_allclose(np.linalg.eigvals(a), -10.0, rtol=1e-6)
+
+
 def test_defaults_are_the_documented_ones():
     # docs/choices.md: sampling h = 1 ms; safety bounds j_max = 1e-2 m², a_hat_max = 1e3, u_max = ∞
     s = EscMracSettings()

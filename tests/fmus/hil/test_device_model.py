@@ -217,3 +217,65 @@ def test_the_device_loops_delay_holds_the_measurement_back_d_steps():
     for bad in (-1, 1.5):
         with pytest.raises(ValueError, match="delay_steps"):
             run(delay_steps=bad)
+
+
+def _choices_table(heading):
+    """{parameter: value text} of the table under `heading` in docs/choices.md."""
+    from pathlib import Path
+
+    text = (Path(__file__).resolve().parents[3] / "docs" / "choices.md").read_text()
+    section = text.split(heading, 1)[1].split("\n## ", 1)[0]
+    rows = [line.split("|")[1:-1] for line in section.splitlines() if line.startswith("| ")]
+    return {cells[0].strip(): cells[1].strip() for cells in rows[1:]}
+
+
+def _numbers(text, scale=1.0):
+    import re
+
+    return [float(x) * scale for x in re.findall(r"[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?", text)]
+
+
+def test_every_device_and_plasticine_default_is_the_value_docs_choices_md_gives():
+    """docs/choices.md ("ThrustTube device", "Plasticine"): each row's value, in its unit, is the
+    default of DeviceParameters / PlasticineParameters (and so of the FMU and the emulator)."""
+    dev = _choices_table("## ThrustTube device")
+    d = DeviceParameters()
+    pair = {
+        "moving mass m1, m2": ("mass", 1.0),
+        "viscous b1, b2": ("viscous", 1.0),
+        "Coulomb F_c1, F_c2": ("coulomb", 1.0),
+        "breakaway F_s1, F_s2": ("stiction", 1.0),
+    }
+    for row, (name, scale) in pair.items():
+        assert tuple(_numbers(dev[row], scale)) == getattr(d, name), row
+    assert d.stribeck_velocity == tuple(_numbers(dev["Stribeck velocity v_s"]) * 2)
+    assert d.force_max == tuple(_numbers(dev["drive limit F_max"]) * 2)  # ±40 N
+    normal, parallel = _numbers(dev["travel"], 1e-3)  # "±20 mm normal, ±100 mm parallel"
+    assert d.travel == ((-normal, normal), (-parallel, parallel))
+    scalar = {
+        "encoder resolution": ("encoder_resolution", 1e-6),  # µm
+        "velocity noise σ": ("velocity_noise", 1.0),
+        "force-sensor noise σ": ("force_noise", 1.0),
+        "substep": ("substep", 1e-3),  # ms
+        "cross stiffness k12": ("cross_stiffness", 1.0),
+        "cross damping d12": ("cross_damping", 1.0),
+        "gravity along x1": ("gravity", 1.0),
+    }
+    for row, (name, scale) in scalar.items():
+        assert getattr(d, name) == pytest.approx(_numbers(dev[row], scale)[0], rel=1e-12), row
+    mat = _choices_table("## Plasticine")
+    p = PlasticineParameters()
+    rows = {
+        "elastic stiffness k": "stiffness",
+        "contact damping d": "damping",
+        "flow force F_y0": "yield_force",
+        "hardening H": "hardening",
+        "flow velocity v0": "flow_velocity",
+        "ploughing force F_p": "plough_force",
+        "ploughing damping b_p": "plough_damping",
+        "ploughing smoothing v_p": "plough_velocity",
+        "surface tilt": "tilt",
+        "groove friction μ": "groove_friction",
+    }
+    for row, name in rows.items():
+        assert getattr(p, name) == _numbers(mat[row])[0], row

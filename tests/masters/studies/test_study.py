@@ -268,3 +268,32 @@ def test_advantage_pairs_siso_and_mimo_by_name_on_the_scenarios_both_held():
     pair = rows["siso-tuned-pd"]
     assert pair["late_rms_1"] == pytest.approx(((4e-5 - 1e-5) + (6e-5 - 2e-5)) / 2)
     assert pair["objective"] == pytest.approx(((4e-4 - 2e-4) + (5e-4 - 2e-4) + (1.0 - 2e-4)) / 3)
+
+
+def test_the_search_spaces_seeds_and_penalty_are_the_documented_ones(tmp_path):
+    """docs/study.md, typed in: the log-uniform ranges per direction of each kind (SISO and MIMO the
+    same six numbers); held-out scenario i has noise seed seed + 1 + i; the tuning scenarios are the
+    nominal one (seed, no delay) and draws seeded from seed + 1000003; a diverged run scores 1 m;
+    held_out >= 2."""
+
+    def per_direction(*ranges):
+        return {f"{n}_{d}": (lo, hi) for n, lo, hi in ranges for d in "12"}
+
+    esc = per_direction(("c_factor", 0.01, 10.0), ("omega_factor", 0.5, 2.0), ("g", 1e2, 1e7))
+    expected = {
+        "pd": per_direction(("kp", 1e3, 1e5), ("kd", 20.0, 2000.0)),
+        "dither": per_direction(("c_factor", 0.01, 10.0), ("omega_factor", 0.5, 2.0)),
+        "siso": esc,
+        "mimo": esc,
+    }
+    got = {kind: {n: (lo, hi) for n, lo, hi in space} for kind, space in comparison.SEARCH_SPACES.items()}
+    assert got == expected
+    spreads = {"stiffness": 0.5, "delay_steps": (0, 2)}
+    held = comparison.draw_scenarios(spreads, 5, seed=7)
+    assert [s["seed"] for s in held] == [8, 9, 10, 11, 12]
+    tuning = comparison.tuning_scenarios(spreads, 3, seed=7)
+    assert tuning[0]["seed"] == 7 and tuning[0].get("delay_steps", 0) == 0 and "stiffness" not in tuning[0]
+    assert [s["seed"] for s in tuning[1:]] == [7 + 1_000_003, 7 + 1_000_004]
+    assert comparison.PENALTY == 1.0  # m
+    with pytest.raises(ValueError, match=r"\[study\] held_out: must be an integer >= 2"):
+        load_study_spec(write(tmp_path, SMALL.replace("held_out = 3", "held_out = 1")))

@@ -297,3 +297,51 @@ def test_the_search_spaces_seeds_and_penalty_are_the_documented_ones(tmp_path):
     assert comparison.PENALTY == 1.0  # m
     with pytest.raises(ValueError, match=r"\[study\] held_out: must be an integer >= 2"):
         load_study_spec(write(tmp_path, SMALL.replace("held_out = 3", "held_out = 1")))
+
+
+@pytest.mark.slow  # optuna's import alone takes ~1 s
+def test_tuning_spends_budget_over_tuning_scenarios_trials_each_scored_by_its_mean(tmp_path):
+    """docs/study.md: `budget` runs per tuned controller, budget // tuning_scenarios trials, each
+    trial's objective its mean over the same tuning scenarios. The runs are a stub (objective = a
+    number per scenario) instead of Dask."""
+    import io
+
+    from escmrac.masters.studies import study
+
+    spec = load_study_spec(write(tmp_path, SMALL.replace("budget = 4", "budget = 7")))  # 2 scenarios
+    tuning = comparison.tuning_scenarios(spec.spreads, spec.tuning_scenarios, spec.seed)
+    score = {s["seed"]: 1e-6 * (i + 1) for i, s in enumerate(tuning)}  # 1 µm and 2 µm
+
+    class Runner:
+        workers = 2
+        cases = []
+
+        def map(self, cases):
+            self.cases += cases
+            return [{"objective": score[c["scenario"]["seed"]]} for c in cases]
+
+    runner = Runner()
+    _, best, trials = study.tune(spec, spec.controllers[0], {}, {}, runner, io.StringIO())
+    assert len(trials) == 7 // 2 and len(runner.cases) == 3 * 2  # 6 of the budget's 7 runs
+    for i in range(3):  # every trial on the same two scenarios
+        assert [c["scenario"] for c in runner.cases[2 * i : 2 * i + 2]] == tuning
+    assert all(objective == pytest.approx(1.5e-6, rel=1e-12) for *_, objective in trials)
+    assert best == pytest.approx(1.5e-6, rel=1e-12)
+
+
+def test_a_study_writes_into_study_name_by_default(tmp_path, monkeypatch):
+    """docs/study.md: `--output DIR`, default ./study-<name>."""
+    import io
+
+    from escmrac.masters.studies import study
+
+    spec = load_study_spec(write(tmp_path, SMALL))
+
+    def no_cluster(*args, **kw):
+        raise OSError("stub: no cluster")
+
+    monkeypatch.setattr(study, "start_client", no_cluster)
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(OSError, match="stub"):
+        study.run_study(spec, log=io.StringIO())
+    assert (tmp_path / "study-small").is_dir()

@@ -311,3 +311,38 @@ def test_workers_keep_their_large_blocks():
     if platform.libc_ver()[0] != "glibc":
         pytest.skip("mallopt is glibc's")
     assert runner.keep_large_allocations()
+
+
+def test_a_worker_keeps_at_most_4_loaded_systems_closing_the_least_recently_used(monkeypatch):
+    """docs/sweep.md: one loaded system per archive and parameter set (`runner.SystemCache`, at most
+    4, the least recently used closed). LoadedSystem is a stub that records its life."""
+    from types import SimpleNamespace
+
+    from escmrac.masters.cosim import loaded
+
+    opened, closed = [], []
+
+    class Stub:
+        def __init__(self, path, parameter_set, record=None):
+            self.name = parameter_set
+            opened.append(parameter_set)
+
+        def close(self):
+            closed.append(self.name)
+
+    monkeypatch.setattr(loaded, "LoadedSystem", Stub)
+    systems = SystemCache()
+
+    def get(name):
+        return systems.get(SimpleNamespace(ssp_sha256="ab" * 32, parameter_set=name), b"archive")
+
+    try:
+        first = {name: get(name) for name in "ABCD"}
+        assert get("A") is first["A"] and opened == list("ABCD") and closed == []  # reused, not reloaded
+        get("E")  # a fifth: B is now the least recently used
+        assert closed == ["B"] and len(systems._systems) == 4
+        get("B")
+        assert opened == list("ABCDEB") and closed == ["B", "C"]
+    finally:
+        systems.close()
+    assert sorted(closed) == sorted("ABCDEB")  # every one closed at the end

@@ -102,3 +102,23 @@ def test_plots_need_their_columns(tmp_path):
     with pytest.raises(ValueError, match="needs the gain g"):
         diverged_share(rows)
     assert summary_plots(t.path, tmp_path) == []
+
+
+@pytest.mark.slow
+def test_the_plots_module_writes_beside_the_table_by_default(table, capsys):
+    """docs/sweep.md: `python -m escmrac.masters.sweep.plots DIR/results.csv` writes the plots into
+    DIR, as `--plots` does."""
+    from escmrac.masters.sweep.plots import main
+
+    assert main([str(table)]) == 0
+    names = {"diverged_share_over_g.png", "late_rms_mimo_siso.png"}
+    assert {p.name for p in table.parent.iterdir() if p.suffix == ".png"} == names
+    assert sorted(capsys.readouterr().out.split()) == sorted(str(table.parent / n) for n in names)
+
+
+def test_the_plots_module_exits_1_with_one_line_on_a_missing_table(tmp_path, capsys):
+    from escmrac.masters.sweep.plots import main
+
+    assert main([str(tmp_path / "nowhere.csv")]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("python -m escmrac.masters.sweep.plots: error:"), err

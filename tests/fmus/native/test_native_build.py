@@ -78,3 +78,18 @@ def test_without_zig_the_system_cc_builds_the_linux_binary(tmp_path, monkeypatch
         with zipfile.ZipFile(path) as zf:
             binaries = [n for n in zf.namelist() if n.startswith("binaries/")]
         assert binaries == [f"binaries/{'linux64' if version == 2 else 'x86_64-linux'}/{name}.so"]
+
+
+def test_the_binary_cache_is_where_the_docs_say(monkeypatch, tmp_path):
+    """docs/fmus.md: binaries are cached in $ESCMRAC_NATIVE_CACHE, default ~/.cache/escmrac/native
+    ($XDG_CACHE_HOME for ~/.cache)."""
+    from pathlib import Path
+
+    monkeypatch.delenv("ESCMRAC_NATIVE_CACHE", raising=False)
+    monkeypatch.delenv("XDG_CACHE_HOME", raising=False)
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert native_build._cache_root() == tmp_path / "home" / ".cache" / "escmrac" / "native"
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert native_build._cache_root() == tmp_path / "xdg" / "escmrac" / "native"
+    monkeypatch.setenv("ESCMRAC_NATIVE_CACHE", str(tmp_path / "mine"))
+    assert native_build._cache_root() == Path(tmp_path / "mine")

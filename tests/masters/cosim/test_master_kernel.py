@@ -329,3 +329,22 @@ def test_the_kernel_built_by_ziglang_is_bit_identical(built_ssp, tmp_path):
     assert list((tmp_path / "cache" / "escmrac").glob("kernel-*.so"))
     want = run_ssp(built_ssp, "paper-simulation", stop_time=0.5, loop="python")
     assert all(np.array_equal(got[k], want[k]) for k in want.values)
+
+
+def test_the_kernels_compiler_and_cache_are_the_documented_ones(monkeypatch, tmp_path):
+    """docs/master.md ("Build and fallback"): $ESCMRAC_CC if set (alone), else the system cc, else
+    python -m ziglang cc; the library goes to ~/.cache/escmrac/ ($XDG_CACHE_HOME)."""
+    import shutil
+    import sys
+
+    monkeypatch.setenv("ESCMRAC_CC", "my-cc -O1")
+    assert kernel.compilers() == [["my-cc", "-O1"]]
+    monkeypatch.delenv("ESCMRAC_CC")
+    expected = [["cc"]] if shutil.which("cc") else []
+    expected += [[sys.executable, "-m", "ziglang", "cc"]]  # ziglang: a dependency of the project
+    assert kernel.compilers() == expected
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))
+    assert kernel.cache_dir() == tmp_path / "xdg" / "escmrac"
+    monkeypatch.delenv("XDG_CACHE_HOME")
+    monkeypatch.setenv("HOME", str(tmp_path / "home"))
+    assert kernel.cache_dir() == tmp_path / "home" / ".cache" / "escmrac"

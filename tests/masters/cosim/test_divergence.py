@@ -35,6 +35,19 @@ def test_a_state_beyond_its_bound_at_the_start_fails_at_t0(built_ssp):
     assert len(info.value.result.time) == 1  # the offending sample is kept
 
 
+def test_a_velocity_beyond_10_m_per_s_fails_and_one_within_it_runs(built_native_ssp):
+    """docs/master.md ("Divergence"): a quantity in m/s beyond ±10 m/s stops the run (on the native
+    FMUs: the guard is the master's, whatever the FMUs)."""
+    ssp = built_native_ssp[2]
+    with pytest.raises(
+        SimulationError, match=r"divergence: Plant\.v1 = 10\.5 m/s left the bound \|v1\| <= 10 m/s at t = 0 s"
+    ):
+        run_ssp(ssp, "paper-simulation", stop_time=0.01, start_values={"Plant.x_start[2]": 10.5})
+    # within the bound at t = 0: no refusal (one step: the controller then drives it far beyond)
+    run = run_ssp(ssp, "paper-simulation", stop_time=1e-3, start_values={"Plant.x_start[2]": -9.5})
+    assert run.complete and run["Plant.v1"][0] == -9.5
+
+
 def test_non_finite_value_is_named():
     guard = DivergenceGuard()
     guard._names, guard._units = ["Plant.v2"], {"Plant.v2": "m/s"}

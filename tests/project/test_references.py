@@ -199,3 +199,42 @@ def test_the_declaration_check_sees_a_missing_one():
     assert {"lxml", "dask", "distributed", "numpy"} <= declared  # dask[distributed] declares both
     assert undeclared(imports, declared) == []
     assert [f.split(" ")[0] for f in undeclared(imports, declared - {"lxml"})] == ["lxml"]
+
+
+def named_tests(text: str) -> list[tuple[str, str | None]]:
+    """(file, test or None) of every `tests/….py` and `tests/….py::name` in ``text``; a bare
+    `::name` right after one is in the same file."""
+    found, last = [], None
+    for m in re.finditer(r"`(tests/[\w/]+\.py)?(?:::(\w+))?`", text):
+        path, name = m.group(1), m.group(2)
+        if path or name:
+            last = path or last
+            found.append((last, name))
+    return found
+
+
+def missing_tests(text: str) -> list[str]:
+    missing, defined = [], {}
+    for path, name in named_tests(text):
+        file = ROOT / path
+        if not file.is_file():
+            missing.append(path)
+            continue
+        if path not in defined:  # each file parsed once
+            tree = ast.parse(file.read_text())
+            defined[path] = {n.name for n in ast.walk(tree) if isinstance(n, ast.FunctionDef)}
+        if name and name not in defined[path]:
+            missing.append(f"{path}::{name}")
+    return missing
+
+
+def test_every_test_the_promises_table_names_exists():
+    """docs/testing.md, "Promises of the docs and their tests": a renamed or removed test there
+    would leave a promise looking guarded."""
+    text = (ROOT / "docs" / "testing.md").read_text().split("## Promises of the docs and their tests", 1)[1]
+    assert len(named_tests(text)) > 40
+    assert missing_tests(text) == []
+    assert missing_tests("`tests/project/test_references.py::test_no_such_test`, `::test_nor_this`") == [
+        "tests/project/test_references.py::test_no_such_test",
+        "tests/project/test_references.py::test_nor_this",
+    ]

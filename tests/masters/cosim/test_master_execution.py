@@ -399,3 +399,40 @@ def test_cli_run_start_values_and_parameters_from_the_ssd(toy_fmus, tmp_path, ca
     assert meta["algorithm"] == "gauss-seidel" and meta["ssp"].endswith("SystemStructure.ssd")
     assert cli("run", ssd, "-o", out, "-q", "--start-value", "A.u") == 1
     assert "expected COMPONENT.VARIABLE=VALUE" in capsys.readouterr().err
+
+
+def test_initial_values_that_never_settle_stop_after_n_plus_2_passes_naming_them():
+    """docs/master.md ("Initialization"): the exchange is repeated until no value changes — one pass
+    and a check for an acyclic graph — and at most N + 2 passes, else the run stops naming the
+    variables that did not settle. Stub components (no FMU): A.y = 7 feeds B, whose B.y = its input
+    + 1 (acyclic); or each read moves the output (a loop that never converges)."""
+    from escmrac.masters.cosim.execution import Execution
+
+    def stub(moving: bool):
+        ex = Execution.__new__(Execution)  # only what the exchange uses
+        ex.values, ex.b_input = np.zeros(2), 0.0
+        ex.n_values, ex.text, ex.index = 2, [], {"A.y": 0, "B.y": 1}
+        ex.plans, ex.init_order = {"A": 0, "B": 1}, ["A", "B"]
+        ex.sets = 0
+
+        def get(plan, t, **kw):
+            if moving:
+                ex.values[plan] += 1.0
+            else:
+                ex.values[plan] = 7.0 if plan == 0 else ex.b_input + 1.0
+
+        def set_(plan, t, initial=False):
+            ex.sets += 1
+            if plan == 1:
+                ex.b_input = ex.values[0]
+
+        ex._get, ex._set = get, set_
+        return ex
+
+    acyclic = stub(moving=False)
+    acyclic._exchange_initial_values(0.0)
+    assert acyclic.values.tolist() == [7.0, 8.0] and acyclic.sets == 2 * 2  # a pass, then the check
+    loop = stub(moving=True)
+    with pytest.raises(SimulationError, match=r"did not settle after 4 exchanges .*: A\.y, B\.y$"):
+        loop._exchange_initial_values(0.0)
+    assert loop.sets == (2 + 2) * 2 and loop.state == "failed"  # N + 2 = 4 passes of 2 components

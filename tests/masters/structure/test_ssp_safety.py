@@ -250,3 +250,23 @@ def test_sources_must_stay_inside_the_archive(tmp_path, private_tmp):
     with open_system(archive) as system:
         assert any("points outside the archive" in p for p in system.problems)
     assert list(private_tmp.iterdir()) == []
+
+
+def test_the_default_limits_are_the_documented_ones():
+    """docs/ssp.md ("Untrusted input"), typed in: archive 512 MiB, 4096 entries, one entry 256 MiB
+    decompressed, all entries 1 GiB, one XML file 16 MiB."""
+    from escmrac.masters.structure.safety import DEFAULT_LIMITS
+
+    mib = 1024 * 1024
+    assert (
+        DEFAULT_LIMITS.archive_bytes,
+        DEFAULT_LIMITS.entries,
+        DEFAULT_LIMITS.entry_bytes,
+        DEFAULT_LIMITS.total_bytes,
+        DEFAULT_LIMITS.xml_bytes,
+    ) == (512 * mib, 4096, 256 * mib, 1024 * mib, 16 * mib)
+    assert Limits() == DEFAULT_LIMITS
+    import inspect
+
+    for reader in (open_system, extract_archive):  # what a run and `escmrac validate` use
+        assert inspect.signature(reader).parameters["limits"].default == DEFAULT_LIMITS, reader

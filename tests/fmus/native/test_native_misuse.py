@@ -138,6 +138,17 @@ def test_step_size_other_than_the_first_is_refused(plant):
     plant.recovers()
 
 
+def test_a_step_size_within_1e_6_of_the_first_is_accepted_and_one_beyond_is_refused(plant):
+    """docs/fmus.md ("Fixed step"): a later h that differs by more than 1e-6 h is refused."""
+    h = 1e-3
+    plant.initialize()
+    plant.fmu.doStep(0.0, h)
+    plant.fmu.doStep(h, h * (1 + 0.5e-6))  # within the tolerance: accepted
+    t = h + h * (1 + 0.5e-6)
+    plant.refused(plant.fmu.doStep, t, h * (1 + 2e-6), expect="differs from the first")
+    plant.recovers()
+
+
 def test_do_step_before_initialization_is_refused(plant):
     plant.refused(plant.fmu.doStep, 0.0, 1e-3, expect="not allowed")
     plant.recovers()

@@ -11,9 +11,18 @@ contact forces (seeded by ``seed``). No direct feedthrough (Outputs dependencies
 Initialization Mode the outputs are one measurement of the initial state. Extra outputs:
 ``groove`` (plastic depth p [m]) and ``status`` (1, 2: limit switch of axis 1, 2; 64: force
 clamped). A limit switch does not stop the run here: the master's bounds do (docs/choices.md).
+
+Sensor and transport delay: with ``delay_steps`` = d > 0 the sensor outputs x1 … f2 published at
+t_k are the measurement y_{k−d} (y_0, the initial one, until t = d h), what the controller of
+`simulate_device_loop(delay_steps=d)` reads; the noise is drawn as without delay (one
+measurement per step). ``x1_undelayed``, ``x2_undelayed`` are the encoder positions y_k of the
+same step before the delay (equal to x1, x2 at d = 0): the tracking error a study measures.
+``groove`` and ``status`` are never delayed.
 """
 
 from __future__ import annotations
+
+import collections
 
 from escmrac.fmus.hil.device import DeviceParameters, ThrustTubeDevice as DeviceModel
 from escmrac.fmus.models.plasticine import PlasticineParameters
@@ -21,6 +30,8 @@ from escmrac.fmus.slaves.base import EscmracSlave
 
 SENSORS = ("x1", "v1", "x2", "v2", "f1", "f2")
 STATUS_CLAMPED = 64
+#: Largest ``delay_steps`` [steps] (the native twin's buffer holds MAX_DELAY_STEPS + 1 measurements).
+MAX_DELAY_STEPS = 100
 AXES = (("1", "axis 1 (normal)"), ("2", "axis 2 (parallel)"))
 PER_AXIS = {  # DeviceParameters field: (unit, description)
     "mass": ("kg", "moving mass"),
@@ -52,6 +63,18 @@ PLASTICINE = {  # PlasticineParameters field: (unit, description)
     "groove_friction": ("1", "Coulomb friction coefficient of the tool in the groove: f2 += mu f1"),
 }
 START = (("1", "x1", "m"), ("2", "v1", "m/s"), ("3", "x2", "m"), ("4", "v2", "m/s"))
+
+
+def parameter_values(p: DeviceParameters) -> dict[str, float]:
+    """The FMU's parameter values of the device ``p`` (the inverse of the slave's
+    ``device_parameters``): what a master sets to run this FMU, or its native twin, as ``p``."""
+    out = {f"{name}[{k}]": float(getattr(p, name)[i]) for name in PER_AXIS for i, (k, _) in enumerate(AXES)}
+    for i, (k, _) in enumerate(AXES):
+        out[f"travel_min[{k}]"], out[f"travel_max[{k}]"] = (float(v) for v in p.travel[i])
+    out.update({name: float(getattr(p, name)) for name in SCALARS})
+    out.update({f"plasticine_{name}": float(getattr(p.plasticine, name)) for name in PLASTICINE})
+    out.update({f"x_start[{k}]": float(p.x0[i]) for i, (k, *_) in enumerate(START)})
+    return out
 
 
 class ThrustTubeDevice(EscmracSlave):
@@ -120,6 +143,20 @@ class ThrustTubeDevice(EscmracSlave):
             initial=tuple(names),
             description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped",
         )
+        # declared last: the value references of the variables above stay what they were
+        delay = self.parameter(
+            "delay_steps",
+            0,
+            description=f"sensor + transport delay d [steps, 0..{MAX_DELAY_STEPS}]: x1 ... f2 at t_k "
+            "are the measurement of t_(k-d) (the initial one before t = d h)",
+        ).name
+        for k in "12":
+            self.output(
+                f"x{k}_undelayed",
+                unit="m",
+                initial=(*names, delay),
+                description=f"measured position (encoder), axis {k}, at t: before the sensor delay",
+            )
 
     def device_parameters(self) -> DeviceParameters:
         pair = lambda name: (self[f"{name}[1]"], self[f"{name}[2]"])  # noqa: E731
@@ -135,12 +172,18 @@ class ThrustTubeDevice(EscmracSlave):
         )
 
     def build(self):
+        delay = int(self["delay_steps"])
+        if not 0 <= delay <= MAX_DELAY_STEPS:
+            raise ValueError(f"delay_steps must be in 0..{MAX_DELAY_STEPS}, got {delay}")
         self.model = DeviceModel(self.device_parameters(), int(self["seed"]))
         self._initial = self.model.measure()
+        # the last d + 1 measurements; the oldest is what x1 ... f2 show
+        self._delayed = collections.deque([self._initial], maxlen=delay + 1)
 
-    def _publish(self, sensors):
+    def _publish(self, now):
         v = self.values
-        v["x1"], v["v1"], v["x2"], v["v2"], v["f1"], v["f2"] = sensors
+        v["x1"], v["v1"], v["x2"], v["v2"], v["f1"], v["f2"] = self._delayed[0]
+        v["x1_undelayed"], v["x2_undelayed"] = now[0], now[2]
         v["groove"] = self.model.contact.plastic_depth
         v["status"] = int(self.model.limits | (STATUS_CLAMPED if self.model.clamped else 0))
 
@@ -151,7 +194,9 @@ class ThrustTubeDevice(EscmracSlave):
         v = self.values
         self.model.set_force(v["u1"], v["u2"])
         self.model.advance(h)
-        self._publish(self.model.measure())
+        now = self.model.measure()
+        self._delayed.append(now)
+        self._publish(now)
 
     def model_state(self):
         m = self.model
@@ -165,6 +210,7 @@ class ThrustTubeDevice(EscmracSlave):
             "clamped": m.clamped,
             "groove": m.contact.plastic_depth,
             "rng": [rng[0], list(rng[1]), rng[2]],
+            "delayed": [list(y) for y in self._delayed],
         }
 
     def restore_model_state(self, state):
@@ -174,3 +220,4 @@ class ThrustTubeDevice(EscmracSlave):
         m.contact.plastic_depth = state["groove"]
         r = state["rng"]
         m.rng.setstate((r[0], tuple(r[1]), r[2]))
+        self._delayed = collections.deque((tuple(y) for y in state["delayed"]), maxlen=self._delayed.maxlen)

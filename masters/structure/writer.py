@@ -265,7 +265,13 @@ def experiment_values(component: str, parameter_set: str) -> dict[str, float | b
         s = experiment.study_settings(parameter_set)
     else:
         s = experiment.settings(parameter_set == "paper-experiment")
-    out = {"mimo": bool(s.mimo), "auto_phi": True, "adapt": bool(s.adapt)}
+    return controller_values(s)
+
+
+def controller_values(s) -> dict[str, float | bool]:
+    """The EscMracController FMU's parameter values of the settings ``s`` (EscMracSettings; φ
+    designed by the FMU, ``auto_phi``): the device sets' values, and `escmrac study`'s per run."""
+    out: dict[str, float | bool] = {"mimo": bool(s.mimo), "auto_phi": True, "adapt": bool(s.adapt)}
     for name, values, first in (
         ("omega", s.omega, 0),
         ("c", s.c, 0),

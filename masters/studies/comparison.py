@@ -30,8 +30,10 @@ client (`escmrac.masters.sweep.runner.start_client`).
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import replace
+from pathlib import Path
 
 import numpy as np
 from scipy.stats import qmc
@@ -39,7 +41,11 @@ from scipy.stats import qmc
 from ...controllers.experiment import tuned_settings
 from ...controllers import presets
 from ...fmus.hil.emulator import simulate_device_loop
-from .study_spec import SPREAD_FACTORS, SPREAD_RANGES, device_parameters
+from ...fmus.slaves.escmrac_thrusttube_device import parameter_values as device_values
+from ..errors import SimulationError
+from ..structure.writer import controller_values
+from ..sweep.runner import SystemCache, divergence, payload_bytes
+from .study_spec import ENGINES, SPREAD_FACTORS, SPREAD_RANGES, device_parameters
 
 #: Objective of a diverged run [m] (orders above any tracking error a run that holds reaches).
 PENALTY = 1.0
@@ -123,22 +129,98 @@ def tuning_scenarios(spreads: dict, n: int, seed: int) -> list[dict]:
     return [nominal_scenario(seed)] + [{**d, "id": f"tuning-{d['id']}"} for d in draws]
 
 
-def run_case(case: dict) -> dict:
-    """One run (a Dask task): the metrics of ``case`` (and its error series if ``series``)."""
+#: The system the native engine runs (FMI 2.0, every component native C; `escmrac build`).
+NATIVE_SYSTEM = "engraving_device_native"
+#: Its parameter set: the reference model's A* and prefilter; the controller's and the device's
+#: values are every run's own start values (`native_start_values`).
+PARAMETER_SET = "paper-experiment"
+#: What a native run records: the undelayed encoder positions and the reference (the metrics').
+RECORD = [
+    "ThrustTubeDevice.x1_undelayed",
+    "ThrustTubeDevice.x2_undelayed",
+    "ReferenceModel.x1_ref",
+    "ReferenceModel.x2_ref",
+]
+#: This process's loaded systems (a Dask worker's: one per archive, loaded at its first case).
+_SYSTEMS = SystemCache(limit=2, record=RECORD)
+
+
+def native_start_values(case: dict) -> dict:
+    """The start values of ``case``'s run of :data:`NATIVE_SYSTEM`: every controller parameter of
+    its settings, every device parameter of its scenario, the noise seed and the delay."""
     scenario = case["scenario"]
     settings = tuned_settings(case["kind"], case["values"], case["fixed"])
+    values = {f"EscMracController.{k}": v for k, v in controller_values(settings).items()}
+    device = device_values(scenario_device(case["device"], scenario))
+    device.update(seed=int(scenario["seed"]), delay_steps=int(scenario.get("delay_steps", 0)))
+    return values | {f"ThrustTubeDevice.{k}": v for k, v in device.items()}
+
+
+def _native_run(case: dict) -> dict:
+    """``case`` on this process's loaded native system: time, state (positions in columns 0, 2;
+    the undelayed encoder readings, as the loop's state) and ref_state."""
+    system_ref = case["system"]
+    sha, payload, path = system_ref["sha256"], system_ref.get("payload"), system_ref.get("path")
+    data = b""
+    if not _SYSTEMS.has(sha, PARAMETER_SET):
+        data = payload_bytes(payload) if payload else Path(path).read_bytes()
+    system = _SYSTEMS.load(sha, PARAMETER_SET, data)
+    fmu_log = logging.getLogger("escmrac.fmu")  # the FMUs' messages (masters/cosim/slave.py)
+    level = fmu_log.level
+    # a poorly tuned trial raises controller alarms (J above j_max) by the thousand: its metrics
+    # say so; the FMUs' errors still reach the SimulationError's message
+    fmu_log.setLevel(logging.ERROR)
     try:
-        out = simulate_device_loop(
-            settings,
-            case["stop_time"],
-            case["step_size"],
-            params=scenario_device(case["device"], scenario),
-            seed=scenario["seed"],
-            a_star=presets.A_STAR_EXPERIMENT,
-            delay_steps=scenario.get("delay_steps", 0),
+        res = system.run(
+            start_values=native_start_values(case), stop_time=case["stop_time"], step_size=case["step_size"]
         )
-    except (ValueError, FloatingPointError, OverflowError) as exc:  # a run that blew up
-        return {**{m: math.nan for m in METRICS}, "objective": PENALTY, "diverged": True, "error": str(exc)}
+    except SimulationError:
+        raise
+    except Exception:  # the master did not expect it: start from a fresh system next time
+        _SYSTEMS.discard(sha, PARAMETER_SET)
+        raise
+    finally:
+        fmu_log.setLevel(level)
+    if not res.complete:
+        raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
+    n = len(res.time)
+    state, ref_state = np.zeros((n, 4)), np.zeros((n, 4))
+    state[:, 0], state[:, 2] = res[RECORD[0]], res[RECORD[1]]
+    ref_state[:, 0], ref_state[:, 2] = res[RECORD[2]], res[RECORD[3]]
+    return {"time": np.asarray(res.time, float), "state": state, "ref_state": ref_state}
+
+
+def _loop_run(case: dict) -> dict:
+    scenario = case["scenario"]
+    return simulate_device_loop(
+        tuned_settings(case["kind"], case["values"], case["fixed"]),
+        case["stop_time"],
+        case["step_size"],
+        params=scenario_device(case["device"], scenario),
+        seed=scenario["seed"],
+        a_star=presets.A_STAR_EXPERIMENT,
+        delay_steps=scenario.get("delay_steps", 0),
+    )
+
+
+def run_case(case: dict) -> dict:
+    """One run (a Dask task): the metrics of ``case`` (and its error series if ``series``), on
+    ``case["engine"]`` (default native: ``case["system"]`` names the archive, {"sha256", and
+    "payload": the Dask worker plugin holding its bytes, or "path"})."""
+    engine = case.get("engine", "native")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown study engine {engine!r} (known: {', '.join(ENGINES)})")
+    try:
+        with np.errstate(all="ignore"):
+            out = _native_run(case) if engine == "native" else _loop_run(case)
+    except SimulationError as exc:  # native: a value left its finite range (the master's guard)
+        if not divergence(exc):
+            raise
+        return _diverged(str(exc))
+    except (ValueError, FloatingPointError, OverflowError) as exc:  # loop: a run that blew up
+        if engine == "native":
+            raise
+        return _diverged(str(exc))
     result = metrics(
         out["time"], out["state"], out["ref_state"], case["contact"], case["late"], case["diverged"]
     )
@@ -146,6 +228,10 @@ def run_case(case: dict) -> dict:
         e = out["state"][:, [0, 2]] - out["ref_state"][:, [0, 2]]
         result["series"] = {"time": out["time"], "e1": e[:, 0], "e2": e[:, 1]}
     return result
+
+
+def _diverged(error: str) -> dict:
+    return {**{m: math.nan for m in METRICS}, "objective": PENALTY, "diverged": True, "error": error}
 
 
 def metrics(time, state, ref_state, contact, late: float, diverged: float) -> dict:

@@ -3,14 +3,18 @@ write the tables and figures (the method: `escmrac.masters.studies.comparison`; 
 
 from __future__ import annotations
 
+import hashlib
 import sys
+import tempfile
 import time
+import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from ..sweep.runner import check_workers, start_client
+from ..structure.writer import SYSTEM_DIR, build_ssp
+from ..sweep.runner import SspPayload, check_workers, start_client
 from . import comparison, report, study_plots
 from .study_spec import StudySpec
 
@@ -42,8 +46,22 @@ class _Runner:
         return self.client.gather(self.client.map(comparison.run_case, cases, pure=False))
 
 
+def native_archive(folder: Path, log=None) -> Path:
+    """Build the native FMUs of :data:`comparison.NATIVE_SYSTEM` (compiled once into the cache of
+    `escmrac build`, ~/.cache/escmrac) and pack the system into ``folder``; returns the archive."""
+    from ...fmus.native_build import build_native_fmus  # loads the compiler tooling only here
+
+    log = log or sys.stderr
+    ssd = SYSTEM_DIR / f"{comparison.NATIVE_SYSTEM}.ssd"
+    names = ("ReferenceSignal", "ReferenceModel", "EscMracController", "ThrustTubeDevice")
+    build_native_fmus(folder, names=names, progress=lambda line: print(line, file=log, flush=True))
+    return build_ssp(folder / "native" / "fmi2", folder / f"{comparison.NATIVE_SYSTEM}.ssp", ssd)
+
+
 def _case(spec: StudySpec, kind: str, values: dict, fixed: dict, device: dict, scenario: dict, series=False):
     return {
+        "engine": spec.engine,
+        "system": spec.system,
         "kind": kind,
         "values": values,
         "fixed": fixed,
@@ -102,14 +120,24 @@ def _fixed(ctrl, tuned_pd: dict) -> dict:
     return fixed
 
 
-def run_study(spec: StudySpec, output: Path | None = None, scheduler=None, workers=None, log=sys.stderr):
+def run_study(spec: StudySpec, output: Path | None = None, scheduler=None, workers=None, log=None):
     """Run the whole study; returns (output folder, list of Tuned, wall time [s])."""
+    log = log or sys.stderr
     output = Path(output or f"study-{spec.name}")
     output.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
     client, cluster = start_client(scheduler, workers)
+    payload = None
     try:
         check_workers(client)
+        spec.system = None
+        if spec.engine == "native":  # the archive travels to every worker once, as a sweep's
+            with tempfile.TemporaryDirectory(prefix="escmrac-study-") as tmp:
+                data = native_archive(Path(tmp), log).read_bytes()
+            sha = hashlib.sha256(data).hexdigest()
+            payload = f"escmrac-study-{sha[:16]}-{uuid.uuid4().hex[:8]}"
+            client.register_plugin(SspPayload(payload, data), name=payload)
+            spec.system = {"sha256": sha, "payload": payload}
         runner = _Runner(client)
         scenarios = comparison.draw_scenarios(spec.spreads, spec.held_out, spec.seed)
         results = []
@@ -142,6 +170,11 @@ def run_study(spec: StudySpec, output: Path | None = None, scheduler=None, worke
                 )
                 results.append(tuned)
     finally:
+        if payload is not None:
+            try:
+                client.unregister_worker_plugin(payload)  # free the bytes on a shared cluster
+            except Exception:  # noqa: BLE001 - a scheduler that went away: nothing left to free
+                pass
         client.close()
         if cluster is not None:
             cluster.close()

@@ -4,7 +4,8 @@ Format (docs/study.md has it in full, `examples/study_device.toml` is one):
 
     [study]       name, stop_time [s], step_size [s], budget (tuning runs per controller), seed,
                   tuning_scenarios (runs per trial), held_out (scenarios), contact = [t0, t1] [s],
-                  late [s], diverged [m]
+                  late [s], diverged [m], engine = "native" (default: the native FMUs through
+                  the master) | "loop" (the pure numpy device loop)
     [device]      device parameters held for every run: DeviceParameters fields (scalars, or
                   [axis 1, axis 2] pairs) and "plasticine.<field>" (PlasticineParameters)
     [spreads]     how each held-out scenario is drawn: relative half-widths of uniform factors
@@ -25,9 +26,12 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 from ...fmus.hil.device import DeviceParameters
+from ...fmus.slaves.escmrac_thrusttube_device import MAX_DELAY_STEPS
 from ...fmus.models.plasticine import PlasticineParameters
 
 KINDS = ("pd", "dither", "siso", "mimo")
+#: Where the runs go: the native FMUs of engraving_device_native through the master, or the loop.
+ENGINES = ("native", "loop")
 #: Settings a controller's ``fixed`` table may hold, with their length (an index in brackets).
 FIXED_SETTINGS = {"c": 10, "omega": 10, "g": 10, "pd_kp": 2, "pd_kd": 2}
 SPREAD_FACTORS = ("stiffness", "yield_force", "friction")
@@ -45,6 +49,7 @@ STUDY_KEYS = (
     "contact",
     "late",
     "diverged",
+    "engine",
 )
 
 
@@ -70,6 +75,8 @@ class StudySpec:
     contact: tuple = (3.0, 14.0)
     late: float = 5.0
     diverged: float = 5e-3
+    engine: str = "native"
+    system: dict | None = None  # set by run_study: the native archive's {"sha256", "payload"}
     device: dict = field(default_factory=dict)
     spreads: dict = field(default_factory=dict)
     controllers: list = field(default_factory=list)
@@ -191,6 +198,9 @@ def load_study_spec(path) -> StudySpec:
     spec.contact = (t0, t1)
     if spec.late > spec.stop_time:
         raise w.error("study", "late", f"must be <= stop_time ({spec.stop_time:g} s)")
+    spec.engine = study.get("engine", spec.engine)
+    if spec.engine not in ENGINES:
+        raise w.error("study", "engine", f"must be one of {', '.join(ENGINES)}, got {spec.engine!r}")
 
     device = data.get("device", {})
     _check_keys(w, "device", device, list(device))
@@ -210,6 +220,8 @@ def load_study_spec(path) -> StudySpec:
             lo, hi = (_number(w, "spreads", key, v, lo=0.0, integer=key == "delay_steps") for v in value)
             if lo > hi:
                 raise w.error("spreads", key, "needs lo <= hi")
+            if key == "delay_steps" and hi > MAX_DELAY_STEPS and spec.engine == "native":
+                raise w.error("spreads", key, f"the device FMU delays by at most {MAX_DELAY_STEPS} steps")
             spec.spreads[key] = (lo, hi)
 
     controllers = data.get("controllers", {})

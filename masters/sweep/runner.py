@@ -127,33 +127,46 @@ class SystemCache:
     loaded at its first run, reused for the next ones, the least recently used closed beyond
     ``limit``."""
 
-    def __init__(self, limit: int = 4):
+    def __init__(self, limit: int = 4, record: list[str] | None = None):
         self.limit = limit
+        self.record = list(RECORD if record is None else record)  # what every run records
         self._systems: dict[tuple, object] = {}  # insertion order = least recently used first
         self._dir: str | None = None
 
     def get(self, run: Run, ssp_bytes: bytes):
+        return self.load(run.ssp_sha256, run.parameter_set, ssp_bytes)
+
+    def load(self, sha256: str | None, parameter_set: str | None, ssp_bytes: bytes):
+        """The loaded system of the archive ``ssp_bytes`` (SHA-256 ``sha256``) and ``parameter_set``."""
         from ..cosim.loaded import LoadedSystem
 
-        key = (run.ssp_sha256, run.parameter_set, threading.get_ident())  # a thread's own instances
+        key = (sha256, parameter_set, threading.get_ident())  # a thread's own instances
         system = self._systems.pop(key, None)
         if system is None:
             if self._dir is None:
                 self._dir = tempfile.mkdtemp(prefix="escmrac-sweep-")
-            path = Path(self._dir) / f"{run.ssp_sha256 or uuid.uuid4().hex}.ssp"
+            path = Path(self._dir) / f"{sha256 or uuid.uuid4().hex}.ssp"
             if not path.exists():  # written whole, then renamed: another thread may read it
                 part = path.with_name(f".{path.name}.{threading.get_ident()}")
                 part.write_bytes(ssp_bytes)
                 os.replace(part, path)
-            system = LoadedSystem(path, run.parameter_set, record=list(RECORD))
+            system = LoadedSystem(path, parameter_set, record=self.record)
         self._systems[key] = system
         while len(self._systems) > self.limit:
             self._systems.pop(next(iter(self._systems))).close()
         return system
 
+    def has(self, sha256: str | None, parameter_set: str | None) -> bool:
+        """Whether this thread has the archive's loaded system (`load` then needs no bytes)."""
+        return (sha256, parameter_set, threading.get_ident()) in self._systems
+
     def drop(self, run: Run) -> None:
         """Close the loaded system of ``run``'s archive (after a failure the master did not expect)."""
-        system = self._systems.pop((run.ssp_sha256, run.parameter_set, threading.get_ident()), None)
+        self.discard(run.ssp_sha256, run.parameter_set)
+
+    def discard(self, sha256: str | None, parameter_set: str | None) -> None:
+        """Close the loaded system of an archive and set, if this thread has one."""
+        system = self._systems.pop((sha256, parameter_set, threading.get_ident()), None)
         if system is not None:
             system.close()
 
@@ -302,6 +315,11 @@ def keep_large_allocations() -> bool:
         )
     except (OSError, AttributeError):
         return False
+
+
+def payload_bytes(name: str) -> bytes:
+    """The archive bytes of the SSP payload ``name`` installed on this Dask worker."""
+    return _payload(name).data
 
 
 def _payload(name: str | None) -> SspPayload | None:

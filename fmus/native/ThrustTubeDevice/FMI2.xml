@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="2.0" modelName="ThrustTubeDevice" guid="{324cc5c7-d89a-58a6-aa34-f1516d0078c4}" description="Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
+<fmiModelDescription fmiVersion="2.0" modelName="ThrustTubeDevice" guid="{f2c09f31-0455-5afa-b971-bbde0ef9693c}" description="Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured" numberOfEventIndicators="0">
   <CoSimulation modelIdentifier="ThrustTubeDevice" needsExecutionTool="false" canHandleVariableCommunicationStepSize="false" canInterpolateInputs="false" maxOutputDerivativeOrder="0" canRunAsynchronuously="false" canBeInstantiatedOnlyOncePerProcess="false" canNotUseMemoryManagementFunctions="true" canGetAndSetFMUstate="true" canSerializeFMUstate="true" providesDirectionalDerivative="false">
     <SourceFiles>
       <File name="fmi2Functions.c" />
@@ -196,6 +196,15 @@
     <ScalarVariable name="status" valueReference="47" description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped" causality="output" variability="discrete" initial="calculated">
       <Integer />
     </ScalarVariable>
+    <ScalarVariable name="delay_steps" valueReference="48" description="sensor + transport delay d [steps, 0..100]: x1 ... f2 at t_k are the measurement of t_(k-d) (the initial one before t = d h)" causality="parameter" variability="fixed" initial="exact">
+      <Integer start="0" />
+    </ScalarVariable>
+    <ScalarVariable name="x1_undelayed" valueReference="49" description="measured position (encoder), axis 1, at t: before the sensor delay" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m" />
+    </ScalarVariable>
+    <ScalarVariable name="x2_undelayed" valueReference="50" description="measured position (encoder), axis 2, at t: before the sensor delay" causality="output" variability="continuous" initial="calculated">
+      <Real unit="m" />
+    </ScalarVariable>
   </ModelVariables>
   <ModelStructure>
     <Outputs>
@@ -207,6 +216,8 @@
       <Unknown index="46" dependencies="" />
       <Unknown index="47" dependencies="" />
       <Unknown index="48" dependencies="" />
+      <Unknown index="50" dependencies="" />
+      <Unknown index="51" dependencies="" />
     </Outputs>
     <InitialUnknowns>
       <Unknown index="41" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38" />
@@ -217,6 +228,8 @@
       <Unknown index="46" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38" />
       <Unknown index="47" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38" />
       <Unknown index="48" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38" />
+      <Unknown index="50" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 49" />
+      <Unknown index="51" dependencies="1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 38 49" />
     </InitialUnknowns>
   </ModelStructure>
 </fmiModelDescription>

@@ -1,5 +1,5 @@
 <?xml version='1.0' encoding='UTF-8'?>
-<fmiModelDescription fmiVersion="3.0" modelName="ThrustTubeDevice" instantiationToken="{07857083-329b-52d9-a3e0-eb86d70eb517}" description="Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
+<fmiModelDescription fmiVersion="3.0" modelName="ThrustTubeDevice" instantiationToken="{7dda81ba-c4bd-5915-b78a-64b06522ab4b}" description="Simulated ThrustTube 2-DoF device engraving plasticine (friction with stiction, force and travel limits, encoder, seeded noise): same ports as the ThrustTubeAdapter" author="escmrac contributors" version="0.1.0" license="MIT" generationTool="escmrac 0.1.0 (native C)" variableNamingConvention="structured">
   <CoSimulation modelIdentifier="ThrustTubeDevice" needsExecutionTool="false" canBeInstantiatedOnlyOncePerProcess="false" canGetAndSetFMUState="true" canSerializeFMUState="true" providesDirectionalDerivatives="false" providesAdjointDerivatives="false" providesPerElementDependencies="false" canHandleVariableCommunicationStepSize="false" maxOutputDerivativeOrder="0" providesIntermediateUpdate="false" mightReturnEarlyFromDoStep="false" canReturnEarlyAfterIntermediateUpdate="false" hasEventMode="false" providesEvaluateDiscreteStates="false" />
   <UnitDefinitions>
     <Unit name="1">
@@ -93,7 +93,10 @@
     <Float64 name="f2" valueReference="45" description="measured contact force (force sensor), axis 2" causality="output" variability="continuous" initial="calculated" unit="N" />
     <Float64 name="groove" valueReference="46" description="plastic depth p of the groove under the tool" causality="output" variability="continuous" initial="calculated" unit="m" />
     <Int32 name="status" valueReference="47" description="1 limit switch axis 1, 2 limit switch axis 2, 64 force clamped" causality="output" variability="discrete" initial="calculated" />
-    <Float64 name="time" valueReference="48" causality="independent" variability="continuous" unit="s" description="simulation time" />
+    <Int32 name="delay_steps" valueReference="48" description="sensor + transport delay d [steps, 0..100]: x1 ... f2 at t_k are the measurement of t_(k-d) (the initial one before t = d h)" causality="parameter" variability="fixed" initial="exact" start="0" />
+    <Float64 name="x1_undelayed" valueReference="49" description="measured position (encoder), axis 1, at t: before the sensor delay" causality="output" variability="continuous" initial="calculated" unit="m" />
+    <Float64 name="x2_undelayed" valueReference="50" description="measured position (encoder), axis 2, at t: before the sensor delay" causality="output" variability="continuous" initial="calculated" unit="m" />
+    <Float64 name="time" valueReference="51" causality="independent" variability="continuous" unit="s" description="simulation time" />
   </ModelVariables>
   <ModelStructure>
     <Output valueReference="40" dependencies="" />
@@ -104,6 +107,8 @@
     <Output valueReference="45" dependencies="" />
     <Output valueReference="46" dependencies="" />
     <Output valueReference="47" dependencies="" />
+    <Output valueReference="49" dependencies="" />
+    <Output valueReference="50" dependencies="" />
     <InitialUnknown valueReference="40" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
     <InitialUnknown valueReference="41" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
     <InitialUnknown valueReference="42" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
@@ -112,5 +117,7 @@
     <InitialUnknown valueReference="45" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
     <InitialUnknown valueReference="46" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
     <InitialUnknown valueReference="47" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37" />
+    <InitialUnknown valueReference="49" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 48" />
+    <InitialUnknown valueReference="50" dependencies="0 1 2 3 4 5 6 7 8 9 10 11 12 13 14 15 16 17 18 19 20 21 22 23 24 25 26 27 28 29 30 31 32 33 34 35 36 37 48" />
   </ModelStructure>
 </fmiModelDescription>

@@ -8,9 +8,9 @@
 
 #define MODEL_IDENTIFIER ThrustTubeDevice
 #define MODEL_IDENTIFIER_STRING "ThrustTubeDevice"
-#define INSTANTIATION_TOKEN_FMI2 "{324cc5c7-d89a-58a6-aa34-f1516d0078c4}"
-#define INSTANTIATION_TOKEN_FMI3 "{07857083-329b-52d9-a3e0-eb86d70eb517}"
-#define N_VARIABLES 48
+#define INSTANTIATION_TOKEN_FMI2 "{f2c09f31-0455-5afa-b971-bbde0ef9693c}"
+#define INSTANTIATION_TOKEN_FMI3 "{7dda81ba-c4bd-5915-b78a-64b06522ab4b}"
+#define N_VARIABLES 51
 #define STRING_CAPACITY 4096
 #define DEFAULT_STEP_SIZE 0.001
 #define ACCEPT_NONFINITE_INPUTS 0
@@ -64,6 +64,9 @@ typedef enum {
     vr_f2 = 45,
     vr_groove = 46,
     vr_status = 47,
+    vr_delay_steps = 48,
+    vr_x1_undelayed = 49,
+    vr_x2_undelayed = 50,
 } ValueReference;
 
 typedef struct {
@@ -104,6 +107,9 @@ typedef struct {
     double f2;
     double groove;
     int32_t status;
+    int32_t delay_steps;
+    double x1_undelayed;
+    double x2_undelayed;
 } ModelData;
 
 /* X(value reference, name, causality, ModelData member, start value), one macro per type. */
@@ -156,5 +162,8 @@ typedef struct {
     REAL(45, "f2", CAUSALITY_OUTPUT, f2, 0.0) \
     REAL(46, "groove", CAUSALITY_OUTPUT, groove, 0.0) \
     INTEGER(47, "status", CAUSALITY_OUTPUT, status, 0) \
+    INTEGER(48, "delay_steps", CAUSALITY_PARAMETER, delay_steps, 0) \
+    REAL(49, "x1_undelayed", CAUSALITY_OUTPUT, x1_undelayed, 0.0) \
+    REAL(50, "x2_undelayed", CAUSALITY_OUTPUT, x2_undelayed, 0.0) \
 
 #endif

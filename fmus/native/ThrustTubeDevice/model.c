@@ -12,6 +12,10 @@
  * noise. In Initialization Mode the outputs are one measurement of the initial state, drawn when
  * the parameters are built (as the Python slave's build()).
  *
+ * Sensor delay (delay_steps = d, 0..MAX_DELAY_STEPS): the sensor outputs x1 ... f2 after step k are
+ * the measurement y_(k+1-d) (y_0 until d steps have passed), from a ring of the last d + 1
+ * measurements (the Python twin's deque); x1_undelayed, x2_undelayed are y_(k+1)'s positions.
+ *
  * Noise: bit-identical to Python's random.Random(seed).gauss. The generator is CPython's
  * (Modules/_randommodule.c): MT19937 seeded by init_by_array over the 32-bit words of |seed|
  * (one word: seed is an Int32), random() = (a 2^26 + b) / 2^53 from two draws a >> 5, b >> 6, and
@@ -27,6 +31,7 @@
 #define LIMIT_1 1
 #define LIMIT_2 2
 #define STATUS_CLAMPED 64
+#define MAX_DELAY_STEPS 100 /* as MAX_DELAY_STEPS of the Python twin */
 
 typedef struct {
     uint32_t mt[MT_N];
@@ -43,6 +48,8 @@ typedef struct {
     int32_t limits;
     int clamped;
     double initial[6]; /* the measurement of the initial state (Initialization Mode outputs) */
+    double delayed[MAX_DELAY_STEPS + 1][6]; /* measurement n at delayed[n % (d + 1)] */
+    long long measured;                     /* measurements taken since the start (y_0 is number 0) */
     Random rng;
 } Device;
 
@@ -249,18 +256,32 @@ static void measure(const ModelData *m, Device *d, double out[6]) {
     out[5] = f[1] + m->force_noise * gauss(&d->rng);
 }
 
-static void publish(ModelData *m, const Device *d, const double sensors[6]) {
+/* Publish the sensors: x1 ... f2 from the measurement delay_steps before the newest (``now``). */
+static void publish(ModelData *m, const Device *d, const double now[6]) {
+    const long long ring = (long long)m->delay_steps + 1, newest = d->measured - 1;
+    const long long shown = newest > m->delay_steps ? newest - m->delay_steps : 0;
+    const double *sensors = d->delayed[shown % ring];
     m->x1 = sensors[0];
     m->v1 = sensors[1];
     m->x2 = sensors[2];
     m->v2 = sensors[3];
     m->f1 = sensors[4];
     m->f2 = sensors[5];
+    m->x1_undelayed = now[0];
+    m->x2_undelayed = now[2];
     m->groove = d->plastic;
     m->status = d->limits | (d->clamped ? STATUS_CLAMPED : 0);
 }
 
 /* -- parameters: the checks of DeviceParameters and PlasticineParameters -------------------- */
+/* Keep a new measurement in the ring of the last delay_steps + 1. */
+static void keep(const ModelData *m, Device *d, const double sensors[6]) {
+    double *slot = d->delayed[d->measured % ((long long)m->delay_steps + 1)];
+    int i;
+    for (i = 0; i < 6; i++) slot[i] = sensors[i];
+    d->measured++;
+}
+
 static Status checkParameters(ModelInstance *comp) {
     const ModelData *m = M(comp);
     const double plasticine[] = {m->plasticine_stiffness,      m->plasticine_damping,
@@ -295,6 +316,10 @@ static Status checkParameters(ModelInstance *comp) {
             logError(comp, "travel must be two (min, max) ranges with min < max");
             return Error;
         }
+    }
+    if (m->delay_steps < 0 || m->delay_steps > MAX_DELAY_STEPS) {
+        logError(comp, "delay_steps must be in 0..%d, got %d", MAX_DELAY_STEPS, (int)m->delay_steps);
+        return Error;
     }
     if (!(m->substep > 0.0) || !(m->encoder_resolution > 0.0) || !isfinite(m->substep) ||
         !isfinite(m->encoder_resolution)) {
@@ -347,6 +372,8 @@ Status modelBuild(ModelInstance *comp) {
     d->clamped = 0;
     seedRandom(&d->rng, m->seed);
     measure(m, d, d->initial);
+    d->measured = 0;
+    keep(m, d, d->initial);
     return OK;
 }
 
@@ -366,6 +393,7 @@ Status modelStep(ModelInstance *comp, double t, double h) {
     setForce(m, d, m->u1, m->u2);
     advance(m, d, h);
     measure(m, d, sensors);
+    keep(m, d, sensors);
     publish(m, d, sensors);
     return OK;
 }

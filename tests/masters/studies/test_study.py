@@ -4,6 +4,7 @@ the controller kinds, and a small study end to end on a real Dask local cluster.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 
@@ -13,6 +14,7 @@ import pytest
 from escmrac.controllers import experiment as shipped
 from escmrac.controllers.experiment import tuned_settings
 from escmrac.masters.studies import comparison
+from escmrac.masters.studies.study import native_archive
 from escmrac.masters.studies.study_spec import load_study_spec
 
 SMALL = """
@@ -196,14 +198,20 @@ def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
     scenario = comparison.draw_scenarios(spec.spreads, spec.held_out, spec.seed)[1]
     fixed = {("c", 3): 0.0, ("pd_kp", 0): pd["kp_1"], ("pd_kp", 1): pd["kp_2"]}
     fixed.update({("pd_kd", 0): pd["kd_1"], ("pd_kd", 1): pd["kd_2"]})
+    archive = native_archive(tmp_path / "native")
+    system = {"sha256": hashlib.sha256(archive.read_bytes()).hexdigest(), "path": str(archive)}
     case = {
         "kind": "mimo", "values": tuned["mimo"]["tuned_values"], "fixed": fixed, "device": {},
         "scenario": scenario, "stop_time": 4.0, "step_size": 1e-3, "contact": (1.0, 3.0), "late": 1.0,
-        "diverged": 5e-3,
+        "diverged": 5e-3, "system": system,
     }  # fmt: skip
     again = comparison.run_case(case)
     assert float(runs[1]["objective"]) == pytest.approx(again["objective"], rel=1e-12)
     assert float(runs[1]["late_rms_1"]) == pytest.approx(again["late_rms_1"], rel=1e-12)
+    # the pure device loop, an independent implementation, agrees with the native FMU run
+    loop = comparison.run_case({**case, "engine": "loop"})
+    assert loop["objective"] == pytest.approx(again["objective"], rel=1e-9)
+    assert scenario["delay_steps"] > 0  # the case exercises the FMU's sensor delay
     md = (out / "table.md").read_text()
     for ctrl in ("| pd |", "| mimo |", "| paper-siso |"):
         assert ctrl in md

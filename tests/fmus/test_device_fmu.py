@@ -50,3 +50,28 @@ def test_device_fmu_matches_the_device_model_step_for_step(built_fmus):
     np.testing.assert_allclose(got, np.array(expected)[: len(got)], rtol=1e-9, atol=1e-12)
     assert dev.contact.plastic_depth > 0
     np.testing.assert_allclose(res["groove"][-1], dev.contact.plastic_depth, rtol=1e-9)
+
+
+def test_parameter_values_are_what_the_slave_reads_back_as_the_device():
+    # the values a master sets for a DeviceParameters (escmrac study's runs) make the slave build
+    # exactly that device: every field differs from its default, so a swapped or missed one fails
+    from dataclasses import asdict
+
+    from escmrac.fmus.models.plasticine import PlasticineParameters
+    from escmrac.fmus.native_codegen import slave_instance
+    from escmrac.fmus.slaves.escmrac_thrusttube_device import parameter_values
+
+    d, c = DeviceParameters(), PlasticineParameters()
+    bump = lambda v: tuple(bump(x) for x in v) if isinstance(v, tuple) else v * 1.37 + 0.011  # noqa: E731
+    fields = {k: bump(v) for k, v in asdict(d).items() if k not in ("plasticine", "travel")}
+    p = DeviceParameters(
+        **fields,
+        travel=((-0.03, 0.025), (-0.12, 0.09)),
+        plasticine=PlasticineParameters(**{k: bump(v) for k, v in asdict(c).items()}),
+    )
+    slave = slave_instance("ThrustTubeDevice")
+    values = parameter_values(p)
+    assert set(values) <= set(slave.values)
+    slave.values.update(values)
+    assert slave.device_parameters() == p
+    assert slave.device_parameters() != d

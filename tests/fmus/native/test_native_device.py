@@ -1,7 +1,8 @@
 """The native ThrustTubeDevice FMU against its Python twin (fmus/slaves/escmrac_thrusttube_device.py):
 bit-identical outputs, the seeded sensor noise included (the C model reproduces CPython's
 random.Random(seed).gauss), through contact and plastic flow, stiction, the cross-coupling,
-gravity on and off, the drive limit and the hard stops; FMU state restores the run and its noise."""
+gravity on and off, the drive limit and the hard stops, the sensor delay; FMU state restores the
+run, its noise and the delayed measurements."""
 
 from __future__ import annotations
 
@@ -17,6 +18,7 @@ from native_helpers import simulate
 
 NAME = "ThrustTubeDevice"
 OUTPUTS = ("x1", "v1", "x2", "v2", "f1", "f2", "groove", "status")
+UNDELAYED = ("x1_undelayed", "x2_undelayed")  # the encoder positions before the sensor delay
 STEP, STOP = 1e-3, 3.0
 QUIET = {"velocity_noise": 0.0, "force_noise": 0.0}
 
@@ -43,6 +45,8 @@ WEIGHT = 1.8 * 9.81  # N, the normal axis' default mass under gravity
 #: case id -> (force profile, u1 hold [N], start values)
 CASES = {
     "noisy": ("contact", 0.0, {"seed": 11}),
+    "delayed": ("contact", 0.0, {"seed": 12, "delay_steps": 3}),
+    "delayed-most": ("limits", 0.0, {"seed": 13, "delay_steps": 100}),
     "quiet": ("contact", 0.0, QUIET),
     "gravity": ("contact", -WEIGHT, {**QUIET, "gravity": 9.81}),
     "gravity-noisy": ("limits", -WEIGHT, {"gravity": 9.81, "seed": -5, "x_start[3]": 0.05}),
@@ -60,8 +64,8 @@ def test_native_device_is_bit_identical_to_the_python_fmu(case, version, native_
     profile, hold, start = CASES[case]
     signals = _forces(profile, hold)
     run = {"stop_time": STOP, "step": STEP, "inputs": signals, "start_values": start}
-    reference = simulate(built_fmus[NAME], OUTPUTS, **run)
-    native = simulate(native_fmus[(NAME, version)], OUTPUTS, **run)
+    reference = simulate(built_fmus[NAME], OUTPUTS + UNDELAYED, **run)
+    native = simulate(native_fmus[(NAME, version)], OUTPUTS + UNDELAYED, **run)
     assert np.array_equal(native["time"], reference["time"])
     # the case exercises what it is for
     assert reference["groove"][-1] > 1e-4 and np.max(reference["f1"]) > 1.0  # contact, plastic flow
@@ -71,11 +75,11 @@ def test_native_device_is_bit_identical_to_the_python_fmu(case, version, native_
         assert np.count_nonzero(still[: int(0.4 / STEP)]) > 100  # stuck below breakaway
         assert np.count_nonzero(still[int(0.4 / STEP) :] == 0) > 100
     else:
-        assert np.std(np.diff(reference["f1"][:100])) > 1e-3  # noise on
+        assert np.std(np.diff(reference["f1"][150:250])) > 1e-3  # noise on (after a delay of 100)
     if profile == "limits":
         seen = np.bitwise_or.reduce(reference["status"].astype(int))
         assert seen == 1 | 2 | 64, f"limit switches and clamp not all seen: {seen}"
-    for name in OUTPUTS:
+    for name in OUTPUTS + UNDELAYED:
         diff = np.abs(native[name].astype(float) - reference[name].astype(float))
         assert np.array_equal(native[name], reference[name]), (
             f"{case} FMI {version}: {name} differs at {np.count_nonzero(diff)} points, max {diff.max():.3g}"
@@ -160,6 +164,47 @@ def test_seeds_steps_and_start_states_equal_the_python_model(h, start, native_fm
     assert np.array_equal(np.array([initial, *native]), np.array(expected))
 
 
+@pytest.mark.parametrize("delay", [1, 7])
+@pytest.mark.parametrize("fmu", ["python", "native-2", pytest.param("native-3", marks=pytest.mark.slow)])
+def test_delay_steps_shows_the_measurement_of_d_steps_before(fmu, delay, native_fmus, built_fmus):
+    """simulate_device_loop(delay_steps=d)'s sensor delay: at t_k the sensors x1 ... f2 are those an
+    undelayed device of the same seed shows at t_(k-d) (at t_0 until then); x*_undelayed are its x*
+    at t_k; the device itself (groove) does not feel the delay. Reference: the same FMU at d = 0."""
+    path = built_fmus[NAME] if fmu == "python" else native_fmus[(NAME, int(fmu[-1]))]
+    run = {"stop_time": 1.0, "step": STEP, "inputs": _forces("contact")}
+    plain = simulate(path, OUTPUTS + UNDELAYED, **run, start_values={"seed": 21})
+    delayed = simulate(path, OUTPUTS + UNDELAYED, **run, start_values={"seed": 21, "delay_steps": delay})
+    shown = np.maximum(np.arange(len(plain)) - delay, 0)
+    for name in ("x1", "v1", "x2", "v2", "f1", "f2"):
+        assert np.array_equal(delayed[name], plain[name][shown]), name
+        assert not np.array_equal(delayed[name], plain[name]), f"{name}: no delay seen"
+    for k in "12":
+        assert np.array_equal(delayed[f"x{k}_undelayed"], plain[f"x{k}"])
+        assert np.array_equal(plain[f"x{k}_undelayed"], plain[f"x{k}"])  # d = 0: no difference
+    assert np.array_equal(delayed["groove"], plain["groove"]) and np.ptp(plain["x2"]) > 1e-3
+
+
+@pytest.mark.parametrize("delay", [-1, 101])
+@pytest.mark.parametrize("version", [2, 3])
+def test_a_delay_outside_0_to_100_steps_is_refused_by_both_twins(delay, version, native_fmus, tmp_path):
+    from fmpy.fmi1 import FMICallException
+
+    from escmrac.fmus.native_codegen import slave_instance
+    from escmrac.fmus.slaves.escmrac_thrusttube_device import MAX_DELAY_STEPS
+
+    assert MAX_DELAY_STEPS == 100
+    slave = slave_instance(NAME)
+    slave.values["delay_steps"] = delay
+    with pytest.raises(ValueError, match=r"delay_steps must be in 0\.\.100"):
+        slave.build()
+    path = native_fmus[(NAME, version)]
+    native, _ = _instance(path, version, tmp_path, "delay", {"delay_steps": delay}, initialize=False)
+    with pytest.raises(FMICallException) as info:
+        native.exitInitializationMode()
+    assert info.value.status == 3
+    native.freeInstance()
+
+
 @pytest.mark.parametrize(
     "bad",
     [
@@ -187,13 +232,16 @@ def test_parameters_the_python_model_refuses_are_refused(bad, version, native_fm
     slave.freeInstance()
 
 
+@pytest.mark.parametrize("delay", [0, 40])
 @pytest.mark.parametrize("version", [2, 3])
-def test_fmu_state_restores_the_device_and_its_noise(version, native_fmus, tmp_path):
-    """0..600 straight; and 0..300, save, run on, restore, 300..600 again: the same, noise too."""
+def test_fmu_state_restores_the_device_and_its_noise(version, delay, native_fmus, tmp_path):
+    """0..600 straight; and 0..300, save, run on, restore, 300..600 again: the same, noise too (and
+    with a delay, the measurements waiting in the delay line)."""
     forces, path = _forces("contact"), native_fmus[(NAME, version)]
-    straight, vrs = _instance(path, version, tmp_path, "straight", {"seed": 4})
+    start = {"seed": 4, "delay_steps": delay}
+    straight, vrs = _instance(path, version, tmp_path, f"straight{delay}", start)
     expected = _steps(straight, version, vrs, forces, 0, 600)
-    slave, vrs = _instance(path, version, tmp_path, "restored", {"seed": 4})
+    slave, vrs = _instance(path, version, tmp_path, f"restored{delay}", start)
     _steps(slave, version, vrs, forces, 0, 300)
     state = slave.getFMUstate() if version == 2 else slave.getFMUState()
     _steps(slave, version, vrs, forces, 300, 450)

@@ -37,7 +37,18 @@ CASES = {
     "UnilateralContactEnvironment": ("UnilateralContactEnvironment", 2.0, {}, 2e-3),
     # random forces around the breakaway and the plasticine's yield, noise on (more: test_native_device.py)
     "ThrustTubeDevice": ("ThrustTubeDevice", 2.0, {"seed": 3}, 4.0),
+    # a held-out scenario of `escmrac study` as the study sets it: material, friction, noise, delay
+    "ThrustTubeDevice-study-scenario": ("ThrustTubeDevice", 2.0, "study-scenario", 4.0),
 }
+
+
+def _study_scenario() -> dict:
+    from escmrac.fmus.slaves.escmrac_thrusttube_device import parameter_values
+    from escmrac.masters.studies.comparison import scenario_device
+
+    scenario = {"stiffness": 1.3, "yield_force": 0.6, "friction": 0.7, "velocity_noise": 1.7e-4}
+    values = parameter_values(scenario_device({}, {**scenario, "force_noise": 0.015}))
+    return {**values, "seed": 17, "delay_steps": 2}
 
 
 def _ports(path):
@@ -62,6 +73,7 @@ def python_fmus(built_fmus):
 @pytest.mark.parametrize("case", list(CASES))
 def test_native_equals_python_twin(case, version, native_fmus, python_fmus):
     name, stop, start_values, scale = CASES[case]
+    start_values = _study_scenario() if start_values == "study-scenario" else start_values
     python_path = python_fmus[name]
     inputs, outputs = _ports(python_path)
     signals = random_inputs(inputs, stop, 1e-3, seed=hash(case) % 1000, scale=scale)

@@ -7,8 +7,8 @@ For the shipped paper-mimo set, the shipped PD and the three shipped study sets
 (`controllers/experiment.py` STUDY_SETS), each on the nominal scenario and the first
 ``scenarios − 1`` held-out scenarios of examples/study_device.toml (material, friction, noise and
 0–2 steps of delay), one run per engine (`comparison.run_case`, in this process, no Dask):
-the largest |Δe1|, |Δe2| at any sample [m], the largest relative difference of any metric of
-`comparison.metrics`, how many runs both engines call diverged or not alike, and the mean wall
+the largest |Δe1|, |Δe2| at any sample [m], the largest difference of any metric of
+`comparison.metrics` [m], how many runs both engines call diverged or not alike, and the mean wall
 time per run of each engine. The native FMUs are built (or taken from the cache of `escmrac
 build`) into a temporary folder. The last line is JSON.
 """
@@ -54,10 +54,10 @@ def main(argv=None) -> int:
             "system": system,
             "series": True,
         }
-        worst_e = worst_rel = 0.0
+        worst_e = worst_metric = 0.0
         runs = unlike = 0
         wall = {"native": 0.0, "loop": 0.0}
-        print(f"{'set':>12} {'delay':>5} {'diverged':>8} {'max |Δe| [m]':>12} {'max rel Δ':>9}")
+        print(f"{'set':>12} {'delay':>5} {'diverged':>8} {'max |Δe| [m]':>12} {'max |Δmetric| [m]':>17}")
         for name, (kind, values, fixed) in sets.items():
             for scenario in scenarios:
                 case = {**base, "kind": kind, "values": values, "fixed": fixed, "scenario": scenario}
@@ -70,17 +70,16 @@ def main(argv=None) -> int:
                 runs += 1
                 unlike += a["diverged"] != b["diverged"]
                 de = max(float(np.max(np.abs(a["series"][k] - b["series"][k]))) for k in ("e1", "e2"))
-                keys = [*comparison.METRICS, "objective"]
-                rel = max(abs(a[k] - b[k]) / abs(b[k]) for k in keys if b[k] and np.isfinite(b[k]))
-                worst_e, worst_rel = max(worst_e, de), max(worst_rel, rel)
+                dm = max(abs(a[k] - b[k]) for k in [*comparison.METRICS, "objective"])
+                worst_e, worst_metric = max(worst_e, de), max(worst_metric, dm)
                 delay = scenario.get("delay_steps", 0)
-                print(f"{name:>12} {delay:>5} {str(b['diverged']):>8} {de:>12.3g} {rel:>9.3g}", flush=True)
+                print(f"{name:>12} {delay:>5} {str(b['diverged']):>8} {de:>12.3g} {dm:>17.3g}", flush=True)
     print(
         json.dumps(
             {
                 "runs": runs,
                 "max_abs_error_difference_m": worst_e,
-                "max_relative_metric_difference": worst_rel,
+                "max_metric_difference_m": worst_metric,
                 "diverged_unlike": unlike,
                 "native_s_per_run": wall["native"] / runs,
                 "loop_s_per_run": wall["loop"] / runs,

@@ -65,6 +65,8 @@ def write(tmp_path, text, name="spec.toml"):
         (('"c[3]" = 0.0', '"q[1]" = 0.0'), "fixed.q[1]: must be SETTING[INDEX]"),
         (("delay_steps = [0, 2]", "delay_steps = [0, 1.5]"), "[spreads] delay_steps: must be an integer"),
         (("tuning_scenarios = 2", "tuning_scenarios = 5"), "[study] budget: must be >= tuning_scenarios (5)"),
+        (("late = 1.0", 'late = 1.0\nengine = "fmu"'), "[study] engine: must be one of native, loop"),
+        (("delay_steps = [0, 2]", "delay_steps = [0, 101]"), "[spreads] delay_steps: the device FMU delays"),
         (
             ('pd_from = "pd"', 'pd_from = "mimo"'),
             "[controllers.mimo] pd_from: 'mimo' is no tuned pd controller",
@@ -168,6 +170,28 @@ def test_a_scenario_scales_the_material_and_the_friction():
         np.testing.assert_allclose(getattr(p, name), 0.8 * np.array(getattr(d, name)))
 
 
+def test_the_loop_engine_takes_any_delay_and_native_is_the_default(tmp_path):
+    assert load_study_spec(write(tmp_path, SMALL)).engine == "native"
+    text = SMALL.replace("late = 1.0", 'late = 1.0\nengine = "loop"').replace("[0, 2]", "[0, 101]")
+    spec = load_study_spec(write(tmp_path, text))
+    assert spec.engine == "loop" and spec.spreads["delay_steps"] == (0, 101)
+
+
+def test_a_native_case_sets_the_controller_and_the_scenario_on_the_fmus():
+    settings = tuned_settings("siso", {}, {("c", 0): 9.0})
+    scenario = {"seed": 5, "delay_steps": 2, "stiffness": 1.5, "friction": 0.5}
+    case = {"kind": "siso", "values": {}, "fixed": {("c", 0): 9.0}, "device": {"gravity": 1.0}}
+    values = comparison.native_start_values({**case, "scenario": scenario})
+    assert values["EscMracController.c[0]"] == 9.0 and values["EscMracController.mimo"] is False
+    assert values["EscMracController.g[5]"] == settings.g[5] and values["EscMracController.pd_kp[1]"] == 1e4
+    assert values["ThrustTubeDevice.seed"] == 5 and values["ThrustTubeDevice.delay_steps"] == 2
+    device = comparison.scenario_device({"gravity": 1.0}, scenario)
+    assert values["ThrustTubeDevice.plasticine_stiffness"] == device.plasticine.stiffness
+    assert values["ThrustTubeDevice.viscous[2]"] == device.viscous[1] == 0.5 * 12.0
+    assert values["ThrustTubeDevice.gravity"] == 1.0
+
+
+@pytest.mark.slow
 def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
     from escmrac.cli import main
 

@@ -23,9 +23,11 @@ for the tuned ω with the PD folded in (the controller's own design). The object
     objective = RMS |e| over the in-contact window + RMS |e| over the late window   [m]
 
 with |e| the norm of [e1, e2]; a diverged run (a non-finite state or |e| above ``diverged``)
-scores :data:`PENALTY`. Runs are the pure device loop (`simulate_device_loop`: the device
-model the ThrustTubeDevice FMU and the HIL emulator run), mapped on Dask workers by the sweep's
-client (`escmrac.masters.sweep.runner.start_client`).
+scores :data:`PENALTY`. Runs go through the master on the native FMUs of
+:data:`NATIVE_SYSTEM` (engine "native": a `LoadedSystem` per worker process, reset per run, the
+run's controller and scenario as start values) or through the pure device loop
+`simulate_device_loop` (engine "loop"; the two agree to 1.4e-15 m, docs/study.md), mapped on
+Dask workers by the sweep's client (`escmrac.masters.sweep.runner.start_client`).
 """
 
 from __future__ import annotations

@@ -26,17 +26,31 @@ def _suffix(level: int, levels: list[dict]) -> str:
     return f"-level{level}" if len(levels) > 1 else ""
 
 
+def _held(tuned) -> list[dict]:
+    """The held-out runs that did not diverge (the table's metrics are over these too)."""
+    return [r for r in tuned.runs if not r.get("diverged")]
+
+
 def boxplots(results, level: int, path: Path) -> Path:
+    """Per metric, the spread over the held-out runs that held (log scale: the controllers differ
+    by factors); a controller's label counts its diverged runs, which the boxes leave out."""
     plt = _plt()
     here = [t for t in results if t.level == level]
-    fig, axes = plt.subplots(2, 4, figsize=(15, 7))
+    labels = [
+        t.name + (f" ({len(t.runs) - len(_held(t))} div.)" if len(_held(t)) < len(t.runs) else "")
+        for t in here
+    ]
+    fig, axes = plt.subplots(2, 4, figsize=(16, 8))
     for ax, metric in zip(axes.flat, METRICS):
-        data = [[r[metric] * 1e6 for r in t.runs if np.isfinite(r[metric])] for t in here]
-        ax.boxplot(data, tick_labels=[t.name for t in here])
+        data = [[r[metric] * 1e6 for r in _held(t) if np.isfinite(r[metric])] or [np.nan] for t in here]
+        ax.boxplot(data, tick_labels=labels)
+        ax.set_yscale("log")
         ax.set_title(metric_label(metric) + " [µm]", fontsize=10)
-        ax.tick_params(axis="x", rotation=45, labelsize=8)
-        ax.grid(True, axis="y", alpha=0.3)
-    fig.suptitle("Held-out scenarios: tracking error per controller")
+        ax.tick_params(axis="x", rotation=60, labelsize=7)
+        for label in ax.get_xticklabels():
+            label.set_horizontalalignment("right")
+        ax.grid(True, axis="y", which="both", alpha=0.3)
+    fig.suptitle("Held-out scenarios: tracking error per controller (the runs that held)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -72,13 +86,28 @@ def advantage_plot(results, levels: list[dict], path: Path) -> Path | None:
         return None
     plt = _plt()
     x = np.arange(len(rows))
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for metric, style in (("objective", "ko-"), ("contact_rms_1", "rs--"), ("late_rms_1", "b^:")):
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    # the RMS figures are paired over the scenarios both held; the objective, which counts each
+    # diverged run at the 1 m penalty, is in the table (it would flatten every other level here)
+    styles = (
+        ("contact_rms_1", "rs-"),
+        ("contact_rms_2", "mD-"),
+        ("late_rms_1", "b^:"),
+        ("late_rms_2", "cv:"),
+    )
+    for i, (metric, style) in enumerate(styles):
         mean = np.array([r[metric] for r in rows]) * 1e6
         err = np.array([[r[metric] - r[f"{metric}_lo"], r[f"{metric}_hi"] - r[metric]] for r in rows]).T * 1e6
-        ax.errorbar(x, mean, yerr=err, fmt=style, capsize=3, label=metric_label(metric))
+        ax.errorbar(x + 0.04 * (i - 1.5), mean, yerr=err, fmt=style, capsize=3, label=metric_label(metric))
     ax.axhline(0.0, color="0.5", lw=0.8)
-    ax.set_xticks(x, [level_label(levels[r["level"]]) for r in rows])
+    ax.set_yscale("symlog", linthresh=10.0)
+    ticks = []
+    for r in rows:
+        pair = [t for t in results if t.level == r["level"] and t.name in (r["siso"], r["mimo"])]
+        diverged = [(t.kind.upper(), len(t.runs) - len(_held(t)), len(t.runs)) for t in pair]
+        notes = [f"{kind} {n}/{total} div." for kind, n, total in diverged if n]
+        ticks.append("\n".join([level_label(levels[r["level"]]), *notes]))
+    ax.set_xticks(x, ticks)
     ax.set_xlabel(", ".join(levels[0]))
     ax.set_ylabel("SISO − MIMO [µm] (> 0: MIMO better)")
     ax.set_title("MIMO's advantage over the tuned SISO, 95 % intervals")

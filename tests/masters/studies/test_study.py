@@ -299,3 +299,24 @@ def test_advantage_pairs_siso_and_mimo_by_name_on_the_scenarios_both_held():
     pair = rows["siso-tuned-pd"]
     assert pair["late_rms_1"] == pytest.approx(((4e-5 - 1e-5) + (6e-5 - 2e-5)) / 2)
     assert pair["objective"] == pytest.approx(((4e-4 - 2e-4) + (5e-4 - 2e-4) + (1.0 - 2e-4)) / 3)
+
+
+def test_a_native_case_the_fmus_refuse_is_an_error_and_the_next_case_runs(tmp_path):
+    # an FMU error that is no divergence (a delay beyond the device FMU's 100 steps) stops the
+    # study with the FMU's message instead of scoring a "diverged" run; the loaded system it
+    # happened on still gives the next case what the independent loop gives
+    from escmrac.masters.errors import SimulationError
+
+    archive = native_archive(tmp_path / "native")
+    system = {"sha256": hashlib.sha256(archive.read_bytes()).hexdigest(), "path": str(archive)}
+    case = {
+        "kind": "mimo", "values": {}, "fixed": {}, "device": {}, "stop_time": 2.0, "step_size": 1e-3,
+        "contact": (0.5, 1.5), "late": 0.5, "diverged": 5e-3, "system": system,
+    }  # fmt: skip
+    with pytest.raises(SimulationError, match=r"delay_steps must be in 0\.\.100"):
+        comparison.run_case({**case, "scenario": {"seed": 3, "delay_steps": 101}})
+    with pytest.raises(ValueError, match="breakaway"):  # the device's own check, before any FMU
+        comparison.run_case({**case, "device": {"stiction": [0.5, 0.5]}, "scenario": {"seed": 3}})
+    good = {**case, "scenario": {"seed": 3, "delay_steps": 1, "friction": 0.7}}
+    native, loop = comparison.run_case(good), comparison.run_case({**good, "engine": "loop"})
+    assert not native["diverged"] and native["objective"] == pytest.approx(loop["objective"], rel=1e-9)

@@ -233,11 +233,13 @@ def test_parameters_the_python_model_refuses_are_refused(bad, version, native_fm
 
 
 @pytest.mark.parametrize("delay", [0, 40])
-@pytest.mark.parametrize("version", [2, 3])
-def test_fmu_state_restores_the_device_and_its_noise(version, delay, native_fmus, tmp_path):
+@pytest.mark.parametrize("fmu", [2, 3, "python"])
+def test_fmu_state_restores_the_device_and_its_noise(fmu, delay, native_fmus, built_fmus, tmp_path):
     """0..600 straight; and 0..300, save, run on, restore, 300..600 again: the same, noise too (and
-    with a delay, the measurements waiting in the delay line)."""
-    forces, path = _forces("contact"), native_fmus[(NAME, version)]
+    with a delay, the measurements waiting in the delay line), native and Python."""
+    version = 2 if fmu == "python" else fmu
+    path = built_fmus[NAME] if fmu == "python" else native_fmus[(NAME, version)]
+    forces = _forces("contact")
     start = {"seed": 4, "delay_steps": delay}
     straight, vrs = _instance(path, version, tmp_path, f"straight{delay}", start)
     expected = _steps(straight, version, vrs, forces, 0, 600)

@@ -256,6 +256,14 @@ static void measure(const ModelData *m, Device *d, double out[6]) {
     out[5] = f[1] + m->force_noise * gauss(&d->rng);
 }
 
+/* Keep a new measurement in the ring of the last delay_steps + 1. */
+static void keep(const ModelData *m, Device *d, const double sensors[6]) {
+    double *slot = d->delayed[d->measured % ((long long)m->delay_steps + 1)];
+    int i;
+    for (i = 0; i < 6; i++) slot[i] = sensors[i];
+    d->measured++;
+}
+
 /* Publish the sensors: x1 ... f2 from the measurement delay_steps before the newest (``now``). */
 static void publish(ModelData *m, const Device *d, const double now[6]) {
     const long long ring = (long long)m->delay_steps + 1, newest = d->measured - 1;
@@ -274,14 +282,6 @@ static void publish(ModelData *m, const Device *d, const double now[6]) {
 }
 
 /* -- parameters: the checks of DeviceParameters and PlasticineParameters -------------------- */
-/* Keep a new measurement in the ring of the last delay_steps + 1. */
-static void keep(const ModelData *m, Device *d, const double sensors[6]) {
-    double *slot = d->delayed[d->measured % ((long long)m->delay_steps + 1)];
-    int i;
-    for (i = 0; i < 6; i++) slot[i] = sensors[i];
-    d->measured++;
-}
-
 static Status checkParameters(ModelInstance *comp) {
     const ModelData *m = M(comp);
     const double plasticine[] = {m->plasticine_stiffness,      m->plasticine_damping,

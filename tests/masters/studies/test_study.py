@@ -4,6 +4,7 @@ the controller kinds, and a small study end to end on a real Dask local cluster.
 from __future__ import annotations
 
 import csv
+import hashlib
 import json
 import math
 
@@ -13,6 +14,7 @@ import pytest
 from escmrac.controllers import experiment as shipped
 from escmrac.controllers.experiment import tuned_settings
 from escmrac.masters.studies import comparison
+from escmrac.masters.studies.study import native_archive
 from escmrac.masters.studies.study_spec import load_study_spec
 
 SMALL = """
@@ -63,6 +65,8 @@ def write(tmp_path, text, name="spec.toml"):
         (('"c[3]" = 0.0', '"q[1]" = 0.0'), "fixed.q[1]: must be SETTING[INDEX]"),
         (("delay_steps = [0, 2]", "delay_steps = [0, 1.5]"), "[spreads] delay_steps: must be an integer"),
         (("tuning_scenarios = 2", "tuning_scenarios = 5"), "[study] budget: must be >= tuning_scenarios (5)"),
+        (("late = 1.0", 'late = 1.0\nengine = "fmu"'), "[study] engine: must be one of native, loop"),
+        (("delay_steps = [0, 2]", "delay_steps = [0, 101]"), "[spreads] delay_steps: the device FMU delays"),
         (
             ('pd_from = "pd"', 'pd_from = "mimo"'),
             "[controllers.mimo] pd_from: 'mimo' is no tuned pd controller",
@@ -166,6 +170,27 @@ def test_a_scenario_scales_the_material_and_the_friction():
         np.testing.assert_allclose(getattr(p, name), 0.8 * np.array(getattr(d, name)))
 
 
+def test_the_loop_engine_takes_any_delay_and_native_is_the_default(tmp_path):
+    assert load_study_spec(write(tmp_path, SMALL)).engine == "native"
+    text = SMALL.replace("late = 1.0", 'late = 1.0\nengine = "loop"').replace("[0, 2]", "[0, 101]")
+    spec = load_study_spec(write(tmp_path, text))
+    assert spec.engine == "loop" and spec.spreads["delay_steps"] == (0, 101)
+
+
+def test_a_native_case_sets_the_controller_and_the_scenario_on_the_fmus():
+    settings = tuned_settings("siso", {}, {("c", 0): 9.0})
+    scenario = {"seed": 5, "delay_steps": 2, "stiffness": 1.5, "friction": 0.5}
+    case = {"kind": "siso", "values": {}, "fixed": {("c", 0): 9.0}, "device": {"gravity": 1.0}}
+    values = comparison.native_start_values({**case, "scenario": scenario})
+    assert values["EscMracController.c[0]"] == 9.0 and values["EscMracController.mimo"] is False
+    assert values["EscMracController.g[5]"] == settings.g[5] and values["EscMracController.pd_kp[1]"] == 1e4
+    assert values["ThrustTubeDevice.seed"] == 5 and values["ThrustTubeDevice.delay_steps"] == 2
+    device = comparison.scenario_device({"gravity": 1.0}, scenario)
+    assert values["ThrustTubeDevice.plasticine_stiffness"] == device.plasticine.stiffness
+    assert values["ThrustTubeDevice.viscous[2]"] == device.viscous[1] == 0.5 * 12.0
+    assert values["ThrustTubeDevice.gravity"] == 1.0
+
+
 @pytest.mark.slow
 def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
     from escmrac.cli import main
@@ -197,14 +222,20 @@ def test_small_study_end_to_end_on_a_local_dask_cluster(tmp_path, capsys):
     scenario = comparison.draw_scenarios(spec.spreads, spec.held_out, spec.seed)[1]
     fixed = {("c", 3): 0.0, ("pd_kp", 0): pd["kp_1"], ("pd_kp", 1): pd["kp_2"]}
     fixed.update({("pd_kd", 0): pd["kd_1"], ("pd_kd", 1): pd["kd_2"]})
+    archive = native_archive(tmp_path / "native")
+    system = {"sha256": hashlib.sha256(archive.read_bytes()).hexdigest(), "path": str(archive)}
     case = {
         "kind": "mimo", "values": tuned["mimo"]["tuned_values"], "fixed": fixed, "device": {},
         "scenario": scenario, "stop_time": 4.0, "step_size": 1e-3, "contact": (1.0, 3.0), "late": 1.0,
-        "diverged": 5e-3,
+        "diverged": 5e-3, "system": system,
     }  # fmt: skip
     again = comparison.run_case(case)
     assert float(runs[1]["objective"]) == pytest.approx(again["objective"], rel=1e-12)
     assert float(runs[1]["late_rms_1"]) == pytest.approx(again["late_rms_1"], rel=1e-12)
+    # the pure device loop, an independent implementation, agrees with the native FMU run
+    loop = comparison.run_case({**case, "engine": "loop"})
+    assert loop["objective"] == pytest.approx(again["objective"], rel=1e-9)
+    assert scenario["delay_steps"] > 0  # the case exercises the FMU's sensor delay
     md = (out / "table.md").read_text()
     for ctrl in ("| pd |", "| mimo |", "| paper-siso |"):
         assert ctrl in md
@@ -345,3 +376,24 @@ def test_a_study_writes_into_study_name_by_default(tmp_path, monkeypatch):
     with pytest.raises(OSError, match="stub"):
         study.run_study(spec, log=io.StringIO())
     assert (tmp_path / "study-small").is_dir()
+
+
+def test_a_native_case_the_fmus_refuse_is_an_error_and_the_next_case_runs(tmp_path):
+    # an FMU error that is no divergence (a delay beyond the device FMU's 100 steps) stops the
+    # study with the FMU's message instead of scoring a "diverged" run; the loaded system it
+    # happened on still gives the next case what the independent loop gives
+    from escmrac.masters.errors import SimulationError
+
+    archive = native_archive(tmp_path / "native")
+    system = {"sha256": hashlib.sha256(archive.read_bytes()).hexdigest(), "path": str(archive)}
+    case = {
+        "kind": "mimo", "values": {}, "fixed": {}, "device": {}, "stop_time": 2.0, "step_size": 1e-3,
+        "contact": (0.5, 1.5), "late": 0.5, "diverged": 5e-3, "system": system,
+    }  # fmt: skip
+    with pytest.raises(SimulationError, match=r"delay_steps must be in 0\.\.100"):
+        comparison.run_case({**case, "scenario": {"seed": 3, "delay_steps": 101}})
+    with pytest.raises(ValueError, match="breakaway"):  # the device's own check, before any FMU
+        comparison.run_case({**case, "device": {"stiction": [0.5, 0.5]}, "scenario": {"seed": 3}})
+    good = {**case, "scenario": {"seed": 3, "delay_steps": 1, "friction": 0.7}}
+    native, loop = comparison.run_case(good), comparison.run_case({**good, "engine": "loop"})
+    assert not native["diverged"] and native["objective"] == pytest.approx(loop["objective"], rel=1e-9)

@@ -16,7 +16,6 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import SimulationError
-from .names import split_name  # component names may contain dots (Env.A)
 from .observers import Observer
 
 POSITION_BOUND = 1.0  # m
@@ -41,13 +40,13 @@ class DivergenceGuard(Observer):
     def start(self, execution, n_steps: int) -> None:
         names, limits, self._units, self._variables = [], [], {}, {}
         for key, i in execution.index.items():
-            comp, var = split_name(key, execution.slaves)
+            comp, var = execution.owner[key]  # an array element's variable: x of x[2]
             v = execution.slaves[comp].variables[var]
             if v.type != "Real" or v.causality != "output":
                 continue
             names.append(key)
             limits.append(self.bounds.get(_unit(v), np.inf))
-            self._units[key], self._variables[key] = _unit(v), var
+            self._units[key], self._variables[key] = _unit(v), key[len(comp) + 1 :]  # x or x[2]
         self._names = names
         self._idx = np.array([execution.index[n] for n in names], dtype=np.int64)
         self._limits = np.array(limits, float)

@@ -42,6 +42,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import algorithm as alg
+from ..structure import fmi_types
 from ..errors import SimulationError
 from .interrupts import DeferredInterrupt
 from .names import split_name  # re-exported (__all__)
@@ -49,10 +50,6 @@ from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 
 # this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
-
-
-#: Variable types the results hold (as numbers); String values are transferred but not recorded.
-RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
 
 
 # --- the view of a system this module needs --------------------------------------------------
@@ -103,8 +100,11 @@ class _Port:
     vr: Any  # ctypes array of value references
     n: int
     buf: Any  # ctypes array (typed) the FMU reads/writes
-    view: np.ndarray | None  # numpy view of buf (int for Integer/Boolean; None for String)
-    text: bool = False  # String: buf holds bytes, moved through Execution.text, not the value array
+    view: np.ndarray | None  # numpy view of buf (its FMI type; None for String/Binary)
+    text: bool = False  # String/Binary: buf holds bytes, moved through Execution.text, not the value array
+    binary: bool = False  # Binary: buf is (sizes, pointers)
+    floating: bool = False  # Float32/Float64: set without rounding to an integer
+    kind: int = fmi_types.KIND_FMI2_INT  # kernel.c's kind of the values in buf
 
 
 @dataclass
@@ -232,18 +232,11 @@ class Execution:
                 self.slaves[comp].variable(var)
             if self.slaves[ec].variables[ev].causality != "input":
                 raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: {ev} is not an input of {ec}")
-            factor = getattr(c, "factor", 1.0)
-            offset = getattr(c, "offset", 0.0)
-            self.connections.append(
-                (
-                    sc,
-                    sv,
-                    ec,
-                    ev,
-                    1.0 if factor is None else float(factor),
-                    0.0 if offset is None else float(offset),
-                )
-            )
+            factor, offset = getattr(c, "factor", 1.0), getattr(c, "offset", 0.0)
+            factor = 1.0 if factor is None else float(factor)
+            offset = 0.0 if offset is None else float(offset)
+            self._check_connection(sc, sv, ec, ev, factor != 1.0 or offset != 0.0)
+            self.connections.append((sc, sv, ec, ev, factor, offset))
         self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
         self._schedule()
         self.init_order = alg.initialization_order(
@@ -251,39 +244,49 @@ class Execution:
         )
 
         # the variables fetched after every step: connected sources + recorded variables
-        asked = record is not None
         if record is None:
             record = [f"{n}.{o}" for n, s in self.slaves.items() for o in s.outputs]
-        self.recorded: list[str] = []
+        recorded: list[tuple[str, str]] = []
         fetch: dict[str, list[str]] = {n: [] for n in names}
         for sc, sv, *_ in self.connections:
             if sv not in fetch[sc]:
                 fetch[sc].append(sv)
-        unrecordable = []
         for key in record:
             comp, var = split_name(key, self.slaves)
-            v = self.slaves[comp].variable(var)
-            if v.type not in RECORDABLE:
-                if asked:
-                    raise ValueError(
-                        f"cannot record {key}: it is a {v.type} variable and results hold "
-                        f"numbers only ({', '.join(RECORDABLE)})"
-                    )
-                unrecordable.append(key)
-                continue
+            self.slaves[comp].variable(var)
             if var not in fetch[comp]:
                 fetch[comp].append(var)
-            if f"{comp}.{var}" not in self.recorded:
-                self.recorded.append(f"{comp}.{var}")
-        if unrecordable:  # the default recording takes what it can
-            log.warning(
-                "not recording %d output(s) that are not numbers: %s",
-                len(unrecordable),
-                ", ".join(unrecordable),
+            if (comp, var) not in recorded:
+                recorded.append((comp, var))
+        self._index_values(names, fetch)
+        #: recorded columns, one per element of an array (``Comp.x[1]``, ...)
+        self.recorded = [f"{c}.{e}" for c, v in recorded for e in self.slaves[c].elements(v)]
+        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
+        self.values = np.zeros(2 * max(self.n_values, 1))
+        self.text: list[bytes] = [b""] * (2 * len(self.text_index))
+
+    def _check_connection(self, sc: str, sv: str, ec: str, ev: str, transformed: bool) -> None:
+        """Equal types and dimensions at both ends; a transformation only between scalar Reals."""
+        a, b = self.slaves[sc].variables[sv], self.slaves[ec].variables[ev]
+        where = f"connection {sc}.{sv} -> {ec}.{ev}"
+        if a.type != b.type:
+            raise ValueError(f"{where}: type mismatch: {a.type} -> {b.type}")
+        da, db = self.slaves[sc].shape(sv), self.slaves[ec].shape(ev)
+        if da != db:
+            raise ValueError(
+                f"{where}: dimensions {list(da)} -> {list(db)} differ (an array connects whole, "
+                "to an array of the same dimensions)"
             )
-        # global index of every fetched variable; Real ones of a slave are contiguous
+        if transformed and (a.type != "Real" or da):
+            raise ValueError(f"{where}: a linear transformation needs scalar Real ends")
+
+    def _index_values(self, names: Sequence[str], fetch: dict[str, list[str]]) -> None:
+        """Where each fetched value lives: `index` (the value array; a slave's scalar Reals
+        contiguous), `text_index` (String and Binary values, bytes in `text`); `owner`: element
+        key -> (component, variable)."""
         self.index: dict[str, int] = {}
-        self.text_index: dict[str, int] = {}  # String variables: index into self.text
+        self.text_index: dict[str, int] = {}
+        self.owner: dict[str, tuple[str, str]] = {}
         order: list[tuple[str, str]] = []
         # A slow component (step multiple m > 1) stepped at t_j publishes its sampled-and-held
         # (feedthrough) outputs at once, but its end-of-step values, which belong to t_j + m h,
@@ -298,21 +301,22 @@ class Execution:
             if self.slaves[n].step_multiple > 1
         }
         for n in names:
-            late = self._late.get(n, set())
-            reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
+            s, late = self.slaves[n], self._late.get(n, set())
+            reals = [v for v in fetch[n] if _scalar_real(s, v)]
             reals = [v for v in reals if v not in late] + [v for v in reals if v in late]
-            others = [v for v in fetch[n] if self.slaves[n].variables[v].type not in ("Real", "String")]
+            others = [v for v in fetch[n] if not _scalar_real(s, v) and not _is_text(s, v)]
             for v in reals + others:
-                self.index[f"{n}.{v}"] = len(order)
-                order.append((n, v))
-            for v in fetch[n]:  # Strings pass through unchanged, beside the numbers
-                if self.slaves[n].variables[v].type == "String":
-                    self.text_index[f"{n}.{v}"] = len(self.text_index)
+                for e in s.elements(v):
+                    self.index[f"{n}.{e}"] = len(order)
+                    self.owner[f"{n}.{e}"] = (n, v)
+                    order.append((n, e))
+            for v in fetch[n]:  # Strings and Binaries pass through as bytes, beside the numbers
+                if _is_text(s, v):
+                    for e in s.elements(v):
+                        self.text_index[f"{n}.{e}"] = len(self.text_index)
+                        self.owner[f"{n}.{e}"] = (n, v)
         self.n_values = len(order)
         self._fetch = fetch
-        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
-        self.values = np.zeros(2 * max(self.n_values, 1))
-        self.text: list[bytes] = [b""] * (2 * len(self.text_index))
 
     def _real_batch(self, name: str, names: Sequence[str]):
         """(n, value references, ctypes view of their contiguous slice of `values`)."""
@@ -336,52 +340,50 @@ class Execution:
             plan.h_c = ctypes.c_double(plan.h)
             fetch = self._fetch[name]
             late = self._late.get(name, set())
-            reals = [v for v in fetch if s.variables[v].type == "Real" and v not in late]
+            reals = [v for v in fetch if _scalar_real(s, v) and v not in late]
             if reals:
                 plan.get_real = s.raw("fmi2GetReal")
                 plan.out_n, plan.out_vr, plan.out_buf = self._real_batch(name, reals)
                 plan.out_nc = ctypes.c_size_t(plan.out_n)
-            late_reals = [v for v in fetch if s.variables[v].type == "Real" and v in late]
+            late_reals = [v for v in fetch if _scalar_real(s, v) and v in late]
             if late_reals:
                 n_late, vr, buf = self._real_batch(name, late_reals)
                 plan.late_real = (s.raw("fmi2GetReal"), ctypes.c_size_t(n_late), vr, buf)
-            for typ, fname in (
-                ("Integer", "fmi2GetInteger"),
-                ("Enumeration", "fmi2GetInteger"),
-                ("Boolean", "fmi2GetBoolean"),
-                ("String", "fmi2GetString"),
-            ):
-                index = self.text_index if typ == "String" else self.index
+            # every other type (and Real arrays): one batch per type, element-wise index maps
+            for typ in dict.fromkeys(s.variables[v].type for v in fetch if not _scalar_real(s, v)):
                 for target, vs in (
-                    (plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
-                    (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late]),
+                    (plan.out_other, [v for v in fetch if _other(s, v, typ) and v not in late]),
+                    (plan.late_other, [v for v in fetch if _other(s, v, typ) and v in late]),
                 ):
                     if vs:
                         port = _typed_port(s, vs, typ)
-                        target.append((s.fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
+                        index = self.text_index if port.text else self.index
+                        idx = [index[f"{name}.{e}"] for v in vs for e in s.elements(v)]
+                        target.append((s.typed_fn(typ, get=True), port, idx))
             # inputs, by type; a Real input may be fed by only one connection (validated upstream)
             real_in, real_src, real_src0, fac, off = [], [], [], [], []
             other: dict[str, tuple[list, list, list]] = {}
             for i in by_dst[name]:
                 sc, sv, ec, ev, f, o = self.connections[i]
                 typ = s.variables[ev].type
-                text = typ == "String"
-                src0 = (self.text_index if text else self.index)[f"{sc}.{sv}"]
+                text = _is_text(s, ev)
+                index = self.text_index if text else self.index
+                src0 = [index[f"{sc}.{e}"] for e in self.slaves[sc].elements(sv)]
                 # Gauss-Seidel links cut from the order read the start-of-step snapshot; Jacobi
                 # gets the same by setting every input before any doStep.
                 half = len(self.text_index) if text else n
-                src = src0 + (half if self._snapshot and i in self.schedule.delayed else 0)
-                if typ == "Real":
+                src = [j + (half if self._snapshot and i in self.schedule.delayed else 0) for j in src0]
+                if _scalar_real(s, ev):
                     real_in.append(ev)
-                    real_src.append(src)
-                    real_src0.append(src0)
+                    real_src.append(src[0])
+                    real_src0.append(src0[0])
                     fac.append(f)
                     off.append(o)
                 else:
                     lists = other.setdefault(typ, ([], [], []))
                     lists[0].append(ev)
-                    lists[1].append(src)
-                    lists[2].append(src0)
+                    lists[1].extend(src)
+                    lists[2].extend(src0)
             if real_in:
                 # sorted by source, so that inputs fed by one contiguous run of values (and no
                 # transformation) can be passed to fmi2SetReal straight from the value array
@@ -405,10 +407,9 @@ class Execution:
                     if np.any(fac != 1.0) or np.any(off != 0.0):
                         plan.factor, plan.offset = fac, off
             for typ, (vs, srcs, srcs0) in other.items():
-                fname = {"Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(typ, "fmi2SetInteger")
                 plan.in_other.append(
                     (
-                        s.fn(fname),
+                        s.typed_fn(typ, get=False),
                         _typed_port(s, vs, typ),
                         np.array(srcs, dtype=np.intp),
                         np.array(srcs0, dtype=np.intp),
@@ -577,7 +578,7 @@ class Execution:
             if port.text:
                 self._set_text(port, src0 if initial else src)
             else:
-                port.view[:] = np.rint(vals[src0 if initial else src]).astype(port.view.dtype)
+                _to_port(port, vals[src0 if initial else src])
             st = fn(c, port.vr, port.n, port.buf)
             if st > 1:
                 self._fail(plan.slave, fn.__name__, st, t)
@@ -698,7 +699,7 @@ class Execution:
             if port.text:
                 self._set_text(port, src)
             else:
-                port.view[:] = np.rint(vals[src]).astype(port.view.dtype)
+                _to_port(port, vals[src])
             st = fn(p.slave.c, port.vr, port.n, port.buf)
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)
@@ -710,8 +711,13 @@ class Execution:
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)
             buf = port.buf
-            if port.text:  # copied out now: the FMU's strings are valid only until its next call
+            if port.text:  # copied out now: the FMU's values are valid only until its next call
                 text = self.text
+                if port.binary:
+                    sizes, pointers = buf
+                    for j, i in enumerate(idx):
+                        text[i] = ctypes.string_at(pointers[j], sizes[j]) if pointers[j] else b""
+                    continue
                 for j, i in enumerate(idx):
                     text[i] = buf[j] or b""
                 continue
@@ -720,6 +726,12 @@ class Execution:
 
     def _set_text(self, port: _Port, src) -> None:
         text = self.text
+        if port.binary:  # pointers into the bytes objects of `text`, which keeps them alive
+            sizes, pointers = port.buf
+            for j, i in enumerate(src):
+                sizes[j] = len(text[i])
+                pointers[j] = ctypes.cast(ctypes.c_char_p(text[i]), ctypes.c_void_p).value
+            return
         for j, i in enumerate(src):
             port.buf[j] = text[i]
 
@@ -790,10 +802,18 @@ class Execution:
         """Current value of a fetched variable ``Comp.var`` (connected source or recorded)."""
         i = self.index.get(name)
         if i is None and name in self.text_index:
-            return self.text[self.text_index[name]].decode("utf-8", "replace")
+            return self.text_value(name, self.text[self.text_index[name]])
         if i is None:
             raise KeyError(f"{name} is neither connected nor recorded")
         return float(self.values[i])
+
+    def text_value(self, name: str, raw: bytes) -> str:
+        """A String's or Binary's bytes as the results hold them: a String's text (UTF-8), a
+        Binary's hex digits."""
+        comp, var = self.owner[name]
+        if self.slaves[comp].variables[var].type == "Binary":
+            return raw.hex()
+        return raw.decode("utf-8", "replace")
 
     def indices(self, names: Iterable[str]) -> np.ndarray:
         return np.array([self.index[n] for n in names], dtype=np.intp)
@@ -836,13 +856,45 @@ def _same_values(a: tuple, b: tuple) -> bool:
     return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
 
 
+def _to_port(port: _Port, values: np.ndarray) -> None:
+    """Numbers of the value array into a typed buffer, as kernel.c's to_buf converts them: floats
+    as they are (Float32 rounded to nearest), integers and Booleans rounded to the nearest integer."""
+    port.view[:] = (values if port.floating else np.rint(values)).astype(port.view.dtype)
+
+
+def _scalar_real(s: Slave, v: str) -> bool:
+    """A scalar Real (Float64): these travel in the contiguous fmi2GetReal/SetReal batches."""
+    return s.variables[v].type == "Real" and not s.shape(v)
+
+
+def _is_text(s: Slave, v: str) -> bool:
+    return fmi_types.fmi_type(s.variables[v].type).text
+
+
+def _other(s: Slave, v: str, typ: str) -> bool:
+    return s.variables[v].type == typ and not _scalar_real(s, v)
+
+
 def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
+    """One batch of variables of type ``typ``: a value buffer with every element of each."""
     vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+    n_values = sum(len(s.elements(v)) for v in names)
+    kind = fmi_types.fmi_type(typ)
     if typ == "String":
-        return _Port(vr=vr, n=len(names), buf=(ctypes.c_char_p * len(names))(), view=None, text=True)
-    ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte)
-    buf = (ctype * len(names))()
-    return _Port(vr=vr, n=len(names), buf=buf, view=np.frombuffer(buf, dtype=np.dtype(ctype)))
+        return _Port(vr=vr, n=len(names), buf=(ctypes.c_char_p * n_values)(), view=None, text=True)
+    if typ == "Binary":
+        buf = ((ctypes.c_size_t * n_values)(), (ctypes.c_void_p * n_values)())
+        return _Port(vr=vr, n=len(names), buf=buf, view=None, text=True, binary=True)
+    ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte), ...; FMI 2.0: int
+    buf = (ctype * n_values)()
+    return _Port(
+        vr=vr,
+        n=len(names),
+        buf=buf,
+        view=np.frombuffer(buf, dtype=np.dtype(ctype)),
+        floating=kind.floating,
+        kind=kind.kernel if s.fmi_version == 3 else fmi_types.KIND_FMI2_INT,
+    )
 
 
 # --- the stable API ----------------------------------------------------------------------------
@@ -900,7 +952,7 @@ def run_system(
     * ``loop``: ``"auto"`` (default; ``$ESCMRAC_LOOP`` if set) steps in the compiled kernel
       (`escmrac.masters.cosim.kernel`) and falls back to the Python loop, saying so once, if no C
       compiler works; ``"kernel"`` or ``"python"`` force one. Both give bit-identical results. A
-      system with String connections or recorded Strings always steps in Python.
+      system with String or Binary connections or recorded ones always steps in Python.
 
     Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
     an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;

@@ -9,6 +9,8 @@ import tempfile
 import threading
 from typing import Any
 
+from ..structure.fmi_types import clock_refusal
+
 _FMU_CACHE: dict[str, tuple[str, Any]] = {}  # sha256 of the .fmu -> (unzip dir, model description)
 _FMU_CACHE_LOCK = threading.Lock()
 _FMU_CACHE_ROOT: list[str] = []
@@ -52,6 +54,10 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
         except Exception as exc:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise ValueError(f"component {component}: cannot read {fmu_path}: {exc}") from None
+        refusal = clock_refusal(md, f"component {component}: {fmu_path}")
+        if refusal:
+            shutil.rmtree(unzipdir, ignore_errors=True)
+            raise ValueError(refusal)
         if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise ValueError(

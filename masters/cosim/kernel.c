@@ -16,8 +16,10 @@
  *   KERNEL_GUARD        the step just recorded left a guarded value out of its bound (or NaN)
  *
  * Time is t_k = t0 + k h from the integer tick k, as in Python. FMI 2 and FMI 3 differ here only
- * in signatures (`fmi` = 2 or 3): FMI 3 getters/setters take the number of values too, fmi3Boolean
- * is a C bool (one byte), and fmi3DoStep reports events and early return through pointers.
+ * in signatures (`fmi` = 2 or 3): FMI 3 getters/setters take the number of values too (every
+ * element of an array variable), fmi3Boolean is a C bool (one byte), every FMI 3 numeric type
+ * has its own C type (typed_t.kind), and fmi3DoStep reports events and early return through
+ * pointers. Every number travels in the one double value array.
  */
 #define _GNU_SOURCE
 #include <errno.h>
@@ -40,21 +42,26 @@ typedef int (*do_step3_fn)(void *, double, double, bool, bool *, bool *, bool *,
 /* FMI 3 getters/setters also take the number of values (= nvr for scalars) */
 typedef int (*set_real3_fn)(void *, const unsigned *, size_t, const double *, size_t);
 typedef int (*get_real3_fn)(void *, const unsigned *, size_t, double *, size_t);
-typedef int (*set_int3_fn)(void *, const unsigned *, size_t, const int32_t *, size_t);
-typedef int (*get_int3_fn)(void *, const unsigned *, size_t, int32_t *, size_t);
-typedef int (*set_bool3_fn)(void *, const unsigned *, size_t, const bool *, size_t);
-typedef int (*get_bool3_fn)(void *, const unsigned *, size_t, bool *, size_t);
+/* every other FMI 3 getter/setter: fmi3Get<T>(instance, vr, nvr, T *values, nValues), one shape
+   for every T (the buffer's type is the kind's) */
+typedef int (*typed3_fn)(void *, const unsigned *, size_t, void *, size_t);
 
 enum { KERNEL_DONE = 0, KERNEL_FAILED = 1, KERNEL_REALTIME = 2, KERNEL_INTERRUPTED = 3, KERNEL_FULL = 4,
        KERNEL_GUARD = 5 };
 
-typedef struct {  /* Integer/Enumeration/Boolean values of one slave (fmi2Integer = fmi2Boolean = int) */
+/* One batch of values of one type of one slave: FMI 2 Integer/Enumeration/Boolean (int), or an
+   FMI 3 type (masters/structure/fmi_types.py, the one type table: its kernel codes are these) */
+enum { KIND_FMI2_INT, KIND_FLOAT64, KIND_FLOAT32, KIND_INT8, KIND_UINT8, KIND_INT16, KIND_UINT16,
+       KIND_INT32, KIND_UINT32, KIND_INT64, KIND_UINT64, KIND_BOOL };
+
+typedef struct {
     void *fn;
-    int64_t kind;         /* TYPED_FMI2 (int), TYPED_INT32 (fmi3 Int32/Enumeration), TYPED_BOOL (fmi3) */
+    int64_t kind;         /* KIND_* */
     int64_t fcode;        /* the FMI function, for failure reports (kernel.py FUNCTIONS) */
     const unsigned *vr;
-    size_t n;
-    void *buf;            /* int[n] or bool[n] */
+    size_t n;             /* value references */
+    size_t nv;            /* values: every element of array variables */
+    void *buf;            /* nv values of the kind's C type */
     const intptr_t *idx;  /* set: source index per value; get: destination index */
 } typed_t;
 
@@ -118,8 +125,6 @@ typedef struct {
     const double *bound_max;
 } kernel_t;
 
-enum { TYPED_FMI2 = 0, TYPED_INT32 = 1, TYPED_BOOL = 2 };
-
 enum { F_SET_REAL, F_DO_STEP, F_GET_REAL, F_SET_INTEGER, F_SET_BOOLEAN, F_GET_INTEGER, F_GET_BOOLEAN };
 
 static volatile sig_atomic_t interrupted;
@@ -151,6 +156,42 @@ static int get_real(slave_t *s, const unsigned *vr, size_t n, double *buf) {
     return s->fmi == 3 ? ((get_real3_fn)(void *)s->get_real)(s->c, vr, n, buf, n) : s->get_real(s->c, vr, n, buf);
 }
 
+/* A number of the value array into a typed buffer, as execution.py's _to_port: floats as they
+   are (Float32 rounded to nearest), integers and Booleans rounded to the nearest integer. */
+static void to_buf(int64_t kind, void *buf, size_t j, double x) {
+    switch (kind) {
+    case KIND_FLOAT64: ((double *)buf)[j] = x; break;
+    case KIND_FLOAT32: ((float *)buf)[j] = (float)x; break;
+    case KIND_INT8: ((int8_t *)buf)[j] = (int8_t)rint(x); break;
+    case KIND_UINT8: ((uint8_t *)buf)[j] = (uint8_t)rint(x); break;
+    case KIND_INT16: ((int16_t *)buf)[j] = (int16_t)rint(x); break;
+    case KIND_UINT16: ((uint16_t *)buf)[j] = (uint16_t)rint(x); break;
+    case KIND_INT32: ((int32_t *)buf)[j] = (int32_t)rint(x); break;
+    case KIND_UINT32: ((uint32_t *)buf)[j] = (uint32_t)rint(x); break;
+    case KIND_INT64: ((int64_t *)buf)[j] = (int64_t)rint(x); break;
+    case KIND_UINT64: ((uint64_t *)buf)[j] = (uint64_t)rint(x); break;
+    case KIND_BOOL: ((bool *)buf)[j] = rint(x) != 0.0; break;
+    default: ((int *)buf)[j] = (int)rint(x); break; /* KIND_FMI2_INT */
+    }
+}
+
+static double from_buf(int64_t kind, const void *buf, size_t j) {
+    switch (kind) {
+    case KIND_FLOAT64: return ((const double *)buf)[j];
+    case KIND_FLOAT32: return (double)((const float *)buf)[j];
+    case KIND_INT8: return (double)((const int8_t *)buf)[j];
+    case KIND_UINT8: return (double)((const uint8_t *)buf)[j];
+    case KIND_INT16: return (double)((const int16_t *)buf)[j];
+    case KIND_UINT16: return (double)((const uint16_t *)buf)[j];
+    case KIND_INT32: return (double)((const int32_t *)buf)[j];
+    case KIND_UINT32: return (double)((const uint32_t *)buf)[j];
+    case KIND_INT64: return (double)((const int64_t *)buf)[j];
+    case KIND_UINT64: return (double)((const uint64_t *)buf)[j];
+    case KIND_BOOL: return ((const bool *)buf)[j] ? 1.0 : 0.0;
+    default: return (double)((const int *)buf)[j]; /* KIND_FMI2_INT */
+    }
+}
+
 static int set_inputs(kernel_t *K, int64_t i, double t) {
     slave_t *s = &K->slaves[i];
     const double *v = K->values;
@@ -170,17 +211,9 @@ static int set_inputs(kernel_t *K, int64_t i, double t) {
     }
     for (int64_t p = 0; p < s->n_in_other; p++) {
         typed_t *o = &s->in_other[p];
-        int st;
-        if (o->kind == TYPED_BOOL) {
-            bool *b = o->buf;
-            for (size_t j = 0; j < o->n; j++) b[j] = rint(v[o->idx[j]]) != 0.0;
-            st = ((set_bool3_fn)o->fn)(s->c, o->vr, o->n, b, o->n);
-        } else {
-            int *b = o->buf;
-            for (size_t j = 0; j < o->n; j++) b[j] = (int)rint(v[o->idx[j]]);
-            st = o->kind == TYPED_INT32 ? ((set_int3_fn)o->fn)(s->c, o->vr, o->n, b, o->n)
-                                        : ((set_int_fn)o->fn)(s->c, o->vr, o->n, b);
-        }
+        for (size_t j = 0; j < o->nv; j++) to_buf(o->kind, o->buf, j, v[o->idx[j]]);
+        int st = o->kind == KIND_FMI2_INT ? ((set_int_fn)o->fn)(s->c, o->vr, o->n, o->buf)
+                                          : ((typed3_fn)o->fn)(s->c, o->vr, o->n, o->buf, o->nv);
         if (st > 1) return fail(K, i, o->fcode, st, t);
     }
     return 0;
@@ -190,19 +223,10 @@ static int get_typed(kernel_t *K, int64_t i, typed_t *list, int64_t n, double t)
     slave_t *s = &K->slaves[i];
     for (int64_t p = 0; p < n; p++) {
         typed_t *o = &list[p];
-        int st;
-        if (o->kind == TYPED_BOOL) {
-            bool *b = o->buf;
-            st = ((get_bool3_fn)o->fn)(s->c, o->vr, o->n, b, o->n);
-            if (st > 1) return fail(K, i, o->fcode, st, t);
-            for (size_t j = 0; j < o->n; j++) K->values[o->idx[j]] = b[j] ? 1.0 : 0.0;
-        } else {
-            int *b = o->buf;
-            st = o->kind == TYPED_INT32 ? ((get_int3_fn)o->fn)(s->c, o->vr, o->n, b, o->n)
-                                        : ((get_int_fn)o->fn)(s->c, o->vr, o->n, b);
-            if (st > 1) return fail(K, i, o->fcode, st, t);
-            for (size_t j = 0; j < o->n; j++) K->values[o->idx[j]] = (double)b[j];
-        }
+        int st = o->kind == KIND_FMI2_INT ? ((get_int_fn)o->fn)(s->c, o->vr, o->n, o->buf)
+                                          : ((typed3_fn)o->fn)(s->c, o->vr, o->n, o->buf, o->nv);
+        if (st > 1) return fail(K, i, o->fcode, st, t);
+        for (size_t j = 0; j < o->nv; j++) K->values[o->idx[j]] = from_buf(o->kind, o->buf, j);
     }
     return 0;
 }

@@ -43,13 +43,14 @@ import numpy as np
 
 from ...fmus.atomic import write_atomic
 from ..errors import SimulationError
+from ..structure import fmi_types
 
 SOURCE = Path(__file__).with_name("kernel.c")
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math")
 LOOPS = ("auto", "kernel", "python")
 
 DONE, FAILED, REALTIME, INTERRUPTED, FULL, GUARD = range(6)
-# kernel.c's function codes, by FMI version
+# kernel.c's function codes, by FMI version (the typed getters and setters after the first seven)
 FUNCTIONS = {
     2: (
         "fmi2SetReal",
@@ -70,8 +71,14 @@ FUNCTIONS = {
         "fmi3GetBoolean",
     ),
 }
+FUNCTIONS[3] += tuple(
+    name
+    for t in fmi_types.TYPES.values()
+    if not t.text
+    for name in (fmi_types.setter(t.name, 3), fmi_types.getter(t.name, 3))
+    if name not in FUNCTIONS[3]
+)
 _CODE = {name: i for names in FUNCTIONS.values() for i, name in enumerate(names)}
-TYPED_FMI2, TYPED_INT32, TYPED_BOOL = 0, 1, 2
 RT_BUFFER = 4096  # latency/jitter samples kept in C between two drains
 SAFE_CHUNK = 1000  # steps per call when the kernel cannot own SIGINT (Python handlers run between)
 
@@ -85,6 +92,7 @@ class _Typed(Structure):
         ("fcode", c_int64),
         ("vr", _PU),
         ("n", c_size_t),
+        ("nv", c_size_t),
         ("buf", c_void_p),
         ("idx", _PI),
     ]
@@ -335,11 +343,8 @@ class Kernel:
             for ct, (fn, port, idx) in zip(arr, entries):
                 idx = np.ascontiguousarray(idx, dtype=np.intp)
                 self._keep.append(idx)
-                ct.fn, ct.fcode = _fn_addr(fn), _CODE[fn.__name__]
-                ct.kind = (
-                    TYPED_FMI2 if fmi == 2 else (TYPED_BOOL if "Boolean" in fn.__name__ else TYPED_INT32)
-                )
-                ct.vr, ct.n, ct.buf = ctypes.cast(port.vr, _PU), port.n, _addr(port.buf)
+                ct.fn, ct.fcode, ct.kind = _fn_addr(fn), _CODE[fn.__name__], port.kind
+                ct.vr, ct.n, ct.nv, ct.buf = ctypes.cast(port.vr, _PU), port.n, len(port.buf), _addr(port.buf)
                 ct.idx = idx.ctypes.data_as(_PI)
             self._keep.append(arr)
             setattr(cs, field, arr)

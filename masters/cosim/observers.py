@@ -66,7 +66,9 @@ def _memory_bytes() -> int:
 
 
 class Recorder(Observer):
-    """Keeps chosen variables in memory at the output interval (preallocated, one row per sample)."""
+    """Keeps chosen variables in memory at the output interval (preallocated, one row per sample
+    of the numbers; String and Binary columns, which only the Python loop has, as lists of text:
+    `Execution.text_value`)."""
 
     def __init__(self, variables: Sequence[str], interval: float | None = None):
         self.variables = list(variables)
@@ -92,16 +94,25 @@ class Recorder(Observer):
     def start(self, execution, n_steps: int) -> None:
         self.every = interval_to_steps(self.interval, execution.step_size)
         rows = n_steps // self.every + 1
-        self._idx = execution.indices(self.variables)
+        text_index = getattr(execution, "text_index", {})
+        self._numbers = [v for v in self.variables if v not in text_index]
+        self._texts = {v: [] for v in self.variables if v in text_index}
+        self._text_at = [(v, text_index[v]) for v in self._texts]
+        self._ex = execution
+        self._idx = execution.indices(self._numbers)
         self._vals = execution.values
         self._t0, self._h = execution.start_time, execution.step_size
         self._k = np.zeros(rows, dtype=np.int64)
-        self._rows = np.zeros((rows, len(self.variables)))
+        self._rows = np.zeros((rows, len(self._numbers)))
         self._n = 0
         self._take = np.take
 
     def observe(self, k: int, t: float) -> None:
         self._take(self._vals, self._idx, out=self._rows[self._n])
+        if self._text_at:
+            text, ex = self._ex.text, self._ex
+            for name, i in self._text_at:
+                self._texts[name].append(ex.text_value(name, text[i]))
         self._k[self._n] = k
         self._n += 1
 
@@ -119,7 +130,9 @@ class Recorder(Observer):
         # one transposing copy, then a contiguous row per variable (3x faster than a strided
         # copy per column: it counts in batch runs of a loaded system)
         data = np.ascontiguousarray(self._rows[: self._n].T)
-        return {name: data[i] for i, name in enumerate(self.variables)}
+        numbers = {name: data[i] for i, name in enumerate(getattr(self, "_numbers", self.variables))}
+        texts = {name: np.array(v[: self._n], dtype=str) for name, v in getattr(self, "_texts", {}).items()}
+        return {name: numbers[name] if name in numbers else texts[name] for name in self.variables}
 
 
 class Progress(Observer):

@@ -2,11 +2,11 @@
 the prepared value-reference arrays, typed start values, and the logger callback that keeps each
 instance's last messages for error reports.
 
-FMI 3.0 co-simulation FMUs are driven like FMI 2.0 ones: their variables carry the FMI 2.0 type
-names the execution uses (Float64 -> Real, Int32 -> Integer; Boolean, String), and their hot
-functions are called with FMI 2.0's arguments through :class:`Fmi3Call` (which adds the value
-counts and fmi3DoStep's out-arguments); the compiled kernel calls the C functions (``.raw``)
-with FMI 3.0's own signatures. Error reports name the FMI 3.0 function."""
+FMI 3.0 co-simulation FMUs are driven like FMI 2.0 ones: their variables carry the master's type
+names (`structure.fmi_types`: Float64 -> Real, Int32 -> Integer; the other FMI 3.0 types keep
+theirs), and their hot functions are called with FMI 2.0's arguments through :class:`Fmi3Call`
+(which adds the value counts and fmi3DoStep's out-arguments); the compiled kernel calls the C
+functions (``.raw``) with FMI 3.0's own signatures. Error reports name the FMI 3.0 function."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ import numpy as np
 from . import algorithm as alg
 from ..structure.check import non_finite_refused
 from .fmu_cache import prepared_fmu
-from ..structure.fmi_types import FMI3_TYPES, fmi2_typed
+from ..structure import fmi_types as types
 
 log = logging.getLogger("escmrac.fmu")
 
@@ -93,12 +93,6 @@ class LogSink:
 # --- one FMU instance ------------------------------------------------------------------------
 
 FMI_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
-_CTYPE = {
-    "Real": ctypes.c_double,
-    "Integer": ctypes.c_int,
-    "Enumeration": ctypes.c_int,
-    "Boolean": ctypes.c_int,
-}
 
 
 #: FMI 2.0 function -> its FMI 3.0 twin.
@@ -119,17 +113,19 @@ FMI3_FUNCTIONS = {
         ("FreeInstance", "FreeInstance"),
     )
 }
-_CTYPE3 = {"Real": ctypes.c_double, "Integer": ctypes.c_int32, "Boolean": ctypes.c_bool}
 
 
 class Fmi3Call:
     """An FMI 3.0 function called with its FMI 2.0 twin's arguments (the Python loop's shape):
-    getters/setters get the value count (= nvr, scalars), fmi3DoStep its four out-arguments.
+    getters/setters get the value count (= nvr, scalars; ``counted``: the length of the value
+    buffer, which holds every element of array variables), fmi3DoStep its four out-arguments.
     ``raw`` is the C function itself (for the kernel), ``__name__`` its FMI 3.0 name."""
 
-    def __init__(self, fn, name: str):
+    def __init__(self, fn, name: str, counted: bool = False):
         self.raw, self.__name__ = fn, name
-        if name == "fmi3DoStep":
+        if counted:
+            self._call = lambda c, vr, n, buf: fn(c, vr, n, buf, len(buf))
+        elif name == "fmi3DoStep":
             flags = [ctypes.c_bool() for _ in range(3)]
             last = ctypes.c_double()
             tail = (*(ctypes.byref(f) for f in flags), ctypes.byref(last))
@@ -159,9 +155,12 @@ class Slave:
         self.unzipdir, md = prepared_fmu(self.fmu_path, name)
         self.model_description = md
         self.fmi_version = 3 if md.fmiVersion.startswith("3") else 2
+        refusal = types.clock_refusal(md, f"component {name}: {os.path.basename(self.fmu_path)}")
+        if refusal:
+            raise ValueError(refusal)
         self.variables = {v.name: v for v in md.modelVariables}
-        if self.fmi_version == 3:  # FMI 2.0 type names (copies: fmpy's description stays as read)
-            self.variables = {n: fmi2_typed(v) for n, v in self.variables.items()}
+        if self.fmi_version == 3:  # the master's type names (copies: fmpy's description stays as read)
+            self.variables = {n: types.fmi2_typed(v) for n, v in self.variables.items()}
         self.inputs = [v.name for v in md.modelVariables if v.causality == "input"]
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.step_dependencies = alg.output_dependencies(md)
@@ -198,8 +197,32 @@ class Slave:
         return Fmi3Call(fn, self.fmi_name(name)) if self.fmi_version == 3 else fn
 
     def ctype(self, typ: str):
-        """The C type of one value of (FMI 2.0 named) type ``typ`` in this FMU's FMI version."""
-        return (_CTYPE3 if self.fmi_version == 3 else _CTYPE)[typ]
+        """The C type of one value of type ``typ`` (the master's name) in this FMU's FMI version
+        (FMI 2.0: fmi2Integer = fmi2Boolean = int)."""
+        if self.fmi_version == 3:
+            return types.fmi_type(typ).ctype3
+        return {"Real": ctypes.c_double, "String": ctypes.c_char_p}.get(typ, ctypes.c_int)
+
+    def typed_fn(self, typ: str, get: bool):
+        """The raw getter (``get``) or setter of type ``typ``, called ``fn(c, vr, nvr, buf)``
+        (FMI 3.0: nValues = len(buf), every element of array variables; :class:`Fmi3Call`)."""
+        name = (types.getter if get else types.setter)(typ, self.fmi_version)
+        fn = self.fmu.dll[name]  # a fresh function object: its argtypes are ours
+        fn.restype = ctypes.c_int
+        head = [ctypes.c_void_p, ctypes.POINTER(ctypes.c_uint), ctypes.c_size_t, ctypes.c_void_p]
+        tail = [ctypes.c_void_p] * (typ == "Binary") + [ctypes.c_size_t] * (self.fmi_version == 3)
+        fn.argtypes = head + tail
+        if typ == "Binary":  # fmi3GetBinary/SetBinary take the value sizes too
+            return _BinaryCall(fn, name)
+        return Fmi3Call(fn, name, counted=True) if self.fmi_version == 3 else _Named(fn, name)
+
+    def shape(self, name: str) -> tuple[int, ...]:
+        """Dimensions of variable ``name`` (() for a scalar)."""
+        return types.shape(self.variables[name])
+
+    def elements(self, name: str) -> list[str]:
+        """``name`` itself, or ``name[1]``, ``name[2]``, ... for an array variable."""
+        return types.element_names(name, self.shape(name))
 
     def instantiate(self, sink: LogSink) -> None:
         # loggingOn: pythonfmu forwards the slaves' messages only when it is set
@@ -264,10 +287,10 @@ class Slave:
             raise ValueError(
                 f"component {self.name}: no variable {name!r} in {os.path.basename(self.fmu_path)}"
             )
-        if self.fmi_version == 3 and v.type not in FMI3_TYPES.values():
+        if v.type not in types.TYPES:
             raise ValueError(
-                f"component {self.name}: {name} is an FMI 3.0 {v.type} variable; the master "
-                f"transfers {', '.join(FMI3_TYPES)} only"
+                f"component {self.name}: {name} is an FMI {self.fmi_version}.0 {v.type} variable; the "
+                f"master transfers {', '.join(types.TYPES)}"
             )
         return v
 
@@ -278,12 +301,20 @@ class Slave:
         return alg.has_feedthrough(self.initial_dependencies, output, len(self.inputs))
 
     def set_start(self, name: str, value) -> None:
-        """Set a start value / parameter before or during initialization, typed by the variable."""
+        """Set a start value / parameter before or during initialization, typed by the variable
+        (an array variable takes a sequence or a string of space-separated values)."""
         v = self.variable(name)
         if v.causality in ("output", "calculatedParameter", "independent") or v.variability == "constant":
             raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
+        if v.causality == "structuralParameter":
+            raise ValueError(
+                f"component {self.name}: {name} is a structural parameter; the master does not "
+                "change an FMU's structure (FMI 3.0 Configuration Mode)"
+            )
+        n = int(np.prod(self.shape(name), dtype=np.int64))
         try:
-            if v.type == "Real" and non_finite_refused(v, value):
+            values = _as_sequence(value, n, v.type)
+            if v.type == "Real" and any(non_finite_refused(v, x) for x in values):
                 raise ValueError(
                     "not a finite number"
                     + (
@@ -292,28 +323,55 @@ class Slave:
                         else ""
                     )
                 )
-            if self.fmi_version == 3:
-                setter = {
-                    "Real": ("setFloat64", float),
-                    "Integer": ("setInt32", _as_int),
-                    "Boolean": ("setBoolean", _as_bool),
-                    "String": ("setString", str),
-                }[v.type]
-                getattr(self.fmu, setter[0])([v.valueReference], [setter[1](value)])
-            elif v.type == "Real":
-                self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type in ("Integer", "Enumeration"):
-                self.fmu.setInteger([v.valueReference], [_as_int(value)])
-            elif v.type == "Boolean":
-                self.fmu.setBoolean([v.valueReference], [_as_bool(value)])
-            elif v.type == "String":
-                self.fmu.setString([v.valueReference], [str(value)])
-            else:
-                raise ValueError(f"component {self.name}: {name} has unsupported type {v.type}")
+            convert = {"Real": float, "Float32": float, "Boolean": _as_bool, "String": str}.get(
+                v.type, _as_bytes if v.type == "Binary" else _as_int
+            )
+            values = [convert(x) for x in values]
+            t = types.fmi_type(v.type)
+            setter = "set" + (t.fmi3 if self.fmi_version == 3 else t.fmi2)
+            getattr(self.fmu, setter)([v.valueReference], values)
         except (TypeError, ValueError) as exc:
             raise ValueError(
                 f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}"
             ) from None
+
+
+class _Named:
+    """An FMI 2.0 function under its name (``__name__``), as :class:`Fmi3Call` carries FMI 3.0's."""
+
+    def __init__(self, fn, name: str):
+        self.raw, self.__name__ = fn, name
+
+    def __call__(self, *args):
+        return self.raw(*args)
+
+
+class _BinaryCall(_Named):
+    """fmi3GetBinary/fmi3SetBinary called ``fn(c, vr, nvr, (sizes, values))``."""
+
+    def __call__(self, c, vr, n, buf):
+        sizes, values = buf
+        return self.raw(c, vr, n, sizes, values, len(values))
+
+
+def _as_sequence(value, n: int, typ: str) -> list:
+    """The values of a scalar (n = 1 and not a sequence) or an array start value."""
+    if isinstance(value, (list, tuple, np.ndarray)):
+        values = list(np.asarray(value).ravel().tolist())
+    elif n != 1 and isinstance(value, str) and typ not in ("String", "Binary"):
+        values = value.split()
+    else:
+        values = [value]
+    if len(values) != n:
+        raise ValueError(f"{len(values)} value(s) for {n} element(s)")
+    return values
+
+
+def _as_bytes(value) -> bytes:
+    """A Binary value: bytes as they are, a string as hex digits (as FMI 3.0 start values)."""
+    if isinstance(value, (bytes, bytearray)):
+        return bytes(value)
+    return bytes.fromhex(str(value).strip())
 
 
 def _as_int(value) -> int:

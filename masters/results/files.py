@@ -58,7 +58,7 @@ def write_npz(path, time, values) -> None:
     arrays' memory: no copies, about a third faster than np.savez for large runs."""
     with open(path, "wb") as f, zipfile.ZipFile(f, "w", zipfile.ZIP_STORED, allowZip64=True) as z:
         for name, column in {"time": time, **values}.items():
-            a = np.ascontiguousarray(column, dtype=float)
+            a = np.ascontiguousarray(column, dtype=_column_dtype(column))
             with z.open(f"{name}.npy", "w", force_zip64=True) as member:
                 npformat.write_array_header_1_0(member, npformat.header_data_from_array_1_0(a))
                 member.write(memoryview(a).cast("B"))
@@ -99,15 +99,23 @@ def _remove_stale(folder: str, stem: str, keep) -> list[str]:
     return removed
 
 
+def _column_dtype(column) -> type:
+    """float for numbers; str for a text column (a String's values, a Binary's hex digits)."""
+    return str if np.asarray(column).dtype.kind in "US" else float
+
+
 def csv_text(time: np.ndarray, values: dict[str, np.ndarray]) -> str:
-    """CSV with header ``time,<component>.<variable>,...`` and repr-exact floats."""
+    """CSV with header ``time,<component>.<variable>,...``, repr-exact floats and text columns
+    (String values, Binary values as hex digits) as they are."""
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     names = list(values)
     w.writerow(["time", *names])
-    cols = [np.asarray(time, dtype=float)] + [np.asarray(values[n], dtype=float) for n in names]
+    cols = [np.asarray(time, dtype=float)] + [
+        np.asarray(values[n], dtype=_column_dtype(values[n])) for n in names
+    ]
     for row in zip(*[c.tolist() for c in cols]):
-        w.writerow([repr(x) for x in row])
+        w.writerow([x if isinstance(x, str) else repr(x) for x in row])
     return buf.getvalue()
 
 
@@ -202,8 +210,14 @@ def read_csv(path: str) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         rows = list(csv.reader(f))
     if not rows or rows[0][:1] != ["time"]:
         raise ValueError(f"{path}: expected a header starting with 'time'")
-    data = np.array([[float(x) for x in r] for r in rows[1:]]).reshape(-1, len(rows[0]))
-    return data[:, 0], {name: data[:, i + 1] for i, name in enumerate(rows[0][1:])}
+    cells = np.array(rows[1:], dtype=str).reshape(-1, len(rows[0]))
+    columns = {}
+    for i, name in enumerate(rows[0]):
+        try:
+            columns[name] = cells[:, i].astype(float)
+        except ValueError:  # a text column (String, Binary as hex)
+            columns[name] = cells[:, i]
+    return columns.pop("time"), columns
 
 
 __all__ = [

@@ -5,8 +5,9 @@ Each FMU's ``modelDescription.xml`` is read with ``fmpy.read_model_description``
 hardened parse of it: size limit, no DOCTYPE/entities, see :mod:`.safety`) and compared with
 the system:
 
-* the FMU file exists, is FMI 2.0 or 3.0 and supports co-simulation (FMI 3.0 types read as FMI
-  2.0's: the SSP 1.0 connector types are FMI 2.0's);
+* the FMU file exists, is FMI 2.0 or 3.0, has no Clock variables and supports co-simulation
+  (FMI 3.0 types read under the master's names, `fmi_types`: the SSP 1.0 connector types are
+  FMI 2.0's);
 * every declared connector is a variable of the FMU with the matching causality
   (input/output/parameter/calculatedParameter), type, and unit (same name, or same definition;
   a variable without a unit takes the connector's);
@@ -27,7 +28,7 @@ import zipfile
 import zlib
 from pathlib import Path
 
-from .fmi_types import fmi2_typed
+from .fmi_types import NUMERIC, clock_refusal, fmi2_typed
 from . import units as ssp_units
 from .safety import DEFAULT_LIMITS, SspError, parse_xml
 from .shipped import SYSTEM_DIR
@@ -85,13 +86,13 @@ def variable_unit(variable) -> str | None:
 
 def value_fits(kind: str, value) -> bool:
     """Whether a parameter value (bool, int, float, str) can be set on an FMI variable of type ``kind``."""
-    if kind == "Real":
+    if kind in ("Real", "Float32"):
         return isinstance(value, (int, float)) and not isinstance(value, bool)
-    if kind in ("Integer", "Enumeration"):
+    if kind in NUMERIC and kind != "Boolean":  # Integer, Enumeration, Int8 ... UInt64
         return isinstance(value, int) and not isinstance(value, bool)
     if kind == "Boolean":
         return isinstance(value, bool)
-    if kind == "String":
+    if kind in ("String", "Binary"):  # a Binary as its hex digits
         return isinstance(value, str)
     return False
 
@@ -174,11 +175,15 @@ class _Checker:
                 where, f"FMU {comp.source!r} is FMI {md.fmiVersion}; only FMI 2.0 and 3.0 are supported"
             )
             return None
+        refusal = clock_refusal(md, f"FMU {comp.source!r}")
+        if refusal:
+            self.problem(where, refusal)
+            return None
         if md.coSimulation is None:
             self.problem(where, f"FMU {comp.source!r} does not support co-simulation")
             return None
         variables = {v.name: v for v in md.modelVariables}
-        if md.fmiVersion == "3.0":  # the SSP connector types are FMI 2.0's (ssc:Real for Float64)
+        if md.fmiVersion == "3.0":  # the master's type names (ssc:Real for Float64; fmi_types)
             variables = {n: fmi2_typed(v) for n, v in variables.items()}
         fmu_units = {}
         for u in md.unitDefinitions or []:

@@ -112,7 +112,7 @@ SSD_SCHEMA = "SystemStructureDescription.xsd"
 SSV_SCHEMA = "SystemStructureParameterValues.xsd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
-TYPES = ("Real", "Integer", "Boolean", "String")
+TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
 #: Longest component or connector name accepted: a recorded variable "<component>.<connector>"
 #: becomes a CSV column and an .npz member, whose name zip limits to 65535 bytes.
 MAX_NAME = 1000
@@ -422,8 +422,6 @@ class _Reader:
                 if local in TYPES:
                     ctype = local
                     unit = child.get("unit") if local == "Real" else None
-                elif local in ("Enumeration", "Binary"):
-                    self.problem(where, f"type {local} is not supported")
             if unit is not None and unit not in units:
                 self.problem(where, f"unit {unit!r} is not defined in ssd:Units")
             connectors[name] = Connector(name, kind, ctype, unit)

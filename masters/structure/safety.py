@@ -93,16 +93,18 @@ def extract_archive(archive: Path, dest: Path, limits: Limits = DEFAULT_LIMITS) 
         infos = zf.infolist()
         if len(infos) > limits.entries:
             raise SspError(f"{archive}: {len(infos)} entries, above the limit of {limits.entries}")
-        seen: set[str] = set()
+        seen: dict[str, tuple] = {}
         for info in infos:  # check every name before writing anything
             try:
                 path = safe_member_name(info.filename)
             except ValueError as why:
                 raise SspError(f"{archive}: entry {info.filename!r}: {why}") from None
             key = str(path).rstrip("/")
-            if key in seen:
+            # an entry repeated with the same content (the Reference FMUs' Roberts.fmu repeats its
+            # extra/ folder) extracts to one file either way; different contents are ambiguous
+            what = (info.is_dir(), info.CRC, info.file_size)
+            if seen.setdefault(key, what) != what:
                 raise SspError(f"{archive}: entry {info.filename!r}: duplicate entry name")
-            seen.add(key)
             if stat.S_ISLNK(info.external_attr >> 16):
                 raise SspError(f"{archive}: entry {info.filename!r}: symbolic links are not allowed")
             if info.flag_bits & 0x1:

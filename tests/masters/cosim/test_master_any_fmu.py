@@ -4,8 +4,7 @@ Two small FMUs are built here the way a third party builds them (plain ``pythonf
 ``pythonfmu``'s own builder, nothing of escmrac), connected by an SSD with String, Integer and
 Boolean connectors, and run through ``escmrac run`` with the default recording. Each FMU must
 give what fmpy gives when it is driven alone with the same inputs; the String passes through
-unchanged; String outputs are skipped from the recording with one notice; asking to record a
-String is a clear error.
+unchanged and is recorded as text (CSV and NPZ), as asked with ``--record`` too.
 """
 
 from __future__ import annotations
@@ -238,14 +237,12 @@ def fmpy_reference(ssp: Path, tmp: Path) -> dict[str, list]:
     return rows
 
 
-def test_string_integer_boolean_ports_run_and_agree_with_fmpy(labels_ssp, tmp_path, caplog):
+def test_string_integer_boolean_ports_run_and_agree_with_fmpy(labels_ssp, tmp_path):
     out = tmp_path / "run"
     assert (
         cli.main(["run", str(labels_ssp), "--step-size", str(H), "--output", str(out), "--quiet", "--csv"])
         == 0
     )
-    notices = [r.getMessage() for r in caplog.records if "not recording" in r.getMessage()]
-    assert len(notices) == 1 and "Labeler.label" in notices[0] and "Consumer.echo" in notices[0], notices
     with open(out / "results.csv", newline="") as f:
         table = list(csv.DictReader(f))
     assert len(table) == STEPS + 1
@@ -256,6 +253,11 @@ def test_string_integer_boolean_ports_run_and_agree_with_fmpy(labels_ssp, tmp_pa
     # the label reached the Consumer unchanged (one step later: it is stepped first)
     assert want["label"][-1] == f"k = {STEPS} \u00e9" and want["echo"][-1] == want["label"][-2]
     assert [int(float(r["Consumer.length"])) for r in table] == [0] + [len(s) for s in want["label"][:-1]]
+    # the Strings are recorded as text: the CSV's cells and the NPZ's columns
+    assert [r["Labeler.label"] for r in table] == want["label"]
+    assert [r["Consumer.echo"] for r in table] == want["echo"]
+    with np.load(out / "results.npz") as npz:
+        assert npz["Labeler.label"].tolist() == want["label"]
 
 
 def test_string_values_pass_through_the_execution_unchanged(labels_ssp):
@@ -279,7 +281,7 @@ def test_string_values_pass_through_the_execution_unchanged(labels_ssp):
             ex.close()
 
 
-def test_recording_a_string_on_request_is_a_clear_error(labels_ssp, tmp_path, capsys):
+def test_recording_a_string_on_request(labels_ssp, tmp_path):
     code = cli.main(
         [
             "run",
@@ -292,8 +294,11 @@ def test_recording_a_string_on_request_is_a_clear_error(labels_ssp, tmp_path, ca
             "--record",
             "Consumer.y",
             "Consumer.echo",
+            "--csv",
         ]
     )
-    err = capsys.readouterr().err
-    assert code != 0
-    assert "Consumer.echo" in err and "String" in err and "Traceback" not in err
+    assert code == 0
+    with open(tmp_path / "results.csv", newline="") as f:
+        table = list(csv.DictReader(f))
+    assert list(table[0]) == ["time", "Consumer.y", "Consumer.echo"]
+    assert table[-1]["Consumer.echo"] == f"k = {STEPS - 1} \u00e9"

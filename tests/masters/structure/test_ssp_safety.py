@@ -100,6 +100,17 @@ def test_duplicate_entry_is_refused(tmp_path):
     assert "duplicate entry name" in one_line_error(path)
 
 
+def test_an_entry_repeated_with_the_same_content_extracts_once(tmp_path):
+    """The Reference FMUs' Roberts.fmu lists its extra/ folder twice: one file either way."""
+    path = tmp_path / "twice.zip"
+    with zipfile.ZipFile(path, "w") as zf, pytest.warns(UserWarning):
+        for _ in range(2):
+            zf.writestr("extra/", "")
+            zf.writestr("extra/a.txt", "same")
+    extract_archive(path, tmp_path / "out")
+    assert (tmp_path / "out" / "extra" / "a.txt").read_text() == "same"
+
+
 def test_not_a_zip(tmp_path, private_tmp):
     path = tmp_path / "plain.ssp"
     path.write_text(tiny())

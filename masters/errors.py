@@ -15,12 +15,14 @@ class SspError(ValueError):
 
 
 class AlgebraicLoopError(ValueError):
-    """A cycle of direct-feedthrough connections: no Gauss-Seidel step order exists."""
+    """A cycle of direct-feedthrough connections: no Gauss-Seidel step order exists (refused), or
+    the loop cannot be solved by iteration (``why``)."""
 
-    def __init__(self, cycle: Sequence[tuple[str, str, str, str]]):
+    def __init__(self, cycle: Sequence[tuple[str, str, str, str]], why: str = ""):
         self.cycle = tuple(cycle)
         path = ", ".join(f"{a}.{y} -> {b}.{u}" for a, y, b, u in self.cycle)
-        super().__init__(f"algebraic loop (every output on it has direct feedthrough): {path}")
+        text = f"algebraic loop (every output on it has direct feedthrough): {path}"
+        super().__init__(f"{text}: {why}" if why else text)
 
 
 class SwapError(ValueError):

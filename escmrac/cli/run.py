@@ -25,6 +25,7 @@ import sys
 from pathlib import Path
 
 from ..masters.cosim.algorithm import ALGORITHMS, GAUSS_SEIDEL
+from ..masters.cosim.loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 from ..masters.results.demo import DEFAULT_BUILD, DEFAULT_DEMO_OUTPUT, run_demo
 
 DEFAULT_RUN_OUTPUT = Path("results")
@@ -60,6 +61,28 @@ def add_parser(subparsers) -> None:
         default=GAUSS_SEIDEL,
         help="gauss-seidel (default: ordered by feedthrough, exact sampled-data loop) or "
         "jacobi (all read the previous step, like libcosim and ecos)",
+    )
+    p.add_argument(
+        "--loop-tolerance",
+        type=float,
+        default=DEFAULT_LOOP_TOLERANCE,
+        metavar="TOL",
+        help="Gauss-Seidel solves an algebraic loop (a cycle of direct-feedthrough connections) at "
+        "every step until each torn value changes by at most TOL * max(1, |x|) "
+        f"(default {DEFAULT_LOOP_TOLERANCE:g})",
+    )
+    p.add_argument(
+        "--loop-iterations",
+        type=int,
+        default=DEFAULT_LOOP_ITERATIONS,
+        metavar="N",
+        help=f"most sweeps of an algebraic loop per step (default {DEFAULT_LOOP_ITERATIONS}); "
+        "more is a failed run",
+    )
+    p.add_argument(
+        "--refuse-loops",
+        action="store_true",
+        help="refuse an algebraic loop under Gauss-Seidel instead of solving it",
     )
     p.add_argument(
         "--record", nargs="+", metavar="COMP.VAR", help="variables to record (default: every output)"
@@ -206,6 +229,8 @@ def _run(args) -> int:
                 observers=_observers(args.quiet),
                 timer=timer,
                 metadata=extra,
+                loop_tolerance=None if args.refuse_loops else args.loop_tolerance,
+                loop_max_iterations=args.loop_iterations,
             )
         except (SimulationError, KeyboardInterrupt) as exc:
             partial = getattr(exc, "result", None)

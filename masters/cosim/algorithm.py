@@ -14,12 +14,15 @@ Two orderings are offered:
   - otherwise ``y`` is an end-of-step value (a plant's state x_{k+1}) and B must read the value at
     t_k, so B is stepped before A (a *soft* constraint).
 
-  A cycle made only of feedthrough edges is an algebraic loop: no step order satisfies it and it is
-  refused with an :class:`AlgebraicLoopError` naming the connections. Soft constraints that would
-  close a cycle are dropped; the inputs they fed then read the source's value saved at the start
-  of the macro step (``Schedule.delayed``), so the result does not depend on the order chosen.
-  For the engraving system this gives the sampled-data loop of `escmrac.masters.monolithic`
-  exactly: u_k and fe_k are computed from x_k, then the plant holds them over the step.
+  A cycle made only of feedthrough edges is an algebraic loop: no step order satisfies it. With
+  ``solve_loops`` its components (a strongly connected component of the feedthrough graph) are
+  one :class:`Loop` in the order, solved by iteration at each macro step
+  (`escmrac.masters.cosim.loops`); without, it is refused with an :class:`AlgebraicLoopError`
+  naming the connections. Soft constraints that would close a cycle are dropped; the inputs they
+  fed then read the source's value saved at the start of the macro step (``Schedule.delayed``),
+  so the result does not depend on the order chosen. For the engraving system this gives the
+  sampled-data loop of `escmrac.masters.monolithic` exactly: u_k and fe_k are computed from x_k,
+  then the plant holds them over the step.
 
 * **Jacobi**: every component reads the outputs of the previous macro step, then all are stepped
   (libcosim's and ecos' fixed-step algorithm). Feedthrough paths see one step of delay.
@@ -66,6 +69,19 @@ class Schedule:
     order: tuple[str, ...]
     delayed: frozenset[int] = field(default_factory=frozenset)
     feedthrough: frozenset[int] = field(default_factory=frozenset)
+    loops: tuple["Loop", ...] = ()
+
+
+@dataclass(frozen=True)
+class Loop:
+    """An algebraic loop of a Gauss-Seidel schedule: ``order``, its components, consecutive in
+    the schedule's order and swept in this order at each iteration; ``links``, the indices of the
+    feedthrough links between them; ``tears``, those whose input reads the iterate (the source is
+    stepped after its destination, or is it); the others read the value just computed."""
+
+    order: tuple[str, ...]
+    links: tuple[int, ...]
+    tears: frozenset[int]
 
 
 def output_dependencies(model_description, initial: bool = False) -> dict[str, frozenset[str] | None]:
@@ -109,37 +125,68 @@ def has_feedthrough(deps: dict[str, frozenset[str] | None], output: str, n_input
 
 
 def gauss_seidel(
-    components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool]
+    components: Sequence[str],
+    links: Sequence[Link],
+    feedthrough: Callable[[Link], bool],
+    solve_loops: bool = False,
 ) -> Schedule:
     """Gauss-Seidel schedule (module docstring). ``feedthrough(link)`` says whether the link's
-    source output has direct feedthrough. Ties are broken by the order of ``components``."""
+    source output has direct feedthrough. Ties are broken by the order of ``components``.
+    ``solve_loops``: algebraic loops become `Loop` s of the schedule instead of an error."""
     index = {c: i for i, c in enumerate(components)}
     ft = frozenset(i for i, link in enumerate(links) if feedthrough(link))
     hard: dict[str, set[str]] = {c: set() for c in components}
     witness: dict[tuple[str, str], Link] = {}
+    looped: set[str] = set()  # components whose output feeds their own input directly
     for i in sorted(ft):
         link = links[i]
         if link.src == link.dst:
-            raise AlgebraicLoopError([(link.src, link.output, link.dst, link.input)])
+            if not solve_loops:
+                raise AlgebraicLoopError([(link.src, link.output, link.dst, link.input)])
+            looped.add(link.src)
+            continue
         hard[link.src].add(link.dst)
         witness.setdefault((link.src, link.dst), link)
-    cycle = _find_cycle(components, hard)
-    if cycle:
-        raise AlgebraicLoopError([_as_tuple(witness[(a, b)]) for a, b in zip(cycle, cycle[1:] + cycle[:1])])
-    # Soft constraints (B before A for a non-feedthrough A.y -> B.u), kept while they close no cycle.
-    graph = {c: set(s) for c, s in hard.items()}
+    if not solve_loops:
+        cycle = _find_cycle(components, hard)
+        if cycle:
+            raise AlgebraicLoopError(
+                [_as_tuple(witness[(a, b)]) for a, b in zip(cycle, cycle[1:] + cycle[:1])]
+            )
+    # The order runs over the strongly connected components of the feedthrough graph (single
+    # components unless a loop is solved). Soft constraints (B before A for a non-feedthrough
+    # A.y -> B.u) are kept while they close no cycle; inside a loop they read the value at t_k.
+    sccs = [sorted(scc, key=index.__getitem__) for scc in _sccs(components, hard)]
+    group = {c: n for n, scc in enumerate(sccs) for c in scc}
+    graph: dict[int, set[int]] = {n: set() for n in range(len(sccs))}
+    for a, succ in hard.items():
+        graph[group[a]].update(group[b] for b in succ if group[b] != group[a])
     delayed = set()
     for i, link in enumerate(links):
         if i in ft:
             continue
         if link.src == link.dst:  # reads its own end-of-step output: the value at t_k is the current one
             continue
-        if link.src in graph[link.dst] or not _reaches(graph, link.src, link.dst):
-            graph[link.dst].add(link.src)
+        a, b = group[link.src], group[link.dst]
+        if a == b:
+            delayed.add(i)
+        elif a in graph[b] or not _reaches(graph, a, b):
+            graph[b].add(a)
         else:
             delayed.add(i)
-    order = _topological(components, graph, index)
-    return Schedule(GAUSS_SEIDEL, tuple(order), frozenset(delayed), ft)
+    first = {n: index[scc[0]] for n, scc in enumerate(sccs)}
+    groups = _topological(list(range(len(sccs))), graph, first)
+    loops = []
+    for n in groups:
+        members = sccs[n]
+        if len(members) == 1 and members[0] not in looped:
+            continue
+        pos = {c: j for j, c in enumerate(members)}
+        on = tuple(i for i in sorted(ft) if links[i].src in pos and links[i].dst in pos)
+        tears = frozenset(i for i in on if pos[links[i].src] >= pos[links[i].dst])
+        loops.append(Loop(tuple(members), on, tears))
+    order = tuple(c for n in groups for c in sccs[n])
+    return Schedule(GAUSS_SEIDEL, order, frozenset(delayed), ft, tuple(loops))
 
 
 def jacobi(
@@ -151,10 +198,14 @@ def jacobi(
 
 
 def schedule(
-    algorithm: str, components: Sequence[str], links: Sequence[Link], feedthrough: Callable[[Link], bool]
+    algorithm: str,
+    components: Sequence[str],
+    links: Sequence[Link],
+    feedthrough: Callable[[Link], bool],
+    solve_loops: bool = False,
 ) -> Schedule:
     if algorithm == GAUSS_SEIDEL:
-        return gauss_seidel(components, links, feedthrough)
+        return gauss_seidel(components, links, feedthrough, solve_loops)
     if algorithm == JACOBI:
         return jacobi(components, links, feedthrough)
     raise ValueError(f"unknown algorithm {algorithm!r} (choose from {', '.join(ALGORITHMS)})")

@@ -43,13 +43,15 @@ import numpy as np
 
 from . import algorithm as alg
 from ..structure import fmi_types
-from ..errors import SimulationError
+from ..errors import AlgebraicLoopError, SimulationError
 from .interrupts import DeferredInterrupt
 from .names import split_name  # re-exported (__all__)
 from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 
 # this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
+from . import loops
+from .loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 
 
 # --- the view of a system this module needs --------------------------------------------------
@@ -152,8 +154,12 @@ class Execution:
         algorithm: str = alg.GAUSS_SEIDEL,
         start_values: Mapping[str, Any] | None = None,
         record: Sequence[str] | None = None,
+        loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
+        loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
+        loop_relaxation: float = 1.0,
     ):
         self.system = system
+        self._set_loop_settings(loop_tolerance, loop_max_iterations, loop_relaxation)
         self._set_times(start_time, stop_time, step_size)
         self._set_algorithm(algorithm)
         self.k = 0
@@ -196,12 +202,50 @@ class Execution:
         if getattr(self, "links", None) is not None:  # (again, on a rearmed execution)
             self._schedule()
 
+    def _set_loop_settings(self, tolerance, max_iterations, relaxation) -> None:
+        """How algebraic loops are solved (None tolerance: refused, `AlgebraicLoopError`)."""
+        if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+            raise ValueError(f"loop tolerance must be positive and finite, got {tolerance}")
+        if int(max_iterations) != max_iterations or max_iterations < 1:
+            raise ValueError(f"loop iterations must be a positive integer, got {max_iterations}")
+        if not (math.isfinite(relaxation) and 0 < relaxation <= 1):
+            raise ValueError(f"loop relaxation must be in (0, 1], got {relaxation}")
+        self.loop_tolerance, self.loop_max_iterations = tolerance, int(max_iterations)
+        self.loop_relaxation = float(relaxation)
+
     def _schedule(self) -> None:
         names = list(self.slaves)
         self.schedule = alg.schedule(
-            self.algorithm, names, self.links, lambda link: self.slaves[link.src].feedthrough(link.output)
+            self.algorithm,
+            names,
+            self.links,
+            lambda link: self.slaves[link.src].feedthrough(link.output),
+            solve_loops=self.loop_tolerance is not None,
         )
         self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+        for lp in self.schedule.loops:  # what solving a loop needs, checked before anything runs
+            cycle = [_link_tuple(self.links[i]) for i in lp.links]
+            for name in lp.order:
+                s = self.slaves[name]
+                if not s.can_get_set_state:
+                    raise AlgebraicLoopError(
+                        cycle,
+                        f"component {name} cannot get and set its FMU state (its CoSimulation "
+                        "canGetAndSetFMUState is not true), which solving the loop by iteration needs; "
+                        "break the loop or run it with --algorithm jacobi",
+                    )
+                if s.step_multiple != 1:
+                    raise AlgebraicLoopError(
+                        cycle, f"component {name} has step multiple {s.step_multiple}: a loop's are 1"
+                    )
+            for i in lp.tears:
+                link = self.links[i]
+                if _is_text(self.slaves[link.src], link.output):
+                    raise AlgebraicLoopError(
+                        cycle,
+                        f"{link.src}.{link.output} is a {self.slaves[link.src].variables[link.output].type}: "
+                        "only numbers can be iterated",
+                    )
 
     def _set_start_values(self, start_values: Mapping[str, Any]) -> None:
         """The system's parameter bindings, then ``start_values`` ``{"Comp.var": value}``."""
@@ -447,6 +491,32 @@ class Execution:
             for p in self._ordered_plans
         ]
         self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
+        self._prepare_loops()
+
+    def _prepare_loops(self) -> None:
+        """The Gauss-Seidel order with each algebraic loop as one `_LoopPlan` (None: no loops)."""
+        self._units = None
+        if not self.schedule.loops:
+            return
+        first = {lp.order[0]: lp for lp in self.schedule.loops}
+        inside = {c for lp in self.schedule.loops for c in lp.order}
+        self._units = []
+        for name in self.schedule.order:
+            if name in first:
+                lp = first[name]
+                tear = []
+                for i in sorted(lp.tears):
+                    link = self.links[i]
+                    tear += [
+                        self.index[f"{link.src}.{e}"] for e in self.slaves[link.src].elements(link.output)
+                    ]
+                self._units.append(
+                    _LoopPlan(
+                        lp, [self.plans[c] for c in lp.order], np.array(sorted(set(tear)), dtype=np.intp)
+                    )
+                )
+            elif name not in inside:
+                self._units.append(self.plans[name])
 
     # -- FMI life cycle ------------------------------------------------------------------
     def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
@@ -605,6 +675,8 @@ class Execution:
         self.k = k + 1
 
     def _step_gauss_seidel(self, k: int, t: float) -> None:
+        if self._units is not None:
+            return self._step_with_loops(k, t)
         vals = self.values
         if self._snapshot:
             n = self.n_values
@@ -661,6 +733,92 @@ class Execution:
                     self._fail(p.slave, "fmi2GetReal", st, t + p.h)
             if out_other:
                 self._get_other(p, t + p.h)
+
+    def _step_with_loops(self, k: int, t: float) -> None:
+        """A Gauss-Seidel step whose order holds algebraic loops (`loops`)."""
+        if self._snapshot:
+            n = self.n_values
+            self.values[n : 2 * n] = self.values[:n]
+            if self.text:
+                n = len(self.text_index)
+                self.text[n:] = self.text[:n]
+        for unit in self._units:
+            if isinstance(unit, _LoopPlan):
+                self._solve_loop(unit, t)
+            elif unit.mult != 1:
+                self._step_slow(unit, k, t)
+            else:
+                self._step_one(unit, t)
+
+    def _step_one(self, p: _Plan, t: float) -> None:
+        self._set(p, t)
+        st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
+        if st > 1:
+            self._fail(p.slave, "fmi2DoStep", st, t)
+        self._get(p, t + p.h)
+
+    def _solve_loop(self, unit: "_LoopPlan", t: float) -> None:
+        """One macro step of an algebraic loop: iterate sweeps from the FMUs' states at t until
+        the torn values are a fixed point (`loops.solve`)."""
+        vals, tear = self.values, unit.tear
+        slaves = [p.slave for p in unit.plans]
+        states = []
+        try:
+            for s in slaves:
+                states.append(self._call(s, "get_state", t=t))
+
+            def sweep(x):
+                vals[tear] = x
+                for s, state in zip(slaves, states):
+                    self._call(s, "set_state", state, t=t)
+                for p in unit.plans:
+                    self._step_one(p, t)
+                return vals[tear].copy()
+
+            try:
+                n = loops.solve(
+                    sweep,
+                    vals[tear].copy(),
+                    tolerance=self.loop_tolerance,
+                    max_iterations=self.loop_max_iterations,
+                    relaxation=self.loop_relaxation,
+                )
+            except loops.NotConverged as exc:
+                self.state = "failed"
+                raise SimulationError(
+                    f"algebraic loop {unit.label(self.links)}: no convergence in {exc.iterations} "
+                    f"iterations at t = {t:.9g} s: residual {exc.residual:.3g} (tolerance "
+                    f"{self.loop_tolerance:g} relative to max(1, |x|))"
+                ) from None
+            unit.iterations.append(n)
+        finally:
+            for s, state in zip(slaves, states):
+                try:
+                    s.free_state(state)
+                except Exception:  # pragma: no cover - the instance is freed at close anyway
+                    pass
+
+    def loop_metadata(self) -> list[dict]:
+        """Per algebraic loop: its components, connections, torn connections and the number of
+        iterations (sweeps) each macro step took."""
+        out = []
+        for unit in self._units or ():
+            if isinstance(unit, _LoopPlan):
+                its = unit.iterations
+                out.append(
+                    {
+                        "components": list(unit.loop.order),
+                        "connections": [_link_name(self.links[i]) for i in unit.loop.links],
+                        "torn": [_link_name(self.links[i]) for i in sorted(unit.loop.tears)],
+                        "tolerance": self.loop_tolerance,
+                        "max_iterations": self.loop_max_iterations,
+                        "relaxation": self.loop_relaxation,
+                        "iterations_per_step": list(its),
+                        "iterations_max": max(its, default=0),
+                        "iterations_mean": float(np.mean(its)) if its else 0.0,
+                    }
+                )
+        return out
 
     def _step_slow(self, p: _Plan, k: int, t: float) -> None:
         """A component with step multiple m > 1 in the Gauss-Seidel order at tick k."""
@@ -856,6 +1014,28 @@ def _same_values(a: tuple, b: tuple) -> bool:
     return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
 
 
+@dataclass
+class _LoopPlan:
+    """An algebraic loop in the stepping order: its plans, the value-array indices of its torn
+    sources, the iterations per macro step so far."""
+
+    loop: alg.Loop
+    plans: list
+    tear: np.ndarray
+    iterations: list = field(default_factory=list)
+
+    def label(self, links) -> str:
+        return ", ".join(_link_name(links[i]) for i in self.loop.links)
+
+
+def _link_tuple(link) -> tuple[str, str, str, str]:
+    return (link.src, link.output, link.dst, link.input)
+
+
+def _link_name(link) -> str:
+    return f"{link.src}.{link.output} -> {link.dst}.{link.input}"
+
+
 def _to_port(port: _Port, values: np.ndarray) -> None:
     """Numbers of the value array into a typed buffer, as kernel.c's to_buf converts them: floats
     as they are (Float32 rounded to nearest), integers and Booleans rounded to the nearest integer."""
@@ -932,6 +1112,9 @@ def run_system(
     divergence_bounds: Mapping[str, float] | None = None,
     guard: bool = True,
     loop: str | None = None,
+    loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
+    loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
+    loop_relaxation: float = 1.0,
 ) -> RunResult:
     """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
 
@@ -953,6 +1136,13 @@ def run_system(
       (`escmrac.masters.cosim.kernel`) and falls back to the Python loop, saying so once, if no C
       compiler works; ``"kernel"`` or ``"python"`` force one. Both give bit-identical results. A
       system with String or Binary connections or recorded ones always steps in Python.
+    * ``loop_tolerance``, ``loop_max_iterations``, ``loop_relaxation``: an algebraic loop under
+      Gauss-Seidel (a cycle of direct-feedthrough connections) is solved at every macro step by
+      iteration (`escmrac.masters.cosim.loops`: relaxed fixed point, then Newton/Broyden), the
+      FMUs rolled back with get/set FMU state between iterations, until every torn value changes
+      by at most ``loop_tolerance`` · max(1, |x|); the sweeps per step are in the metadata
+      (``algebraic_loops``). ``loop_tolerance=None`` refuses such loops (`AlgebraicLoopError`).
+      A system with a loop steps in Python.
 
     Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
     an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
@@ -971,6 +1161,9 @@ def run_system(
             algorithm=algorithm,
             start_values=start_values,
             record=record,
+            loop_tolerance=loop_tolerance,
+            loop_max_iterations=loop_max_iterations,
+            loop_relaxation=loop_relaxation,
         )
         return run_execution(
             ex,
@@ -1041,7 +1234,7 @@ def run_execution(
         if timer is not None:
             timer.start(ex.start_time)
         with quiet:
-            if lib is not None and not ex.text_index:  # String transfers: the Python loop only
+            if _in_kernel(ex, lib):
                 _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
             else:
                 _python_loop(ex, n_steps, due, timer, intr)
@@ -1068,7 +1261,9 @@ def run_execution(
         error=None if error is None else str(error),
         extra=metadata,
     )
-    meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
+    meta["loop"] = "kernel" if _in_kernel(ex, lib) else "python"
+    if ex.schedule.loops:
+        meta["algebraic_loops"] = ex.loop_metadata()
     result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
     if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
         error = KeyboardInterrupt()
@@ -1080,6 +1275,11 @@ def run_execution(
                 pass
         raise error
     return result
+
+
+def _in_kernel(ex: Execution, lib) -> bool:
+    """Whether the kernel steps ``ex``: it moves numbers only, and solves no algebraic loops."""
+    return lib is not None and not ex.text_index and not ex.schedule.loops
 
 
 def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:

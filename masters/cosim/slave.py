@@ -252,6 +252,27 @@ class Slave:
     def free_instance(self) -> None:
         getattr(self.fmu, self.fmi_name("fmi2FreeInstance"))(self.c)
 
+    @property
+    def can_get_set_state(self) -> bool:
+        """canGetAndSetFMUstate (FMI 2.0) / canGetAndSetFMUState (FMI 3.0) of its CoSimulation."""
+        return bool(getattr(self.model_description.coSimulation, "canGetAndSetFMUstate", False))
+
+    def get_state(self):
+        """fmi2GetFMUstate / fmi3GetFMUState: a new FMU state (free it with `free_state`)."""
+        return self.fmu.getFMUState() if self.fmi_version == 3 else self.fmu.getFMUstate()
+
+    def set_state(self, state) -> None:
+        if self.fmi_version == 3:
+            self.fmu.setFMUState(state)
+        else:
+            self.fmu.setFMUstate(state)
+
+    def free_state(self, state) -> None:
+        if self.fmi_version == 3:
+            self.fmu.freeFMUState(state)
+        else:
+            self.fmu.freeFMUstate(state)
+
     def reset(self) -> None:
         """fmi2Reset / fmi3Reset (fmpy raises on a status above warning)."""
         self.fmu.reset()

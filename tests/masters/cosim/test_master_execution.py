@@ -153,7 +153,9 @@ def test_integer_connections_carry_values(toy_fmus):
 def test_algebraic_loop_is_refused_before_anything_runs(toy_fmus):
     comps = [("G1", "ToyGain", {}, 1), ("G2", "ToyGain", {}, 1)]
     with pytest.raises(AlgebraicLoopError, match=r"G1\.y -> G2\.u.*G2\.y -> G1\.u"):
-        run_system(system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]))
+        run_system(
+            system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]), loop_tolerance=None
+        )
     # Jacobi has no such constraint (every link is delayed)
     r = run_system(
         system(toy_fmus, comps, [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")]), algorithm="jacobi"
@@ -373,7 +375,7 @@ def test_cli_algebraic_loop_exits_1_naming_it_and_writes_nothing(toy_fmus, tmp_p
         [("G1", "y", "G2", "u"), ("G2", "y", "G1", "u")],
     )
     out = tmp_path / "out"
-    assert cli("run", ssd, "-o", out, "-q") == 1
+    assert cli("run", ssd, "-o", out, "-q", "--refuse-loops") == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert (
         len(err) == 1 and "algebraic loop" in err[0] and "G1.y -> G2.u" in err[0] and "G2.y -> G1.u" in err[0]

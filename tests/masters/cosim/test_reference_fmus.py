@@ -82,15 +82,11 @@ def _equal_to_fmusim(version: int, name: str, tmp_path, start_values=None):
     return result
 
 
-@pytest.mark.slow
-@pytest.mark.one_case_quick
 @pytest.mark.parametrize("name", FMI3)
 def test_every_fmi3_reference_fmu_equals_fmusim(name, tmp_path):
     _equal_to_fmusim(3, name, tmp_path)
 
 
-@pytest.mark.slow
-@pytest.mark.one_case_quick
 @pytest.mark.parametrize("name", FMI2)
 def test_every_fmi2_reference_fmu_equals_fmusim(name, tmp_path):
     _equal_to_fmusim(2, name, tmp_path)

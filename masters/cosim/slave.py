@@ -97,21 +97,16 @@ FMI_TRUE = ctypes.c_int(1)  # fmi2True (noSetFMUStatePriorToCurrentPoint)
 
 #: FMI 2.0 function -> its FMI 3.0 twin.
 FMI3_FUNCTIONS = {
-    f"fmi2{a}": f"fmi3{b}"
-    for a, b in (
-        ("GetReal", "GetFloat64"),
-        ("SetReal", "SetFloat64"),
-        ("GetInteger", "GetInt32"),
-        ("SetInteger", "SetInt32"),
-        ("GetBoolean", "GetBoolean"),
-        ("SetBoolean", "SetBoolean"),
-        ("GetString", "GetString"),
-        ("SetString", "SetString"),
-        ("DoStep", "DoStep"),
-        ("Instantiate", "InstantiateCoSimulation"),
-        ("Terminate", "Terminate"),
-        ("FreeInstance", "FreeInstance"),
-    )
+    **{
+        accessor(t.name, 2): accessor(t.name, 3)  # fmi2GetReal -> fmi3GetFloat64, ... (the type table)
+        for t in types.TYPES.values()
+        if t.fmi2 is not None and t.name != "Enumeration"  # FMI 2.0's Enumerations are Integers
+        for accessor in (types.getter, types.setter)
+    },
+    "fmi2DoStep": "fmi3DoStep",
+    "fmi2Instantiate": "fmi3InstantiateCoSimulation",
+    "fmi2Terminate": "fmi3Terminate",
+    "fmi2FreeInstance": "fmi3FreeInstance",
 }
 
 
@@ -278,25 +273,20 @@ class Slave:
         self.fmu.reset()
 
     def snapshot(self) -> tuple | None:
-        """Every scalar number the FMU exposes (Real, Integer, Boolean variables but time), read
+        """Every scalar number the FMU exposes (variables of every numeric type but time), read
         through the FMI getters; None if a getter refuses. A reset instance must show the same
         values as a fresh one (`Execution.rearm`)."""
         if self._snapshot_vrs is None:
-            by_type: dict[str, list[int]] = {"Real": [], "Integer": [], "Boolean": []}
+            by_type: dict[str, list[int]] = {}
             for v in self.variables.values():
-                typ = "Integer" if v.type == "Enumeration" and self.fmi_version == 2 else v.type
-                if typ in by_type and v.causality != "independent" and not getattr(v, "dimensions", None):
-                    by_type[typ].append(v.valueReference)
+                if v.type in types.NUMERIC and v.causality != "independent" and not types.shape(v):
+                    by_type.setdefault(v.type, []).append(v.valueReference)
             self._snapshot_vrs = by_type
-        getters = (
-            {"Real": "getFloat64", "Integer": "getInt32", "Boolean": "getBoolean"}
-            if self.fmi_version == 3
-            else {"Real": "getReal", "Integer": "getInteger", "Boolean": "getBoolean"}
-        )
         out = []
         try:
             for typ, vrs in self._snapshot_vrs.items():
-                values = getattr(self.fmu, getters[typ])(vrs) if vrs else []
+                t = types.fmi_type(typ)
+                values = getattr(self.fmu, "get" + (t.fmi3 if self.fmi_version == 3 else t.fmi2))(vrs)
                 out.append(np.asarray(values, dtype=float))
         except Exception:
             return None
@@ -344,11 +334,13 @@ class Slave:
                         else ""
                     )
                 )
-            convert = {"Real": float, "Float32": float, "Boolean": _as_bool, "String": str}.get(
-                v.type, _as_bytes if v.type == "Binary" else _as_int
+            t = types.fmi_type(v.type)
+            convert = (
+                float
+                if t.floating
+                else {"Boolean": _as_bool, "String": str, "Binary": _as_bytes}.get(v.type, _as_int)
             )
             values = [convert(x) for x in values]
-            t = types.fmi_type(v.type)
             setter = "set" + (t.fmi3 if self.fmi_version == 3 else t.fmi2)
             getattr(self.fmu, setter)([v.valueReference], values)
         except (TypeError, ValueError) as exc:

@@ -580,6 +580,9 @@ class Execution:
         if not (self.reusable and getattr(self, "_plans_key", None) == key):
             self._prepare_plans()
             self._plans_key = key
+        for unit in self._units or ():  # a rearmed execution counts this run's sweeps only
+            if isinstance(unit, _LoopPlan):
+                unit.iterations.clear()
         self._exchange_initial_values(t0)
         for s in self.slaves.values():
             self._call(s, "exitInitializationMode", t=t0)

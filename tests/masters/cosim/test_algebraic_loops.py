@@ -12,6 +12,7 @@ before anything runs, naming it.
 
 from __future__ import annotations
 
+import json
 import shutil
 import sys
 import textwrap
@@ -20,7 +21,9 @@ from types import SimpleNamespace as NS
 
 import numpy as np
 import pytest
+from reference_fmus import write_ssd
 
+from escmrac import cli
 from escmrac.masters.cosim import algorithm as alg
 from escmrac.masters.cosim.execution import run_system
 from escmrac.masters.errors import AlgebraicLoopError, SimulationError
@@ -166,3 +169,43 @@ def test_a_loop_is_one_unit_of_the_gauss_seidel_order():
     assert loop.tears == frozenset({1, 2})  # A -> B and B -> C run backwards in C, B, A
     with pytest.raises(AlgebraicLoopError):
         alg.gauss_seidel(["T", "C", "B", "A", "S"], links, lambda link: True)
+
+
+def test_escmrac_run_solves_a_loop_and_writes_the_sweeps_per_step(loop_fmus, tmp_path):
+    folder = write_ssd(
+        tmp_path / "sys",
+        {"X": loop_fmus["LoopAffine"], "Y": loop_fmus["LoopAffine"]},
+        [("X.y", "Y.u"), ("Y.y", "X.u")],
+        stop_time=1.0,
+        step=0.1,
+    )
+    out = tmp_path / "out"
+    argv = ["run", str(folder), "-o", str(out), "-q", "--loop-tolerance", "1e-12", "--loop-iterations", "60"]
+    assert cli.main([*argv, "-s", "X.b=1", "-s", "X.w=0.5"]) == 0
+    meta = json.loads((out / "results.json").read_text())
+    (report,) = meta["algebraic_loops"]
+    assert report["tolerance"] == 1e-12 and report["max_iterations"] == 60
+    assert len(report["iterations_per_step"]) == 10 and report["iterations_max"] >= 2
+    # x = 0.5 y + 1 + 0.5 sin(t), y = 0.5 x: x = (1 + 0.5 sin(t)) / 0.75
+    with np.load(out / "results.npz") as npz:
+        t, x = npz["time"][1:], npz["X.y"][1:]
+    assert np.max(np.abs(x - (1 + 0.5 * np.sin(t)) / 0.75)) <= 1e-10
+
+
+def test_a_loaded_system_reports_each_runs_own_sweeps(loop_fmus, tmp_path):
+    from escmrac.masters.cosim.loaded import LoadedSystem  # (beside run_system: only this test)
+
+    folder = write_ssd(
+        tmp_path / "sys",
+        {"X": loop_fmus["LoopAffine"], "Y": loop_fmus["LoopAffine"]},
+        [("X.y", "Y.u"), ("Y.y", "X.u")],
+        stop_time=1.0,
+        step=0.1,
+    )
+    with LoadedSystem(folder) as system:
+        first = system.run(start_values={"X.b": 1.0})
+        second = system.run(start_values={"X.b": 2.0}, stop_time=0.5)
+    assert len(first.metadata["algebraic_loops"][0]["iterations_per_step"]) == 10
+    assert len(second.metadata["algebraic_loops"][0]["iterations_per_step"]) == 5
+    # x = 0.5 y + b, y = 0.5 x: x = b / 0.75
+    assert abs(second["X.y"][-1] - 2.0 / 0.75) <= 1e-9

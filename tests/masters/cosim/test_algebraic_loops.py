@@ -171,14 +171,16 @@ def test_a_loop_is_one_unit_of_the_gauss_seidel_order():
         alg.gauss_seidel(["T", "C", "B", "A", "S"], links, lambda link: True)
 
 
-def test_escmrac_run_solves_a_loop_and_writes_the_sweeps_per_step(loop_fmus, tmp_path):
-    folder = write_ssd(
-        tmp_path / "sys",
-        {"X": loop_fmus["LoopAffine"], "Y": loop_fmus["LoopAffine"]},
-        [("X.y", "Y.u"), ("Y.y", "X.u")],
-        stop_time=1.0,
-        step=0.1,
+def _loop_ssd(loop_fmus, tmp_path):
+    """X.y -> Y.u, Y.y -> X.u as an SSP system folder, 10 steps of 0.1 s."""
+    fmu = loop_fmus["LoopAffine"]
+    return write_ssd(
+        tmp_path / "sys", {"X": fmu, "Y": fmu}, [("X.y", "Y.u"), ("Y.y", "X.u")], stop_time=1.0, step=0.1
     )
+
+
+def test_escmrac_run_solves_a_loop_and_writes_the_sweeps_per_step(loop_fmus, tmp_path):
+    folder = _loop_ssd(loop_fmus, tmp_path)
     out = tmp_path / "out"
     argv = ["run", str(folder), "-o", str(out), "-q", "--loop-tolerance", "1e-12", "--loop-iterations", "60"]
     assert cli.main([*argv, "-s", "X.b=1", "-s", "X.w=0.5"]) == 0
@@ -195,13 +197,7 @@ def test_escmrac_run_solves_a_loop_and_writes_the_sweeps_per_step(loop_fmus, tmp
 def test_a_loaded_system_reports_each_runs_own_sweeps(loop_fmus, tmp_path):
     from escmrac.masters.cosim.loaded import LoadedSystem  # (beside run_system: only this test)
 
-    folder = write_ssd(
-        tmp_path / "sys",
-        {"X": loop_fmus["LoopAffine"], "Y": loop_fmus["LoopAffine"]},
-        [("X.y", "Y.u"), ("Y.y", "X.u")],
-        stop_time=1.0,
-        step=0.1,
-    )
+    folder = _loop_ssd(loop_fmus, tmp_path)
     with LoadedSystem(folder) as system:
         first = system.run(start_values={"X.b": 1.0})
         second = system.run(start_values={"X.b": 2.0}, stop_time=0.5)

@@ -114,11 +114,11 @@ def test_statespace_records_one_column_per_element(tmp_path):
         assert np.array_equal(cols["StateSpace.y[2]"], result.values["StateSpace.y[2]"])
 
 
-def _feedthrough_chain(tmp_path, types, **kw):
-    fmu = reference_fmu(3, "Feedthrough")
+def _feedthrough_chain(tmp_path, types, first: int = 3, **kw):
+    """Feedthrough A (FMI ``first``.0) -> Feedthrough B (FMI 3.0), every ``types`` output to its input."""
     folder = write_ssd(
         tmp_path / "chain",
-        {"A": fmu, "B": fmu},
+        {"A": reference_fmu(first, "Feedthrough"), "B": reference_fmu(3, "Feedthrough")},
         [(f"A.{t}_output", f"B.{t}_input") for t in types],
         stop_time=0.5,
         step=0.1,
@@ -146,15 +146,26 @@ def test_every_type_travels_between_two_feedthroughs(tmp_path):
         assert cols["B.UInt32_output"].tolist() == [4e9] * 6, fmt
 
 
-def test_numeric_types_travel_through_the_kernel_as_in_python(tmp_path):
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_numeric_types_travel_through_the_kernel_as_in_python(tmp_path, algorithm):
     types = list(VALUES)
-    kernel = _feedthrough_chain(tmp_path / "k", types, loop="kernel")
-    python = _feedthrough_chain(tmp_path / "p", types, loop="python")
+    kernel = _feedthrough_chain(tmp_path / "k", types, loop="kernel", algorithm=algorithm)
+    python = _feedthrough_chain(tmp_path / "p", types, loop="python", algorithm=algorithm)
     assert kernel.metadata["loop"] == "kernel" and python.metadata["loop"] == "python"
     for t, v in VALUES.items():
         key = f"B.{t}_output"
         assert np.array_equal(kernel.values[key], python.values[key]), key
         assert kernel.values[key][-1] == float(v), key
+
+
+def test_an_fmi2_feedthrough_feeds_an_fmi3_one(tmp_path):
+    """FMI 2.0's Real, Integer, Boolean, String and Enumeration into their FMI 3.0 twins."""
+    types = ["Float64_continuous", "Float64_discrete", "Int32", "Boolean", "Enumeration", "String"]
+    result = _feedthrough_chain(tmp_path, types, first=2)
+    assert result.complete, result.metadata["error"]
+    for t in types[:-1]:
+        assert result.values[f"B.{t}_output"].tolist() == [float(VALUES[t])] * 6, t
+    assert result.values["B.String_output"].tolist() == ["héllo wörld"] * 6
 
 
 def _statespace_reference(fmu, u_of_step, n_steps: int, h: float) -> np.ndarray:
@@ -187,6 +198,7 @@ def test_arrays_connect_whole_between_two_statespaces(tmp_path):
     fmu = reference_fmu(3, "StateSpace")
     h, n = 0.1, 20
     folder = write_ssd(tmp_path / "ss", {"S1": fmu, "S2": fmu}, [("S1.y", "S2.u")], stop_time=n * h, step=h)
+    runs = {}
     for loop in ("kernel", "python"):
         result = run_ssp(folder, loop=loop)
         assert result.metadata["loop"] == loop
@@ -195,6 +207,8 @@ def test_arrays_connect_whole_between_two_statespaces(tmp_path):
         want = _statespace_reference(fmu, lambda k: y1[k + 1], n, h)
         np.testing.assert_allclose(y2[1:], want[1:], rtol=1e-14, atol=0)
         assert np.all(y2[-1] > y1[-1])  # S2 integrates S1's growing output: not a copy of it
+        runs[loop] = result
+    assert all(np.array_equal(runs["kernel"][k], runs["python"][k]) for k in runs["kernel"].values)
 
 
 def test_arrays_of_other_dimensions_are_refused(tmp_path):

@@ -42,17 +42,16 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from . import algorithm as alg
-from ..errors import SimulationError
+from ..structure import fmi_types
+from ..errors import AlgebraicLoopError, SimulationError
 from .interrupts import DeferredInterrupt
 from .names import split_name  # re-exported (__all__)
 from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 
 # this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
-
-
-#: Variable types the results hold (as numbers); String values are transferred but not recorded.
-RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+from . import loops
+from .loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 
 
 # --- the view of a system this module needs --------------------------------------------------
@@ -103,8 +102,11 @@ class _Port:
     vr: Any  # ctypes array of value references
     n: int
     buf: Any  # ctypes array (typed) the FMU reads/writes
-    view: np.ndarray | None  # numpy view of buf (int for Integer/Boolean; None for String)
-    text: bool = False  # String: buf holds bytes, moved through Execution.text, not the value array
+    view: np.ndarray | None  # numpy view of buf (its FMI type; None for String/Binary)
+    text: bool = False  # String/Binary: buf holds bytes, moved through Execution.text, not the value array
+    binary: bool = False  # Binary: buf is (sizes, pointers)
+    floating: bool = False  # Float32/Float64: set without rounding to an integer
+    kind: int = fmi_types.KIND_FMI2_INT  # kernel.c's kind of the values in buf
 
 
 @dataclass
@@ -152,8 +154,12 @@ class Execution:
         algorithm: str = alg.GAUSS_SEIDEL,
         start_values: Mapping[str, Any] | None = None,
         record: Sequence[str] | None = None,
+        loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
+        loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
+        loop_relaxation: float = 1.0,
     ):
         self.system = system
+        self._set_loop_settings(loop_tolerance, loop_max_iterations, loop_relaxation)
         self._set_times(start_time, stop_time, step_size)
         self._set_algorithm(algorithm)
         self.k = 0
@@ -196,12 +202,50 @@ class Execution:
         if getattr(self, "links", None) is not None:  # (again, on a rearmed execution)
             self._schedule()
 
+    def _set_loop_settings(self, tolerance, max_iterations, relaxation) -> None:
+        """How algebraic loops are solved (None tolerance: refused, `AlgebraicLoopError`)."""
+        if tolerance is not None and not (math.isfinite(tolerance) and tolerance > 0):
+            raise ValueError(f"loop tolerance must be positive and finite, got {tolerance}")
+        if int(max_iterations) != max_iterations or max_iterations < 1:
+            raise ValueError(f"loop iterations must be a positive integer, got {max_iterations}")
+        if not (math.isfinite(relaxation) and 0 < relaxation <= 1):
+            raise ValueError(f"loop relaxation must be in (0, 1], got {relaxation}")
+        self.loop_tolerance, self.loop_max_iterations = tolerance, int(max_iterations)
+        self.loop_relaxation = float(relaxation)
+
     def _schedule(self) -> None:
         names = list(self.slaves)
         self.schedule = alg.schedule(
-            self.algorithm, names, self.links, lambda link: self.slaves[link.src].feedthrough(link.output)
+            self.algorithm,
+            names,
+            self.links,
+            lambda link: self.slaves[link.src].feedthrough(link.output),
+            solve_loops=self.loop_tolerance is not None,
         )
         self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+        for lp in self.schedule.loops:  # what solving a loop needs, checked before anything runs
+            cycle = [_link_tuple(self.links[i]) for i in lp.links]
+            for name in lp.order:
+                s = self.slaves[name]
+                if not s.can_get_set_state:
+                    raise AlgebraicLoopError(
+                        cycle,
+                        f"component {name} cannot get and set its FMU state (its CoSimulation "
+                        "canGetAndSetFMUState is not true), which solving the loop by iteration needs; "
+                        "break the loop or run it with --algorithm jacobi",
+                    )
+                if s.step_multiple != 1:
+                    raise AlgebraicLoopError(
+                        cycle, f"component {name} has step multiple {s.step_multiple}: a loop's are 1"
+                    )
+            for i in lp.tears:
+                link = self.links[i]
+                if _is_text(self.slaves[link.src], link.output):
+                    raise AlgebraicLoopError(
+                        cycle,
+                        f"{link.src}.{link.output} is a {self.slaves[link.src].variables[link.output].type}: "
+                        "only numbers can be iterated",
+                    )
 
     def _set_start_values(self, start_values: Mapping[str, Any]) -> None:
         """The system's parameter bindings, then ``start_values`` ``{"Comp.var": value}``."""
@@ -232,18 +276,11 @@ class Execution:
                 self.slaves[comp].variable(var)
             if self.slaves[ec].variables[ev].causality != "input":
                 raise ValueError(f"connection {sc}.{sv} -> {ec}.{ev}: {ev} is not an input of {ec}")
-            factor = getattr(c, "factor", 1.0)
-            offset = getattr(c, "offset", 0.0)
-            self.connections.append(
-                (
-                    sc,
-                    sv,
-                    ec,
-                    ev,
-                    1.0 if factor is None else float(factor),
-                    0.0 if offset is None else float(offset),
-                )
-            )
+            factor, offset = getattr(c, "factor", 1.0), getattr(c, "offset", 0.0)
+            factor = 1.0 if factor is None else float(factor)
+            offset = 0.0 if offset is None else float(offset)
+            self._check_connection(sc, sv, ec, ev, factor != 1.0 or offset != 0.0)
+            self.connections.append((sc, sv, ec, ev, factor, offset))
         self.links = [alg.Link(sc, sv, ec, ev) for sc, sv, ec, ev, _, _ in self.connections]
         self._schedule()
         self.init_order = alg.initialization_order(
@@ -251,39 +288,49 @@ class Execution:
         )
 
         # the variables fetched after every step: connected sources + recorded variables
-        asked = record is not None
         if record is None:
             record = [f"{n}.{o}" for n, s in self.slaves.items() for o in s.outputs]
-        self.recorded: list[str] = []
+        recorded: list[tuple[str, str]] = []
         fetch: dict[str, list[str]] = {n: [] for n in names}
         for sc, sv, *_ in self.connections:
             if sv not in fetch[sc]:
                 fetch[sc].append(sv)
-        unrecordable = []
         for key in record:
             comp, var = split_name(key, self.slaves)
-            v = self.slaves[comp].variable(var)
-            if v.type not in RECORDABLE:
-                if asked:
-                    raise ValueError(
-                        f"cannot record {key}: it is a {v.type} variable and results hold "
-                        f"numbers only ({', '.join(RECORDABLE)})"
-                    )
-                unrecordable.append(key)
-                continue
+            self.slaves[comp].variable(var)
             if var not in fetch[comp]:
                 fetch[comp].append(var)
-            if f"{comp}.{var}" not in self.recorded:
-                self.recorded.append(f"{comp}.{var}")
-        if unrecordable:  # the default recording takes what it can
-            log.warning(
-                "not recording %d output(s) that are not numbers: %s",
-                len(unrecordable),
-                ", ".join(unrecordable),
+            if (comp, var) not in recorded:
+                recorded.append((comp, var))
+        self._index_values(names, fetch)
+        #: recorded columns, one per element of an array (``Comp.x[1]``, ...)
+        self.recorded = [f"{c}.{e}" for c, v in recorded for e in self.slaves[c].elements(v)]
+        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
+        self.values = np.zeros(2 * max(self.n_values, 1))
+        self.text: list[bytes] = [b""] * (2 * len(self.text_index))
+
+    def _check_connection(self, sc: str, sv: str, ec: str, ev: str, transformed: bool) -> None:
+        """Equal types and dimensions at both ends; a transformation only between scalar Reals."""
+        a, b = self.slaves[sc].variables[sv], self.slaves[ec].variables[ev]
+        where = f"connection {sc}.{sv} -> {ec}.{ev}"
+        if a.type != b.type:
+            raise ValueError(f"{where}: type mismatch: {a.type} -> {b.type}")
+        da, db = self.slaves[sc].shape(sv), self.slaves[ec].shape(ev)
+        if da != db:
+            raise ValueError(
+                f"{where}: dimensions {list(da)} -> {list(db)} differ (an array connects whole, "
+                "to an array of the same dimensions)"
             )
-        # global index of every fetched variable; Real ones of a slave are contiguous
+        if transformed and (a.type != "Real" or da):
+            raise ValueError(f"{where}: a linear transformation needs scalar Real ends")
+
+    def _index_values(self, names: Sequence[str], fetch: dict[str, list[str]]) -> None:
+        """Where each fetched value lives: `index` (the value array; a slave's scalar Reals
+        contiguous), `text_index` (String and Binary values, bytes in `text`); `owner`: element
+        key -> (component, variable)."""
         self.index: dict[str, int] = {}
-        self.text_index: dict[str, int] = {}  # String variables: index into self.text
+        self.text_index: dict[str, int] = {}
+        self.owner: dict[str, tuple[str, str]] = {}
         order: list[tuple[str, str]] = []
         # A slow component (step multiple m > 1) stepped at t_j publishes its sampled-and-held
         # (feedthrough) outputs at once, but its end-of-step values, which belong to t_j + m h,
@@ -298,21 +345,22 @@ class Execution:
             if self.slaves[n].step_multiple > 1
         }
         for n in names:
-            late = self._late.get(n, set())
-            reals = [v for v in fetch[n] if self.slaves[n].variables[v].type == "Real"]
+            s, late = self.slaves[n], self._late.get(n, set())
+            reals = [v for v in fetch[n] if _scalar_real(s, v)]
             reals = [v for v in reals if v not in late] + [v for v in reals if v in late]
-            others = [v for v in fetch[n] if self.slaves[n].variables[v].type not in ("Real", "String")]
+            others = [v for v in fetch[n] if not _scalar_real(s, v) and not _is_text(s, v)]
             for v in reals + others:
-                self.index[f"{n}.{v}"] = len(order)
-                order.append((n, v))
-            for v in fetch[n]:  # Strings pass through unchanged, beside the numbers
-                if self.slaves[n].variables[v].type == "String":
-                    self.text_index[f"{n}.{v}"] = len(self.text_index)
+                for e in s.elements(v):
+                    self.index[f"{n}.{e}"] = len(order)
+                    self.owner[f"{n}.{e}"] = (n, v)
+                    order.append((n, e))
+            for v in fetch[n]:  # Strings and Binaries pass through as bytes, beside the numbers
+                if _is_text(s, v):
+                    for e in s.elements(v):
+                        self.text_index[f"{n}.{e}"] = len(self.text_index)
+                        self.owner[f"{n}.{e}"] = (n, v)
         self.n_values = len(order)
         self._fetch = fetch
-        # second half: values at the start of the macro step, for delayed (Jacobi/cut) links
-        self.values = np.zeros(2 * max(self.n_values, 1))
-        self.text: list[bytes] = [b""] * (2 * len(self.text_index))
 
     def _real_batch(self, name: str, names: Sequence[str]):
         """(n, value references, ctypes view of their contiguous slice of `values`)."""
@@ -336,52 +384,50 @@ class Execution:
             plan.h_c = ctypes.c_double(plan.h)
             fetch = self._fetch[name]
             late = self._late.get(name, set())
-            reals = [v for v in fetch if s.variables[v].type == "Real" and v not in late]
+            reals = [v for v in fetch if _scalar_real(s, v) and v not in late]
             if reals:
                 plan.get_real = s.raw("fmi2GetReal")
                 plan.out_n, plan.out_vr, plan.out_buf = self._real_batch(name, reals)
                 plan.out_nc = ctypes.c_size_t(plan.out_n)
-            late_reals = [v for v in fetch if s.variables[v].type == "Real" and v in late]
+            late_reals = [v for v in fetch if _scalar_real(s, v) and v in late]
             if late_reals:
                 n_late, vr, buf = self._real_batch(name, late_reals)
                 plan.late_real = (s.raw("fmi2GetReal"), ctypes.c_size_t(n_late), vr, buf)
-            for typ, fname in (
-                ("Integer", "fmi2GetInteger"),
-                ("Enumeration", "fmi2GetInteger"),
-                ("Boolean", "fmi2GetBoolean"),
-                ("String", "fmi2GetString"),
-            ):
-                index = self.text_index if typ == "String" else self.index
+            # every other type (and Real arrays): one batch per type, element-wise index maps
+            for typ in dict.fromkeys(s.variables[v].type for v in fetch if not _scalar_real(s, v)):
                 for target, vs in (
-                    (plan.out_other, [v for v in fetch if s.variables[v].type == typ and v not in late]),
-                    (plan.late_other, [v for v in fetch if s.variables[v].type == typ and v in late]),
+                    (plan.out_other, [v for v in fetch if _other(s, v, typ) and v not in late]),
+                    (plan.late_other, [v for v in fetch if _other(s, v, typ) and v in late]),
                 ):
                     if vs:
                         port = _typed_port(s, vs, typ)
-                        target.append((s.fn(fname), port, [index[f"{name}.{v}"] for v in vs]))
+                        index = self.text_index if port.text else self.index
+                        idx = [index[f"{name}.{e}"] for v in vs for e in s.elements(v)]
+                        target.append((s.typed_fn(typ, get=True), port, idx))
             # inputs, by type; a Real input may be fed by only one connection (validated upstream)
             real_in, real_src, real_src0, fac, off = [], [], [], [], []
             other: dict[str, tuple[list, list, list]] = {}
             for i in by_dst[name]:
                 sc, sv, ec, ev, f, o = self.connections[i]
                 typ = s.variables[ev].type
-                text = typ == "String"
-                src0 = (self.text_index if text else self.index)[f"{sc}.{sv}"]
+                text = _is_text(s, ev)
+                index = self.text_index if text else self.index
+                src0 = [index[f"{sc}.{e}"] for e in self.slaves[sc].elements(sv)]
                 # Gauss-Seidel links cut from the order read the start-of-step snapshot; Jacobi
                 # gets the same by setting every input before any doStep.
                 half = len(self.text_index) if text else n
-                src = src0 + (half if self._snapshot and i in self.schedule.delayed else 0)
-                if typ == "Real":
+                src = [j + (half if self._snapshot and i in self.schedule.delayed else 0) for j in src0]
+                if _scalar_real(s, ev):
                     real_in.append(ev)
-                    real_src.append(src)
-                    real_src0.append(src0)
+                    real_src.append(src[0])
+                    real_src0.append(src0[0])
                     fac.append(f)
                     off.append(o)
                 else:
                     lists = other.setdefault(typ, ([], [], []))
                     lists[0].append(ev)
-                    lists[1].append(src)
-                    lists[2].append(src0)
+                    lists[1].extend(src)
+                    lists[2].extend(src0)
             if real_in:
                 # sorted by source, so that inputs fed by one contiguous run of values (and no
                 # transformation) can be passed to fmi2SetReal straight from the value array
@@ -405,10 +451,9 @@ class Execution:
                     if np.any(fac != 1.0) or np.any(off != 0.0):
                         plan.factor, plan.offset = fac, off
             for typ, (vs, srcs, srcs0) in other.items():
-                fname = {"Boolean": "fmi2SetBoolean", "String": "fmi2SetString"}.get(typ, "fmi2SetInteger")
                 plan.in_other.append(
                     (
-                        s.fn(fname),
+                        s.typed_fn(typ, get=False),
                         _typed_port(s, vs, typ),
                         np.array(srcs, dtype=np.intp),
                         np.array(srcs0, dtype=np.intp),
@@ -446,6 +491,32 @@ class Execution:
             for p in self._ordered_plans
         ]
         self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
+        self._prepare_loops()
+
+    def _prepare_loops(self) -> None:
+        """The Gauss-Seidel order with each algebraic loop as one `_LoopPlan` (None: no loops)."""
+        self._units = None
+        if not self.schedule.loops:
+            return
+        first = {lp.order[0]: lp for lp in self.schedule.loops}
+        inside = {c for lp in self.schedule.loops for c in lp.order}
+        self._units = []
+        for name in self.schedule.order:
+            if name in first:
+                lp = first[name]
+                tear = []
+                for i in sorted(lp.tears):
+                    link = self.links[i]
+                    tear += [
+                        self.index[f"{link.src}.{e}"] for e in self.slaves[link.src].elements(link.output)
+                    ]
+                self._units.append(
+                    _LoopPlan(
+                        lp, [self.plans[c] for c in lp.order], np.array(sorted(set(tear)), dtype=np.intp)
+                    )
+                )
+            elif name not in inside:
+                self._units.append(self.plans[name])
 
     # -- FMI life cycle ------------------------------------------------------------------
     def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
@@ -509,6 +580,9 @@ class Execution:
         if not (self.reusable and getattr(self, "_plans_key", None) == key):
             self._prepare_plans()
             self._plans_key = key
+        for unit in self._units or ():  # a rearmed execution counts this run's sweeps only
+            if isinstance(unit, _LoopPlan):
+                unit.iterations.clear()
         self._exchange_initial_values(t0)
         for s in self.slaves.values():
             self._call(s, "exitInitializationMode", t=t0)
@@ -577,7 +651,7 @@ class Execution:
             if port.text:
                 self._set_text(port, src0 if initial else src)
             else:
-                port.view[:] = np.rint(vals[src0 if initial else src]).astype(port.view.dtype)
+                _to_port(port, vals[src0 if initial else src])
             st = fn(c, port.vr, port.n, port.buf)
             if st > 1:
                 self._fail(plan.slave, fn.__name__, st, t)
@@ -604,6 +678,8 @@ class Execution:
         self.k = k + 1
 
     def _step_gauss_seidel(self, k: int, t: float) -> None:
+        if self._units is not None:
+            return self._step_with_loops(k, t)
         vals = self.values
         if self._snapshot:
             n = self.n_values
@@ -661,6 +737,92 @@ class Execution:
             if out_other:
                 self._get_other(p, t + p.h)
 
+    def _step_with_loops(self, k: int, t: float) -> None:
+        """A Gauss-Seidel step whose order holds algebraic loops (`loops`)."""
+        if self._snapshot:
+            n = self.n_values
+            self.values[n : 2 * n] = self.values[:n]
+            if self.text:
+                n = len(self.text_index)
+                self.text[n:] = self.text[:n]
+        for unit in self._units:
+            if isinstance(unit, _LoopPlan):
+                self._solve_loop(unit, t)
+            elif unit.mult != 1:
+                self._step_slow(unit, k, t)
+            else:
+                self._step_one(unit, t)
+
+    def _step_one(self, p: _Plan, t: float) -> None:
+        self._set(p, t)
+        st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
+        if st > 1:
+            self._fail(p.slave, "fmi2DoStep", st, t)
+        self._get(p, t + p.h)
+
+    def _solve_loop(self, unit: "_LoopPlan", t: float) -> None:
+        """One macro step of an algebraic loop: iterate sweeps from the FMUs' states at t until
+        the torn values are a fixed point (`loops.solve`)."""
+        vals, tear = self.values, unit.tear
+        slaves = [p.slave for p in unit.plans]
+        states = []
+        try:
+            for s in slaves:
+                states.append(self._call(s, "get_state", t=t))
+
+            def sweep(x):
+                vals[tear] = x
+                for s, state in zip(slaves, states):
+                    self._call(s, "set_state", state, t=t)
+                for p in unit.plans:
+                    self._step_one(p, t)
+                return vals[tear].copy()
+
+            try:
+                n = loops.solve(
+                    sweep,
+                    vals[tear].copy(),
+                    tolerance=self.loop_tolerance,
+                    max_iterations=self.loop_max_iterations,
+                    relaxation=self.loop_relaxation,
+                )
+            except loops.NotConverged as exc:
+                self.state = "failed"
+                raise SimulationError(
+                    f"algebraic loop {unit.label(self.links)}: no convergence in {exc.iterations} "
+                    f"iterations at t = {t:.9g} s: residual {exc.residual:.3g} (tolerance "
+                    f"{self.loop_tolerance:g} relative to max(1, |x|))"
+                ) from None
+            unit.iterations.append(n)
+        finally:
+            for s, state in zip(slaves, states):
+                try:
+                    s.free_state(state)
+                except Exception:  # pragma: no cover - the instance is freed at close anyway
+                    pass
+
+    def loop_metadata(self) -> list[dict]:
+        """Per algebraic loop: its components, connections, torn connections and the number of
+        iterations (sweeps) each macro step took."""
+        out = []
+        for unit in self._units or ():
+            if isinstance(unit, _LoopPlan):
+                its = unit.iterations
+                out.append(
+                    {
+                        "components": list(unit.loop.order),
+                        "connections": [_link_name(self.links[i]) for i in unit.loop.links],
+                        "torn": [_link_name(self.links[i]) for i in sorted(unit.loop.tears)],
+                        "tolerance": self.loop_tolerance,
+                        "max_iterations": self.loop_max_iterations,
+                        "relaxation": self.loop_relaxation,
+                        "iterations_per_step": list(its),
+                        "iterations_max": max(its, default=0),
+                        "iterations_mean": float(np.mean(its)) if its else 0.0,
+                    }
+                )
+        return out
+
     def _step_slow(self, p: _Plan, k: int, t: float) -> None:
         """A component with step multiple m > 1 in the Gauss-Seidel order at tick k."""
         m = p.mult
@@ -698,7 +860,7 @@ class Execution:
             if port.text:
                 self._set_text(port, src)
             else:
-                port.view[:] = np.rint(vals[src]).astype(port.view.dtype)
+                _to_port(port, vals[src])
             st = fn(p.slave.c, port.vr, port.n, port.buf)
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)
@@ -710,8 +872,13 @@ class Execution:
             if st > 1:
                 self._fail(p.slave, fn.__name__, st, t)
             buf = port.buf
-            if port.text:  # copied out now: the FMU's strings are valid only until its next call
+            if port.text:  # copied out now: the FMU's values are valid only until its next call
                 text = self.text
+                if port.binary:
+                    sizes, pointers = buf
+                    for j, i in enumerate(idx):
+                        text[i] = ctypes.string_at(pointers[j], sizes[j]) if pointers[j] else b""
+                    continue
                 for j, i in enumerate(idx):
                     text[i] = buf[j] or b""
                 continue
@@ -720,6 +887,12 @@ class Execution:
 
     def _set_text(self, port: _Port, src) -> None:
         text = self.text
+        if port.binary:  # pointers into the bytes objects of `text`, which keeps them alive
+            sizes, pointers = port.buf
+            for j, i in enumerate(src):
+                sizes[j] = len(text[i])
+                pointers[j] = ctypes.cast(ctypes.c_char_p(text[i]), ctypes.c_void_p).value
+            return
         for j, i in enumerate(src):
             port.buf[j] = text[i]
 
@@ -790,10 +963,18 @@ class Execution:
         """Current value of a fetched variable ``Comp.var`` (connected source or recorded)."""
         i = self.index.get(name)
         if i is None and name in self.text_index:
-            return self.text[self.text_index[name]].decode("utf-8", "replace")
+            return self.text_value(name, self.text[self.text_index[name]])
         if i is None:
             raise KeyError(f"{name} is neither connected nor recorded")
         return float(self.values[i])
+
+    def text_value(self, name: str, raw: bytes) -> str:
+        """A String's or Binary's bytes as the results hold them: a String's text (UTF-8), a
+        Binary's hex digits."""
+        comp, var = self.owner[name]
+        if self.slaves[comp].variables[var].type == "Binary":
+            return raw.hex()
+        return raw.decode("utf-8", "replace")
 
     def indices(self, names: Iterable[str]) -> np.ndarray:
         return np.array([self.index[n] for n in names], dtype=np.intp)
@@ -836,13 +1017,67 @@ def _same_values(a: tuple, b: tuple) -> bool:
     return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
 
 
+@dataclass
+class _LoopPlan:
+    """An algebraic loop in the stepping order: its plans, the value-array indices of its torn
+    sources, the iterations per macro step so far."""
+
+    loop: alg.Loop
+    plans: list
+    tear: np.ndarray
+    iterations: list = field(default_factory=list)
+
+    def label(self, links) -> str:
+        return ", ".join(_link_name(links[i]) for i in self.loop.links)
+
+
+def _link_tuple(link) -> tuple[str, str, str, str]:
+    return (link.src, link.output, link.dst, link.input)
+
+
+def _link_name(link) -> str:
+    return f"{link.src}.{link.output} -> {link.dst}.{link.input}"
+
+
+def _to_port(port: _Port, values: np.ndarray) -> None:
+    """Numbers of the value array into a typed buffer, as kernel.c's to_buf converts them: floats
+    as they are (Float32 rounded to nearest), integers and Booleans rounded to the nearest integer."""
+    port.view[:] = (values if port.floating else np.rint(values)).astype(port.view.dtype)
+
+
+def _scalar_real(s: Slave, v: str) -> bool:
+    """A scalar Real (Float64): these travel in the contiguous fmi2GetReal/SetReal batches."""
+    return s.variables[v].type == "Real" and not s.shape(v)
+
+
+def _is_text(s: Slave, v: str) -> bool:
+    return fmi_types.fmi_type(s.variables[v].type).text
+
+
+def _other(s: Slave, v: str, typ: str) -> bool:
+    return s.variables[v].type == typ and not _scalar_real(s, v)
+
+
 def _typed_port(s: Slave, names: Sequence[str], typ: str) -> _Port:
+    """One batch of variables of type ``typ``: a value buffer with every element of each."""
     vr = (ctypes.c_uint * len(names))(*[s.variables[v].valueReference for v in names])
+    n_values = sum(len(s.elements(v)) for v in names)
+    kind = fmi_types.fmi_type(typ)
     if typ == "String":
-        return _Port(vr=vr, n=len(names), buf=(ctypes.c_char_p * len(names))(), view=None, text=True)
-    ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte)
-    buf = (ctype * len(names))()
-    return _Port(vr=vr, n=len(names), buf=buf, view=np.frombuffer(buf, dtype=np.dtype(ctype)))
+        return _Port(vr=vr, n=len(names), buf=(ctypes.c_char_p * n_values)(), view=None, text=True)
+    if typ == "Binary":
+        buf = ((ctypes.c_size_t * n_values)(), (ctypes.c_void_p * n_values)())
+        return _Port(vr=vr, n=len(names), buf=buf, view=None, text=True, binary=True)
+    ctype = s.ctype(typ)  # FMI 3.0: fmi3Int32, fmi3Boolean (one byte), ...; FMI 2.0: int
+    buf = (ctype * n_values)()
+    return _Port(
+        vr=vr,
+        n=len(names),
+        buf=buf,
+        view=np.frombuffer(buf, dtype=np.dtype(ctype)),
+        floating=kind.floating,
+        kind=kind.kernel if s.fmi_version == 3 else fmi_types.KIND_FMI2_INT,
+    )
 
 
 # --- the stable API ----------------------------------------------------------------------------
@@ -880,6 +1115,9 @@ def run_system(
     divergence_bounds: Mapping[str, float] | None = None,
     guard: bool = True,
     loop: str | None = None,
+    loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
+    loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
+    loop_relaxation: float = 1.0,
 ) -> RunResult:
     """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
 
@@ -900,7 +1138,14 @@ def run_system(
     * ``loop``: ``"auto"`` (default; ``$ESCMRAC_LOOP`` if set) steps in the compiled kernel
       (`escmrac.masters.cosim.kernel`) and falls back to the Python loop, saying so once, if no C
       compiler works; ``"kernel"`` or ``"python"`` force one. Both give bit-identical results. A
-      system with String connections or recorded Strings always steps in Python.
+      system with String or Binary connections or recorded ones always steps in Python.
+    * ``loop_tolerance``, ``loop_max_iterations``, ``loop_relaxation``: an algebraic loop under
+      Gauss-Seidel (a cycle of direct-feedthrough connections) is solved at every macro step by
+      iteration (`escmrac.masters.cosim.loops`: relaxed fixed point, then Newton/Broyden), the
+      FMUs rolled back with get/set FMU state between iterations, until every torn value changes
+      by at most ``loop_tolerance`` · max(1, |x|); the sweeps per step are in the metadata
+      (``algebraic_loops``). ``loop_tolerance=None`` refuses such loops (`AlgebraicLoopError`).
+      A system with a loop steps in Python.
 
     Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
     an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
@@ -919,6 +1164,9 @@ def run_system(
             algorithm=algorithm,
             start_values=start_values,
             record=record,
+            loop_tolerance=loop_tolerance,
+            loop_max_iterations=loop_max_iterations,
+            loop_relaxation=loop_relaxation,
         )
         return run_execution(
             ex,
@@ -989,7 +1237,7 @@ def run_execution(
         if timer is not None:
             timer.start(ex.start_time)
         with quiet:
-            if lib is not None and not ex.text_index:  # String transfers: the Python loop only
+            if _in_kernel(ex, lib):
                 _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
             else:
                 _python_loop(ex, n_steps, due, timer, intr)
@@ -1016,7 +1264,9 @@ def run_execution(
         error=None if error is None else str(error),
         extra=metadata,
     )
-    meta["loop"] = "kernel" if lib is not None and not ex.text_index else "python"
+    meta["loop"] = "kernel" if _in_kernel(ex, lib) else "python"
+    if ex.schedule.loops:
+        meta["algebraic_loops"] = ex.loop_metadata()
     result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
     if error is None and intr.pending:  # Ctrl-C after the last step: the result is complete
         error = KeyboardInterrupt()
@@ -1028,6 +1278,11 @@ def run_execution(
                 pass
         raise error
     return result
+
+
+def _in_kernel(ex: Execution, lib) -> bool:
+    """Whether the kernel steps ``ex``: it moves numbers only, and solves no algebraic loops."""
+    return lib is not None and not ex.text_index and not ex.schedule.loops
 
 
 def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:

@@ -31,6 +31,7 @@ from typing import Any, Mapping, Sequence
 from . import algorithm as alg
 from .execution import Execution, RunResult, run_execution
 from .interrupts import DeferredInterrupt
+from .slave import claim_logger_proxy
 
 
 class LoadedSystem:
@@ -88,6 +89,7 @@ class LoadedSystem:
         settings = {k: kw.pop(k) for k in self.SETTINGS if k in kw}
         # the first run too (its instances do not exist yet): times, algorithm, start values
         recreated = ex.rearm(start_values=start_values, **settings)
+        claim_logger_proxy()  # FMI 2.0 messages to their sinks, whatever ran in this process since
         self.runs += 1
         self.recreated += [(self.runs, name, why) for name, why in recreated.items()]
         extra = {

@@ -11,8 +11,10 @@ functions (``.raw``) with FMI 3.0's own signatures. Error reports name the FMI 3
 from __future__ import annotations
 
 import ctypes
+import itertools
 import logging
 import os
+import weakref
 from collections import deque
 
 import numpy as np
@@ -24,8 +26,45 @@ from ..structure import fmi_types as types
 
 log = logging.getLogger("escmrac.fmu")
 
-#: every logger handed to fmpy's logger proxy, alive for the process (see LogSink)
-_PROXIED_LOGGERS: list = []
+#: the live LogSinks by their id (each sink's instances pass it back as componentEnvironment)
+_SINKS: "weakref.WeakValueDictionary[int, LogSink]" = weakref.WeakValueDictionary()
+_sink_ids = itertools.count(1)
+
+
+def _dispatch(env, instance, status, category, message) -> None:
+    """The one logger behind fmpy's native proxy (FMI 2.0): the message goes to the sink whose
+    id the FMU passed back as componentEnvironment. The proxy has one process-wide slot; were it
+    a sink's own logger, the FMUs of every other sink (e.g. a loaded system's, after a newer run
+    elsewhere in the process) would log into that one, and their errors would lose their text."""
+    sink = _SINKS.get(env or 0)
+    if sink is not None:
+        sink.take(instance, status, message)
+    else:  # an FMU on someone else's callbacks
+        log.debug("%s", (message or b"").decode("utf-8", "replace"))
+
+
+_DISPATCH = None  # fmi2CallbackLoggerTYPE(_dispatch), made at first use (fmpy imports lazily)
+
+
+def _dispatcher():
+    global _DISPATCH
+    if _DISPATCH is None:
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+
+        _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)  # alive for the process: the proxy keeps it
+    return _DISPATCH
+
+
+def claim_logger_proxy(callbacks=None) -> None:
+    """Point fmpy's proxy slot at the dispatcher (again: other code, e.g. fmpy's default
+    callbacks, may have pointed it elsewhere) and, given ``callbacks``, route them through it."""
+    from fmpy.fmi2 import fmi2CallbackFunctions
+    from fmpy.logging import addLoggerProxy
+
+    target = callbacks if callbacks is not None else fmi2CallbackFunctions()
+    target.logger = _dispatcher()
+    addLoggerProxy(ctypes.byref(target))
+
 
 #: fmi2Status names by value (fmi3Status has the same values)
 STATUS_NAMES = ("ok", "warning", "discard", "error", "fatal", "pending")
@@ -47,23 +86,23 @@ class LogSink:
         )
 
         self.messages: dict[str, deque] = {}
+        self.id = next(_sink_ids)
+        _SINKS[self.id] = self
         self.callbacks = fmi2CallbackFunctions()
-        self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference (GC)
-        self.callbacks.logger = self._logger
+        self.callbacks.componentEnvironment = self.id
         self.callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         self.callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
         try:  # formats the variadic arguments natively (fmpy's proxy)
-            from fmpy.logging import addLoggerProxy
-
-            addLoggerProxy(ctypes.byref(self.callbacks))
-            # The proxy has one process-wide slot, which now points at this logger; every FMU on
-            # fmpy's default callbacks logs through it later too. Freed with this sink, it would
-            # leave the slot dangling (a crash at that FMU's next message): keep it for the process.
-            _PROXIED_LOGGERS.append((self._logger, self.callbacks))
+            claim_logger_proxy(self.callbacks)
         except Exception:  # pragma: no cover - proxy missing on exotic platforms
-            pass
+            self._logger = fmi2CallbackLoggerTYPE(self._log)  # keep a reference (GC)
+            self.callbacks.logger = self._logger
 
     def _log(self, env, instance, status, category, message):
+        self.take(instance, status, message)
+
+    def take(self, instance: bytes | None, status: int, message: bytes | None) -> None:
+        """Keep one message of an instance (the last ones end up in a SimulationError) and log it."""
         name = instance.decode("utf-8", "replace") if instance else "?"
         text = message.decode("utf-8", "replace") if message else ""
         self.messages.setdefault(name, deque(maxlen=20)).append((status, text))

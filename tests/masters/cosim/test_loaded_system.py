@@ -223,3 +223,30 @@ def test_closed_system_refuses_to_run(built_native_ssp):
     system.close()  # idempotent
     with pytest.raises(RuntimeError, match="closed"):
         system.run(stop_time=0.5)
+
+
+def test_an_fmu_error_on_a_loaded_system_keeps_its_text_whatever_took_the_logger_since(built_native_ssp):
+    """fmpy's native logger proxy (FMI 2.0) has one process-wide slot. Other code in the process
+    may point it elsewhere after a loaded system was made (fmpy's default callbacks do, as a
+    newer run's logger did): the loaded system's FMU messages must still reach it, so that a
+    refusal is reported with the FMU's own words."""
+    import ctypes
+
+    from fmpy.fmi2 import fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+    from fmpy.logging import addLoggerProxy
+
+    from escmrac.masters.errors import SimulationError
+
+    with LoadedSystem(built_native_ssp[2], "paper-simulation", record=RECORD) as system:
+        system.run(stop_time=0.01)
+        elsewhere = []
+        other = fmi2CallbackFunctions()
+        other.logger = keep = fmi2CallbackLoggerTYPE(
+            lambda env, name, status, cat, msg: elsewhere.append(msg)
+        )
+        addLoggerProxy(ctypes.byref(other))  # as fmpy.fmi2 does for an FMU on its default callbacks
+        singular = {f"Plant.M_d[{i},{j}]": 0.0 for i in (1, 2) for j in (1, 2)}
+        with pytest.raises(SimulationError, match=r"M_d is singular") as failed:
+            system.run(stop_time=0.01, start_values=singular)
+        assert str(failed.value).startswith("component Plant: ") and elsewhere == [], elsewhere
+        del keep

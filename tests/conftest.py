@@ -90,6 +90,8 @@ def pytest_collection_modifyitems(config, items):
             config.hook.pytest_deselected(items=slow)
             dropped = set(map(id, slow))
             items[:] = [item for item in items if id(item) not in dropped]
+    if hasattr(config, "workerinput"):  # pytest-xdist: the longest first, so none ends the run alone
+        items.sort(key=lambda item: item.get_closest_marker("long") is None)
     if not config.pluginmanager.hasplugin("rerunfailures"):  # -p no:rerunfailures (.ci/mutation): one try
         return
     for item in items:

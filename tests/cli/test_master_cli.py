@@ -114,6 +114,7 @@ def test_missing_file_is_one_line(tmp_path, capsys):
     assert len(err) == 1 and "nothing.ssp" in err[0] and "Traceback" not in err[0]
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_demo_writes_results_and_both_figures(tmp_path, capsys):
     out, build = tmp_path / "demo", tmp_path / "build"

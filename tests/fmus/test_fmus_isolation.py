@@ -76,6 +76,7 @@ def alone(fmu_set, minimal_python):
     return {name: drive(minimal_python, "fmus", path)["results"][0] for name, path in fmus.items()}
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_every_pair_of_fmus_one_after_the_other_in_simulate_fmu(fmu_set, alone, minimal_python):
     _, fmus, _, _ = fmu_set

@@ -250,6 +250,7 @@ def _valgrind_errors(stderr: str) -> list[str]:
     return [b for b in blocks if b.startswith("Invalid")]
 
 
+@pytest.mark.long
 @pytest.mark.slow
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
 def test_the_loop_and_the_process_exit_are_free_of_invalid_accesses(thin_fmu, built_fmus, tmp_path):

@@ -307,6 +307,7 @@ def test_fmus_are_self_contained(modelica_fmus):
             assert "casadi" not in script.split('"""', 2)[2]  # code, not the docstring
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_fmus_run_in_a_fresh_venv_with_only_numpy_and_fmpy(modelica_fmus, minimal_python, tmp_path):
     """Same driver as tests/fmus/test_fmus_venv.py (tests/helpers/venv_driver.py): bit-identical

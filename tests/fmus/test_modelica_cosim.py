@@ -40,6 +40,7 @@ def test_committed_ssd_is_the_generated_one():
     assert writer.modelica_ssd_path().read_bytes() == writer.modelica_ssd()
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_closed_loop_reproduces_the_python_fmus(ssps):
     from escmrac.masters.cosim.execution import run_ssp

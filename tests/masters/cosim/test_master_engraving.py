@@ -28,6 +28,7 @@ def test_gauss_seidel_reproduces_the_monolithic_loop(gauss_seidel_run, monolithi
     assert order.index("ReferenceModel") < order.index("ReferenceSignal")
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_jacobi_agrees_with_libcosim_and_ecos(built_ssp, gauss_seidel_run):
     r = run_ssp(built_ssp, "paper-simulation", stop_time=STOP, algorithm="jacobi", record=X)

@@ -103,6 +103,7 @@ def test_paper_fig3_starts_at_1_mm_and_falls_below_0_1_mm(built_ssp):
     assert all(f"EscMracController.a_hat[{j}]" in res.values for j in range(10))  # every run records â
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_shipped_siso_gains_are_the_documented_search_optimum():
     # the search of masters/studies/experiment.py rerun (seeded: deterministic): its best is what ships

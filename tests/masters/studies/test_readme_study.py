@@ -88,6 +88,7 @@ def _rows(path: Path) -> list[dict]:
         return list(csv.DictReader(f))
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_readme_device_study_table_is_what_the_study_writes(tmp_path):
     output = _study("study_device.toml", tmp_path)
@@ -112,6 +113,7 @@ def test_readme_device_study_table_is_what_the_study_writes(tmp_path):
         assert pd["tuned_values"][key] == pytest.approx(float(printed), rel=5e-3), key
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_readme_coupling_study_table_is_what_the_study_writes(tmp_path):
     output = _study("study_coupling.toml", tmp_path)

@@ -93,6 +93,7 @@ def test_local_cosim_matches_escmrac_run_alone(tmp_path, built_ssp, sweep_client
         assert_row_matches(row, expected)
 
 
+@pytest.mark.long
 @pytest.mark.slow
 def test_failing_and_killing_runs_are_recorded_and_resume_reruns_only_them(tmp_path):
     spec = fault_spec(tmp_path, STOP)

@@ -39,8 +39,21 @@ def _dispatch(env, instance, status, category, message) -> None:
     sink = _SINKS.get(env or 0)
     if sink is not None:
         sink.take(instance, status, message)
-    else:  # an FMU on someone else's callbacks
-        log.debug("%s", (message or b"").decode("utf-8", "replace"))
+    else:  # an FMU on someone else's callbacks (e.g. fmpy's defaults): logged, not kept
+        _log_message(*_decoded(instance, message), status)
+
+
+def _decoded(instance: bytes | None, message: bytes | None) -> tuple[str, str]:
+    name = instance.decode("utf-8", "replace") if instance else "?"
+    return name, message.decode("utf-8", "replace") if message else ""
+
+
+def _log_message(name: str, text: str, status: int) -> None:
+    # Errors end up in the SimulationError message (LogSink.last); warnings are worth showing as
+    # they come (e.g. a controller alarm); the rest is debug output.
+    level = logging.WARNING if status in (1, 2) else logging.DEBUG
+    # many FMUs (these among them) begin their messages with their instance name: not twice
+    log.log(level, "%s", text if text.startswith(f"{name}: ") else f"{name}: {text}")
 
 
 _DISPATCH = None  # fmi2CallbackLoggerTYPE(_dispatch), made at first use (fmpy imports lazily)
@@ -103,14 +116,9 @@ class LogSink:
 
     def take(self, instance: bytes | None, status: int, message: bytes | None) -> None:
         """Keep one message of an instance (the last ones end up in a SimulationError) and log it."""
-        name = instance.decode("utf-8", "replace") if instance else "?"
-        text = message.decode("utf-8", "replace") if message else ""
+        name, text = _decoded(instance, message)
         self.messages.setdefault(name, deque(maxlen=20)).append((status, text))
-        # Errors end up in the SimulationError message (`last`); warnings are worth showing as
-        # they come (e.g. a controller alarm); the rest is debug output.
-        level = logging.WARNING if status in (1, 2) else logging.DEBUG
-        # many FMUs (these among them) begin their messages with their instance name: not twice
-        log.log(level, "%s", text if text.startswith(f"{name}: ") else f"{name}: {text}")
+        _log_message(name, text, status)
 
     def fmi3_logger(self, instance: str):
         """fmi3LogMessageCallback for one instance (FMI 3.0 passes no instance name, and the

@@ -54,6 +54,7 @@ def test_zip_bomb_inside_an_fmu_of_the_archive_is_refused(built_ssp, built_fmus,
     assert list(cache.iterdir()) == []  # nothing left behind (and nothing big was ever written)
 
 
+@pytest.mark.slow
 def test_member_name_with_a_colon_runs_as_validate_accepts_it(built_ssp, built_fmus, tmp_path):
     odd = fmu_with(
         built_fmus["ContactEnvironment"],

@@ -16,7 +16,7 @@ from escmrac.masters.results.files import read_results
 SSV = "resources/ContactEnvironment.paper-simulation.ssv"
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("value", ["NaN", "INF", "-INF", "1e999"])
 def test_non_finite_parameter_in_a_parameter_set_is_a_problem(built_ssp, tmp_path, value):
     import zipfile

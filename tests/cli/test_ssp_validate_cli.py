@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import pytest
+
 import shutil
 import zipfile
 
@@ -15,6 +17,7 @@ def run(capsys, *args):
     return status, out.splitlines(), err
 
 
+@pytest.mark.slow
 def test_clean_archive_and_fmu(capsys, built_ssp, built_fmus):
     status, out, err = run(capsys, built_ssp, built_fmus["EscMracController"])
     assert status == 0 and err == ""

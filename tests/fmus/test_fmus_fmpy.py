@@ -155,6 +155,7 @@ CONTROLLER_CASES = {
 }
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("case", CONTROLLER_CASES)
 def test_controller_reproduces_escmrac(open_fmu, case):
     fmu_params, settings = CONTROLLER_CASES[case]
@@ -283,6 +284,7 @@ def test_controller_step_size_is_the_communication_step(open_fmu):
         assert np.abs(f.get(CTRL_OUT) - [*out.u, out.cost, *out.a_hat]).max() <= TOL
 
 
+@pytest.mark.slow
 def test_gauss_seidel_loop_reproduces_monolithic(open_fmu):
     """Ordered by declared feedthrough: controller, environment, plant, reference model, signal."""
     stop = 3.0

@@ -199,6 +199,7 @@ def thin_fmu(tmp_path_factory) -> Path:
         sys.path.remove(str(src))
 
 
+@pytest.mark.slow
 def test_every_fmi_operation_in_a_loop_leaves_the_heap_intact(thin_fmu, built_fmus, tmp_path):
     names = ["ReferenceSignal", "ReferenceModel", "Plant", "ContactEnvironment", "EscMracController"]
     rounds = 8

@@ -145,6 +145,7 @@ def test_output_dependencies_follow_the_step_semantics(modelica_fmus):
     assert outputs == {"fe1": ["v1", "x1"], "fe2": ["v2", "x2"]}  # sampled, direct feedthrough
 
 
+@pytest.mark.slow
 def test_plant_fmu_reproduces_the_python_plant(modelica_fmus, python_fmus):
     """Random held inputs, h = 1 ms, 2000 steps, non-default parameters and initial state."""
     params = {
@@ -200,6 +201,7 @@ def _open_loop_error(python_plant, modelica_plant, h, solver_step, steps=50):
         b.close()
 
 
+@pytest.mark.slow
 def test_rk4_error_shrinks_with_the_fourth_power_of_the_internal_step(modelica_fmus, python_fmus):
     """At h = 1 ms the error is at round-off (see test_modelica_cosim); a 0.2 s step shows the order."""
     h = 0.2

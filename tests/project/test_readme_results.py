@@ -49,6 +49,7 @@ def peak_and_rms(tr):
     return float(np.sqrt(norm2.max())), float(np.sqrt(norm2[last].mean()))
 
 
+@pytest.mark.slow
 def test_readme_results_table_is_what_the_code_gives(monolithic_run):
     table = readme_table()
     measured = {name: peak_and_rms(monolithic_run(name)) for name in table}

@@ -51,10 +51,12 @@ def test_hil_parameter_set_enables_the_pd_superposition(hil_ssp):
     scenarios.hil_parameter_set_enables_the_pd_superposition(hil_ssp)
 
 
+@pytest.mark.slow
 def test_no_device_answering_is_one_clear_line(hil_ssp, tmp_path):
     scenarios.no_device_answering_is_one_clear_line(hil_ssp, tmp_path)
 
 
+@pytest.mark.slow
 def test_a_realtime_factor_other_than_1_is_refused_before_the_device_hears_anything(hil_ssp, tmp_path):
     scenarios.a_realtime_factor_other_than_1_is_refused_before_the_device_hears_anything(hil_ssp, tmp_path)
 

@@ -137,6 +137,7 @@ def key_file(tmp_path):
     return proto.make_key(tmp_path / "hil.key")
 
 
+@pytest.mark.slow
 def test_v2_against_the_emulator_with_the_key(adapter_fmu, key_file):
     with EmulatorProcess("--key-file", key_file) as emu:
         fmu = Adapter(adapter_fmu, port=emu.port, protocol_version=2, key_file=key_file)

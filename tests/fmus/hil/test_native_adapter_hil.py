@@ -50,6 +50,7 @@ def test_no_device_answering_is_one_clear_line(native_hil_ssp, tmp_path):
     scenarios.no_device_answering_is_one_clear_line(native_hil_ssp, tmp_path)
 
 
+@pytest.mark.slow
 def test_a_realtime_factor_other_than_1_is_refused_before_the_device_hears_anything(native_hil_ssp, tmp_path):
     scenarios.a_realtime_factor_other_than_1_is_refused_before_the_device_hears_anything(
         native_hil_ssp, tmp_path

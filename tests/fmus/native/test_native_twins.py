@@ -169,6 +169,7 @@ def test_fmu_state_restores_and_serializes_exactly(version, native_fmus, tmp_pat
         s.freeInstance()
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the Linux rebuild command (docs/fmus.md)")
 @pytest.mark.parametrize("version", [2, 3])
 def test_sources_in_the_fmu_rebuild_a_binary_with_the_same_results(version, native_fmus, tmp_path):
@@ -197,6 +198,7 @@ def test_sources_in_the_fmu_rebuild_a_binary_with_the_same_results(version, nati
     assert _max_difference(a, b, outputs) <= GOAL
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("version", [2, 3])
 def test_documented_windows_command_builds_a_dll_exporting_the_fmi_functions(version, native_fmus, tmp_path):
     """The Windows command of docs/fmus.md (zig from pip) on the FMU's own sources: a PE that

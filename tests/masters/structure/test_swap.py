@@ -89,6 +89,7 @@ def test_accepts_the_modelica_components(swapped):
     assert 'source="resources/PlantModelica.fmu"' in ssd and "<ssd:Component" in ssd  # prefixes kept
 
 
+@pytest.mark.slow
 def test_the_swapped_system_runs_as_the_original(engraving, swapped):
     rec = ["Plant.x1", "Plant.x2"]
     a = run_ssp(engraving, "paper-simulation", record=rec, stop_time=2.0)

@@ -184,7 +184,7 @@ def test_averaged_matrix_diagonal_is_each_loops_rate():
     np.testing.assert_allclose(m[:5, 5:], 0.0, atol=1e-12)  # no cross β: directions apart
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize("name", SHIPPED)
 def test_design_prints_the_new_sections_for_each_shipped_system(name, capsys):
     assert main(["design", str(ROOT / "ssp" / name)]) == 0

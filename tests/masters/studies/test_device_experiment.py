@@ -81,6 +81,7 @@ def test_readme_experiment_table_is_what_the_master_measures(native_device_ssp):
             np.testing.assert_allclose(got, doc, rtol=0.01, atol=0.6e-6)
 
 
+@pytest.mark.slow
 def test_device_fmu_run_is_the_pure_device_simulation(device_ssp):
     # the master with the three FMUs reproduces the one-process loop the gain search used
     res = run_ssp(device_ssp, parameter_set="paper-experiment", stop_time=2.0, step_size=1e-3)

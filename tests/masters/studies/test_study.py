@@ -378,6 +378,7 @@ def test_a_study_writes_into_study_name_by_default(tmp_path, monkeypatch):
     assert (tmp_path / "study-small").is_dir()
 
 
+@pytest.mark.slow
 def test_a_native_case_the_fmus_refuse_is_an_error_and_the_next_case_runs(tmp_path):
     # an FMU error that is no divergence (a delay beyond the device FMU's 100 steps) stops the
     # study with the FMU's message instead of scoring a "diverged" run; the loaded system it

@@ -31,7 +31,7 @@ def rows(tmp_path, engine, ssp, parameter_set, grid):
     return [execute_run(r, s.ssp_bytes) for r in s.runs()]
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow
 @pytest.mark.parametrize(
     "system, parameter_set, grid, n_runs",
     [

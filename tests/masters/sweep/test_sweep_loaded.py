@@ -42,6 +42,7 @@ def fresh_row(run, ssp):
     )
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("fmi", [2, 3])
 def test_rows_on_a_loaded_system_equal_fresh_runs(tmp_path, built_native_ssp, fmi):
     ssp = built_native_ssp[fmi]

@@ -10,7 +10,8 @@ the system:
   FMI 2.0's);
 * every declared connector is a variable of the FMU with the matching causality
   (input/output/parameter/calculatedParameter), type, and unit (same name, or same definition;
-  a variable without a unit takes the connector's);
+  a variable without a unit takes the connector's); in an SSP 2.0 file also the dimensions
+  (``ssc:Dimension``; none: a scalar), a size left open matching any;
 * every connection runs from an output to an input, between variables of the same type, with at
   most one connection per input; a LinearTransformation only on Real;
 * every FMU input has a start value (FMI 2.0 and 3.0 require one: fmpy's reading refuses an FMU
@@ -28,7 +29,7 @@ import zipfile
 import zlib
 from pathlib import Path
 
-from .fmi_types import NUMERIC, clock_refusal, fmi2_typed
+from .fmi_types import NUMERIC, clock_refusal, fmi2_typed, shape
 from . import units as ssp_units
 from .safety import DEFAULT_LIMITS, SspError, parse_xml
 from .shipped import SYSTEM_DIR
@@ -203,6 +204,10 @@ class _Checker:
                 )
             if c.type is not None and v.type != c.type:
                 self.problem(cw, f"declared type {c.type} but the FMU variable is {v.type}")
+            if self.system.version == "2.0" and not dims_match(c.dims, shape(v)):
+                self.problem(
+                    cw, f"declared dimensions {_dims(c.dims)} but the FMU variable's are {_dims(shape(v))}"
+                )
             if c.unit is not None and self.unit_mismatch(c.unit, variable_unit(v), fmu_units):
                 self.problem(cw, f"unit {c.unit!r} differs from the FMU variable's unit {variable_unit(v)!r}")
         self.check_parameters(comp, variables, fmu_units)
@@ -280,6 +285,16 @@ class _Checker:
                 self.problem(where, f"type mismatch: {va.type} -> {vb.type}")
             elif va.type != "Real" and (conn.factor != 1.0 or conn.offset != 0.0):
                 self.problem(where, f"a linear transformation on a connection of type {va.type}")
+
+
+def dims_match(declared: tuple, actual: tuple) -> bool:
+    """Whether an SSP 2.0 connector's dimensions (None: any size) fit an FMU variable's shape
+    (no ssc:Dimension: a scalar connector, SSP 2.0 §5)."""
+    return len(declared) == len(actual) and all(d is None or d == n for d, n in zip(declared, actual))
+
+
+def _dims(dims: tuple) -> str:
+    return "[" + ", ".join("?" if d is None else str(d) for d in dims) + "]" if dims else "none (a scalar)"
 
 
 def check(system) -> list[str]:

@@ -90,6 +90,31 @@ NUMERIC = tuple(n for n, t in TYPES.items() if not t.text)
 TEXT = tuple(n for n, t in TYPES.items() if t.text)
 
 
+#: SSP 1.0 connector type elements (ssc:<X>) -> the master's name (1.0 has FMI 2.0's types only)
+SSP1_CONNECTOR_TYPES = {n: n for n in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")}
+#: SSP 2.0's: each row's ssc:<ssp2> element, and 1.0's ssc:Real and ssc:Integer, which 2.0 keeps
+#: (the same IEEE double and 32-bit integer as Float64 and Int32). ssc:Clock has no entry.
+SSP2_CONNECTOR_TYPES = {**{t.ssp2: t.name for t in TYPES.values()}, "Real": "Real", "Integer": "Integer"}
+#: the master's types an SSP 1.0 file can declare; any other needs SSP 2.0
+SSP1_TYPES = tuple(SSP1_CONNECTOR_TYPES)
+
+
+def ssp_connector_types(version: str) -> dict[str, str]:
+    """The connector type elements of SSP ``version`` ("1.0" or "2.0") -> the master's names."""
+    return SSP2_CONNECTOR_TYPES if version == "2.0" else SSP1_CONNECTOR_TYPES
+
+
+def ssp_type_element(name: str, version: str) -> str:
+    """The ``ssc:`` element naming the master's type ``name`` in an SSP ``version`` file: 1.0's
+    own names in 1.0 (ValueError for a type 1.0 lacks), the FMI 3.0 names (ssc:Float64, ssc:Int32,
+    ...) in 2.0."""
+    if version == "2.0":
+        return fmi_type(name).ssp2
+    if name not in SSP1_CONNECTOR_TYPES:
+        raise ValueError(f"{name} connectors need SSP 2.0 (SSP 1.0 has {', '.join(SSP1_TYPES)})")
+    return name
+
+
 def fmi_type(name: str) -> FmiType:
     """The row of type ``name`` (the master's name); ValueError naming what is supported."""
     t = TYPES.get(name)

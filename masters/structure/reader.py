@@ -1,4 +1,4 @@
-"""SSP 1.0 systems: read an ``.ssp`` archive or ``.ssd`` file into plain data, and check it against the FMUs.
+"""SSP 1.0 and 2.0 systems: read an ``.ssp`` archive or ``.ssd`` file into plain data, check it against FMUs.
 
 This is the one place the master learns what a system is; the executor never touches XML.
 
@@ -20,6 +20,20 @@ connector, units that cannot be converted, ...) are in ``System.problems`` and r
 or oversized archives, an unknown parameter set) raise :class:`SspError` at once.
 
 Every message is one line ``<file>: <element>: <problem>``.
+
+Versions
+--------
+The root's ``version`` attribute decides: ``1.x`` files are read and schema-checked as SSP 1.0
+(fmpy's schemas, as always), ``2.0`` files against the official SSP 2.0 schemas (shipped in
+``schema/ssp-2.0/``, BSD 2-Clause); any other version is refused naming it. The namespaces are the
+same in both (``http://ssp-standard.org/SSP1/...``). What 2.0 adds that is read: the connector
+types ``ssc:Float64``/``Float32``/``Int8`` ... ``UInt64`` (mapped to the master's names by
+:mod:`.fmi_types`: Float64 reads as Real, Int32 as Integer), array connectors
+(``ssc:Dimension size=`` / ``sizeConnector=``: :attr:`Connector.dims`, checked against the FMU
+variable's dimensions), and in ``.ssv`` files scalar values of the new types. A ``ssc:Clock``
+connector, a connector associated with a clock (``ssd:Clock``), ``ScheduledExecution`` and
+array parameter values are problems naming the element (clocked and scheduled execution are not
+supported).
 
 What is read, and how
 ---------------------
@@ -85,6 +99,7 @@ from .safety import (
     remove_tree,
     validate_schema,
 )
+from .fmi_types import ssp_connector_types
 
 __all__ = [
     "Connector",
@@ -112,7 +127,11 @@ SSD_SCHEMA = "SystemStructureDescription.xsd"
 SSV_SCHEMA = "SystemStructureParameterValues.xsd"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
 SSV_TYPE = "application/x-ssp-parameter-set"
-TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")
+#: The connector types of SSP 1.0 (those of SSP 2.0: fmi_types.SSP2_CONNECTOR_TYPES).
+TYPES = tuple(ssp_connector_types("1.0"))
+#: ssv value elements of SSP 2.0 read as numbers (beyond 1.0's Real/Integer/Boolean/String)
+SSV_FLOATS = ("Real", "Float64", "Float32")
+SSV_INTEGERS = ("Integer", "Int8", "UInt8", "Int16", "UInt16", "Int32", "UInt32", "Int64", "UInt64")
 #: Longest component or connector name accepted: a recorded variable "<component>.<connector>"
 #: becomes a CSV column and an .npz member, whose name zip limits to 65535 bytes.
 MAX_NAME = 1000
@@ -125,8 +144,11 @@ KINDS = ("input", "output", "parameter", "calculatedParameter")
 class Connector:
     name: str
     kind: str  # "input" | "output" | "parameter" | "calculatedParameter" | "inout"
-    type: str | None  # "Real" | "Integer" | "Boolean" | "String"; None if the SSD leaves it to the FMU
+    type: str | None  # the master's type name (fmi_types: "Real", "Float32", ...); None: the FMU's
     unit: str | None = None
+    #: SSP 2.0 array connector: one entry per ssc:Dimension, its size (None: sizeConnector or
+    #: unspecified, taken from the FMU); () for a scalar
+    dims: tuple[int | None, ...] = ()
 
 
 @dataclass
@@ -176,6 +198,8 @@ class System:
     problems: list[str] = field(default_factory=list)
     #: how messages name the .ssd (e.g. "build/ssp/engraving.ssp/SystemStructure.ssd")
     label: str = ""
+    #: the SSP version the .ssd declares ("1.0" or "2.0"; a 1.x file reads as "1.0")
+    version: str = "1.0"
 
 
 # ---------------------------------------------------------------------------------------------
@@ -238,6 +262,20 @@ def _where(el) -> str:
     return f" (line {el.sourceline})" if el is not None and el.sourceline else ""
 
 
+def ssp_version(root, label: str) -> str:
+    """The SSP version of a document's root: "1.0" for 1.x (and none: the 1.0 schema names that),
+    "2.0"; SspError naming any other."""
+    version = root.get("version")
+    if version is None or re.fullmatch(r"1\.[0-9]+(-.*)?", version):
+        return "1.0"  # fmpy's 1.0 schemas accept 1.x, and refuse a missing version, as always
+    if version == "2.0":
+        return "2.0"
+    raise SspError(
+        f"{label}: <{etree.QName(root).localname}>{_where(root)}: version {_short(version)} is not "
+        "supported (this reader reads SSP 1.0 and 2.0)"
+    )
+
+
 class _Reader:
     def __init__(self, ssd: Path, label: str, confine: Path | None, limits: Limits):
         self.ssd = ssd
@@ -246,6 +284,7 @@ class _Reader:
         self.confine = confine.resolve() if confine else None
         self.limits = limits
         self.problems: list[str] = []
+        self.version = "1.0"
 
     def problem(self, element: str, message: str) -> None:
         self.problems.append(f"{self.label}: {element}: {message}")
@@ -281,7 +320,8 @@ class _Reader:
                 f"<{etree.QName(root).localname}>" + _where(root),
                 f"root element must be ssd:SystemStructureDescription in namespace {NS_SSD}",
             )
-        validate_schema(tree, SSD_SCHEMA, self.label)
+        self.version = ssp_version(root, self.label)
+        validate_schema(tree, SSD_SCHEMA, self.label, self.version)
         units = self.read_units(root)
         start, stop, step = self.read_experiment(root)
         system_el = root.find("ssd:System", NS)
@@ -314,6 +354,7 @@ class _Reader:
             units=units,
             problems=self.problems,
             label=self.label,
+            version=self.version,
         )
 
     def read_units(self, root) -> dict[str, ssp_units.Unit]:
@@ -385,6 +426,10 @@ class _Reader:
                 self.problem(where, f"type {el.get('type')!r}: only FMUs ({FMU_TYPE}) are supported")
             if el.get("implementation", "any") == "ModelExchange":
                 self.problem(where, "implementation='ModelExchange' is not supported (co-simulation master)")
+            if el.get("implementation", "any") == "ScheduledExecution":
+                self.problem(
+                    where, "implementation='ScheduledExecution' is not supported (no scheduled execution)"
+                )
             src = el.get("source")
             path, _ = self.resolve(src, where)
             comp = Component(
@@ -414,18 +459,42 @@ class _Reader:
                 self.problem(where, "declared twice")
             if kind not in KINDS:
                 self.problem(where, f"kind {kind!r} is not supported (use one of {', '.join(KINDS)})")
-            ctype, unit = None, None
+            ctype, unit, dims = None, None, []
+            known = ssp_connector_types(self.version)
             for child in el:
-                if not isinstance(child.tag, str) or etree.QName(child).namespace != NS_SSC:
+                if not isinstance(child.tag, str):
                     continue
                 local = etree.QName(child).localname
-                if local in TYPES:
-                    ctype = local
-                    unit = child.get("unit") if local == "Real" else None
+                if child.tag == _q("ssd", "Clock"):
+                    self.problem(
+                        where,
+                        f"is associated with the clock {_short(child.get('name'))}: clocked and "
+                        "scheduled execution are not supported by this master",
+                    )
+                if etree.QName(child).namespace != NS_SSC:
+                    continue
+                if local == "Clock":
+                    self.problem(
+                        where,
+                        "is an SSP 2.0 ssc:Clock connector: clocked and scheduled execution are not "
+                        "supported by this master",
+                    )
+                elif local == "Dimension":
+                    dims.append(self.read_dimension(child, where))
+                elif local in known:
+                    ctype = known[local]
+                    unit = child.get("unit") if ctype in ("Real", "Float32") else None
             if unit is not None and unit not in units:
                 self.problem(where, f"unit {unit!r} is not defined in ssd:Units")
-            connectors[name] = Connector(name, kind, ctype, unit)
+            connectors[name] = Connector(name, kind, ctype, unit, tuple(dims))
         return connectors
+
+    def read_dimension(self, el, where) -> int | None:
+        """One ssc:Dimension: its ``size``, or None (``sizeConnector`` or none: the FMU's size)."""
+        size, by = el.get("size"), el.get("sizeConnector")
+        if size is not None and by is not None:
+            self.problem(where, "an ssc:Dimension has both size and sizeConnector (SSP 2.0: an error)")
+        return int(size) if size is not None else None  # the schema types size as unsignedLong
 
     def read_step_multiple(self, comp_el, where, step) -> int:
         multiple = 1
@@ -487,7 +556,7 @@ class _Reader:
                 set_el = tree.getroot()
                 if set_el.tag != _q("ssv", "ParameterSet"):
                     raise SspError(f"{label}: root element must be ssv:ParameterSet in namespace {NS_SSV}")
-                validate_schema(tree, SSV_SCHEMA, label)
+                validate_schema(tree, SSV_SCHEMA, label, ssp_version(set_el, label))
                 inline = False
             else:
                 set_el = el.find("ssd:ParameterValues/ssv:ParameterSet", NS)
@@ -495,8 +564,12 @@ class _Reader:
                     self.problem(where, "neither a source nor inline ssd:ParameterValues/ssv:ParameterSet")
                     continue
                 label = self.label
+                inline_label = f"{label} (line {set_el.sourceline})"
                 validate_schema(
-                    etree.ElementTree(_detached(set_el)), SSV_SCHEMA, f"{label} (line {set_el.sourceline})"
+                    etree.ElementTree(_detached(set_el)),
+                    SSV_SCHEMA,
+                    inline_label,
+                    ssp_version(set_el, inline_label),
                 )
                 inline = True
             values, units = self.read_parameter_set(set_el, label)
@@ -522,12 +595,15 @@ class _Reader:
             if not typed:
                 continue  # the schema guarantees one; be safe
             kind, raw = etree.QName(typed[0]).localname, typed[0].get("value")
+            if typed[0].find("ssv:Value", NS) is not None or p.find("ssc:Dimension", NS) is not None:
+                self.problems.append(f"{label}: {where}: array parameter values are not supported")
+                continue
             try:
                 values[name] = _parse_value(kind, raw)
             except ValueError:
                 self.problems.append(f"{label}: {where}: {kind} value {raw!r} is not valid")
                 continue
-            if kind == "Real" and typed[0].get("unit"):
+            if kind in SSV_FLOATS and typed[0].get("unit"):
                 units[name] = typed[0].get("unit")
         return values, units
 
@@ -624,9 +700,9 @@ def _detached(el):
 def _parse_value(kind: str, raw: str | None):
     if raw is None:
         raise ValueError
-    if kind == "Real":
+    if kind in SSV_FLOATS:
         return float(raw)
-    if kind == "Integer":
+    if kind in SSV_INTEGERS:
         return int(raw)
     if kind == "Boolean":
         if raw in ("true", "1"):
@@ -660,5 +736,5 @@ def read_ssd(
 def parse_ssd_bytes(data: bytes, label: str) -> etree._ElementTree:
     """Parse and schema-validate SSD bytes (used by the writer's self-check)."""
     tree = parse_xml(data, label)
-    validate_schema(tree, SSD_SCHEMA, label)
+    validate_schema(tree, SSD_SCHEMA, label, ssp_version(tree.getroot(), label))
     return tree

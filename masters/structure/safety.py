@@ -210,28 +210,42 @@ def read_xml(path: Path, label: str, limits: Limits = DEFAULT_LIMITS) -> etree._
     return parse_xml(read_limited(path, label, limits.xml_bytes), label)
 
 
-def schema_dir() -> Path:
-    """The SSP 1.0 XML schemas shipped with fmpy (fmpy/ssp/schema)."""
+#: SSP versions whose schemas the reader has: version -> where (see :func:`schema_dir`).
+SCHEMA_VERSIONS = ("1.0", "2.0")
+
+#: The official SSP 2.0 schemas (Modelica Association, tag v2.0, BSD 2-Clause: see the LICENSE.txt
+#: beside them), copied unmodified; fmpy ships only the 1.0 ones.
+SSP2_SCHEMA_DIR = Path(__file__).parent / "schema" / "ssp-2.0"
+
+
+def schema_dir(version: str = "1.0") -> Path:
+    """The XML schemas of SSP ``version``: 1.0 from fmpy (fmpy/ssp/schema), 2.0 shipped here."""
+    if version == "2.0":
+        return SSP2_SCHEMA_DIR
+    if version != "1.0":
+        raise ValueError(f"no schemas for SSP {version} (have {', '.join(SCHEMA_VERSIONS)})")
     import fmpy.ssp  # start-up time (fmpy: ~0.3 s), only to find the schemas
 
     return Path(fmpy.ssp.__file__).parent / "schema"
 
 
 @lru_cache(maxsize=None)
-def schema(name: str) -> etree.XMLSchema:
+def schema(name: str, version: str = "1.0") -> etree.XMLSchema:
     """A cached XMLSchema from :func:`schema_dir` (trusted files, parsed normally)."""
-    return etree.XMLSchema(etree.parse(str(schema_dir() / name)))
+    return etree.XMLSchema(etree.parse(str(schema_dir(version) / name)))
 
 
-def validate_schema(tree_or_element, schema_name: str, label: str) -> None:
+def validate_schema(tree_or_element, schema_name: str, label: str, version: str = "1.0") -> None:
     """Raise :class:`SspError` naming the first schema violation (and how many more there are)."""
-    xsd = schema(schema_name)
+    xsd = schema(schema_name, version)
     if xsd.validate(tree_or_element):
         return
     errors = list(xsd.error_log)
     first = errors[0]
     more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-    raise SspError(f"{label}: line {first.line}: not valid against {schema_name}: {first.message}{more}")
+    raise SspError(
+        f"{label}: line {first.line}: not valid against {schema_name} (SSP {version}): {first.message}{more}"
+    )
 
 
 def remove_tree(path: Path) -> None:

@@ -10,7 +10,11 @@ Choices that make third-party engines run the files unmodified (measured: libcos
 libcosimpy, ecos 0.7.2 via ecospy):
 
 * the ``ssd:``/``ssc:``/``ssv:``/``osp:`` prefixes exactly (libcosim matches prefixed names);
-* ``version="1.0"`` (ecos refuses anything else);
+* ``version="1.0"`` (ecos refuses anything else) wherever SSP 1.0 can say it; SSP 2.0
+  (:func:`system_version`) only for a system that needs it (a connector of an FMI 3.0 type
+  beyond Float64/Int32/Boolean/String, or an array connector) and for the FMI 3.0 system
+  ``engraving_native_fmi3`` (:data:`SSP2_SYSTEMS`): its connectors are ``ssc:Float64``/``ssc:Int32``,
+  the FMI 3.0 names; the ``.ssv`` files stay 1.0 (Real, Integer, Boolean values: 2.0 reads them too);
 * a typed ``ssc:Real`` on every connector (ecos compares connector types);
 * the OSP ``FixedStepAlgorithm`` step-size annotation in ``ssd:DefaultExperiment`` (libcosim);
 * one ``.ssv`` per (component, parameter set), with unprefixed names, bound by ``source`` with
@@ -61,6 +65,7 @@ from .reader import (
     check_system,
     open_system,
 )
+from .fmi_types import SSP1_TYPES, ssp_type_element
 from .safety import read_xml
 from .shipped import SYSTEM_DIR  # re-exported: where the committed system files live
 from ...fmus.atomic import write_atomic
@@ -95,7 +100,8 @@ _REF = [
 _A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
 
 #: The port contract (docs/fmus.md, "Ports and parameters"): component -> (inputs, outputs), each
-#: [(name, unit, type)] (unit None: dimensionless or none; type default Real).
+#: [(name, unit, type, dims)] (unit None: dimensionless or none; type, the master's name
+#: (fmi_types), default Real; dims, an array port's dimensions, default () a scalar).
 COMPONENTS: dict[str, tuple[list, list]] = {
     "ReferenceSignal": ([], [("r1", _POS), ("r2", _POS)]),
     "ReferenceModel": ([("r1", _POS), ("r2", _POS)], _REF),
@@ -391,8 +397,9 @@ def linear_transformation(parent, factor: float = 1.0, offset: float = 0.0):
     return etree.SubElement(parent, _ssc("LinearTransformation"), factor=_real(factor), offset=_real(offset))
 
 
-def ssd_document(system: str) -> bytes:
-    """The SSP 1.0 ``.ssd`` of one of :data:`SYSTEMS` or :data:`DEVICE_SYSTEMS`."""
+def ssd_document(system: str, version: str | None = None) -> bytes:
+    """The ``.ssd`` of one of :data:`SYSTEMS` or :data:`DEVICE_SYSTEMS`, SSP ``version``
+    (default: :func:`system_version`, 1.0 for all of them)."""
     if system in DEVICE_SYSTEMS:
         spec = DEVICE_SYSTEMS[system]
         components = {c: (c, *ports) for c, ports in spec["components"].items()}
@@ -401,17 +408,42 @@ def ssd_document(system: str) -> bytes:
             c: [device_ssv_file(c, pset) for pset in spec["bindings"].get(c, ())] + list(extra.get(c, ()))
             for c in components
         }
-        return _system_document(system, spec["description"], components, bindings, spec["connections"])
+        return system_document(
+            system, spec["description"], components, bindings, spec["connections"], version
+        )
     fmu_names, with_parameters, description = SYSTEMS[system]
     components = {c: (fmu_names[c], *ports) for c, ports in COMPONENTS.items()}
     bindings = {c: [ssv_file(c, pset) for pset in PARAMETER_SETS] for c in with_parameters}
-    return _system_document(system, description, components, bindings, CONNECTIONS)
+    return system_document(system, description, components, bindings, CONNECTIONS, version)
 
 
-def _system_document(system, description, components, bindings, connection_list) -> bytes:
-    """An ``.ssd``: components {name: (FMU stem, inputs, outputs)}, bindings {name: [.ssv paths]}."""
+def _port(port) -> tuple[str, str | None, str, tuple[int, ...]]:
+    """A port of the contract, (name, unit[, type[, dims]]), with its defaults filled in."""
+    name, unit, *rest = port
+    return name, unit, rest[0] if rest else "Real", tuple(rest[1]) if len(rest) > 1 else ()
+
+
+def system_version(components) -> str:
+    """The SSP version a system needs: "2.0" if a port has an FMI 3.0 type SSP 1.0 lacks (beyond
+    Real = Float64, Integer = Int32, Boolean, String, Enumeration, Binary) or is an array, else "1.0"
+    (what ecos and libcosim read). ``components``: {name: (FMU stem, inputs, outputs)}."""
+    for _, inputs, outputs in components.values():
+        for port in (*inputs, *outputs):
+            _, _, vtype, dims = _port(port)
+            if vtype not in SSP1_TYPES or dims:
+                return "2.0"
+    return "1.0"
+
+
+def system_document(system, description, components, bindings, connection_list, version=None) -> bytes:
+    """An ``.ssd``: components {name: (FMU stem, inputs, outputs)}, bindings {name: [.ssv paths]},
+    connections [(start component, connector, end component, connector)]; SSP ``version``
+    (default :func:`system_version`; "1.0" for a system that needs 2.0 is a ValueError)."""
+    version = version or system_version(components)
+    if version == "1.0" and system_version(components) != "1.0":
+        raise ValueError(f"system {system!r} has FMI 3.0 type or array connectors: it needs SSP 2.0")
     nsmap = {"ssd": NS_SSD, "ssc": NS_SSC, "ssv": NS_SSV, "osp": NS_OSP}
-    root = etree.Element(_ssd("SystemStructureDescription"), nsmap=nsmap, version="1.0", name=system)
+    root = etree.Element(_ssd("SystemStructureDescription"), nsmap=nsmap, version=version, name=system)
     root.set("generationTool", "escmrac.masters.structure.writer")
     sys_el = etree.SubElement(root, _ssd("System"), name=system, description=description)
     elements = etree.SubElement(sys_el, _ssd("Elements"))
@@ -425,11 +457,16 @@ def _system_document(system, description, components, bindings, connection_list)
         )
         conns = etree.SubElement(c, _ssd("Connectors"))
         for kind, ports in (("input", inputs), ("output", outputs)):
-            for name, unit, *vtype in ports:
+            for port in ports:
+                name, unit, vtype, dims = _port(port)
+                if vtype == "Enumeration":  # ssc:Enumeration needs a definition in ssd:Enumerations
+                    raise ValueError(f"{comp}.{name}: Enumeration connectors are not written")
                 k = etree.SubElement(conns, _ssd("Connector"), name=name, kind=kind)
-                typed = etree.SubElement(k, _ssc(vtype[0] if vtype else "Real"))
+                typed = etree.SubElement(k, _ssc(ssp_type_element(vtype, version)))
                 if unit:
                     typed.set("unit", unit)
+                for size in dims:  # SSP 2.0 only (system_version)
+                    etree.SubElement(k, _ssc("Dimension"), size=str(size))
         if bindings.get(comp):
             el = etree.SubElement(c, _ssd("ParameterBindings"))
             for source in bindings[comp]:
@@ -633,20 +670,30 @@ def build_modelica_ssp(fmu_dir: str | os.PathLike, output_path: str | os.PathLik
 # ------------------------------------------------------------------------------------------
 #: FMI version -> system name.
 NATIVE_SYSTEMS = {2: "engraving_native", 3: "engraving_native_fmi3"}
+#: FMI version -> SSP version of its native system: the FMI 3.0 one is written as SSP 2.0 (the
+#: standard's version for FMI 3.0), though SSP 1.0 could say it (ecos reads only 1.0:
+#: :func:`native_ssd` ``ssp_version="1.0"`` gives that twin).
+NATIVE_SSP_VERSIONS = {2: "1.0", 3: "2.0"}
+#: the shipped systems written as SSP 2.0
+SSP2_SYSTEMS = tuple(NATIVE_SYSTEMS[v] for v, ssp in NATIVE_SSP_VERSIONS.items() if ssp == "2.0")
 
 
-def native_ssd(fmi_version: int) -> bytes:
+def native_ssd(fmi_version: int, ssp_version: str | None = None) -> bytes:
     """``engraving.ssd`` with every component taken from its native twin (FMI 2.0 or 3.0).
 
     An SSP edit only: the native FMUs keep the Python ones' model names, ports and file names
     (``native/fmi<v>/<Name>.fmu``), so components, connectors, connections, the parameter sets
-    and the default experiment are those of ``engraving.ssd``; the system's name changes.
+    and the default experiment are those of ``engraving.ssd``; the system's name changes, and
+    the FMI 3.0 system is SSP 2.0 (:data:`NATIVE_SSP_VERSIONS`; ``ssp_version`` overrides it).
     """
+    version = ssp_version or NATIVE_SSP_VERSIONS[fmi_version]
     return _renamed_ssd(
         "engraving",
         NATIVE_SYSTEMS[fmi_version],
         f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
-        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only.",
+        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only"
+        + (f", written as SSP {version}." if version != "1.0" else "."),
+        version,
     )
 
 
@@ -666,9 +713,9 @@ def native_device_ssd() -> bytes:
     )
 
 
-def _renamed_ssd(base: str, name: str, description: str) -> bytes:
-    """The ``.ssd`` of system ``base`` under another name and description (nothing else changes)."""
-    root = etree.fromstring(ssd_document(base))
+def _renamed_ssd(base: str, name: str, description: str, version: str | None = None) -> bytes:
+    """The ``.ssd`` of system ``base`` (SSP ``version``) under another name and description."""
+    root = etree.fromstring(ssd_document(base, version))
     root.set("name", name)
     root.set("generationTool", "escmrac.masters.structure.writer")
     system = root.find("ssd:System", NS)

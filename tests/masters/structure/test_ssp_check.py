@@ -11,6 +11,7 @@ from typing import Callable
 import pytest
 
 from escmrac.masters.structure.reader import check_system, open_system
+from escmrac.masters.structure.shipped import SYSTEM_DIR
 
 
 def problems_of(ssd, parameter_set=None):
@@ -152,14 +153,14 @@ def test_a_connector_unit_on_an_fmu_variable_without_one_is_no_problem(make_syst
 
 
 def test_an_fmi3_system_is_checked_in_fmi2_types(make_system, native_fmus):
-    # FMI 3.0 Float64 is the SSP's ssc:Real, Int32 (the alarm) its ssc:Integer
+    # FMI 3.0 Float64 is SSP 2.0's ssc:Float64 and the master's Real, Int32 (the alarm) ssc:Int32
+    # and Integer (fmi_types); the shipped FMI 3.0 system is SSP 2.0
     fmi3 = native_fmus[("Plant", 3)].parent
     assert problems_of(make_system(name="engraving_native_fmi3", fmus=fmi3)) == []
+    fe2 = '<ssd:Connector name="fe2" kind="input">\n            <ssc:Float64 unit="N"/>'
+    assert fe2 in (SYSTEM_DIR / "engraving_native_fmi3.ssd").read_text()
     ssd = make_system(
-        lambda t: t.replace(
-            '<ssd:Connector name="fe2" kind="input">\n            <ssc:Real unit="N"/>',
-            '<ssd:Connector name="fe2" kind="input">\n            <ssc:Integer/>',
-        ),
+        lambda t: t.replace(fe2, '<ssd:Connector name="fe2" kind="input">\n            <ssc:Int32/>'),
         name="engraving_native_fmi3",
         fmus=fmi3,
     )

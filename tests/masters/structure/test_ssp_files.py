@@ -1,6 +1,7 @@
 """The committed system files (ssp/*.ssd, ssp/resources/*.ssv) and the packed archives.
 
-References: the SSP 1.0 XML schemas shipped with fmpy (validated here with lxml directly), the
+References: the SSP 1.0 XML schemas shipped with fmpy and the official SSP 2.0 ones of
+../shared/standards/ssp-2.0 (validated here with lxml directly, tests/helpers/ssp_schemas.py), the
 port contract of docs/fmus.md (written out below), the paper presets, each FMU's modelDescription
 (read with fmpy), and two independent FMI engines (libcosim, ecos) loading the archive unmodified.
 """
@@ -15,10 +16,11 @@ import numpy as np
 import pytest
 from fmpy import read_model_description
 from lxml import etree
+from ssp_schemas import assert_valid
 
 from escmrac.controllers import presets
 from escmrac.masters.structure.reader import SspError, open_system
-from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp, system_files
+from escmrac.masters.structure.writer import SSP2_SYSTEMS, SYSTEM_DIR, build_ssp, system_files
 
 SCHEMAS = Path(fmpy.ssp.__file__).parent / "schema"
 NS = {
@@ -66,6 +68,12 @@ def test_committed_native_ssd_is_engraving_with_another_name(version):
     )
     native = etree.parse(str(writer.native_ssd_path(version))).getroot()
     python = etree.parse(str(SYSTEM_DIR / "engraving.ssd")).getroot()
+    if version == 3:  # SSP 2.0: the same connectors under the FMI 3.0 type names
+        assert native.get("version") == "2.0"
+        native.set("version", "1.0")
+        for typed in native.iterfind(".//ssd:Connector/*", NS):
+            name = {"Float64": "Real", "Int32": "Integer"}[etree.QName(typed).localname]
+            typed.tag = f"{{{NS['ssc']}}}{name}"
     for root in (native, python):  # all but the names and the description: the same system
         for el in (root, root.find("ssd:System", NS)):
             for attr in ("name", "description", "generationTool"):
@@ -75,6 +83,8 @@ def test_committed_native_ssd_is_engraving_with_another_name(version):
 
 @pytest.mark.parametrize("path", committed(), ids=lambda p: p.name)
 def test_files_are_valid_against_the_ssp_1_0_schemas(path):
+    if path.stem in SSP2_SYSTEMS:
+        pytest.skip("an SSP 2.0 system: test_files_are_valid_against_the_ssp_2_0_schemas")
     name = "SystemStructureDescription.xsd" if path.suffix == ".ssd" else "SystemStructureParameterValues.xsd"
     schema = etree.XMLSchema(etree.parse(str(SCHEMAS / name)))
     doc = etree.parse(str(path))
@@ -82,6 +92,15 @@ def test_files_are_valid_against_the_ssp_1_0_schemas(path):
     root = doc.getroot()
     assert root.get("version") == "1.0"  # ecos accepts exactly 1.0
     assert root.prefix == ("ssd" if path.suffix == ".ssd" else "ssv")  # libcosim matches prefixed names
+
+
+@pytest.mark.parametrize("path", committed(), ids=lambda p: p.name)
+def test_files_are_valid_against_the_ssp_2_0_schemas(path):
+    # SSP 2.0's schemas take 1.0 documents too: every file, whichever version it declares
+    root = etree.parse(str(path)).getroot()
+    assert root.get("version") == ("2.0" if path.stem in SSP2_SYSTEMS else "1.0")
+    assert_valid(path.read_bytes(), path.suffix, "2.0", str(path))
+    assert root.prefix == ("ssd" if path.suffix == ".ssd" else "ssv")
 
 
 def test_engraving_ssd_wiring_experiment_and_sources():

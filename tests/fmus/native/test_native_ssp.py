@@ -1,7 +1,8 @@
 """The native archives ``engraving_native.ssp`` (FMI 2.0) and ``engraving_native_fmi3.ssp`` (FMI
 3.0): the master's engraving run with them equals the run with the Python FMUs (Gauss-Seidel,
-20 s at 1 ms), libcosim (FMI 2.0 only) and ecos run them as the master's Jacobi mode does, and an
-FMI 3.0 failure is reported naming component, FMI 3.0 function and time."""
+20 s at 1 ms), libcosim (FMI 2.0 only) and ecos run them as the master's Jacobi mode does (the FMI
+3.0 system is SSP 2.0, which ecos refuses: it runs the system's SSP 1.0 twin), and an FMI 3.0
+failure is reported naming component, FMI 3.0 function and time."""
 
 from __future__ import annotations
 
@@ -10,6 +11,7 @@ import math
 import numpy as np
 import pytest
 from engraving_engines import STOP, N, X, ecos_positions, libcosim_positions
+from ssp_twins import fmi3_ssp1_twin
 
 from escmrac.masters.cosim.execution import SimulationError, run_ssp
 
@@ -31,10 +33,16 @@ def test_native_archives_equal_the_python_fmus(parameter_set, built_ssp, built_n
 
 @pytest.mark.slow
 @pytest.mark.parametrize("engine,version", [("libcosim", 2), ("ecos", 2), ("ecos", 3)])
-def test_engines_run_the_native_archives_as_the_jacobi_mode(engine, version, built_native_ssp):
+def test_engines_run_the_native_archives_as_the_jacobi_mode(
+    engine, version, built_native_ssp, native_fmus, tmp_path
+):
     archive = built_native_ssp[version]
     r = run_ssp(archive, "paper-simulation", stop_time=STOP, algorithm="jacobi", record=X)
     ours = np.column_stack([r[n] for n in X])
+    if version == 3:  # SSP 2.0: ecos reads 1.0 only, so it runs the 1.0 twin of the same system
+        with pytest.raises(Exception, match="Unsupported SSP version: '2.0'"):
+            ecos_positions(archive)
+        archive = fmi3_ssp1_twin(native_fmus[("Plant", 3)].parent, tmp_path / "ssp1")
     theirs = {"libcosim": libcosim_positions, "ecos": ecos_positions}[engine](archive)
     assert ours.shape == theirs.shape == (N + 1, 2)
     assert np.max(np.abs(ours)) > 1e-4

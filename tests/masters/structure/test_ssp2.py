@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 from lxml import etree
 from ssp_schemas import assert_valid, ssp2_standard
+from ssp_twins import fmi3_ssp1_twin
 
 from escmrac.masters.structure import writer
 from escmrac.masters.structure.check import dims_match
@@ -288,9 +289,7 @@ def test_the_2_0_fmi3_system_runs_as_its_1_0_twin(built_native_ssp, native_fmus,
     ssp2 = built_native_ssp[3]
     with open_system(ssp2) as system:
         assert system.version == "2.0"
-    (tmp_path / "resources").symlink_to(writer.SYSTEM_DIR / "resources")
-    twin_ssd = write(tmp_path, writer.native_ssd(3, "1.0"), "engraving_native_fmi3.ssd")
-    ssp1 = writer.build_ssp(native_fmus[("Plant", 3)].parent, tmp_path / "twin.ssp", twin_ssd)
+    ssp1 = fmi3_ssp1_twin(native_fmus[("Plant", 3)].parent, tmp_path / "twin")
     with open_system(ssp1) as system:
         assert system.version == "1.0"
     a = run_ssp(ssp2, "paper-simulation", stop_time=3.0)
@@ -301,3 +300,49 @@ def test_the_2_0_fmi3_system_runs_as_its_1_0_twin(built_native_ssp, native_fmus,
         assert np.array_equal(a[name], b[name], equal_nan=True), name
     moving = [n for n in a.values if np.ptp(a[n]) > 1e-6]
     assert "Plant.x2" in moving or "Plant.x1" in moving, moving  # the loop runs, not only its inputs
+
+
+# -- array connectors against a real array FMU (the Reference FMUs' StateSpace, FMI 3.0) ------------
+
+
+def state_space_pair(tmp_path, dims=(3,)) -> Path:
+    """SS1.y -> SS2.u, both the StateSpace Reference FMU (u, y: Float64 arrays of 3), as SSP 2.0."""
+    from reference_fmus import reference_fmu
+
+    (tmp_path / "resources").mkdir(parents=True)
+    (tmp_path / "resources" / "StateSpace.fmu").write_bytes(reference_fmu(3, "StateSpace").read_bytes())
+    port = ("y", None, "Real", dims) if dims else ("y", None, "Float32")  # Float32: forces 2.0
+    components = {
+        "SS1": ("StateSpace", [], [port]),
+        "SS2": ("StateSpace", [("u", *port[1:])], []),
+    }
+    data = writer.system_document("pair", "", components, {}, [("SS1", "y", "SS2", "u")], "2.0")
+    if not dims:  # a scalar Float64 connector (no ssc:Dimension)
+        data = data.replace(b"<ssc:Float32/>", b"<ssc:Float64/>")
+    return write(tmp_path, data, "SystemStructure.ssd")
+
+
+def test_array_connectors_are_checked_against_the_fmu_dimensions(tmp_path):
+    ssd = state_space_pair(tmp_path / "ok")
+    with open_system(ssd) as system:
+        assert check_system(system) == []
+    for dims, declared in (((4,), "[4]"), ((3, 1), "[3, 1]"), ((), "none (a scalar)")):
+        ssd = state_space_pair(tmp_path / str(len(dims)) / declared.replace(" ", ""), dims)
+        with open_system(ssd) as system:
+            problems = check_system(system)
+        assert (
+            f"{ssd}: ssd:Connector SS1.y: declared dimensions {declared} but the FMU variable's are [3]"
+        ) in problems, problems
+
+
+def test_an_array_connection_of_a_2_0_file_runs_whole(tmp_path):
+    from escmrac.masters.cosim.execution import run_ssp
+
+    names = ["SS1.y", "SS2.u"]  # whole arrays: one column per element
+    r = run_ssp(state_space_pair(tmp_path), stop_time=0.01, record=names)
+    assert r.complete, list(r.values)
+    for k in (1, 2, 3):
+        assert np.array_equal(r[f"SS2.u[{k}]"], r[f"SS1.y[{k}]"])
+    # the three elements differ (1, 2, 3 at t = 0, growing): not one element copied thrice
+    assert [r[f"SS2.u[{k}]"][0] for k in (1, 2, 3)] == [1.0, 2.0, 3.0]
+    assert np.ptp(r["SS2.u[3]"]) > 0

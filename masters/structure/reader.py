@@ -69,7 +69,7 @@ What is read, and how
 
 Not supported (reported, never ignored): nested systems, signal dictionaries, connections to the
 system's own connectors, parameter mappings, non-linear transformations, Model Exchange, FMU
-sources that are URIs.
+sources that are URIs; from SSP 2.0, clocks, scheduled execution and array parameter values.
 """
 
 from __future__ import annotations

@@ -186,8 +186,14 @@ def _member_for(new_fmu: Path, keep: set[str]) -> str:
         n += 1
 
 
+#: the connector type elements that take a unit (SSP 1.0's Real; 2.0's Float64 and Float32 too)
+_FLOATS = ("Real", "Float64", "Float32")
+
+
 def _set_unit(root, connector_el, unit_name: str, unit: Unit | None) -> None:
-    real = connector_el.find("ssc:Real", NS)
+    # the float type element: ssc:Real (SSP 1.0, 2.0), ssc:Float64 or ssc:Float32 (SSP 2.0)
+    found = [connector_el.find(f"ssc:{t}", NS) for t in _FLOATS]
+    real = next((el for el in found if el is not None), None)
     if real is None:
         real = etree.SubElement(connector_el, f"{{{NS_SSC}}}Real")
     real.set("unit", unit_name)

@@ -213,15 +213,18 @@ def test_refuses_a_port_of_another_type(fmus, engraving, tmp_path):
 
 
 @pytest.mark.parametrize(
-    "unit, base",
+    "unit, base, ssp2",
     [
-        ("mm", {"m": "1", "factor": "0.001"}),
-        ("twom", {"m": "1", "factor": "2.0"}),  # 1 twom = 2 m
-        ("moff", {"m": "1", "offset": "0.5"}),  # an affine unit: value in m = value + 0.5
-        ("metre", {"m": "1"}),  # factor 1 and offset 0 are the defaults: not written
+        ("mm", {"m": "1", "factor": "0.001"}, False),
+        ("twom", {"m": "1", "factor": "2.0"}, False),  # 1 twom = 2 m
+        ("moff", {"m": "1", "offset": "0.5"}, False),  # an affine unit: value in m = value + 0.5
+        ("metre", {"m": "1"}, False),  # factor 1 and offset 0 are the defaults: not written
+        ("mm", {"m": "1", "factor": "0.001"}, True),  # in the SSP 2.0 system: on its ssc:Float64
     ],
 )
-def test_a_convertible_unit_is_recorded_on_the_connector(fmus, engraving, tmp_path, unit, base):
+def test_a_convertible_unit_is_recorded_on_the_connector(
+    request, fmus, engraving, tmp_path, unit, base, ssp2
+):
     # x1 declared in another unit of length: accepted, and the connector's unit becomes that unit
     # with its definition in ssd:Units, so that a unit-converting master converts at the connection
     attrs = " ".join(f'{k}="{v}"' for k, v in base.items())
@@ -241,7 +244,8 @@ def test_a_convertible_unit_is_recorded_on_the_connector(fmus, engraving, tmp_pa
 
     fmu = _edited(fmus, tmp_path, f"Contact_{unit}", x1_in)
     out = tmp_path / "converted.ssp"
-    report = swap(engraving, "ContactEnvironment", fmu, out)
+    system = request.getfixturevalue("built_native_ssp")[3] if ssp2 else engraving
+    report = swap(system, "ContactEnvironment", fmu, out)
     assert report.problems == []
     assert list(report.unit_changes) == ["x1"] and report.unit_changes["x1"][0] == unit
     assert report.unit_changes["x1"][1].factor == float(base.get("factor", 1.0))
@@ -252,7 +256,8 @@ def test_a_convertible_unit_is_recorded_on_the_connector(fmus, engraving, tmp_pa
     x1 = root.find(
         ".//ssd:Component[@name='ContactEnvironment']/ssd:Connectors/ssd:Connector[@name='x1']", SSP_NS
     )
-    assert x1.find("ssc:Real", SSP_NS).get("unit") == unit
+    (typed,) = x1  # one type element, the one the file had: its unit changed
+    assert typed.tag == f"{{{SSP_NS['ssc']}}}{'Float64' if ssp2 else 'Real'}" and typed.get("unit") == unit
     recorded = root.findall(f"ssd:Units/ssc:Unit[@name='{unit}']/ssc:BaseUnit", SSP_NS)
     assert [dict(b.attrib) for b in recorded] == [base]
 

@@ -7,7 +7,7 @@ the system:
 
 * the FMU file exists, is FMI 2.0 or 3.0, has no Clock variables and supports co-simulation
   (FMI 3.0 types read under the master's names, `fmi_types`: the SSP 1.0 connector types are
-  FMI 2.0's);
+  FMI 2.0's, SSP 2.0's ssc:Float64/ssc:Int32 read as Real/Integer);
 * every declared connector is a variable of the FMU with the matching causality
   (input/output/parameter/calculatedParameter), type, and unit (same name, or same definition;
   a variable without a unit takes the connector's); in an SSP 2.0 file also the dimensions
@@ -184,7 +184,7 @@ class _Checker:
             self.problem(where, f"FMU {comp.source!r} does not support co-simulation")
             return None
         variables = {v.name: v for v in md.modelVariables}
-        if md.fmiVersion == "3.0":  # the master's type names (ssc:Real for Float64; fmi_types)
+        if md.fmiVersion == "3.0":  # the master's type names (Real for Float64; fmi_types)
             variables = {n: fmi2_typed(v) for n, v in variables.items()}
         fmu_units = {}
         for u in md.unitDefinitions or []:

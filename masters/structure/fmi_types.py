@@ -5,7 +5,10 @@ The master and the SSP files use FMI 2.0's names for the types FMI 2.0 has (an F
 Float64 is a ``Real``, an Int32 an ``Integer``; Boolean and String keep theirs), so the SSP 1.0
 connector types (``ssc:Real``/``Integer``/``Boolean``/``String``) read as they always did; the
 other FMI 3.0 types keep their own names (``Float32``, ``Int8`` ... ``UInt64``, ``Binary``,
-``Enumeration``). Every numeric type travels in the master's one float64 value array (exact for
+``Enumeration``). SSP 2.0 names its connector types as FMI 3.0 does (``ssc:Float64``,
+``ssc:Int32``, ...; the ``ssp2`` column), and keeps 1.0's ``ssc:Real``/``ssc:Integer``:
+:func:`ssp_connector_types` maps either version's elements to the master's names.
+Every numeric type travels in the master's one float64 value array (exact for
 every Float32 and every integer up to 2**53 in magnitude: an Int64/UInt64 beyond that is rounded
 to the nearest float64 on its way), so the compiled kernel moves them without Python; String and
 Binary values travel as bytes on the Python path of the same loop, and Binary is recorded as

@@ -15,7 +15,7 @@ libcosimpy, ecos 0.7.2 via ecospy):
   beyond Float64/Int32/Boolean/String, or an array connector) and for the FMI 3.0 system
   ``engraving_native_fmi3`` (:data:`SSP2_SYSTEMS`): its connectors are ``ssc:Float64``/``ssc:Int32``,
   the FMI 3.0 names; the ``.ssv`` files stay 1.0 (Real, Integer, Boolean values: 2.0 reads them too);
-* a typed ``ssc:Real`` on every connector (ecos compares connector types);
+* a typed ``ssc:Real`` (``ssc:Float64`` in 2.0) on every connector (ecos compares connector types);
 * the OSP ``FixedStepAlgorithm`` step-size annotation in ``ssd:DefaultExperiment`` (libcosim);
 * one ``.ssv`` per (component, parameter set), with unprefixed names, bound by ``source`` with
   the set's name in ``ssv:ParameterSet/@name`` (libcosim and ecos choose sets by that name and

@@ -471,7 +471,8 @@ def system_document(system, description, components, bindings, connection_list, 
             el = etree.SubElement(c, _ssd("ParameterBindings"))
             for source in bindings[comp]:
                 etree.SubElement(el, _ssd("ParameterBinding"), source=source)
-    connections = etree.SubElement(sys_el, _ssd("Connections"))
+    # (ssd:Connections needs one ssd:Connection at least: none is written for a system without)
+    connections = etree.SubElement(sys_el, _ssd("Connections")) if connection_list else None
     for a, y, b, u in connection_list:
         etree.SubElement(
             connections, _ssd("Connection"), startElement=a, startConnector=y, endElement=b, endConnector=u

@@ -87,7 +87,7 @@ def test_the_shipped_2_0_schemas_are_the_official_ones():
 
 def written_files() -> dict[str, bytes]:
     """Every file the writer writes: ssp/ (system_files), the renamed systems, the 1.0 twin of the
-    FMI 3.0 one and the 2.0 test system."""
+    FMI 3.0 one, the 2.0 test system and a system without connections."""
     from escmrac.masters.structure.writer import modelica_ssd
 
     files = dict(writer.system_files())
@@ -97,6 +97,7 @@ def written_files() -> dict[str, bytes]:
     files[f"{writer.NATIVE_DEVICE_SYSTEM}.ssd"] = writer.native_device_ssd()
     files[f"{writer.MODELICA_SYSTEM}.ssd"] = modelica_ssd()
     files["fmi3.ssd"] = fmi3_system()
+    files["unconnected.ssd"] = writer.system_document("u", "", {"A": ("A", [], [("y", "m")])}, {}, [])
     return files
 
 
@@ -346,3 +347,28 @@ def test_an_array_connection_of_a_2_0_file_runs_whole(tmp_path):
     # the three elements differ (1, 2, 3 at t = 0, growing): not one element copied thrice
     assert [r[f"SS2.u[{k}]"][0] for k in (1, 2, 3)] == [1.0, 2.0, 3.0]
     assert np.ptp(r["SS2.u[3]"]) > 0
+
+
+def test_the_clocks_reference_fmu_in_a_2_0_system_is_refused_naming_each_clock(tmp_path):
+    from reference_fmus import reference_fmu
+
+    (tmp_path / "resources").mkdir()
+    (tmp_path / "resources" / "Clocks.fmu").write_bytes(reference_fmu(3, "Clocks").read_bytes())
+    ports = [("outClock", None, "Int8"), ("inClock1Ticks", None, "Integer")]
+    data = writer.system_document("clocks", "", {"C": ("Clocks", [], ports)}, {}, [], "2.0").decode()
+    data = data.replace("<ssc:Int8/>", '<ssc:Clock intervalVariability="triggered"/>')
+    data = data.replace("<ssc:Int32/>", '<ssc:Int32/>\n<ssd:Clock name="inClock1"/>')
+    assert_valid(data.encode(), ".ssd", "2.0", "clocks")
+    ssd = write(tmp_path, data, "SystemStructure.ssd")
+    with open_system(ssd) as system:
+        problems = check_system(system)
+    assert f"{ssd}: ssd:Connector C.outClock (line 7): is an SSP 2.0 ssc:Clock connector" in "\n".join(
+        problems
+    )
+    assert any(
+        "ssd:Connector C.inClock1Ticks" in p and "associated with the clock 'inClock1'" in p for p in problems
+    )
+    assert (
+        f"{ssd}: ssd:Component 'C': FMU 'resources/Clocks.fmu' has the FMI 3.0 Clock variable 'inClock1' "
+        "(and 3 more): clocked and scheduled execution are not supported by this master"
+    ) in problems, problems

@@ -16,9 +16,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from lxml import etree
+from reference_fmus import reference_fmu
 from ssp_schemas import assert_valid, ssp2_standard
 from ssp_twins import fmi3_ssp1_twin
 
+from escmrac.masters.cosim.execution import run_ssp
 from escmrac.masters.structure import writer
 from escmrac.masters.structure.check import dims_match
 from escmrac.masters.structure.reader import SspError, check_system, open_system
@@ -88,14 +90,12 @@ def test_the_shipped_2_0_schemas_are_the_official_ones():
 def written_files() -> dict[str, bytes]:
     """Every file the writer writes: ssp/ (system_files), the renamed systems, the 1.0 twin of the
     FMI 3.0 one, the 2.0 test system and a system without connections."""
-    from escmrac.masters.structure.writer import modelica_ssd
-
     files = dict(writer.system_files())
     for v in writer.NATIVE_SYSTEMS:
         files[f"{writer.NATIVE_SYSTEMS[v]}.ssd"] = writer.native_ssd(v)
     files["engraving_native_fmi3-1.0.ssd"] = writer.native_ssd(3, "1.0")
     files[f"{writer.NATIVE_DEVICE_SYSTEM}.ssd"] = writer.native_device_ssd()
-    files[f"{writer.MODELICA_SYSTEM}.ssd"] = modelica_ssd()
+    files[f"{writer.MODELICA_SYSTEM}.ssd"] = writer.modelica_ssd()
     files["fmi3.ssd"] = fmi3_system()
     files["unconnected.ssd"] = writer.system_document("u", "", {"A": ("A", [], [("y", "m")])}, {}, [])
     return files
@@ -285,8 +285,6 @@ def test_scheduled_execution_is_refused(tmp_path):
 
 @pytest.mark.slow
 def test_the_2_0_fmi3_system_runs_as_its_1_0_twin(built_native_ssp, native_fmus, tmp_path):
-    from escmrac.masters.cosim.execution import run_ssp
-
     ssp2 = built_native_ssp[3]
     with open_system(ssp2) as system:
         assert system.version == "2.0"
@@ -308,8 +306,6 @@ def test_the_2_0_fmi3_system_runs_as_its_1_0_twin(built_native_ssp, native_fmus,
 
 def state_space_pair(tmp_path, dims=(3,)) -> Path:
     """SS1.y -> SS2.u, both the StateSpace Reference FMU (u, y: Float64 arrays of 3), as SSP 2.0."""
-    from reference_fmus import reference_fmu
-
     (tmp_path / "resources").mkdir(parents=True)
     (tmp_path / "resources" / "StateSpace.fmu").write_bytes(reference_fmu(3, "StateSpace").read_bytes())
     port = ("y", None, "Real", dims) if dims else ("y", None, "Float32")  # Float32: forces 2.0
@@ -337,8 +333,6 @@ def test_array_connectors_are_checked_against_the_fmu_dimensions(tmp_path):
 
 
 def test_an_array_connection_of_a_2_0_file_runs_whole(tmp_path):
-    from escmrac.masters.cosim.execution import run_ssp
-
     names = ["SS1.y", "SS2.u"]  # whole arrays: one column per element
     r = run_ssp(state_space_pair(tmp_path), stop_time=0.01, record=names)
     assert r.complete, list(r.values)
@@ -350,8 +344,6 @@ def test_an_array_connection_of_a_2_0_file_runs_whole(tmp_path):
 
 
 def test_the_clocks_reference_fmu_in_a_2_0_system_is_refused_naming_each_clock(tmp_path):
-    from reference_fmus import reference_fmu
-
     (tmp_path / "resources").mkdir()
     (tmp_path / "resources" / "Clocks.fmu").write_bytes(reference_fmu(3, "Clocks").read_bytes())
     ports = [("outClock", None, "Int8"), ("inClock1Ticks", None, "Integer")]

@@ -5,7 +5,10 @@ The master and the SSP files use FMI 2.0's names for the types FMI 2.0 has (an F
 Float64 is a ``Real``, an Int32 an ``Integer``; Boolean and String keep theirs), so the SSP 1.0
 connector types (``ssc:Real``/``Integer``/``Boolean``/``String``) read as they always did; the
 other FMI 3.0 types keep their own names (``Float32``, ``Int8`` ... ``UInt64``, ``Binary``,
-``Enumeration``). Every numeric type travels in the master's one float64 value array (exact for
+``Enumeration``). SSP 2.0 names its connector types as FMI 3.0 does (``ssc:Float64``,
+``ssc:Int32``, ...; the ``ssp2`` column), and keeps 1.0's ``ssc:Real``/``ssc:Integer``:
+:func:`ssp_connector_types` maps either version's elements to the master's names.
+Every numeric type travels in the master's one float64 value array (exact for
 every Float32 and every integer up to 2**53 in magnitude: an Int64/UInt64 beyond that is rounded
 to the nearest float64 on its way), so the compiled kernel moves them without Python; String and
 Binary values travel as bytes on the Python path of the same loop, and Binary is recorded as
@@ -88,6 +91,31 @@ FMI3_TYPES["Enumeration"] = "Enumeration"
 #: types recorded as numbers / as text (Binary as hex)
 NUMERIC = tuple(n for n, t in TYPES.items() if not t.text)
 TEXT = tuple(n for n, t in TYPES.items() if t.text)
+
+
+#: SSP 1.0 connector type elements (ssc:<X>) -> the master's name (1.0 has FMI 2.0's types only)
+SSP1_CONNECTOR_TYPES = {n: n for n in ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")}
+#: SSP 2.0's: each row's ssc:<ssp2> element, and 1.0's ssc:Real and ssc:Integer, which 2.0 keeps
+#: (the same IEEE double and 32-bit integer as Float64 and Int32). ssc:Clock has no entry.
+SSP2_CONNECTOR_TYPES = {**{t.ssp2: t.name for t in TYPES.values()}, "Real": "Real", "Integer": "Integer"}
+#: the master's types an SSP 1.0 file can declare; any other needs SSP 2.0
+SSP1_TYPES = tuple(SSP1_CONNECTOR_TYPES)
+
+
+def ssp_connector_types(version: str) -> dict[str, str]:
+    """The connector type elements of SSP ``version`` ("1.0" or "2.0") -> the master's names."""
+    return SSP2_CONNECTOR_TYPES if version == "2.0" else SSP1_CONNECTOR_TYPES
+
+
+def ssp_type_element(name: str, version: str) -> str:
+    """The ``ssc:`` element naming the master's type ``name`` in an SSP ``version`` file: 1.0's
+    own names in 1.0 (ValueError for a type 1.0 lacks), the FMI 3.0 names (ssc:Float64, ssc:Int32,
+    ...) in 2.0."""
+    if version == "2.0":
+        return fmi_type(name).ssp2
+    if name not in SSP1_CONNECTOR_TYPES:
+        raise ValueError(f"{name} connectors need SSP 2.0 (SSP 1.0 has {', '.join(SSP1_TYPES)})")
+    return name
 
 
 def fmi_type(name: str) -> FmiType:

@@ -146,6 +146,52 @@ def test_link_retries_accepts_any_answer_of_the_step_and_rejects_stale_ones(lib)
     assert [c.seq for c in dev.commands[:4]] == [1, 2, 3, 4] and all(c.session == 7 for c in dev.commands)
 
 
+def test_link_rejects_a_state_from_the_future_as_out_of_order_and_a_repeat_as_duplicate(lib):
+    """docs/hil.md's link rules: a state numbered beyond the last command sent is out of order (never
+    accepted), the accepted state repeated in the next step is a duplicate (not merely stale)."""
+    sent = {}
+
+    def script(cmd):
+        sent[cmd.seq] = answer(cmd)
+        if cmd.seq == 2:
+            return [answer(cmd, seq=3), sent[2]]  # a number not sent yet, then the right answer
+        if cmd.seq == 3:
+            return [sent[2], sent[3]]  # the state accepted last step again, then this step's
+        return [sent[cmd.seq]]
+
+    dev = FakeDevice(script)
+    link = NativeLink(lib, port=dev.port, receive_timeout=0.5, retry_interval=0.2, session=7)
+    try:
+        link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
+        assert link.exchange(1e-3, 1.0, 0, proto.FLAG_ENABLE).seq == 2
+        assert link.counters["out_of_order"] == 1
+        assert link.exchange(2e-3, 1.0, 0, proto.FLAG_ENABLE).seq == 3
+        assert link.counters["duplicate"] == 1 and link.counters["stale"] == 0
+        assert link.counters["accepted"] == 3 and link.counters["retries"] == 0
+    finally:
+        link.close()
+        dev.close()
+
+
+def test_every_byte_of_the_v2_tag_is_checked(lib):
+    """hil_protocol.c compares the whole 16-byte tag: a flip in any byte of it is bad_mac, as in Python."""
+    key = b"k" * 32
+    for data in (
+        proto.pack_command(proto.Command(7, 3, 1e-3, 0.5, 0.0, proto.FLAG_ENABLE), key),
+        proto.pack_state(proto.State(7, 3, 1e-3, 0.001, 0, 0, 0, 0, 0, proto.STATUS_ENABLED, 0), key),
+    ):
+        kind = proto.TYPE_COMMAND if len(data) == proto.COMMAND_SIZE_V2 else proto.TYPE_STATE
+        assert c_reason_v2(lib, data, kind, key) is None
+        for i in range(len(data) - proto.TAG_SIZE, len(data)):
+            for bit in (0, 7):
+                bad = bytearray(data)
+                bad[i] ^= 1 << bit
+                assert c_reason_v2(lib, bytes(bad), kind, key) == "bad_mac", (i, bit)
+                with pytest.raises(proto.ProtocolError) as ref:
+                    proto.parse(bytes(bad), kind, key)
+                assert ref.value.reason == "bad_mac"
+
+
 @pytest.mark.realtime
 def test_link_times_out_no_later_than_its_timeout(lib):
     dev = FakeDevice(lambda cmd: [])

@@ -69,3 +69,43 @@ def test_plotting_a_diverged_run_never_crashes(tmp_path):
     run = RunResult(time=t, values=values, metadata={"status": "failed"})
     assert figure3(run, tmp_path / "f3.png") and (tmp_path / "f3.png").stat().st_size > 0
     assert figure5c(run, run, tmp_path / "f5c.png") and (tmp_path / "f5c.png").stat().st_size > 0
+
+
+def _execution(variables: dict, values: list[float]):
+    """The parts of an execution the guard reads: one component ``C`` with these variables."""
+    from types import SimpleNamespace
+
+    keys = [f"C.{name}" for name in variables]
+    return SimpleNamespace(
+        index={key: i for i, key in enumerate(keys)},
+        owner={key: ("C", name) for key, name in zip(keys, variables)},
+        slaves={"C": SimpleNamespace(variables=variables)},
+        values=np.array(values, float),
+    )
+
+
+def test_the_guard_bounds_real_outputs_only_by_their_own_or_their_types_unit():
+    """docs/master.md ("Divergence"): every Real output, bounded by its unit (m, m/s), the unit
+    declared on the variable or on its type; inputs, parameters and non-Real outputs are not checked."""
+    from types import SimpleNamespace as V
+
+    metre = V(unit="m")
+    variables = {
+        "x": V(type="Real", causality="output", unit=None, declaredType=metre),  # unit on its type
+        "v": V(type="Real", causality="output", unit="m/s", declaredType=None),
+        "u": V(type="Real", causality="input", unit="m", declaredType=None),
+        "p": V(type="Real", causality="parameter", unit="m", declaredType=None),
+        "n": V(type="Integer", causality="output", unit=None, declaredType=None),
+        "e": V(type="Real", causality="output", unit=None, declaredType=None),  # no unit: finite only
+    }
+    guard = DivergenceGuard()
+    ex = _execution(variables, [0.5, 9.0, 5.0, 5.0, 10**6, 1e300])
+    guard.start(ex, 10)
+    idx, bounds = guard.kernel_bounds()
+    assert list(idx) == [0, 1, 5] and list(bounds) == [1.0, 10.0, np.inf]
+    guard.check(1, 1e-3)  # u and p beyond 1 m, n beyond anything: not checked
+    ex.values[0] = -1.5
+    with pytest.raises(
+        SimulationError, match=r"divergence: C\.x = -1\.5 m left the bound \|x\| <= 1 m at t = 0\.002 s"
+    ):
+        guard.check(2, 2e-3)

@@ -348,3 +348,20 @@ def test_the_kernels_compiler_and_cache_are_the_documented_ones(monkeypatch, tmp
     monkeypatch.delenv("XDG_CACHE_HOME")
     monkeypatch.setenv("HOME", str(tmp_path / "home"))
     assert kernel.cache_dir() == tmp_path / "home" / ".cache" / "escmrac"
+
+
+def test_a_run_whose_sigint_handler_is_not_the_kernels_is_stepped_in_chunks_identically(toy_fmus):
+    """With a SIGINT handler of its own (not Python's default) the kernel does not catch SIGINT and
+    returns to Python every SAFE_CHUNK steps; the run is still the Python loop's, bit for bit."""
+    import signal
+
+    comps, conns = TOYS["multi-rate"]
+    s = system(toy_fmus, comps, conns, stop=250.0, step=0.1)  # 2500 steps: three chunks
+    old = signal.signal(signal.SIGINT, lambda *_: None)
+    try:
+        assert not kernel.owns_sigint()
+        a, b = both(run_system, s, start_values={"F.u": 0.7})
+    finally:
+        signal.signal(signal.SIGINT, old)
+    assert_identical(a, b)
+    assert a.metadata["steps_completed"] == 2500 > 2 * kernel.SAFE_CHUNK

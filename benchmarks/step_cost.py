@@ -4,7 +4,7 @@ One `Execution` of ``engraving.ssp`` (parameter set ``paper-simulation``, every 
 stepped in 1000-step chunks, interleaved: the floor (``Kernel.floor``: setReal, doStep, getReal
 per FMU from fixed buffers, no connection logic, no recording; on a second set of instances, as
 it feeds them stale inputs), the kernel (``escmrac_run``: connections, recording every output) and
-the Python loop (``Execution._step_gauss_seidel`` plus the recorder), which continue one run
+the Python loop (``Execution.advance`` plus the recorder), which continue one run
 between them (the same semantics, 20 s for the default 20 chunks). Per step, the minimum over the
 chunks of each [µs] (the least disturbed by other processes) and the median. Run it pinned for stable figures:
 
@@ -65,14 +65,14 @@ def main(argv=None) -> int:
                         floor.floor(k_floor, k_floor + CHUNK)
                         k_floor += CHUNK
                     elif variant == "kernel":
-                        kern.k.rec_n = rec._n
+                        kern.k.rec_n = rec.n_rows
                         code, _ = kern.run(k, k + CHUNK, False)
                         kern.drain()
                         assert code == kernel.DONE, code
                         k += CHUNK
                     else:
                         for j in range(k, k + CHUNK):
-                            ex._step_gauss_seidel(j, j * 1e-3)
+                            ex.advance(j, j * 1e-3)
                             rec.observe(j + 1, (j + 1) * 1e-3)
                         k += CHUNK
                     times[variant].append((time.perf_counter() - t0) / CHUNK * 1e6)

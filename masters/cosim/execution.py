@@ -50,7 +50,7 @@ from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 
 # this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
-from . import loops
+from . import loops, stepping
 from .loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 
 
@@ -222,7 +222,9 @@ class Execution:
             lambda link: self.slaves[link.src].feedthrough(link.output),
             solve_loops=self.loop_tolerance is not None,
         )
-        self._snapshot = self.schedule.algorithm == alg.GAUSS_SEIDEL and bool(self.schedule.delayed)
+        #: Gauss-Seidel with delayed links: each step starts by copying the values the delayed read
+        gauss_seidel = self.schedule.algorithm == alg.GAUSS_SEIDEL
+        self.keeps_previous_values = gauss_seidel and bool(self.schedule.delayed)
         for lp in self.schedule.loops:  # what solving a loop needs, checked before anything runs
             cycle = [_link_tuple(self.links[i]) for i in lp.links]
             for name in lp.order:
@@ -416,7 +418,8 @@ class Execution:
                 # Gauss-Seidel links cut from the order read the start-of-step snapshot; Jacobi
                 # gets the same by setting every input before any doStep.
                 half = len(self.text_index) if text else n
-                src = [j + (half if self._snapshot and i in self.schedule.delayed else 0) for j in src0]
+                previous = self.keeps_previous_values and i in self.schedule.delayed
+                src = [j + (half if previous else 0) for j in src0]
                 if _scalar_real(s, ev):
                     real_in.append(ev)
                     real_src.append(src[0])
@@ -460,7 +463,7 @@ class Execution:
                     )
                 )
             self.plans[name] = plan
-        self._ordered_plans = [self.plans[c] for c in self.schedule.order]
+        self.ordered_plans = [self.plans[c] for c in self.schedule.order]
         for plan in self.plans.values():
             plan.do_step = plan.slave.raw("fmi2DoStep")
         # The hot loop iterates flat tuples (no attribute lookups per call).
@@ -488,9 +491,9 @@ class Execution:
                 p.in_nc,
                 p.out_nc,
             )
-            for p in self._ordered_plans
+            for p in self.ordered_plans
         ]
-        self._all_every_tick = all(p.mult == 1 for p in self._ordered_plans)
+        self._all_every_tick = all(p.mult == 1 for p in self.ordered_plans)
         self._prepare_loops()
 
     def _prepare_loops(self) -> None:
@@ -519,7 +522,9 @@ class Execution:
                 self._units.append(self.plans[name])
 
     # -- FMI life cycle ------------------------------------------------------------------
-    def _fail(self, slave: Slave, function: str, status: int, t: float | None = None):
+    def fail(self, slave: Slave, function: str, status: int, t: float | None = None):
+        """Raise the `SimulationError` of ``slave``'s FMI ``function`` returning ``status`` at ``t``
+        (its last log message appended); the execution is then "failed"."""
         label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
         when = f" at t = {t:.9g} s" if t is not None else ""
         detail = self._log.last(slave.name)
@@ -535,7 +540,7 @@ class Execution:
         try:  # a Slave method (FMI version aware) or fmpy's
             return getattr(slave if hasattr(slave, function) else slave.fmu, function)(*args)
         except FMICallException as exc:
-            self._fail(slave, exc.function, exc.status, t)
+            self.fail(slave, exc.function, exc.status, t)
         except SimulationError:
             raise
         except Exception as exc:
@@ -624,14 +629,14 @@ class Execution:
         if now and plan.out_n:
             st = plan.get_real(plan.cp, plan.out_vr, plan.out_nc, plan.out_buf)
             if st > 1:
-                self._fail(plan.slave, "fmi2GetReal", st, t)
+                self.fail(plan.slave, "fmi2GetReal", st, t)
         if now and plan.out_other:
             self._get_other(plan, t)
         if late and plan.late_real is not None:
             fn, nc, vr, buf = plan.late_real
             st = fn(plan.cp, vr, nc, buf)
             if st > 1:
-                self._fail(plan.slave, "fmi2GetReal", st, t)
+                self.fail(plan.slave, "fmi2GetReal", st, t)
         if late and plan.late_other:
             self._get_other(plan, t, plan.late_other)
 
@@ -646,7 +651,7 @@ class Execution:
                     plan.in_view += plan.offset
             st = plan.set_real(plan.cp, plan.in_vr, plan.in_nc, plan.in_buf)
             if st > 1:
-                self._fail(plan.slave, "fmi2SetReal", st, t)
+                self.fail(plan.slave, "fmi2SetReal", st, t)
         for fn, port, src, src0 in plan.in_other:
             if port.text:
                 self._set_text(port, src0 if initial else src)
@@ -654,7 +659,7 @@ class Execution:
                 _to_port(port, vals[src0 if initial else src])
             st = fn(c, port.vr, port.n, port.buf)
             if st > 1:
-                self._fail(plan.slave, fn.__name__, st, t)
+                self.fail(plan.slave, fn.__name__, st, t)
 
     # -- stepping ------------------------------------------------------------------------
     def time_at(self, k: int) -> float:
@@ -669,19 +674,88 @@ class Execution:
         """One macro step from t_k to t_{k+1}."""
         if self.state != "initialized":
             raise RuntimeError(f"step() called in state {self.state}")
-        k = self.k
-        t = self.start_time + k * self.step_size
+        self.advance(self.k, self.time_at(self.k))
+
+    def advance(self, k: int, t: float) -> None:
+        """The macro step from tick k (t = t_k) by the algorithm, then k + 1 is the tick reached
+        (`step` without its state check: the inner loop of `stepping.PythonSteps`)."""
         if self.algorithm == alg.GAUSS_SEIDEL:
             self._step_gauss_seidel(k, t)
         else:
             self._step_jacobi(k, t)
         self.k = k + 1
 
+    def simulate(self, n_steps: int, inner, observers: Sequence, recorder, timer=None, intr=None) -> None:
+        """Step an initialized execution from tick 0 to ``n_steps``: the one stepping loop.
+
+        ``inner`` (`stepping.InnerLoop`: the compiled `kernel.Kernel`, or `stepping.PythonSteps`)
+        steps between the points where Python must act, and writes the ``recorder``'s rows and
+        tests the guards (observers with ``kernel_bounds``) after every step itself. Here: the
+        other ``observers`` at their ticks, pacing by a ``timer`` the inner loop cannot pace
+        (one step per call), Ctrl-C (``intr``, the run's `DeferredInterrupt`), and raising what
+        the inner loop stopped for.
+        """
+        guards = [ob for ob in observers if hasattr(ob, "kernel_bounds")]
+        others = [(ob, max(1, int(ob.every))) for ob in observers if ob is not recorder and ob not in guards]
+        inner.record_into(recorder)  # first: the offending sample is among those kept
+        inner.guard_with(guards)
+        py_timer = None
+        if timer is not None:
+            if inner.paces(timer):
+                inner.pace_with(timer)
+            else:
+                py_timer = timer  # one step per call, its sleep_until from Python
+        catch = stepping.owns_sigint(intr)
+        t0, h = self.start_time, self.step_size
+        k = 0
+        while True:
+            stop = n_steps
+            for _, every in others:
+                stop = min(stop, (k // every + 1) * every)
+            if py_timer is not None:
+                stop = min(stop, k + 1)
+            if not catch:
+                stop = min(stop, k + stepping.SAFE_CHUNK)
+            k_start = k
+            while True:
+                code, k = inner.run(k, stop, catch)
+                self.k = k
+                inner.drain()
+                if code != stepping.FULL:
+                    break
+            if code == stepping.FAILED:
+                inner.raise_failure()
+            if code == stepping.REALTIME:
+                raise timer.give_up(t0 + k * h, h / timer.factor)
+            if code == stepping.INTERRUPTED:
+                if intr is not None:
+                    intr.check()  # clears the noted Ctrl-C the Python inner loop stopped for
+                raise KeyboardInterrupt
+            if code == stepping.GUARD:
+                for ob in guards:
+                    ob.observe(k, t0 + k * h)  # the guard that sees its bound crossed raises
+            if intr is not None:
+                intr.check()
+            if k > k_start:
+                t = t0 + k * h
+                for ob, every in others:
+                    if not k % every:
+                        ob.observe(k, t)
+                if py_timer is not None:
+                    py_timer.sleep_until(t)
+            if k >= n_steps:
+                break
+        code = inner.finish(n_steps, catch)  # the kernel waits for the last deadline it paces
+        if code == stepping.REALTIME:
+            raise timer.give_up(t0 + n_steps * h, h / timer.factor)
+        if code == stepping.INTERRUPTED:
+            raise KeyboardInterrupt
+
     def _step_gauss_seidel(self, k: int, t: float) -> None:
         if self._units is not None:
             return self._step_with_loops(k, t)
         vals = self.values
-        if self._snapshot:
+        if self.keeps_previous_values:
             n = self.n_values
             vals[n : 2 * n] = vals[:n]
             if self.text:
@@ -724,22 +798,22 @@ class Execution:
                         in_view += offset
                 st = set_real(c, in_vr, in_nc, in_buf)
                 if st > 1:
-                    self._fail(p.slave, "fmi2SetReal", st, t)
+                    self.fail(p.slave, "fmi2SetReal", st, t)
             if in_other:
                 self._set_other(p, t)
             st = do_step(c, tc, h, one)
             if st > 1:
-                self._fail(p.slave, "fmi2DoStep", st, t)
+                self.fail(p.slave, "fmi2DoStep", st, t)
             if out_n:
                 st = get_real(c, out_vr, out_nc, out_buf)
                 if st > 1:
-                    self._fail(p.slave, "fmi2GetReal", st, t + p.h)
+                    self.fail(p.slave, "fmi2GetReal", st, t + p.h)
             if out_other:
                 self._get_other(p, t + p.h)
 
     def _step_with_loops(self, k: int, t: float) -> None:
         """A Gauss-Seidel step whose order holds algebraic loops (`loops`)."""
-        if self._snapshot:
+        if self.keeps_previous_values:
             n = self.n_values
             self.values[n : 2 * n] = self.values[:n]
             if self.text:
@@ -757,7 +831,7 @@ class Execution:
         self._set(p, t)
         st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
         if st > 1:
-            self._fail(p.slave, "fmi2DoStep", st, t)
+            self.fail(p.slave, "fmi2DoStep", st, t)
         self._get(p, t + p.h)
 
     def _solve_loop(self, unit: "_LoopPlan", t: float) -> None:
@@ -830,14 +904,14 @@ class Execution:
             self._set(p, t)
             st = p.do_step(p.cp, ctypes.c_double(t), p.h_c, _TRUE)
             if st > 1:
-                self._fail(p.slave, "fmi2DoStep", st, t)
+                self.fail(p.slave, "fmi2DoStep", st, t)
             self._get(p, t + p.h, late=False)
         if not (k + 1) % m:
             self._get(p, t + self.step_size, now=False)
 
     def _step_jacobi(self, k: int, t: float) -> None:
         # three phases: every input from the values at t_k, then every doStep, then every output
-        plans = self._ordered_plans
+        plans = self.ordered_plans
         if self._all_every_tick:
             due = done = plans
         else:  # slow components: stepped at k ≡ 0, outputs read when their step ends (mod m)
@@ -849,7 +923,7 @@ class Execution:
         for p in due:
             st = p.do_step(p.cp, tc, p.h_c, _TRUE)
             if st > 1:
-                self._fail(p.slave, "fmi2DoStep", st, t)
+                self.fail(p.slave, "fmi2DoStep", st, t)
         t1 = t + self.step_size
         for p in done:
             self._get(p, t1)
@@ -863,14 +937,14 @@ class Execution:
                 _to_port(port, vals[src])
             st = fn(p.slave.c, port.vr, port.n, port.buf)
             if st > 1:
-                self._fail(p.slave, fn.__name__, st, t)
+                self.fail(p.slave, fn.__name__, st, t)
 
     def _get_other(self, p: _Plan, t: float, entries=None) -> None:
         vals = self.values
         for fn, port, idx in p.out_other if entries is None else entries:
             st = fn(p.slave.c, port.vr, port.n, port.buf)
             if st > 1:
-                self._fail(p.slave, fn.__name__, st, t)
+                self.fail(p.slave, fn.__name__, st, t)
             buf = port.buf
             if port.text:  # copied out now: the FMU's values are valid only until its next call
                 text = self.text
@@ -1237,10 +1311,8 @@ def run_execution(
         if timer is not None:
             timer.start(ex.start_time)
         with quiet:
-            if _in_kernel(ex, lib):
-                _kernel.drive(ex, _kernel.Kernel(lib, ex), n_steps, observers, recorder, timer, intr)
-            else:
-                _python_loop(ex, n_steps, due, timer, intr)
+            inner = _kernel.Kernel(lib, ex) if _in_kernel(ex, lib) else stepping.PythonSteps(ex, intr)
+            ex.simulate(n_steps, inner, observers, recorder, timer, intr)
         intr.check()
     except BaseException as exc:
         error = exc
@@ -1283,24 +1355,6 @@ def run_execution(
 def _in_kernel(ex: Execution, lib) -> bool:
     """Whether the kernel steps ``ex``: it moves numbers only, and solves no algebraic loops."""
     return lib is not None and not ex.text_index and not ex.schedule.loops
-
-
-def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:
-    """The stepping loop in Python (the kernel's twin and fallback): step, observers, pacing."""
-    step = ex._step_gauss_seidel if ex.algorithm == alg.GAUSS_SEIDEL else ex._step_jacobi
-    t0, h = ex.start_time, ex.step_size
-    for k in range(n_steps):
-        step(k, t0 + k * h)
-        k1 = k + 1
-        ex.k = k1
-        t1 = t0 + k1 * h
-        for ob, every in due:
-            if not k1 % every:
-                ob.observe(k1, t1)
-        if timer is not None:
-            timer.sleep_until(t1)
-        if intr.pending:
-            intr.check()
 
 
 #: Most macro steps one run may take (10^9: about 6 h at the FMUs' ~20 µs per step).

@@ -1,4 +1,5 @@
-"""The compiled stepping kernel (``kernel.c``): build, load, and drive it from `run_system`.
+"""The compiled stepping kernel (``kernel.c``): build and load it; `Kernel` is the inner loop of
+`Execution.simulate` in C (`stepping.InnerLoop`).
 
 The contract with Python. After ``Execution.initialize()`` has prepared the stepping plan (one
 float64 value array, per slave the raw FMI function pointers, value-reference arrays, input
@@ -31,10 +32,8 @@ import importlib.util
 import os
 import shlex
 import shutil
-import signal
 import subprocess
 import sys
-import threading
 import time
 from ctypes import POINTER, Structure, c_double, c_int, c_int64, c_size_t, c_uint, c_void_p
 from pathlib import Path
@@ -44,12 +43,14 @@ import numpy as np
 from ...fmus.atomic import write_atomic
 from ..errors import SimulationError
 from ..structure import fmi_types
+from . import algorithm as alg
+from .realtime import RealTimeTimer
+from .stepping import DONE
 
 SOURCE = Path(__file__).with_name("kernel.c")
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math")
 LOOPS = ("auto", "kernel", "python")
 
-DONE, FAILED, REALTIME, INTERRUPTED, FULL, GUARD = range(6)
 # kernel.c's function codes, by FMI version (the typed getters and setters after the first seven)
 FUNCTIONS = {
     2: (
@@ -80,7 +81,6 @@ FUNCTIONS[3] += tuple(
 )
 _CODE = {name: i for names in FUNCTIONS.values() for i, name in enumerate(names)}
 RT_BUFFER = 4096  # latency/jitter samples kept in C between two drains
-SAFE_CHUNK = 1000  # steps per call when the kernel cannot own SIGINT (Python handlers run between)
 
 _PD, _PU, _PI = POINTER(c_double), POINTER(c_uint), POINTER(ctypes.c_ssize_t)
 
@@ -296,11 +296,9 @@ class Kernel:
     """An initialized `Execution`'s plan as ``kernel.c`` structures (kept alive here)."""
 
     def __init__(self, lib: ctypes.CDLL, ex):
-        from . import algorithm as alg
-
         self.lib, self.ex = lib, ex
         self._keep: list = []
-        plans = ex._ordered_plans
+        plans = ex.ordered_plans
         self.slaves = (_Slave * len(plans))()
         for cs, p in zip(self.slaves, plans):
             self._fill(cs, p)
@@ -308,7 +306,7 @@ class Kernel:
         k.n_slaves = len(plans)
         k.slaves = self.slaves
         k.jacobi = ex.algorithm != alg.GAUSS_SEIDEL
-        k.snapshot = bool(ex._snapshot)
+        k.snapshot = bool(ex.keeps_previous_values)
         k.values = ex.values.ctypes.data_as(_PD)
         k.n_values = ex.n_values
         k.t0, k.h = ex.start_time, ex.step_size
@@ -360,7 +358,7 @@ class Kernel:
         k.rec_every, k.rec_cols = recorder.every, rows.shape[1]
         k.rec_idx, k.rec_rows = idx.ctypes.data_as(_PI), rows.ctypes.data_as(_PD)
         k.rec_k = ticks.ctypes.data_as(POINTER(c_int64))
-        k.rec_cap, k.rec_n = rows.shape[0], recorder._n
+        k.rec_cap, k.rec_n = rows.shape[0], recorder.n_rows
 
     def guard_with(self, guards) -> None:
         """Guards: observers that act only when a value leaves a bound. Each has
@@ -376,6 +374,10 @@ class Kernel:
         self.k.n_bounds = len(idx)
         self.k.bound_idx, self.k.bound_max = idx.ctypes.data_as(_PI), top.ctypes.data_as(_PD)
 
+    def paces(self, timer) -> bool:
+        """True for a `RealTimeTimer` on its default clock (the kernel's CLOCK_MONOTONIC)."""
+        return type(timer) is RealTimeTimer and timer.clock is time.perf_counter
+
     def pace_with(self, timer) -> None:
         """Pace in C with a started `RealTimeTimer`'s settings and state (synced back by `drain`)."""
         self.timer = timer
@@ -387,14 +389,14 @@ class Kernel:
         k.miss_times, k.rt_cap = self._miss.ctypes.data_as(_PD), RT_BUFFER
         for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
             setattr(k, name, getattr(timer, name))
-        k.wake, k.t_last = timer._wake, timer._t_last
+        k.wake, k.t_last = timer.wake, timer.t_last
         k.miss_cap = max(0, 20 - len(timer.miss_times))
 
     def drain(self) -> None:
         """Hand what the kernel recorded and measured to the recorder and the timer."""
         k = self.k
         if self.recorder is not None:
-            self.recorder._n = k.rec_n
+            self.recorder.n_rows = k.rec_n
         timer = self.timer
         if timer is not None:
             n = k.rt_n
@@ -403,7 +405,7 @@ class Kernel:
             timer.miss_times += self._miss[: k.miss_n].tolist()
             for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
                 setattr(timer, name, getattr(k, name))
-            timer._wake, timer._t_last = k.wake, k.t_last
+            timer.wake, timer.t_last = k.wake, k.t_last
             k.rt_n = k.miss_n = 0
             k.miss_cap = max(0, 20 - len(timer.miss_times))
 
@@ -421,88 +423,21 @@ class Kernel:
 
     def raise_failure(self) -> None:
         k = self.k
-        plan = self.ex._ordered_plans[k.fail_slave]
+        plan = self.ex.ordered_plans[k.fail_slave]
         fmi = 3 if getattr(plan.slave, "fmi_version", 2) == 3 else 2
-        self.ex._fail(plan.slave, FUNCTIONS[fmi][k.fail_fn], k.fail_status, k.fail_time)
+        self.ex.fail(plan.slave, FUNCTIONS[fmi][k.fail_fn], k.fail_status, k.fail_time)
+
+    def finish(self, n_steps: int, catch_sigint: bool) -> int:
+        """The last step's deadline when pacing (the Python loop waits for it too): a code."""
+        if self.timer is None:
+            return DONE
+        code, _ = self.run(n_steps, n_steps, catch_sigint)
+        self.drain()
+        return code
 
 
 def _fn_addr(fn) -> int:
     return ctypes.cast(getattr(fn, "raw", fn), c_void_p).value  # FMI 3.0: slave.Fmi3Call.raw
 
 
-def paces_in_c(timer) -> bool:
-    """True for a `RealTimeTimer` on its default clock (the kernel's CLOCK_MONOTONIC)."""
-    from .realtime import RealTimeTimer
-
-    return type(timer) is RealTimeTimer and timer.clock is time.perf_counter
-
-
-def owns_sigint(intr=None) -> bool:
-    """The kernel may catch SIGINT itself: main thread, and the run's `DeferredInterrupt` (or
-    Python's default handler) handles it."""
-    return threading.current_thread() is threading.main_thread() and (
-        (intr is not None and intr.owned) or signal.getsignal(signal.SIGINT) is signal.default_int_handler
-    )
-
-
-def drive(ex, kern: Kernel, n_steps: int, observers, recorder, timer, intr=None) -> None:
-    """run_system's stepping loop through the kernel (observers at their ticks, then pacing);
-    ``intr``: the run's `DeferredInterrupt` (a Ctrl-C noted between two kernel calls)."""
-    guards = [ob for ob in observers if hasattr(ob, "kernel_bounds")]
-    others = [(ob, max(1, int(ob.every))) for ob in observers if ob is not recorder and ob not in guards]
-    kern.guard_with(guards)
-    kern.record_into(recorder)
-    py_timer = None
-    if timer is not None:
-        if paces_in_c(timer):
-            kern.pace_with(timer)
-        else:
-            py_timer = timer  # any other timer: one step per call, its sleep_until from Python
-    catch = owns_sigint(intr)
-    t0, h = ex.start_time, ex.step_size
-    k = 0
-    while True:
-        stop = n_steps
-        for _, every in others:
-            stop = min(stop, (k // every + 1) * every)
-        if py_timer is not None:
-            stop = min(stop, k + 1)
-        if not catch:
-            stop = min(stop, k + SAFE_CHUNK)
-        k_start = k
-        while True:
-            code, k = kern.run(k, stop, catch)
-            ex.k = k
-            kern.drain()
-            if code != FULL:
-                break
-        if code == FAILED:
-            kern.raise_failure()
-        if code == REALTIME:
-            raise timer.give_up(t0 + k * h, h / timer.factor)
-        if code == INTERRUPTED:
-            raise KeyboardInterrupt
-        if code == GUARD:
-            for ob in guards:
-                ob.observe(k, t0 + k * h)  # the guard that sees its bound crossed raises
-        if intr is not None:
-            intr.check()
-        if k > k_start:
-            t = t0 + k * h
-            for ob, every in others:
-                if not k % every:
-                    ob.observe(k, t)
-            if py_timer is not None:
-                py_timer.sleep_until(t)
-        if k >= n_steps:
-            break
-    if kern.timer is not None:  # the last step's deadline, as the Python loop waits for it too
-        code, _ = kern.run(n_steps, n_steps, catch)
-        kern.drain()
-        if code == REALTIME:
-            raise timer.give_up(t0 + n_steps * h, h / timer.factor)
-        if code == INTERRUPTED:
-            raise KeyboardInterrupt
-
-
-__all__ = ["Kernel", "LOOPS", "choose", "compile_kernel", "drive", "library", "unavailable"]
+__all__ = ["Kernel", "LOOPS", "choose", "compile_kernel", "library", "unavailable"]

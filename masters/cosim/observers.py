@@ -118,8 +118,17 @@ class Recorder(Observer):
 
     def kernel_buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(index map into the value array, rows, ticks): the compiled kernel writes rows
-        ``_n, _n + 1, ...`` there itself and updates ``_n`` (masters/cosim/kernel.py)."""
+        ``n_rows, n_rows + 1, ...`` there itself and then sets `n_rows` (masters/cosim/kernel.py)."""
         return self._idx, self._rows, self._k
+
+    @property
+    def n_rows(self) -> int:
+        """Samples recorded so far."""
+        return self._n
+
+    @n_rows.setter
+    def n_rows(self, n: int) -> None:
+        self._n = n
 
     def time(self) -> np.ndarray:
         if not self._n:

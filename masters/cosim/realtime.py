@@ -84,8 +84,8 @@ class RealTimeTimer:
         self.t0 = float(t0)
         self.wall0 = self.clock()
         self.started_at = self.wall0
-        self._wake = self.wall0
-        self._t_last = self.t0
+        self.wake = self.wall0
+        self.t_last = self.t0
         self.latency: list[float] = []
         self.jitter: list[float] = []
         self.misses = 0
@@ -103,12 +103,12 @@ class RealTimeTimer:
         if not self._started:
             raise RuntimeError("RealTimeTimer.sleep_until called before start")
         now = self.clock()
-        if t <= self._t_last:  # t0 itself or a repeated call: no step was taken
+        if t <= self.t_last:  # t0 itself or a repeated call: no step was taken
             return
         target = self.target(t)
-        self.latency.append(now - self._wake)
-        period = (t - self._t_last) / self.factor
-        self._t_last = t
+        self.latency.append(now - self.wake)
+        period = (t - self.t_last) / self.factor
+        self.t_last = t
         late = now - target
         if late > self.tolerance:
             self.misses += 1
@@ -120,7 +120,7 @@ class RealTimeTimer:
             if not self.catch_up:
                 self.wall0 += late
                 self.slip += late
-            self._wake = now
+            self.wake = now
             if self.consecutive >= self.max_consecutive_misses:
                 raise self.give_up(t, period)
             return
@@ -130,8 +130,8 @@ class RealTimeTimer:
             time.sleep(coarse)
         while self.clock() < target:
             pass
-        self._wake = self.clock()
-        self.jitter.append(self._wake - target)
+        self.wake = self.clock()
+        self.jitter.append(self.wake - target)
 
     def give_up(self, t: float, period: float) -> RealTimeError:
         """The error for too many consecutive misses up to t (also raised by the compiled kernel,
@@ -150,7 +150,7 @@ class RealTimeTimer:
     def measured_factor(self) -> float:
         """Simulated time advanced per wall-clock second since start."""
         elapsed = self.clock() - self.started_at
-        return (self._t_last - self.t0) / elapsed if elapsed > 0 else math.nan
+        return (self.t_last - self.t0) / elapsed if elapsed > 0 else math.nan
 
     def statistics(self) -> dict:
         """Per-step statistics in ms (mean, p50, p99, max) and deadline misses; JSON-able."""

@@ -182,14 +182,9 @@ def private_uses(files) -> list[tuple[str, str, str]]:
     return sorted(set(out))
 
 
-#: The one known exception: the C stepping kernel drives `Execution`'s private state. Opening it is
-#: the "one loop" work of issue 24 (done with issue 19's reusable execution): `Execution` owns
-#: stepping and the kernel replaces its inner loop behind a small public interface.
-KNOWN_PRIVATE_USES = {
-    ("escmrac.masters.cosim.kernel", "_ordered_plans"),
-    ("escmrac.masters.cosim.kernel", "_snapshot"),
-    ("escmrac.masters.cosim.kernel", "_fail"),
-}
+#: Private names used across modules on purpose (none: the kernel drives `Execution` through its
+#: public interface, `stepping.InnerLoop`).
+KNOWN_PRIVATE_USES: set[tuple[str, str]] = set()
 
 
 @pytest.mark.parametrize("path,name,is_package", ALL, ids=[m[1] for m in ALL])

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from toy_system import system
 
-from escmrac.masters.cosim import kernel
+from escmrac.masters.cosim import kernel, stepping
 from escmrac.masters.cosim.execution import SimulationError, run_ssp, run_system
 from escmrac.masters.cosim.observers import Observer
 from escmrac.masters.cosim.realtime import RealTimeError, RealTimeTimer
@@ -359,9 +359,9 @@ def test_a_run_whose_sigint_handler_is_not_the_kernels_is_stepped_in_chunks_iden
     s = system(toy_fmus, comps, conns, stop=250.0, step=0.1)  # 2500 steps: three chunks
     old = signal.signal(signal.SIGINT, lambda *_: None)
     try:
-        assert not kernel.owns_sigint()
+        assert not stepping.owns_sigint()
         a, b = both(run_system, s, start_values={"F.u": 0.7})
     finally:
         signal.signal(signal.SIGINT, old)
     assert_identical(a, b)
-    assert a.metadata["steps_completed"] == 2500 > 2 * kernel.SAFE_CHUNK
+    assert a.metadata["steps_completed"] == 2500 > 2 * stepping.SAFE_CHUNK

@@ -30,6 +30,7 @@ from xml.etree import ElementTree as ET
 from xml.etree.ElementTree import Element, SubElement
 
 from .. import __version__
+from . import c_constants
 from .slaves.base import BASE_UNIT_ORDER, UNITS, format_value, model_fingerprint, slave_class
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
@@ -54,7 +55,9 @@ class NativeModel:
 
 #: Native model name (= Python FMU name) -> its declaration source.
 MODELS: dict[str, NativeModel] = {
-    "ReferenceSignal": NativeModel("escmrac.fmus.slaves.escmrac_reference_signal"),
+    "ReferenceSignal": NativeModel(
+        "escmrac.fmus.slaves.escmrac_reference_signal", extra_headers=("segments.h",)
+    ),
     "ReferenceModel": NativeModel("escmrac.fmus.slaves.escmrac_reference_model"),
     "Plant": NativeModel("escmrac.fmus.slaves.escmrac_plant"),
     "ContactEnvironment": NativeModel("escmrac.fmus.slaves.escmrac_contact_environment"),
@@ -65,14 +68,14 @@ MODELS: dict[str, NativeModel] = {
         "escmrac.fmus.slaves.escmrac_controller",
         accept_nonfinite_inputs=True,
         extra_sources=("escmrac_core.c",),
-        extra_headers=("escmrac_core.h",),
+        extra_headers=("escmrac_core.h", "escmrac_alarms.h"),
     ),
     # a non-finite u commands zero force and faults (fmus/slaves/escmrac_thrusttube_adapter.py)
     "ThrustTubeAdapter": NativeModel(
         "escmrac.fmus.slaves.escmrac_thrusttube_adapter",
         accept_nonfinite_inputs=True,
         extra_sources=("hil_sha256.c", "hil_protocol.c", "hil_link.c"),
-        extra_headers=("hil_sha256.h", "hil_protocol.h", "hil_link.h"),
+        extra_headers=("hil_sha256.h", "hil_protocol.h", "hil_constants.h", "hil_link.h"),
         libraries={"windows": ("ws2_32",)},
     ),
 }
@@ -358,7 +361,7 @@ def _vrs(names, by_name) -> str:
 
 def generated_files(names=None) -> dict[str, bytes]:
     """{path relative to fmus/native/: content} of every generated file."""
-    out = {}
+    out = {rel: make().encode() for rel, make in c_constants.HEADERS.items()}  # shared facts
     for name in MODELS if names is None else names:
         out[f"{name}/config.h"] = config_h(name).encode()
         out[f"{name}/FMI2.xml"] = fmi2_xml(name)

@@ -49,6 +49,7 @@ VERSION = 1  # unauthenticated (CRC-32)
 VERSION_AUTH = 2  # HMAC-SHA-256 (truncated to TAG_SIZE) under a pre-shared key
 TAG_SIZE = 16
 MIN_KEY_BYTES = 32
+MAX_KEY_BYTES = 4096  # a key file's bytes read at most
 #: Read by both ends when no key file is given (the device program's --key-file, the adapter's key_file).
 KEY_ENV = "ESCMRAC_HIL_KEY_FILE"
 TYPE_COMMAND = 1
@@ -176,7 +177,7 @@ def load_key(path) -> bytes:
             st = os.fstat(f.fileno())  # what was opened (it may have been swapped since the stat)
             if not stat.S_ISREG(st.st_mode):
                 raise ValueError(f"HIL key file {path}: {_file_kind(st.st_mode)}, not a regular file")
-            key = f.read(4096).strip()
+            key = f.read(MAX_KEY_BYTES).strip()
     except OSError as exc:
         raise ValueError(f"HIL key file {path}: {exc.strerror or exc}") from None
     if os.name == "posix" and st.st_mode & 0o077:

@@ -11,8 +11,9 @@
 #include <string.h>
 
 #include "model.h"
+#include "segments.h" /* DEPTH, SWEEP and the CSV size limit: from fmus/models/reference.py */
 
-#define MAX_BYTES (64L * 1024 * 1024) /* CsvDemonstration.MAX_BYTES */
+#define MAX_BYTES CSV_MAX_BYTES
 
 typedef struct {
     size_t n;
@@ -23,8 +24,8 @@ const size_t modelInternalSize = 0;
 
 /* -- EngravingDemonstration ---------------------------------------------------------------- */
 typedef struct { double t0, t1, y0, y1; } Segment;
-static const Segment DEPTH[] = {{1.0, 3.0, 0.0, 2e-3}, {7.0, 9.0, 2e-3, 3e-3}, {11.0, 13.0, 3e-3, 1e-3}};
-static const Segment SWEEP[] = {{2.0, 14.0, 0.0, 5e-2}};
+static const Segment DEPTH[] = SEGMENTS_DEPTH;
+static const Segment SWEEP[] = SEGMENTS_SWEEP;
 
 static double smoothstep(double s) {
     s = s < 0.0 ? 0.0 : s > 1.0 ? 1.0 : s;
@@ -184,8 +185,8 @@ static void referenceAt(ModelInstance *comp, double t) {
         m->r1 = interpolate(table->time, table->r1, table->n, t);
         m->r2 = interpolate(table->time, table->r2, table->n, t);
     } else {
-        m->r1 = piecewise(DEPTH, 3, t);
-        m->r2 = piecewise(SWEEP, 1, t);
+        m->r1 = piecewise(DEPTH, SEGMENTS_DEPTH_N, t);
+        m->r2 = piecewise(SWEEP, SEGMENTS_SWEEP_N, t);
     }
 }
 

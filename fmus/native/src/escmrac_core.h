@@ -14,13 +14,7 @@
 
 #define ESC_LOOPS 10
 
-/* Alarm bits (controllers/escmrac.py ALARM_*). */
-enum {
-    ESC_ALARM_COST = 1,      /* J above j_max */
-    ESC_ALARM_ESTIMATE = 2,  /* some |a_hat_j| reached a_hat_max (clipped) */
-    ESC_ALARM_INPUT = 4,     /* non-finite measurement: adaptation frozen, last u held */
-    ESC_ALARM_SATURATED = 8  /* |u_i| clipped at u_max */
-};
+#include "escmrac_alarms.h" /* the alarm bits ESC_ALARM_*: from controllers/escmrac.py */
 
 /* All parameters (EscMracSettings). */
 typedef struct {

@@ -6,7 +6,6 @@
 #include <math.h>
 #include <string.h>
 
-static const unsigned char MAGIC[4] = {'T', 'T', 'H', 'L'};
 
 static const char *const REASON_NAMES[HIL_REASONS] = {
     "truncated", "bad_magic", "bad_version", "bad_length", "bad_checksum", "bad_type", "non_finite",
@@ -57,7 +56,7 @@ static double get_f64(const unsigned char *p) {
 }
 
 static void put_header(unsigned char *p, int version, int type, unsigned size, uint32_t session, uint32_t seq) {
-    memcpy(p, MAGIC, 4);
+    memcpy(p, HIL_MAGIC, 4);
     p[4] = (unsigned char)version;
     p[5] = (unsigned char)type;
     put_u16(p + 6, size);
@@ -134,8 +133,8 @@ int hil_parse_key(const unsigned char *data, size_t n, int expected_type, const 
     size_t length, typed;
     int type, speaks = key ? HIL_VERSION_AUTH : HIL_VERSION;
     if (n < HIL_HEADER_SIZE) /* "truncated" only if it starts like ours */
-        return n > 0 && memcmp(data, MAGIC, n < 4 ? n : 4) == 0 ? HIL_TRUNCATED : HIL_BAD_MAGIC;
-    if (memcmp(data, MAGIC, 4) != 0) return HIL_BAD_MAGIC;
+        return n > 0 && memcmp(data, HIL_MAGIC, n < 4 ? n : 4) == 0 ? HIL_TRUNCATED : HIL_BAD_MAGIC;
+    if (memcmp(data, HIL_MAGIC, 4) != 0) return HIL_BAD_MAGIC;
     if (data[4] != speaks) return HIL_BAD_VERSION;
     length = get_u16(data + 6);
     if (length != n) return n < length ? HIL_TRUNCATED : HIL_BAD_LENGTH;

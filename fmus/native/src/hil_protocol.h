@@ -8,52 +8,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
-#define HIL_VERSION 1
-#define HIL_VERSION_AUTH 2
-#define HIL_TAG_SIZE 16
-#define HIL_MIN_KEY_BYTES 32
-#define HIL_MAX_KEY_BYTES 4096
-#define HIL_TYPE_COMMAND 1
-#define HIL_TYPE_STATE 2
-#define HIL_DEFAULT_PORT 50210
-/* read for the key file when key_file is empty (fmus/hil/protocol.py KEY_ENV) */
-#define HIL_KEY_ENV "ESCMRAC_HIL_KEY_FILE"
-#define HIL_HEADER_SIZE 16
-#define HIL_COMMAND_SIZE 48
-#define HIL_STATE_SIZE 84
-#define HIL_COMMAND_SIZE_V2 60
-#define HIL_STATE_SIZE_V2 96
-#define HIL_MAX_DATAGRAM 96
-
-/* command flags */
-#define HIL_FLAG_ENABLE 1u
-#define HIL_FLAG_HELLO 2u
-#define HIL_FLAG_FAULT 4u
-#define HIL_FLAG_FINAL 8u
-#define HIL_FLAG_RETRY 16u
-
-/* status bits: 0-7 device, 8-15 adapter */
-#define HIL_STATUS_LIMIT_1 1u
-#define HIL_STATUS_LIMIT_2 2u
-#define HIL_STATUS_FAULT 4u
-#define HIL_STATUS_ESTOP 8u
-#define HIL_STATUS_WATCHDOG 16u
-#define HIL_STATUS_ENABLED 32u
-#define HIL_STATUS_DEVICE_CLAMPED 64u
-#define HIL_ADAPTER_LINK_LOST 256u
-#define HIL_ADAPTER_FORCE_CLAMPED 512u
-#define HIL_ADAPTER_POSITION_LIMIT 1024u
-#define HIL_ADAPTER_DEVICE_FAULT 2048u
-#define HIL_ADAPTER_BAD_INPUT 4096u
-
-/* Rejection reasons, in the order of fmus/hil/protocol.py REASONS; HIL_OK = accepted. */
-typedef enum {
-    HIL_TRUNCATED, HIL_BAD_MAGIC, HIL_BAD_VERSION, HIL_BAD_LENGTH, HIL_BAD_CHECKSUM, HIL_BAD_TYPE,
-    HIL_NON_FINITE, HIL_BAD_MAC, /* malformed ones end here (bad_mac: version 2 only) */
-    HIL_SESSION, HIL_DUPLICATE, HIL_OUT_OF_ORDER, HIL_STALE,
-    HIL_REASONS,
-    HIL_OK = -1
-} HilReason;
+#include "hil_constants.h" /* versions, sizes, flags, status bits, reasons: from protocol.py */
 
 typedef struct {
     uint32_t session, seq;

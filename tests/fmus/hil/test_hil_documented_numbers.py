@@ -1,8 +1,8 @@
 """The numbers of the HIL protocol as docs/hil.md gives them, typed in: the command flags, the
 device's and the adapter's status bits, the message types, the sizes of each version, the tag and
 key lengths, the default port. Both twins are held to them: `fmus/hil/protocol.py` and the C
-header `fmus/native/src/hil_protocol.h` (read as text: no compiler needed). The datagram layout
-itself is rebuilt byte by byte in test_hil_protocol.py and test_hardening_hil.py."""
+header generated from it, `fmus/native/src/hil_constants.h` (read as text: no compiler needed).
+The datagram layout itself is rebuilt byte by byte in test_hil_protocol.py and test_hardening_hil.py."""
 
 from __future__ import annotations
 
@@ -52,7 +52,7 @@ def test_the_python_protocol_has_the_documented_numbers():
 
 
 def test_the_c_protocol_has_the_documented_numbers():
-    header = Path(__file__).resolve().parents[3] / "fmus" / "native" / "src" / "hil_protocol.h"
+    header = Path(__file__).resolve().parents[3] / "fmus" / "native" / "src" / "hil_constants.h"
     defines = {
         m.group(1): int(m.group(2))
         for m in re.finditer(r"^#define HIL_(\w+) (\d+)u?\s*$", header.read_text(), re.MULTILINE)

@@ -18,6 +18,8 @@ import numpy as np
 #: Rows of the regressor vector feeding u1 (j = 0..4) and u2 (j = 5..9).
 U1 = slice(0, 5)
 U2 = slice(5, 10)
+#: The unit of a_j: a force [N] per unit of its regressor v_j (x -> N/m, ẋ -> N s/m, z -> kg).
+A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
 
 
 def tracking_error(state, ref_state) -> np.ndarray:

@@ -41,19 +41,14 @@ import pythonfmu
 from .atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
+from .components import slave_modules
 from .native_build import build_native_fmus
 from .native_codegen import MODELS as NATIVE_MODELS
 from .python_loader import REAL_LIBRARY, loader_binary
 from .slaves.base import slave_class
 
 #: FMU name -> slave module (each with a unique module name).
-FMUS: dict[str, str] = {
-    "ReferenceSignal": "escmrac.fmus.slaves.escmrac_reference_signal",
-    "ReferenceModel": "escmrac.fmus.slaves.escmrac_reference_model",
-    "Plant": "escmrac.fmus.slaves.escmrac_plant",
-    "ContactEnvironment": "escmrac.fmus.slaves.escmrac_contact_environment",
-    "EscMracController": "escmrac.fmus.slaves.escmrac_controller",
-}
+FMUS: dict[str, str] = slave_modules("engraving")  # the five of the engraving loop: name -> slave module
 
 DEFAULT_OUTPUT = Path("build") / "fmus"
 

@@ -53,7 +53,8 @@ import numpy as np
 
 from .. import __version__
 from . import build as fmu_build
-from .slaves.base import UNITS
+from .components import COMPONENTS
+from .models.units import UNITS
 
 #: The compiler and the versions measured (pyproject optional dependency ``modelica``).
 #: pymoca 0.12.0 calls ``MX.__div__``, which CasADi 3.8 removed: hence casadi < 3.8.
@@ -67,7 +68,7 @@ DEFAULT_SOLVER_STEP = 1e-3
 
 MODELICA_DIR = Path(__file__).resolve().parent / "modelica"
 #: (model, .mo file) built by `escmrac build`; names are the FMUs' model identifiers.
-PROJECT_MODELS = (("Plant", "Plant.mo"), ("ContactEnvironment", "ContactEnvironment.mo"))
+PROJECT_MODELS = tuple((name, c.modelica) for name, c in COMPONENTS.items() if c.modelica)
 #: Model identifiers get this suffix so the Modelica FMUs can sit beside the Python ones.
 FMU_SUFFIX = "Modelica"
 

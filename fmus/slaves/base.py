@@ -122,32 +122,10 @@ from pythonfmu.enums import Fmi2Status
 from pythonfmu.fmi2slave import Fmi2Slave
 
 from ... import __version__
+from ..models.units import BASE_UNIT_ORDER, UNITS, unit_definitions  # noqa: F401 (re-exported)
 
-#: Units used by the slaves: name -> SI base-unit exponents (FMI 2.0 BaseUnit attributes).
-UNITS: dict[str, dict[str, int]] = {
-    "1": {},
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "m2": {"m": 2},
-    "s": {"s": 1},
-    "1/s": {"s": -1},
-    "1/s2": {"s": -2},
-    "rad": {"rad": 1},
-    "rad/s": {"rad": 1, "s": -1},
-    "kg": {"kg": 1},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "N.s/m2": {"kg": 1, "m": -1, "s": -1},  # plasticine ploughing damping per depth
-    # ESC compensator gains g_j: units of a_j per J (m²) per second.
-    "N/(m3.s)": {"kg": 1, "m": -2, "s": -3},
-    "N/m3": {"kg": 1, "m": -2, "s": -2},
-    "kg/(m2.s)": {"kg": 1, "m": -2, "s": -1},
-}
 
 _TYPES = {float: "Real", int: "Integer", bool: "Boolean", str: "String"}
-BASE_UNIT_ORDER = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
 
 
 @dataclass
@@ -841,11 +819,7 @@ class EscmracSlave(Fmi2Slave):
         SubElement(root, "CoSimulation", options)
         used = sorted({v.unit for v in self.variables if v.unit is not None})
         if used:
-            units = SubElement(root, "UnitDefinitions")
-            for name in used:
-                unit = SubElement(units, "Unit", {"name": name})
-                exps = UNITS[name]
-                SubElement(unit, "BaseUnit", {k: str(exps[k]) for k in BASE_UNIT_ORDER if k in exps})
+            unit_definitions(root, used)
         cats = SubElement(root, "LogCategories")
         for name, text in self.log_categories.items():
             SubElement(cats, "Category", {"name": name, "description": text})

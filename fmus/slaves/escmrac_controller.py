@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from escmrac.controllers import presets
+from escmrac.controllers import law, presets
 from escmrac.controllers.design import demodulation_phases
 from escmrac.controllers.escmrac import (
     ALARM_COST,
@@ -37,8 +37,8 @@ A_HAT = tuple(f"a_hat[{j}]" for j in range(10))
 REAL_OUTPUTS = ("u1", "u2", "J", *A_HAT)
 LOOP_ARRAYS = ("omega", "c", "g", "d", "phi", "a_hat_start")
 
-# Units of a_j (eq. 6: regressor x -> N/m, ẋ -> N s/m, z -> kg) and of g_j (a_j per m² per s).
-_A_UNIT = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
+# Units of a_j (eq. 6: `law.A_UNITS`) and of g_j (a_j per m² per s).
+_A_UNIT = law.A_UNITS
 _G_UNIT = {"N/m": "N/(m3.s)", "N.s/m": "N/m3", "kg": "kg/(m2.s)"}
 _REGRESSOR = ("x1", "dx1/dt", "z1", "x2", "dx2/dt", "x2", "dx2/dt", "z2", "x1", "dx1/dt")
 #: A raised alarm bit is logged unless the same bit was logged less than this long before

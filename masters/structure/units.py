@@ -19,7 +19,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-EXPONENTS = ("kg", "m", "s", "A", "K", "mol", "cd", "rad")
+from ...fmus.models.units import BASE_UNIT_ORDER
+
+EXPONENTS = BASE_UNIT_ORDER  # SI base units, in SSP's and FMI's order
 
 
 @dataclass(frozen=True)

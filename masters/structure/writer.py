@@ -52,7 +52,7 @@ from pathlib import Path
 import numpy as np
 from lxml import etree
 
-from ...controllers import experiment, presets
+from ...controllers import experiment, law, presets
 from .reader import (
     NS,
     NS_OSP,
@@ -69,21 +69,13 @@ from .fmi_types import SSP1_TYPES, ssp_type_element
 from .safety import read_xml
 from .shipped import SYSTEM_DIR  # re-exported: where the committed system files live
 from ...fmus.atomic import write_atomic
+from ...fmus import components as registry
+from ...fmus.models.units import base_unit_attributes
 
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 20.0, 1e-3
 
-#: SSP units used on the connectors: name -> BaseUnit exponents.
-UNITS = {
-    "m": {"m": 1},
-    "m/s": {"m": 1, "s": -1},
-    "m/s2": {"m": 1, "s": -2},
-    "N": {"kg": 1, "m": 1, "s": -2},
-    "m2": {"m": 2},
-    "N/m": {"kg": 1, "s": -2},
-    "N.s/m": {"kg": 1, "s": -1},
-    "kg": {"kg": 1},
-    "s": {"s": 1},
-}
+#: The units the system files declare for their connectors (exponents: `fmus.models.units.UNITS`).
+SSD_UNITS = ("m", "m/s", "m/s2", "N", "m2", "N/m", "N.s/m", "kg", "s")
 
 _POS, _VEL, _ACC = "m", "m/s", "m/s2"
 _STATE = [("x1", _POS), ("v1", _VEL), ("x2", _POS), ("v2", _VEL)]
@@ -96,8 +88,6 @@ _REF = [
     ("a2_ref", _ACC),
 ]
 
-#: Units of a_j (eq. 6: regressor x -> N/m, ẋ -> N s/m, z -> kg), as the controller FMU declares them.
-_A_UNITS = ("N/m", "N.s/m", "kg", "N/m", "N.s/m") * 2
 
 #: The port contract (docs/fmus.md, "Ports and parameters"): component -> (inputs, outputs), each
 #: [(name, unit, type, dims)] (unit None: dimensionless or none; type, the master's name
@@ -108,7 +98,7 @@ COMPONENTS: dict[str, tuple[list, list]] = {
     "EscMracController": (
         _STATE + _REF,
         [("u1", "N"), ("u2", "N"), ("J", "m2")]
-        + [(f"a_hat[{j}]", _A_UNITS[j]) for j in range(10)]
+        + [(f"a_hat[{j}]", law.A_UNITS[j]) for j in range(10)]
         + [("alarm", None, "Integer")],
     ),
     "Plant": ([("u1", "N"), ("u2", "N"), ("fe1", "N"), ("fe2", "N")], _STATE + [("a1", _ACC), ("a2", _ACC)]),
@@ -156,10 +146,7 @@ def _set_description(name: str) -> str:
 FIG3_INITIAL_ERROR = 1e-3  # m
 
 #: FMUs the alternative systems need beyond the five of escmrac.fmus.build.FMUS: name -> slave module.
-VARIANT_FMUS = {
-    "UnilateralContactEnvironment": "escmrac.fmus.slaves.escmrac_unilateral_contact",
-    "ThrustTubeDevice": "escmrac.fmus.slaves.escmrac_thrusttube_device",
-}
+VARIANT_FMUS = registry.slave_modules("variant")
 
 #: The systems in ssp/: file stem -> (FMU file stem per component, components with parameter files).
 SYSTEMS = {
@@ -478,9 +465,9 @@ def system_document(system, description, components, bindings, connection_list, 
             connections, _ssd("Connection"), startElement=a, startConnector=y, endElement=b, endConnector=u
         )
     units = etree.SubElement(root, _ssd("Units"))
-    for name, exps in UNITS.items():
+    for name in SSD_UNITS:
         unit = etree.SubElement(units, _ssc("Unit"), name=name)
-        etree.SubElement(unit, _ssc("BaseUnit"), {k: str(v) for k, v in exps.items()})
+        etree.SubElement(unit, _ssc("BaseUnit"), base_unit_attributes(name))
     exp = etree.SubElement(
         root, _ssd("DefaultExperiment"), startTime=_real(START_TIME), stopTime=_real(STOP_TIME)
     )
@@ -599,7 +586,7 @@ def pack_all_ssp(fmu_dir, output_dir) -> dict[str, Path]:
 # ------------------------------------------------------------------------------------------
 # The HIL system: ssp/engraving_hil.ssd
 # ------------------------------------------------------------------------------------------
-ADAPTER_MODULE = "escmrac.fmus.slaves.escmrac_thrusttube_adapter"
+ADAPTER_MODULE = registry.COMPONENTS["ThrustTubeAdapter"].slave_module
 HIL_SSD = "engraving_hil.ssd"
 
 

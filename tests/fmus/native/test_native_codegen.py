@@ -10,6 +10,7 @@ import pytest
 from fmpy import read_model_description
 
 from escmrac.fmus.build import model_description
+from escmrac.fmus.components import COMPONENTS
 from escmrac.fmus.native_codegen import MODELS, NATIVE_DIR, c_fields, generated_files, slave_instance
 
 
@@ -24,7 +25,7 @@ def test_committed_files_are_what_the_generator_writes():
 def _python_description(name, tmp_path):
     from escmrac.fmus.build import slave_class
 
-    _, cls = slave_class(MODELS[name].slave_module)
+    _, cls = slave_class(COMPONENTS[name].slave_module)
     path = tmp_path / f"{name}_python.xml"
     path.write_bytes(model_description(cls))
     return read_model_description(str(path), validate=False)

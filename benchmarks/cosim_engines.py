@@ -226,8 +226,8 @@ def summarize(res: dict, stop: float) -> dict:
 def build_ssp(folder: str) -> tuple[str, str]:
     """engraving.ssp and engraving_native.ssp (FMI 2.0) built into ``folder``."""
     from escmrac.fmus.build import build_fmus
-    from escmrac.masters.structure.writer import build_native_ssp
-    from escmrac.masters.structure.writer import build_ssp as pack
+    from escmrac.masters.structure.packer import build_native_ssp
+    from escmrac.masters.structure.packer import build_ssp as pack
 
     build_fmus(os.path.join(folder, "fmus"))  # the native twins too (fmus/native/fmi2, fmi3)
     native = build_native_ssp(os.path.join(folder, "fmus"), folder)["engraving_native"]

@@ -40,7 +40,7 @@ import numpy as np
 from escmrac.fmus.hil import protocol as proto
 from escmrac.masters.cosim.realtime import RealTimeTimer, format_statistics, set_realtime_priority
 from escmrac.fmus.hil.emulator import EmulatorProcess
-from escmrac.masters.structure.writer import build_hil_ssp
+from escmrac.masters.structure.packer import build_hil_ssp
 
 
 def run_loop_only(

@@ -102,7 +102,7 @@ def main(argv=None) -> int:
         ssp = None
         if args.engine == "cosim":
             from escmrac.fmus.build import build_fmus
-            from escmrac.masters.structure.writer import build_ssp
+            from escmrac.masters.structure.packer import build_ssp
 
             build_fmus(tmp / "fmus")
             ssp = build_ssp(tmp / "fmus", tmp / "engraving.ssp")

@@ -122,7 +122,8 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         from escmrac.fmus.build import build_fmus
         from escmrac.fmus.native_build import build_native_fmus
-        from escmrac.masters.structure.writer import NATIVE_SYSTEMS, build_native_ssp, build_ssp
+        from escmrac.masters.structure.systems import NATIVE_SYSTEMS
+        from escmrac.masters.structure.packer import build_native_ssp, build_ssp
 
         build_fmus(tmp / "fmus")
         python_ssp = build_ssp(tmp / "fmus", tmp / "engraving.ssp")

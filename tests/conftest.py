@@ -115,7 +115,8 @@ def built_fmus(tmp_path_factory) -> dict[str, Path]:
     Built once per source tree (tests/helpers/fmu_build_cache.py: a fresh copy for each session).
     """
     from escmrac.fmus.build import build_fmus
-    from escmrac.masters.structure.writer import VARIANT_FMUS, build_variant_fmus
+    from escmrac.masters.structure.systems import VARIANT_FMUS
+    from escmrac.masters.structure.packer import build_variant_fmus
     from fmu_build_cache import cached_build
 
     def build(out: Path) -> dict[str, Path]:
@@ -136,7 +137,7 @@ def fmu_dir(built_fmus) -> Path:
 @pytest.fixture(scope="session")
 def built_ssp(fmu_dir, tmp_path_factory) -> Path:
     """``engraving.ssp`` packed from :func:`built_fmus` (escmrac.masters.structure.writer.build_ssp)."""
-    from escmrac.masters.structure.writer import build_ssp
+    from escmrac.masters.structure.packer import build_ssp
 
     return build_ssp(fmu_dir, tmp_path_factory.mktemp("ssp") / "engraving.ssp")
 
@@ -144,7 +145,8 @@ def built_ssp(fmu_dir, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def built_ssp_unilateral(fmu_dir, tmp_path_factory) -> Path:
     """``engraving_unilateral.ssp``: the same system with the unilateral contact environment."""
-    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
+    from escmrac.masters.structure.packer import build_ssp
 
     out = tmp_path_factory.mktemp("ssp") / "engraving_unilateral.ssp"
     return build_ssp(fmu_dir, out, SYSTEM_DIR / "engraving_unilateral.ssd")
@@ -178,7 +180,7 @@ def make_system(fmu_dir, tmp_path):
     """
     import shutil
 
-    from escmrac.masters.structure.writer import SYSTEM_DIR
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
 
     def make(edit=None, name: str = "engraving", fmus: Path | None = None) -> Path:
         folder = tmp_path / "system"
@@ -211,7 +213,8 @@ def native_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
 def built_native_ssp(native_fmus, tmp_path_factory) -> dict[int, Path]:
     """{FMI version: archive}: ``engraving_native.ssp`` (2) and ``engraving_native_fmi3.ssp`` (3),
     packed from :func:`native_fmus` (escmrac.masters.structure.writer.build_native_ssp)."""
-    from escmrac.masters.structure.writer import NATIVE_SYSTEMS, build_native_ssp
+    from escmrac.masters.structure.systems import NATIVE_SYSTEMS
+    from escmrac.masters.structure.packer import build_native_ssp
 
     root = next(iter(native_fmus.values())).parents[2]  # <root>/native/fmi<v>/<Name>.fmu
     built = build_native_ssp(root, tmp_path_factory.mktemp("native-ssp"))

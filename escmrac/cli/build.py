@@ -33,21 +33,21 @@ def _run(args) -> int:
 
     built = build_fmus(args.output, args.only)
     if not args.only:  # the native twins and the FMUs of the other systems too: every FMU written is listed
-        from ..masters.structure import writer
+        from ..masters.structure import packer, systems
 
         built |= native_fmu_paths(args.output)
-        built |= writer.build_variant_fmus(args.output)
-        built["ThrustTubeAdapter"] = build_fmu(writer.ADAPTER_MODULE, args.output)
+        built |= packer.build_variant_fmus(args.output)
+        built["ThrustTubeAdapter"] = build_fmu(packer.ADAPTER_MODULE, args.output)
     for name, path in built.items():
         print(f"{name}: {path}")
     if not args.only:  # pack the SSP systems from these FMUs
         from ..fmus import modelica_build
 
         ssp_dir = DEFAULT_OUTPUT.parent / "ssp" if args.output == DEFAULT_OUTPUT else args.output / "ssp"
-        for name, path in writer.pack_all_ssp(args.output, ssp_dir).items():
+        for name, path in packer.pack_all_ssp(args.output, ssp_dir).items():
             print(f"{name}.ssp: {path}")
-        print(f"engraving_hil.ssp: {writer.pack_hil_ssp(args.output, ssp_dir / 'engraving_hil.ssp')}")
-        for name, path in writer.build_native_ssp(args.output, ssp_dir).items():
+        print(f"engraving_hil.ssp: {packer.pack_hil_ssp(args.output, ssp_dir / 'engraving_hil.ssp')}")
+        for name, path in packer.build_native_ssp(args.output, ssp_dir).items():
             print(f"{name}.ssp: {path}")
         try:  # Plant, ContactEnvironment from Modelica, where the compiler is installed
             modelica_build.require_compiler()
@@ -56,6 +56,6 @@ def _run(args) -> int:
             return 0
         for identifier, path in modelica_build.build_modelica_fmus(args.output).items():
             print(f"{identifier}: {path}")
-        name = writer.MODELICA_SYSTEM
-        print(f"{name}.ssp: {writer.build_modelica_ssp(args.output, ssp_dir / f'{name}.ssp')}")
+        name = systems.MODELICA_SYSTEM
+        print(f"{name}.ssp: {packer.build_modelica_ssp(args.output, ssp_dir / f'{name}.ssp')}")
     return 0

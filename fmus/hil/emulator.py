@@ -23,6 +23,12 @@ synchronously without any transport: the pure simulation the HIL runs are compar
 
 from __future__ import annotations
 
+import tempfile
+
+import subprocess
+
+import os
+
 import collections
 import heapq
 import json
@@ -351,9 +357,9 @@ def simulate_device_loop(
     Returns arrays ``time``, ``state`` (measured at t_k, undelayed), ``ref_state``, ``u``, ``f``
     (measured force).
     """
-    from ...controllers import presets
-    from ...controllers.escmrac import EscMracController
-    from ..models.reference import EngravingDemonstration, ReferenceModel
+    from ...controllers import presets  # start-up time (the device program)
+    from ...controllers.escmrac import EscMracController  # start-up time (the device program)
+    from ..models.reference import EngravingDemonstration, ReferenceModel  # start-up (the device program)
 
     settings.h = step_size
     ctrl = EscMracController(settings)
@@ -407,9 +413,6 @@ class EmulatorProcess:
     """
 
     def __init__(self, *args: str, log_path=None, timeout: float = 20.0):
-        import os
-        import subprocess
-        import tempfile
 
         self.log_path = log_path or tempfile.mkstemp(prefix="thrusttube-", suffix=".log")[1]
         if not {"--key-file", "--insecure-v1"} & set(args) and not os.environ.get(proto.KEY_ENV):

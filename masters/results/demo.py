@@ -32,7 +32,8 @@ def run_demo(
     from ...fmus.build import build_fmus, native_fmu_paths  # start-up time (pythonfmu)
     from ..cosim.execution import run_ssp  # start-up time (fmpy)
     from ..cosim.interrupts import DeferredInterrupt  # start-up time, with execution
-    from ..structure.writer import SYSTEM_DIR, build_ssp, build_variant_fmus  # start-up time (lxml)
+    from ..structure.shipped import SYSTEM_DIR  # start-up time, with the packer
+    from ..structure.packer import build_ssp, build_variant_fmus  # start-up time (lxml)
     from .files import write_results  # start-up time (numpy)
     from .metrics import format_summary, metrics_record, run_summary, window  # start-up time (numpy)
     from .plots import figure3, figure5ab, figure5c, figure_estimates, measured_component  # start-up time

@@ -45,7 +45,7 @@ from ...controllers import presets
 from ...fmus.hil.emulator import simulate_device_loop
 from ...fmus.slaves.escmrac_thrusttube_device import parameter_values as device_values
 from ..errors import SimulationError
-from ..structure.writer import controller_values
+from ..structure.systems import controller_values
 from ..sweep.runner import SystemCache, divergence, payload_bytes
 from .study_spec import ENGINES, SPREAD_FACTORS, SPREAD_RANGES, device_parameters
 

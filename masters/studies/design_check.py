@@ -199,7 +199,7 @@ class SetReport:
 
 def controller_settings(parameters: dict):
     """EscMracSettings from the controller FMU's parameter values (its own mapping)."""
-    from ...fmus.slaves.escmrac_controller import EscMracController as ControllerSlave
+    from ...fmus.slaves.escmrac_controller import EscMracController as ControllerSlave  # start-up (pythonfmu)
 
     slave = ControllerSlave(instance_name="design", resources=None)
     for name, value in parameters.items():
@@ -224,8 +224,8 @@ def reference_trajectory(system, h: float):
 
     None when the system has no such pair. r(k h) is held over each step as the loop holds it.
     """
-    from ...fmus.slaves.escmrac_reference_model import ReferenceModel
-    from ...fmus.slaves.escmrac_reference_signal import ReferenceSignal
+    from ...fmus.slaves.escmrac_reference_model import ReferenceModel  # start-up time (pythonfmu)
+    from ...fmus.slaves.escmrac_reference_signal import ReferenceSignal  # start-up time (pythonfmu)
 
     comps = system.components
     if "ReferenceSignal" not in comps or "ReferenceModel" not in comps:
@@ -307,7 +307,7 @@ def set_report(
 
 def design_reports(path, parameter_set: str | None = None, w2=None, p2: str = "identity") -> list[SetReport]:
     """One report per parameter set of the system at ``path`` (or only ``parameter_set``)."""
-    from ..structure.reader import open_system
+    from ..structure.reader import open_system  # start-up time (lxml)
 
     with open_system(path) as system:
         names = [parameter_set] if parameter_set else list(system.parameter_sets)

@@ -30,7 +30,7 @@ LATE = 5.0  # s: the late window is the last LATE seconds
 
 def run(mimo: bool, g=None, stop_time: float = STOP_TIME, seed: int = 0) -> dict:
     """One pure device-simulation run (1 ms) of the experiment."""
-    from ...fmus.hil.emulator import simulate_device_loop
+    from ...fmus.hil.emulator import simulate_device_loop  # start-up time (the emulator's device model)
 
     return simulate_device_loop(
         settings(mimo, g), stop_time, 1e-3, seed=seed, a_star=presets.A_STAR_EXPERIMENT

@@ -13,7 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..structure.writer import SYSTEM_DIR, build_ssp
+from ..structure.shipped import SYSTEM_DIR
+from ..structure.packer import build_ssp
 from ..sweep.runner import SspPayload, check_workers, start_client
 from . import comparison, report, study_plots
 from .study_spec import StudySpec

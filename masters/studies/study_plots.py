@@ -17,7 +17,7 @@ def _plt():
     import matplotlib  # the backend is chosen before pyplot loads: files only, no display
 
     matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up time (matplotlib)
 
     return plt
 

@@ -113,11 +113,11 @@ def diverged_share(rows, column: str | None = None):
 
 def plot_late_rms(rows, path, metric: str | None = None):
     """Heat maps of `metric` (default rms_e_late) over (k_e, d_e), one per controller (mimo)."""
-    import matplotlib
+    import matplotlib  # start-up time (matplotlib)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    from matplotlib import patheffects
+    import matplotlib.pyplot as plt  # start-up time (matplotlib)
+    from matplotlib import patheffects  # start-up time (matplotlib)
 
     metric = metric or next(
         (c for c in rows[0] if c.startswith("rms_e_") and c.endswith("late")), "rms_e_late"
@@ -164,10 +164,10 @@ def plot_late_rms(rows, path, metric: str | None = None):
 
 def plot_diverged_share(rows, path, column: str | None = None):
     """Share of diverged runs (of those that finished: ok or diverged) over the gain g."""
-    import matplotlib
+    import matplotlib  # start-up time (matplotlib)
 
     matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    import matplotlib.pyplot as plt  # start-up time (matplotlib)
 
     column, shares = diverged_share(rows, column)
     fig, ax = plt.subplots(figsize=(5.5, 3.6))

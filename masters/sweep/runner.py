@@ -30,6 +30,10 @@ Robustness rules, and why:
 
 from __future__ import annotations
 
+import ctypes
+
+import shutil
+
 import contextlib
 import csv
 import importlib.metadata
@@ -90,7 +94,7 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None, systems: "SystemCache
     worker plugin's cache, else `PROCESS_SYSTEMS`): loaded once, reset for each run.
     """
     if run.engine == "monolithic":
-        from ..monolithic import simulate
+        from ..monolithic import simulate  # start-up time (monolithic only)
 
         tr = simulate(build_scenario(run.values, run.stop_time, run.step_size, run.contact))
         return {
@@ -140,7 +144,7 @@ class SystemCache:
 
     def load(self, sha256: str | None, parameter_set: str | None, ssp_bytes: bytes):
         """The loaded system of the archive ``ssp_bytes`` (SHA-256 ``sha256``) and ``parameter_set``."""
-        from ..cosim.loaded import LoadedSystem
+        from ..cosim.loaded import LoadedSystem  # start-up time (fmpy), on the worker
 
         key = (sha256, parameter_set, threading.get_ident())  # a thread's own instances
         system = self._systems.pop(key, None)
@@ -176,8 +180,6 @@ class SystemCache:
         while self._systems:
             self._systems.popitem()[1].close()
         if self._dir is not None:
-            import shutil
-
             shutil.rmtree(self._dir, ignore_errors=True)
             self._dir = None
 
@@ -197,7 +199,7 @@ def _inject_fault(run: Run) -> None:
 
 def _worker_name() -> str:
     try:
-        from distributed import get_worker
+        from distributed import get_worker  # start-up time (dask)
 
         return get_worker().address
     except (ImportError, ValueError):
@@ -307,7 +309,6 @@ def keep_large_allocations() -> bool:
     afresh and page-faulted in: the metrics of a 20 s run took 10–15 ms instead of 3. Reusing
     blocks up to 32 MiB and trimming the heap only above 128 MiB restores that. True if set
     (False off glibc)."""
-    import ctypes
 
     try:
         libc = ctypes.CDLL(None)
@@ -327,7 +328,7 @@ def payload_bytes(name: str) -> bytes:
 def _payload(name: str | None) -> SspPayload | None:
     if name is None:
         return None
-    from distributed import get_worker
+    from distributed import get_worker  # start-up time (dask)
 
     try:
         return get_worker().plugins[name]
@@ -369,7 +370,7 @@ def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None
 
 
 def _report(topic: str, row: dict) -> None:
-    from distributed import get_worker
+    from distributed import get_worker  # start-up time (dask)
 
     try:
         get_worker().log_event(topic, row)
@@ -594,8 +595,8 @@ def start_client(
 ):
     """A Dask client: connected to `scheduler` (waiting at most `connect_timeout` s for it), or on a
     new LocalCluster of `workers` processes."""
-    import dask
-    from distributed import Client, LocalCluster
+    import dask  # start-up time (dask)
+    from distributed import Client, LocalCluster  # start-up time (dask)
 
     if scheduler:
         try:
@@ -782,8 +783,8 @@ def _run_batch(
     those are recorded as killed instead). A row still in flight when the worker died (sent in its
     last milliseconds) is lost with it, and its run is rerun.
     """
-    from distributed import as_completed
-    from distributed.scheduler import KilledWorker
+    from distributed import as_completed  # start-up time (dask)
+    from distributed.scheduler import KilledWorker  # start-up time (dask)
 
     pending = deque(runs)
     inflight = {}

@@ -175,10 +175,10 @@ def build_scenario(values: dict, stop_time: float, step_size: float, contact: st
     "unilateral": the UnilateralContactEnvironment FMU's model (its own defaults for k_e, d_e,
     depth_scale).
     """
-    from ...controllers.design import demodulation_phases
-    from ...controllers.escmrac import EscMracSettings
-    from ...fmus.models.environment import UnilateralContact
-    from ..monolithic import Scenario
+    from ...controllers.design import demodulation_phases  # start-up time (monolithic only)
+    from ...controllers.escmrac import EscMracSettings  # start-up time (monolithic only)
+    from ...fmus.models.environment import UnilateralContact  # start-up time (monolithic only)
+    from ..monolithic import Scenario  # start-up time (monolithic only)
 
     if contact == "unilateral":
         default = UnilateralContact()
@@ -580,7 +580,7 @@ def _unit_escmrac_1(method: str, n: int, d: int, seed: int) -> np.ndarray:
 def _unit_qmc_1(method: str, n: int, d: int, seed: int) -> np.ndarray:
     """scipy.stats.qmc: Latin hypercube (scrambled, strength 1) or scrambled Sobol', seeded; "random"
     is numpy's default_rng(seed) uniform. (n, d) points in [0, 1)."""
-    from scipy.stats import qmc
+    from scipy.stats import qmc  # start-up time (scipy)
 
     if method == "latin-hypercube":
         return qmc.LatinHypercube(d=d, rng=np.random.default_rng(seed)).random(n)

@@ -88,7 +88,7 @@ def test_not_a_system(capsys, tmp_path, built_fmus):
 
 
 def test_a_shipped_source_ssd_says_once_where_its_fmus_come_from(capsys, make_system):
-    from escmrac.masters.structure.writer import SYSTEM_DIR
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
 
     status, out, err = run(capsys, SYSTEM_DIR / "engraving.ssd")  # the source: no FMUs beside it
     missing = [ln for ln in out + err.splitlines() if "not found" in ln]

@@ -9,7 +9,7 @@ import pytest
 
 from escmrac.fmus import build, components, modelica_build, native_codegen
 from escmrac.fmus.slaves.base import slave_class
-from escmrac.masters.structure import writer
+from escmrac.masters.structure import packer, systems
 
 FMUS_DIR = Path(components.__file__).resolve().parent
 NOT_COMPONENTS = {"base", "modelica_ode", "__init__"}  # the slaves' shared base, the Modelica runtime
@@ -35,8 +35,8 @@ def test_every_slave_module_is_registered():
 def test_the_builders_tables_come_from_the_registry():
     by_role = {role: components.slave_modules(role) for role in components.ROLES}
     assert build.FMUS == by_role["engraving"] and len(build.FMUS) == 5
-    assert writer.VARIANT_FMUS == by_role["variant"]
-    assert writer.ADAPTER_MODULE == next(iter(by_role["hil"].values()))
+    assert systems.VARIANT_FMUS == by_role["variant"]
+    assert packer.ADAPTER_MODULE == next(iter(by_role["hil"].values()))
     assert set(native_codegen.MODELS) == {n for n, c in components.COMPONENTS.items() if c.native}
     assert dict(modelica_build.PROJECT_MODELS) == {
         n: c.modelica for n, c in components.COMPONENTS.items() if c.modelica

@@ -231,7 +231,7 @@ def test_build_command_rejects_a_file_as_output(tmp_path, capsys):
 
 
 def test_fmu_and_ssp_files_get_ordinary_permissions(built, tmp_path):
-    from escmrac.masters.structure.writer import build_ssp
+    from escmrac.masters.structure.packer import build_ssp
 
     mask = os.umask(0o022)
     os.umask(mask)

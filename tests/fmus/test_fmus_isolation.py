@@ -29,7 +29,7 @@ def fmu_set(built_fmus, modelica_fmus, tmp_path_factory):
     from fmu_files import copy_fmus
 
     from escmrac.fmus.build import build_fmu
-    from escmrac.masters.structure.writer import build_modelica_ssp, build_ssp
+    from escmrac.masters.structure.packer import build_modelica_ssp, build_ssp
 
     folder = tmp_path_factory.mktemp("isolation_fmus")
     copy_fmus([*built_fmus.values(), *modelica_fmus.values()], folder)

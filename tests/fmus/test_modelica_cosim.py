@@ -15,7 +15,7 @@ import pytest
 
 pytest.importorskip("pymoca")
 
-from escmrac.masters.structure import writer
+from escmrac.masters.structure import packer, writer
 
 REC = ["Plant.x1", "Plant.x2"]
 
@@ -26,12 +26,12 @@ def ssps(built_fmus, modelica_fmus, tmp_path_factory):
     (copies of the session's)."""
     from fmu_files import copy_fmus
 
-    from escmrac.masters.structure.writer import build_ssp
+    from escmrac.masters.structure.packer import build_ssp
 
     fmus = tmp_path_factory.mktemp("all_fmus")
     copy_fmus([*built_fmus.values(), *modelica_fmus.values()], fmus)
     out = tmp_path_factory.mktemp("ssp")
-    return build_ssp(fmus, out / "engraving.ssp"), writer.build_modelica_ssp(
+    return build_ssp(fmus, out / "engraving.ssp"), packer.build_modelica_ssp(
         fmus, out / "engraving_modelica.ssp"
     )
 

@@ -264,16 +264,10 @@ def test_the_checker_sees_a_private_name(tmp_path):
     assert private_uses(files[:1]) == []
 
 
-#: Packages and modules whose imports inside functions do not say why yet: the files other open work
-#: is rewriting (issue 24's one loop with issue 19: cosim and sweep; the writer.py split; the
-#: studies and the HIL work). Remove an entry when its imports are moved up or commented.
-LAZY_IMPORTS_PENDING = (
-    "escmrac.masters.cosim",
-    "escmrac.masters.sweep",
-    "escmrac.masters.studies",
-    "escmrac.fmus.hil",
-    "escmrac.masters.structure.writer",
-)
+#: Packages and modules whose imports inside functions do not say why yet (the master, which the
+#: Model Exchange work of issue 22 is changing). Remove an entry when its imports are moved up or
+#: commented.
+LAZY_IMPORTS_PENDING = ("escmrac.masters.cosim",)
 
 
 def lazy_imports_without_reason(files) -> list[str]:

@@ -14,7 +14,8 @@ import pytest
 from lxml import etree
 
 from escmrac.masters.structure.reader import NS
-from escmrac.masters.structure.writer import SYSTEM_DIR, build_hil_ssp
+from escmrac.masters.structure.shipped import SYSTEM_DIR
+from escmrac.masters.structure.packer import build_hil_ssp
 
 #: Both ends read the key of protocol version 2 from $ESCMRAC_HIL_KEY_FILE (conftest.py's hil_key).
 # real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)

@@ -12,7 +12,9 @@ import pytest
 from fmpy import read_model_description
 
 from escmrac.masters.structure.reader import open_system
-from escmrac.masters.structure.writer import HIL_SSD, SYSTEM_DIR, build_ssp
+from escmrac.masters.structure.systems import HIL_SSD
+from escmrac.masters.structure.shipped import SYSTEM_DIR
+from escmrac.masters.structure.packer import build_ssp
 
 
 NATIVE = ("EscMracController", "ThrustTubeAdapter")

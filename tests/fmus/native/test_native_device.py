@@ -258,15 +258,15 @@ def test_fmu_state_restores_the_device_and_its_noise(fmu, delay, native_fmus, bu
 def test_committed_native_device_ssd_is_engraving_device_with_another_name():
     from lxml import etree
 
-    from escmrac.masters.structure import writer
+    from escmrac.masters.structure import shipped, systems, writer
     from escmrac.masters.structure.reader import NS
 
-    path = writer.SYSTEM_DIR / f"{writer.NATIVE_DEVICE_SYSTEM}.ssd"
+    path = shipped.SYSTEM_DIR / f"{systems.NATIVE_DEVICE_SYSTEM}.ssd"
     assert path.read_bytes() == writer.native_device_ssd(), (
         "stale: run python -m escmrac.masters.structure.writer"
     )
     native = etree.parse(str(path)).getroot()
-    python = etree.parse(str(writer.SYSTEM_DIR / "engraving_device.ssd")).getroot()
+    python = etree.parse(str(shipped.SYSTEM_DIR / "engraving_device.ssd")).getroot()
     for root in (native, python):  # all but the names and the description: the same system
         for el in (root, root.find("ssd:System", NS)):
             for attr in ("name", "description", "generationTool"):
@@ -279,7 +279,9 @@ def test_native_device_system_equals_the_python_fmus(fmu_dir, native_fmus, tmp_p
     """``engraving_device_native.ssp`` (every component native, FMI 2.0) against ``engraving_device.ssp``
     (Python FMUs): the master's paper-experiment run over 2 s, every recorded variable."""
     from escmrac.masters.cosim.execution import run_ssp
-    from escmrac.masters.structure.writer import NATIVE_DEVICE_SYSTEM, SYSTEM_DIR, build_native_ssp, build_ssp
+    from escmrac.masters.structure.systems import NATIVE_DEVICE_SYSTEM
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
+    from escmrac.masters.structure.packer import build_native_ssp, build_ssp
 
     python_ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
     root = next(iter(native_fmus.values())).parents[2]  # <root>/native/fmi<v>/<Name>.fmu

@@ -64,7 +64,7 @@ def _max_difference(a, b, names):
 
 @pytest.fixture(scope="module")
 def python_fmus(built_fmus):
-    from escmrac.masters.structure.writer import build_variant_fmus  # noqa: F401  (built_fmus has them)
+    from escmrac.masters.structure.packer import build_variant_fmus  # noqa: F401  (built_fmus has them)
 
     return built_fmus
 

@@ -76,16 +76,17 @@ def test_unilateral_runs_on_a_loaded_system_equal_fresh_runs(built_ssp_unilatera
 def test_modelica_runs_on_a_loaded_system_equal_fresh_runs(fmu_dir, modelica_fmus, tmp_path):
     from fmu_files import copy_fmus
 
-    from escmrac.masters.structure import writer
+    from escmrac.masters.structure import packer
 
     copy_fmus([*fmu_dir.glob("*.fmu"), *modelica_fmus.values()], tmp_path)
-    ssp = writer.build_modelica_ssp(tmp_path, tmp_path / "engraving_modelica.ssp")
+    ssp = packer.build_modelica_ssp(tmp_path, tmp_path / "engraving_modelica.ssp")
     check_sequence(ssp, "paper-simulation", 0.4, ("gauss-seidel", "jacobi"), runs=RUNS[:3])
 
 
 @pytest.mark.slow
 def test_device_runs_on_a_loaded_system_equal_fresh_runs(fmu_dir, tmp_path):
-    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
+    from escmrac.masters.structure.packer import build_ssp
 
     ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
     record = ["ThrustTubeDevice.x1", "EscMracController.u1", "EscMracController.J"]

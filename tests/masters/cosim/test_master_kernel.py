@@ -63,10 +63,10 @@ def test_engraving_unilateral_is_bit_identical(built_ssp_unilateral):
 def test_engraving_modelica_is_bit_identical(fmu_dir, modelica_fmus, tmp_path):
     from fmu_files import copy_fmus
 
-    from escmrac.masters.structure import writer
+    from escmrac.masters.structure import packer
 
     copy_fmus([*fmu_dir.glob("*.fmu"), *modelica_fmus.values()], tmp_path)
-    ssp = writer.build_modelica_ssp(tmp_path, tmp_path / "engraving_modelica.ssp")
+    ssp = packer.build_modelica_ssp(tmp_path, tmp_path / "engraving_modelica.ssp")
     a, b = both(run_ssp, ssp, "paper-simulation", stop_time=2.0)
     assert_identical(a, b)
     assert "PlantModelica" in a.metadata["components"]["Plant"]["fmu"]
@@ -92,7 +92,8 @@ def test_native_engraving_is_bit_identical(built_ssp, native_fmus, tmp_path, alg
 @pytest.mark.slow
 @pytest.mark.parametrize("parameter_set", ["paper-experiment", "paper-experiment-siso"])
 def test_engraving_device_is_bit_identical(fmu_dir, tmp_path, parameter_set):
-    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
+    from escmrac.masters.structure.packer import build_ssp
 
     ssp = build_ssp(fmu_dir, tmp_path / "engraving_device.ssp", SYSTEM_DIR / "engraving_device.ssd")
     a, b = both(run_ssp, ssp, parameter_set, stop_time=3.0)

@@ -21,7 +21,7 @@ from ssp_schemas import assert_valid, ssp2_standard
 from ssp_twins import fmi3_ssp1_twin
 
 from escmrac.masters.cosim.execution import run_ssp
-from escmrac.masters.structure import writer
+from escmrac.masters.structure import shipped, systems, writer
 from escmrac.masters.structure.check import dims_match
 from escmrac.masters.structure.reader import SspError, check_system, open_system
 from escmrac.masters.structure.safety import SSP2_SCHEMA_DIR
@@ -91,11 +91,11 @@ def written_files() -> dict[str, bytes]:
     """Every file the writer writes: ssp/ (system_files), the renamed systems, the 1.0 twin of the
     FMI 3.0 one, the 2.0 test system and a system without connections."""
     files = dict(writer.system_files())
-    for v in writer.NATIVE_SYSTEMS:
-        files[f"{writer.NATIVE_SYSTEMS[v]}.ssd"] = writer.native_ssd(v)
+    for v in systems.NATIVE_SYSTEMS:
+        files[f"{systems.NATIVE_SYSTEMS[v]}.ssd"] = writer.native_ssd(v)
     files["engraving_native_fmi3-1.0.ssd"] = writer.native_ssd(3, "1.0")
-    files[f"{writer.NATIVE_DEVICE_SYSTEM}.ssd"] = writer.native_device_ssd()
-    files[f"{writer.MODELICA_SYSTEM}.ssd"] = writer.modelica_ssd()
+    files[f"{systems.NATIVE_DEVICE_SYSTEM}.ssd"] = writer.native_device_ssd()
+    files[f"{systems.MODELICA_SYSTEM}.ssd"] = writer.modelica_ssd()
     files["fmi3.ssd"] = fmi3_system()
     files["unconnected.ssd"] = writer.system_document("u", "", {"A": ("A", [], [("y", "m")])}, {}, [])
     return files
@@ -128,7 +128,7 @@ def test_the_writer_writes_2_0_only_where_needed():
     with pytest.raises(ValueError, match="needs SSP 2.0"):
         fmi3_system(version="1.0")
     # the shipped FMI 3.0 system is 2.0, under FMI 3.0's type names; every other shipped one is 1.0
-    assert writer.SSP2_SYSTEMS == ("engraving_native_fmi3",)
+    assert systems.SSP2_SYSTEMS == ("engraving_native_fmi3",)
     native3 = etree.fromstring(writer.native_ssd(3))
     assert native3.get("version") == "2.0"
     assert {etree.QName(c[0]).localname for c in native3.iterfind(".//{*}Connector")} == {"Float64", "Int32"}
@@ -189,7 +189,7 @@ def test_2_0_elements_in_a_1_0_file_are_refused_by_the_1_0_schema(tmp_path):
 
 
 def test_1_0_files_still_read_as_1_0(tmp_path):
-    with open_system(writer.SYSTEM_DIR / "engraving.ssd", "siso") as system:
+    with open_system(shipped.SYSTEM_DIR / "engraving.ssd", "siso") as system:
         assert system.version == "1.0" and system.problems == []
         assert system.components["Plant"].connectors["x1"].type == "Real"
         assert system.components["EscMracController"].connectors["alarm"].type == "Integer"

@@ -20,7 +20,10 @@ from ssp_schemas import assert_valid
 
 from escmrac.controllers import presets
 from escmrac.masters.structure.reader import SspError, open_system
-from escmrac.masters.structure.writer import SSP2_SYSTEMS, SYSTEM_DIR, build_ssp, system_files
+from escmrac.masters.structure.systems import SSP2_SYSTEMS
+from escmrac.masters.structure.shipped import SYSTEM_DIR
+from escmrac.masters.structure.packer import build_ssp
+from escmrac.masters.structure.writer import system_files
 
 SCHEMAS = Path(fmpy.ssp.__file__).parent / "schema"
 NS = {

@@ -37,7 +37,7 @@ def fmus(built_fmus, modelica_fmus, tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def engraving(fmus, tmp_path_factory):
-    from escmrac.masters.structure.writer import build_ssp
+    from escmrac.masters.structure.packer import build_ssp
 
     return build_ssp(fmus["dir"], tmp_path_factory.mktemp("swap_ssp") / "engraving.ssp")
 
@@ -410,7 +410,8 @@ def test_every_missing_parameter_is_reported(fmus, engraving, tmp_path):
 def bare(fmus, tmp_path):
     """engraving.ssp without ssd:Units (so without any unit) and with ContactEnvironment.x1
     declared without a type: what swap expects there comes from the old FMU alone."""
-    from escmrac.masters.structure.writer import SYSTEM_DIR, build_ssp
+    from escmrac.masters.structure.shipped import SYSTEM_DIR
+    from escmrac.masters.structure.packer import build_ssp
 
     text = (SYSTEM_DIR / "engraving.ssd").read_text(encoding="utf-8")
     text = re.sub(r"\s*<ssd:Units>.*?</ssd:Units>", "", text, count=1, flags=re.S)

@@ -11,13 +11,9 @@ import pytest
 
 from escmrac.masters.studies import experiment
 from escmrac.masters.cosim.execution import run_ssp
-from escmrac.masters.structure.writer import (
-    EXPERIMENT_SETS,
-    NATIVE_DEVICE_SYSTEM,
-    SYSTEM_DIR,
-    build_native_ssp,
-    build_ssp,
-)
+from escmrac.masters.structure.systems import EXPERIMENT_SETS, NATIVE_DEVICE_SYSTEM
+from escmrac.masters.structure.shipped import SYSTEM_DIR
+from escmrac.masters.structure.packer import build_native_ssp, build_ssp
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,6 @@
 """The package's layers import only downward: controllers <- fmus <- masters <- cli.
 
-Within masters: sweep -> results -> cosim -> structure -> errors (monolithic is a leaf of the
+Within masters: sweep -> results -> cosim -> structure -> errors (monolithic/ is a leaf of the
 method, importing only controllers and fmus). Checked by parsing every module's imports (top
 level and inside functions), so a lazy import cannot hide an upward dependency.
 
@@ -312,3 +312,9 @@ def test_the_lazy_import_check_sees_one(tmp_path):
     (tmp_path / "b.py").write_text("def g():\n    import json\n")
     files = [(tmp_path / "a.py", "escmrac.fmus.a", False), (tmp_path / "b.py", "escmrac.cli.b", False)]
     assert lazy_imports_without_reason(files) == ["a.py:5: import json"]
+
+
+def test_the_top_of_masters_holds_only_its_package_and_the_errors():
+    """Every other module of `masters/` lives in a room that says what it holds (issue 24)."""
+    top = sorted(p.name for p in (ROOT / "masters").glob("*.py"))
+    assert top == ["__init__.py", "errors.py"]

@@ -18,11 +18,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..controllers import presets
-from ..controllers.escmrac import EscMracController, EscMracSettings
-from ..fmus.models.environment import LinearContact
-from ..fmus.models.plant import ImpedancePlant
-from ..fmus.models.reference import EngravingDemonstration, ReferenceModel
+from ...controllers import presets
+from ...controllers.escmrac import EscMracController, EscMracSettings
+from ...fmus.models.environment import LinearContact
+from ...fmus.models.plant import ImpedancePlant
+from ...fmus.models.reference import EngravingDemonstration, ReferenceModel
 
 
 @dataclass

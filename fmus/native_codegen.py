@@ -32,7 +32,7 @@ from .. import __version__
 from . import c_constants
 from .components import COMPONENTS, NativeTwin
 from .models.units import unit_definitions
-from .slaves.base import format_value, model_fingerprint, slave_class
+from .slaves.base import format_value, log_categories_and_experiment, model_fingerprint, slave_class
 
 NATIVE_DIR = Path(__file__).resolve().parent / "native"
 
@@ -247,18 +247,7 @@ def fmi3_xml(name: str) -> bytes:
     )
     used = sorted({v.unit for v in variables if v.unit is not None} | {"s"})
     unit_definitions(root, used)
-    cats = SubElement(root, "LogCategories")
-    for cat, text in slave.log_categories.items():
-        SubElement(cats, "Category", {"name": cat, "description": text.replace("fmi2", "fmi3")})
-    SubElement(
-        root,
-        "DefaultExperiment",
-        {
-            "startTime": "0.0",
-            "stopTime": repr(float(slave.default_stop)),
-            "stepSize": repr(float(slave.default_step)),
-        },
-    )
+    log_categories_and_experiment(root, slave, 3)
     mv = SubElement(root, "ModelVariables")
     for v in variables:
         attrib = {

@@ -13,6 +13,7 @@ import argparse
 import importlib
 import signal
 import sys
+from pathlib import Path
 
 from .. import __version__
 
@@ -27,6 +28,13 @@ SUBCOMMAND_MODULES = [
     "escmrac.cli.design",
     "escmrac.cli.study",
 ]
+
+
+def add_system_argument(p: argparse.ArgumentParser) -> None:
+    """The SSP positional of the commands that read one system."""
+    p.add_argument(
+        "ssp", type=Path, metavar="SSP", help=".ssp archive, .ssd file or folder with SystemStructure.ssd"
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -4,7 +4,8 @@ the library is `escmrac.masters.studies.design_check`."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
+
+from . import add_system_argument
 
 
 def _weights(text: str) -> list[float]:
@@ -38,9 +39,7 @@ def add_parser(subparsers) -> None:
         "(each loop's rate and the averaged system's eigenvalues, regressors along the reference); "
         "repeated frequencies and intermodulation triads of the ω set; then which sets satisfy (28).",
     )
-    p.add_argument(
-        "ssp", type=Path, metavar="SSP", help=".ssp archive, .ssd file or folder with SystemStructure.ssd"
-    )
+    add_system_argument(p)
     p.add_argument("--parameter-set", "-p", metavar="NAME", help="check only this parameter set")
     p.add_argument(
         "--w2",

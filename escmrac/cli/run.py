@@ -28,6 +28,8 @@ from ..masters.cosim.algorithm import ALGORITHMS, GAUSS_SEIDEL
 from ..masters.cosim.loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 from ..masters.results.demo import DEFAULT_BUILD, DEFAULT_DEMO_OUTPUT, run_demo
 
+from . import add_system_argument
+
 DEFAULT_RUN_OUTPUT = Path("results")
 
 
@@ -39,9 +41,7 @@ def add_parser(subparsers) -> None:
         "(fixed step, Gauss-Seidel by default) and write the recorded variables as CSV, NPZ and "
         "run metadata JSON.",
     )
-    p.add_argument(
-        "ssp", type=Path, metavar="SSP", help=".ssp archive, .ssd file or folder with SystemStructure.ssd"
-    )
+    add_system_argument(p)
     p.add_argument("--parameter-set", "-p", metavar="NAME", help="parameter set (.ssv) to apply, by name")
     p.add_argument(
         "--start-value",

@@ -820,18 +820,7 @@ class EscmracSlave(Fmi2Slave):
         used = sorted({v.unit for v in self.variables if v.unit is not None})
         if used:
             unit_definitions(root, used)
-        cats = SubElement(root, "LogCategories")
-        for name, text in self.log_categories.items():
-            SubElement(cats, "Category", {"name": name, "description": text})
-        SubElement(
-            root,
-            "DefaultExperiment",
-            {
-                "startTime": "0.0",
-                "stopTime": repr(float(self.default_stop)),
-                "stepSize": repr(float(self.default_step)),
-            },
-        )
+        log_categories_and_experiment(root, self)
         mv = SubElement(root, "ModelVariables")
         for v in self.variables:
             attrib = {
@@ -901,6 +890,24 @@ def model_fingerprint(root: Element) -> str:
 
     text = json.dumps(canonical(root, True), separators=(",", ":"))
     return "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL, "escmrac-model-description:" + text)
+
+
+def log_categories_and_experiment(root, slave, fmi_version: int = 2) -> None:
+    """The ``LogCategories`` and ``DefaultExperiment`` elements of ``slave``'s modelDescription
+    (the Python FMU's and the native twins': one definition), FMI ``fmi_version``'s names."""
+    cats = SubElement(root, "LogCategories")
+    for name, text in slave.log_categories.items():
+        description = text.replace("fmi2", "fmi3") if fmi_version == 3 else text
+        SubElement(cats, "Category", {"name": name, "description": description})
+    SubElement(
+        root,
+        "DefaultExperiment",
+        {
+            "startTime": "0.0",
+            "stopTime": repr(float(slave.default_stop)),
+            "stepSize": repr(float(slave.default_step)),
+        },
+    )
 
 
 def slave_class(module_name: str):

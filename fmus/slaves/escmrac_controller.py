@@ -115,20 +115,14 @@ class EscMracController(EscmracSlave):
                     unit=unit,
                     description=f"{what[name]}; loop j = {j} (regressor {_REGRESSOR[j]})",
                 )
-        for i in range(8):
-            self.parameter(
-                f"beta[{i}]",
-                float(defaults.beta[i]),
-                unit="1/s2" if i % 2 == 0 else "1/s",
-                description=f"error-dynamics gain beta_{i} of eq. (9)",
-            )
-        for k in range(4):
-            self.parameter(
-                f"q[{k + 1}]",
-                float(defaults.q[k]),
-                unit="1" if k % 2 == 0 else "s",
-                description=f"cost weight q_{k + 1} of eq. (13)",
-            )
+        # (name, values, first index, units of even/odd entries, description of entry i)
+        for name, values, first, units, text in (
+            ("beta", defaults.beta, 0, ("1/s2", "1/s"), "error-dynamics gain beta_{i} of eq. (9)"),
+            ("q", defaults.q, 1, ("1", "s"), "cost weight q_{i} of eq. (13)"),
+        ):
+            for k, value in enumerate(values):
+                i = k + first
+                self.parameter(f"{name}[{i}]", float(value), unit=units[k % 2], description=text.format(i=i))
         self.parameter(
             "auto_phi",
             True,

@@ -85,6 +85,11 @@ def variable_unit(variable) -> str | None:
     return unit
 
 
+def settable(v) -> bool:
+    """Whether a bound value can be set on FMU variable ``v``: a parameter or an input, not constant."""
+    return v.causality in ("parameter", "input") and v.variability != "constant"
+
+
 def value_fits(kind: str, value) -> bool:
     """Whether a parameter value (bool, int, float, str) can be set on an FMI variable of type ``kind``."""
     if kind in ("Real", "Float32"):
@@ -229,7 +234,7 @@ class _Checker:
                 if v is None:
                     self.problems.append(f"{self.label}: {pw}: the FMU has no such variable")
                     continue
-                if v.causality not in ("parameter", "input") or v.variability == "constant":
+                if not settable(v):
                     self.problems.append(
                         f"{self.label}: {pw}: not a parameter "
                         f"(causality {v.causality!r}, variability {v.variability!r})"

@@ -287,6 +287,9 @@ class SspPayload(WorkerPlugin):
     def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
         self.systems = SystemCache()
         keep_large_allocations()
+        # The FMUs' warnings (a controller's alarms, two per diverging run) stay out of the
+        # terminal: each run's row says how it ended, and an error keeps the FMU's last messages.
+        logging.getLogger("escmrac.fmu").setLevel(logging.ERROR)
 
     def teardown(self, worker):
         if self.systems is not None:

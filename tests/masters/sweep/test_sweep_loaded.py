@@ -4,6 +4,8 @@ finite range is "diverged" with the quantity and the time; runs go to the worker
 
 from __future__ import annotations
 
+import subprocess
+import sys
 import textwrap
 
 import numpy as np
@@ -347,3 +349,23 @@ def test_a_worker_keeps_at_most_4_loaded_systems_closing_the_least_recently_used
     finally:
         systems.close()
     assert sorted(closed) == sorted("ABCDEB")  # every one closed at the end
+
+
+@pytest.mark.slow
+def test_a_sweep_of_diverging_runs_prints_no_fmu_warnings(tmp_path, built_native_ssp):
+    """Runs whose controller raises alarms (gains far too large: the estimates clip and J leaves
+    j_max) end "diverged" in the table, and the workers print none of the FMUs' warning lines:
+    a sweep of thousands of such runs would flood the terminal (docs/sweep.md)."""
+    spec = spec_file(
+        tmp_path, built_native_ssp[2], '[grid]\n"EscMracController.g" = [1e11, 3e11]\n', stop=3.0
+    )
+    out = subprocess.run(
+        [sys.executable, "-m", "escmrac", "sweep", str(spec), "--workers", "1", "--output", tmp_path / "o"],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert out.returncode == 0, out.stderr
+    rows = read_table(tmp_path / "o" / "results.csv")
+    assert [r["status"] for r in rows] == ["diverged", "diverged"]
+    assert "alarm" not in out.stderr, out.stderr

@@ -26,6 +26,7 @@ from pathlib import Path
 
 from ..masters.cosim.algorithm import ALGORITHMS, GAUSS_SEIDEL
 from ..masters.cosim.loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
+from ..masters.cosim.model_exchange import DEFAULT_RELATIVE_TOLERANCE, SolverSettings
 from ..masters.results.demo import DEFAULT_BUILD, DEFAULT_DEMO_OUTPUT, run_demo
 
 DEFAULT_RUN_OUTPUT = Path("results")
@@ -83,6 +84,23 @@ def add_parser(subparsers) -> None:
         "--refuse-loops",
         action="store_true",
         help="refuse an algebraic loop under Gauss-Seidel instead of solving it",
+    )
+    p.add_argument(
+        "--model-exchange",
+        action="append",
+        default=[],
+        metavar="COMP",
+        help="run component COMP through its FMU's Model Exchange interface, integrated by CVode "
+        "(repeatable; default: as the SSD's implementation attribute says, co-simulation where "
+        "the FMU has it)",
+    )
+    p.add_argument(
+        "--solver-tolerance",
+        type=float,
+        default=DEFAULT_RELATIVE_TOLERANCE,
+        metavar="RTOL",
+        help="CVode's relative tolerance for Model Exchange components; the absolute one is RTOL "
+        f"times each state's nominal (default {DEFAULT_RELATIVE_TOLERANCE:g})",
     )
     p.add_argument(
         "--record", nargs="+", metavar="COMP.VAR", help="variables to record (default: every output)"
@@ -253,6 +271,8 @@ def _run(args) -> int:
                 metadata=extra,
                 loop_tolerance=None if args.refuse_loops else args.loop_tolerance,
                 loop_max_iterations=args.loop_iterations,
+                model_exchange=args.model_exchange,
+                solver=SolverSettings(relative_tolerance=args.solver_tolerance),
             )
         except (SimulationError, KeyboardInterrupt) as exc:
             partial = getattr(exc, "result", None)

@@ -51,6 +51,7 @@ from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 # this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
 from . import loops
+from . import model_exchange as me
 from .loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
 
 
@@ -157,8 +158,13 @@ class Execution:
         loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
         loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
         loop_relaxation: float = 1.0,
+        model_exchange: Sequence[str] = (),
+        solver: "me.SolverSettings | None" = None,
     ):
         self.system = system
+        #: components run as Model Exchange whatever the system says (`model_exchange.interface`)
+        self.model_exchange = tuple(model_exchange)
+        self.solver = solver
         self._set_loop_settings(loop_tolerance, loop_max_iterations, loop_relaxation)
         self._set_times(start_time, stop_time, step_size)
         self._set_algorithm(algorithm)
@@ -259,10 +265,22 @@ class Execution:
     # -- preparation -------------------------------------------------------------------
     def _load(self, start_values: Mapping[str, Any], record: Sequence[str] | None) -> None:
         components = _system_components(self.system)
+        unknown = set(self.model_exchange) - {c.name for c in components}
+        if unknown:
+            raise ValueError(f"model exchange asked for unknown component(s) {', '.join(sorted(unknown))}")
         for comp in components:
             if comp.name in self.slaves:
                 raise ValueError(f"two components named {comp.name!r}")
-            self.slaves[comp.name] = Slave(comp.name, comp.fmu_path, getattr(comp, "step_multiple", 1) or 1)
+            implementation = getattr(comp, "implementation", me.ANY) or me.ANY
+            if comp.name in self.model_exchange:
+                implementation = me.MODEL_EXCHANGE
+            self.slaves[comp.name] = me.make_slave(
+                comp.name,
+                comp.fmu_path,
+                getattr(comp, "step_multiple", 1) or 1,
+                implementation,
+                self.solver,
+            )
         names = list(self.slaves)
         self._set_start_values(start_values)
 
@@ -1118,6 +1136,8 @@ def run_system(
     loop_tolerance: float | None = DEFAULT_LOOP_TOLERANCE,
     loop_max_iterations: int = DEFAULT_LOOP_ITERATIONS,
     loop_relaxation: float = 1.0,
+    model_exchange: Sequence[str] = (),
+    solver: "me.SolverSettings | None" = None,
 ) -> RunResult:
     """Run ``system`` from its start to ``stop_time`` and return the recorded samples.
 
@@ -1146,6 +1166,11 @@ def run_system(
       by at most ``loop_tolerance`` · max(1, |x|); the sweeps per step are in the metadata
       (``algebraic_loops``). ``loop_tolerance=None`` refuses such loops (`AlgebraicLoopError`).
       A system with a loop steps in Python.
+    * ``model_exchange``: names of components to run through their Model Exchange interface
+      although their FMU has co-simulation too (by default a component runs as the system's
+      ssd:Component/@implementation says: ``any`` is co-simulation where the FMU has it, else
+      Model Exchange); ``solver``: `model_exchange.SolverSettings` of those (CVode's tolerances).
+      A system with a Model Exchange component steps in Python (metadata ``loop_reason``).
 
     Raises `SimulationError` (with ``.result`` = the samples so far, metadata status "failed") if
     an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
@@ -1167,6 +1192,8 @@ def run_system(
             loop_tolerance=loop_tolerance,
             loop_max_iterations=loop_max_iterations,
             loop_relaxation=loop_relaxation,
+            model_exchange=model_exchange,
+            solver=solver,
         )
         return run_execution(
             ex,
@@ -1265,6 +1292,11 @@ def run_execution(
         extra=metadata,
     )
     meta["loop"] = "kernel" if _in_kernel(ex, lib) else "python"
+    exchanged = [n for n, s in ex.slaves.items() if me.is_model_exchange(s)]
+    if exchanged and lib is not None:
+        meta["loop_reason"] = f"Model Exchange components step in Python: {', '.join(exchanged)}"
+    for name, s in ex.slaves.items():
+        meta["components"][name].update(me.metadata(s))
     if ex.schedule.loops:
         meta["algebraic_loops"] = ex.loop_metadata()
     result = RunResult(time=recorder.time(), values=recorder.arrays(), metadata=meta)
@@ -1281,8 +1313,14 @@ def run_execution(
 
 
 def _in_kernel(ex: Execution, lib) -> bool:
-    """Whether the kernel steps ``ex``: it moves numbers only, and solves no algebraic loops."""
-    return lib is not None and not ex.text_index and not ex.schedule.loops
+    """Whether the kernel steps ``ex``: it moves numbers only, solves no algebraic loops, and
+    steps co-simulation FMUs only (a Model Exchange component's step is CVode in Python)."""
+    return (
+        lib is not None
+        and not ex.text_index
+        and not ex.schedule.loops
+        and not any(me.is_model_exchange(s) for s in ex.slaves.values())
+    )
 
 
 def _python_loop(ex: Execution, n_steps: int, due, timer, intr: DeferredInterrupt) -> None:

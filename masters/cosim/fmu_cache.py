@@ -58,11 +58,14 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
         if refusal:
             shutil.rmtree(unzipdir, ignore_errors=True)
             raise ValueError(refusal)
-        if md.fmiVersion not in ("2.0", "3.0") or md.coSimulation is None:
+        if md.fmiVersion not in ("2.0", "3.0") or (md.coSimulation is None and md.modelExchange is None):
             shutil.rmtree(unzipdir, ignore_errors=True)
+            neither = ""
+            if md.coSimulation is None and md.modelExchange is None:
+                neither = ", neither CoSimulation nor ModelExchange"
             raise ValueError(
-                f"component {component}: {fmu_path} is not an FMI 2.0 or 3.0 co-simulation FMU "
-                f"(fmiVersion {md.fmiVersion!r}{'' if md.coSimulation else ', no CoSimulation'})"
+                f"component {component}: {fmu_path} is not an FMI 2.0 or 3.0 FMU with a co-simulation "
+                f"or model exchange interface (fmiVersion {md.fmiVersion!r}{neither})"
             )
         _FMU_CACHE[digest] = (unzipdir, md)
         return unzipdir, md

@@ -184,9 +184,6 @@ class Slave:
     """One FMU instance (fmpy ``FMU2Slave`` or ``FMU3Slave``) plus the prepared value-reference arrays."""
 
     def __init__(self, name: str, fmu_path: str, step_multiple: int = 1):
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
-
         self.name = name
         self.fmu_path = os.fspath(fmu_path)
         self.step_multiple = int(step_multiple)
@@ -207,18 +204,37 @@ class Slave:
         self.outputs = [v.name for v in md.modelVariables if v.causality == "output"]
         self.step_dependencies = alg.output_dependencies(md)
         self.initial_dependencies = alg.output_dependencies(md, initial=True)
-        cls = FMU3Slave if self.fmi_version == 3 else FMU2Slave
-        self.fmu = cls(
-            guid=md.guid,
-            unzipDirectory=self.unzipdir,
-            modelIdentifier=md.coSimulation.modelIdentifier,
-            instanceName=name,
-        )
+        self.fmu = self.create_fmu()
         self.instantiated = False
         self.c = None
         #: `snapshot` right after the instance was created (kept by reusable executions only)
         self.fresh: tuple | None = None
         self._snapshot_vrs: dict[str, list[int]] | None = None
+
+    def create_fmu(self):
+        """fmpy's object for this FMU's co-simulation interface (`model_exchange` makes the
+        Model Exchange one)."""
+        from fmpy.fmi2 import FMU2Slave
+        from fmpy.fmi3 import FMU3Slave
+
+        md = self.model_description
+        if md.coSimulation is None:
+            raise ValueError(
+                f"component {self.name}: {os.path.basename(self.fmu_path)} has no CoSimulation "
+                "interface (run it as a Model Exchange component: docs/master.md)"
+            )
+        return self.fmpy_instance(FMU2Slave, FMU3Slave, md.coSimulation)
+
+    def fmpy_instance(self, fmi2_class, fmi3_class, interface):
+        """fmpy's ``fmi2_class`` or ``fmi3_class`` (by the FMU's FMI version) for its
+        ``interface`` (the model description's coSimulation or modelExchange)."""
+        cls = fmi3_class if self.fmi_version == 3 else fmi2_class
+        return cls(
+            guid=self.model_description.guid,
+            unzipDirectory=self.unzipdir,
+            modelIdentifier=interface.modelIdentifier,
+            instanceName=self.name,
+        )
 
     def fmi_name(self, function: str) -> str:
         """The name of FMI 2.0 function ``function`` in this FMU's FMI version."""

@@ -180,9 +180,19 @@ class _Checker:
         if refusal:
             self.problem(where, refusal)
             return None
-        if md.coSimulation is None:
-            self.problem(where, f"FMU {comp.source!r} does not support co-simulation")
+        implementation = getattr(comp, "implementation", "any")
+        if md.coSimulation is None and md.modelExchange is None:
+            self.problem(
+                where, f"FMU {comp.source!r} has neither a CoSimulation nor a ModelExchange interface"
+            )
             return None
+        for interface, present in (("CoSimulation", md.coSimulation), ("ModelExchange", md.modelExchange)):
+            if implementation == interface and present is None:
+                self.problem(
+                    where,
+                    f"implementation={interface!r}, but FMU {comp.source!r} has no {interface} interface",
+                )
+                return None
         variables = {v.name: v for v in md.modelVariables}
         if md.fmiVersion == "3.0":  # the master's type names (Real for Float64; fmi_types)
             variables = {n: fmi2_typed(v) for n, v in variables.items()}

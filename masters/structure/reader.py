@@ -138,6 +138,8 @@ MAX_NAME = 1000
 #: Largest escmrac:StepMultiple (an FMI Integer).
 MAX_STEP_MULTIPLE = 2**31 - 1
 KINDS = ("input", "output", "parameter", "calculatedParameter")
+#: the ssd:Component/@implementation values the master runs (ScheduledExecution is refused)
+IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
 
 
 @dataclass
@@ -165,6 +167,9 @@ class Component:
     parameter_sets: dict[str, dict[str, float | int | bool | str]] = field(default_factory=dict)
     #: unit given with a Real parameter value (name -> unit), if any
     parameter_units: dict[str, str] = field(default_factory=dict)
+    #: ssd:Component/@implementation: "any" (co-simulation if the FMU has it, else Model
+    #: Exchange), "CoSimulation" or "ModelExchange"
+    implementation: str = "any"
 
 
 @dataclass
@@ -424,9 +429,8 @@ class _Reader:
                 continue
             if el.get("type", FMU_TYPE) != FMU_TYPE:
                 self.problem(where, f"type {el.get('type')!r}: only FMUs ({FMU_TYPE}) are supported")
-            if el.get("implementation", "any") == "ModelExchange":
-                self.problem(where, "implementation='ModelExchange' is not supported (co-simulation master)")
-            if el.get("implementation", "any") == "ScheduledExecution":
+            implementation = el.get("implementation", "any")
+            if implementation == "ScheduledExecution":
                 self.problem(
                     where, "implementation='ScheduledExecution' is not supported (no scheduled execution)"
                 )
@@ -439,6 +443,7 @@ class _Reader:
                 connectors=self.read_connectors(el, name, units),
                 parameters={},
                 step_multiple=self.read_step_multiple(el, where, step),
+                implementation=implementation if implementation in IMPLEMENTATIONS else "any",
             )
             bindings[name] = self.read_bindings(el, comp)
             components[name] = comp

@@ -24,14 +24,17 @@ def shared_tool(*parts: str) -> Path:
     return path
 
 
-def run_fmusim(fmu, options, out, stop_time: float = 2.0, step: float = 1e-3, timeout: float = 120):
-    """Reference-FMUs fmusim on ``fmu`` (co-simulation, ``options`` before the FMU, output to ``out``)."""
+def run_fmusim(
+    fmu, options, out, stop_time: float = 2.0, step: float = 1e-3, timeout: float = 120, interface: str = "cs"
+):
+    """Reference-FMUs fmusim on ``fmu`` (co-simulation, or ``interface="me"``; ``options``
+    before the FMU, output to ``out``)."""
     fmusim = shared_tool("fmusim", "fmusim")
     return subprocess.run(
         [
             str(fmusim),
             "--interface-type",
-            "cs",
+            interface,
             *options,
             "--stop-time",
             repr(stop_time),

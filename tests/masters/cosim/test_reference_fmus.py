@@ -14,7 +14,14 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from reference_fmus import FMI2, FMI3, as_numbers, fmusim_run, reference_fmu, write_ssd
+from reference_fmus import (
+    FMI2,
+    FMI3,
+    assert_equal_to_fmusim,
+    fmusim_run,
+    reference_fmu,
+    write_ssd,
+)
 
 from escmrac.masters.cosim.execution import run_ssp
 from escmrac.masters.results.files import read_results, write_results
@@ -66,18 +73,8 @@ def _equal_to_fmusim(version: int, name: str, tmp_path, start_values=None):
         start_values={k.split(".", 1)[1]: v for k, v in (start_values or {}).items()},
     )
     assert result.complete, result.metadata["error"]
-    np.testing.assert_allclose(result.time, as_numbers(want["time"]), rtol=0, atol=1e-12)
-    compared = 0
-    for column, cells in want.items():
-        key = f"{name}.{column}"
-        if column == "time" or key not in result.values:
-            continue
-        got = result.values[key]
-        if got.dtype.kind in "US":
-            continue  # the text columns: compared in the Feedthrough tests
-        atol = ATOL.get(name, 1e-12)
-        np.testing.assert_allclose(got, as_numbers(cells), rtol=1e-12, atol=atol, err_msg=key)
-        compared += 1
+    # the text columns: compared in the Feedthrough tests
+    compared = assert_equal_to_fmusim(result, want, name, rtol=1e-12, atol=ATOL.get(name, 1e-12))
     assert compared >= 1, (list(want), list(result.values))
     return result
 

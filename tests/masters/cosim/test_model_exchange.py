@@ -1,0 +1,215 @@
+"""Model Exchange FMUs as components (masters/cosim/model_exchange.py): the Reference FMUs
+(FMI 2.0 and 3.0) integrated by the master's CVode between communication points, against fmusim's
+Model Exchange run of the same FMU with its own CVode (an independent host; its default solver is
+explicit Euler, so the tests ask for ``--solver cvode``), both at relative tolerance 1e-8.
+
+Why the comparison tolerance is the solver's: both hosts run CVode (BDF, dense linear solver,
+root finding on the event indicators) with relative tolerance 1e-8 and absolute tolerance 1e-8
+times each state's nominal, so each is within about that of the exact solution, and the two are
+within it of each other. Measured (2026-12-25): they agree to 5e-13 (BouncingBall's v, after 11
+bounces), 2e-14 (VanDerPol) and 2e-16 (Dahlquist), as both take nearly the same internal steps;
+the bound asserted is the tolerance itself, 1e-8, absolute (the values are of order 1). A missed
+or misplaced event is far outside it: a bounce off by one communication step moves h by ~1e-2.
+The tests skip with the reason where ../shared is absent.
+"""
+
+from __future__ import annotations
+
+import shutil
+import zipfile
+
+import numpy as np
+import pytest
+from reference_fmus import as_numbers, assert_equal_to_fmusim, fmusim_run, reference_fmu, write_ssd
+
+from escmrac.masters.cosim import model_exchange as me
+from escmrac.masters.cosim.execution import run_ssp
+from escmrac.masters.cosim.loaded import LoadedSystem
+from escmrac.masters.errors import SimulationError
+
+RTOL = 1e-8
+#: (start, stop, communication step) of each run
+RUNS = {"BouncingBall": (0.0, 3.0, 0.01), "VanDerPol": (0.0, 20.0, 0.05), "Dahlquist": (0.0, 10.0, 0.1)}
+#: largest |master - fmusim| allowed: the solver's tolerance (module docstring)
+ATOL = RTOL
+SOLVER = me.SolverSettings(relative_tolerance=RTOL)
+
+
+def _me_system(tmp_path, version: int, name: str):
+    fmu = reference_fmu(version, name)
+    start, stop, step = RUNS[name]
+    folder = write_ssd(
+        tmp_path / "system",
+        {name: fmu},
+        start_time=start,
+        stop_time=stop,
+        step=step,
+        implementation={name: "ModelExchange"},
+    )
+    return fmu, folder
+
+
+def _fmusim_me(fmu, tmp_path, name: str):
+    start, stop, step = RUNS[name]
+    return fmusim_run(
+        fmu, tmp_path / "fmusim.csv", start_time=start, stop_time=stop, step=step, cvode_tolerance=RTOL
+    )
+
+
+@pytest.mark.parametrize("version", (2, 3))
+@pytest.mark.parametrize("name", sorted(RUNS))
+def test_reference_fmu_as_model_exchange_equals_fmusim(version, name, tmp_path):
+    fmu, folder = _me_system(tmp_path, version, name)
+    result = run_ssp(folder, solver=SOLVER, loop="kernel")
+    assert result.complete, result.metadata["error"]
+    meta = result.metadata
+    assert meta["components"][name]["interface"] == "ModelExchange"
+    assert meta["loop"] == "python" and name in meta["loop_reason"]
+    want = _fmusim_me(fmu, tmp_path, name)
+    compared = assert_equal_to_fmusim(result, want, name, rtol=0.0, atol=ATOL)
+    assert compared == len(want) - 1 > 0  # every variable fmusim recorded
+    if name == "BouncingBall":  # the bounces are state events, each iterated and restarted
+        events = meta["components"][name]["events"]
+        assert events["state"] >= 5, events
+        assert meta["components"][name]["solver_restarts"] > events["state"]
+
+
+@pytest.mark.parametrize("version", (2, 3))
+def test_time_events_equal_fmusim(version, tmp_path):
+    """Stair: no continuous state, a time event every second (nextEventTime) that counts up; the
+    communication step 0.3 s puts the events between communication points. (At t = 9 s, counter
+    10, it asks to terminate: the run stops before.)"""
+    fmu = reference_fmu(version, "Stair")
+    folder = write_ssd(
+        tmp_path / "system", {"S": fmu}, stop_time=8.7, step=0.3, implementation={"S": "ModelExchange"}
+    )
+    result = run_ssp(folder)
+    assert result.complete, result.metadata["error"]
+    want = fmusim_run(fmu, tmp_path / "f.csv", stop_time=8.7, step=0.3, cvode_tolerance=RTOL)
+    np.testing.assert_array_equal(result["S.counter"], as_numbers(want["counter"]))
+    assert result.metadata["components"]["S"]["events"]["time"] == 8
+    assert np.ptp(result["S.counter"]) == 8  # it did count
+
+
+def test_a_request_to_terminate_fails_the_run_naming_it(tmp_path):
+    fmu = reference_fmu(3, "Stair")
+    folder = write_ssd(
+        tmp_path / "system", {"S": fmu}, stop_time=10.0, step=0.5, implementation={"S": "ModelExchange"}
+    )
+    terminated = r"component S: .* at t = 8.5 s: the FMU asked to terminate at t = 9 s"
+    with pytest.raises(SimulationError, match=terminated):
+        run_ssp(folder)
+
+
+def test_co_simulation_stays_the_default_and_model_exchange_is_chosen_by_name(tmp_path):
+    fmu = reference_fmu(3, "BouncingBall")
+    folder = write_ssd(tmp_path / "system", {"B": fmu}, stop_time=1.0, step=0.01, implementation={"B": "any"})
+    cs = run_ssp(folder)
+    assert cs.metadata["components"]["B"]["interface"] == "CoSimulation"
+    chosen = run_ssp(folder, model_exchange=["B"], solver=SOLVER)
+    assert chosen.metadata["components"]["B"]["interface"] == "ModelExchange"
+    # the same ball, two integrators: BouncingBall's CS steps by explicit Euler at 1e-3 s
+    np.testing.assert_allclose(chosen["B.h"], cs["B.h"], atol=0.02)
+    with pytest.raises(ValueError, match="unknown component"):
+        run_ssp(folder, model_exchange=["nobody"])
+
+
+def test_model_exchange_and_co_simulation_components_connected(tmp_path):
+    """BouncingBall (ME) -> Feedthrough (CS) -> Feedthrough (ME), and Stair (CS) counting into the
+    ME Feedthrough's Int32 input, a discrete input it takes in Event Mode: every value arrives."""
+    fmus = {
+        "Ball": reference_fmu(3, "BouncingBall"),
+        "FtCs": reference_fmu(3, "Feedthrough"),
+        "FtMe": reference_fmu(3, "Feedthrough"),
+        "Stair": reference_fmu(3, "Stair"),
+    }
+    folder = write_ssd(
+        tmp_path / "system",
+        fmus,
+        [
+            ("Ball.h", "FtCs.Float64_continuous_input"),
+            ("FtCs.Float64_continuous_output", "FtMe.Float64_continuous_input"),
+            ("Stair.counter", "FtMe.Int32_input"),
+        ],
+        stop_time=3.0,
+        step=0.01,
+        implementation={"Ball": "ModelExchange", "FtMe": "ModelExchange"},
+    )
+    result = run_ssp(folder, solver=SOLVER)
+    assert result.complete, result.metadata["error"]
+    alone = run_ssp(_me_system(tmp_path / "alone", 3, "BouncingBall")[1], solver=SOLVER)
+    np.testing.assert_array_equal(result["Ball.h"], alone["BouncingBall.h"])
+    order = result.metadata["step_order"]
+    # each Feedthrough's output is its input, its source's value as the step order lets it read
+    np.testing.assert_array_equal(
+        result["FtCs.Float64_continuous_output"], _as_read(result["Ball.h"], order, "Ball", "FtCs")
+    )
+    np.testing.assert_array_equal(
+        result["FtMe.Float64_continuous_output"], result["FtCs.Float64_continuous_output"]
+    )
+    np.testing.assert_array_equal(
+        result["FtMe.Int32_output"], _as_read(result["Stair.counter"], order, "Stair", "FtMe")
+    )
+    assert result.metadata["components"]["FtMe"]["events"]["input"] >= 2
+
+
+def _as_read(values, order, src: str, dst: str):
+    """A source's recorded values as its destination reads them under Gauss-Seidel: at the same
+    communication point if the source steps first, else one step late (an output without direct
+    feedthrough does not order its reader)."""
+    return values if order.index(src) < order.index(dst) else np.r_[values[:1], values[:-1]]
+
+
+def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path):
+    # FMI 3.0: a loaded system's snapshot after instantiation (fmi2GetReal before Initialization
+    # Mode) puts the FMI 2.0 Reference FMUs in an error state, co-simulation as well
+    _, folder = _me_system(tmp_path, 3, "BouncingBall")
+    shutil.make_archive(str(tmp_path / "bb"), "zip", folder)
+    (tmp_path / "bb.zip").rename(tmp_path / "bb.ssp")
+    with LoadedSystem(tmp_path / "bb.ssp") as system:
+        first, second = system.run(), system.run()
+    assert first.metadata["components"]["BouncingBall"]["interface"] == "ModelExchange"
+    for key in first.values:
+        np.testing.assert_array_equal(first[key], second[key], err_msg=key)
+
+
+def _without(fmu, tmp_path, *elements: str):
+    """A copy of ``fmu`` whose modelDescription.xml lacks the interface ``elements``."""
+    import re  # only this helper edits XML text
+
+    out = tmp_path / f"No{'_'.join(elements)}.fmu"
+    with zipfile.ZipFile(fmu) as src, zipfile.ZipFile(out, "w") as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                text = data.decode("utf-8")
+                for element in elements:
+                    pattern = rf"<{element}\b[^>]*/>|<{element}\b.*?</{element}>"
+                    text = re.sub(pattern, "", text, count=1, flags=re.S)
+                data = text.encode("utf-8")
+            dst.writestr(item, data)
+    return out
+
+
+def test_an_fmu_with_neither_interface_is_a_clear_error(tmp_path):
+    fmu = _without(reference_fmu(2, "Dahlquist"), tmp_path, "ModelExchange", "CoSimulation")
+    folder = write_ssd(tmp_path / "system", {"D": fmu}, stop_time=1.0, step=0.1, implementation={"D": "any"})
+    with pytest.raises(ValueError, match="neither a CoSimulation nor a ModelExchange interface"):
+        run_ssp(folder)
+
+
+def test_model_exchange_asked_of_an_fmu_without_it_is_a_clear_error(tmp_path):
+    fmu = _without(reference_fmu(3, "Dahlquist"), tmp_path, "ModelExchange")
+    folder = write_ssd(
+        tmp_path / "system", {"D": fmu}, stop_time=1.0, step=0.1, implementation={"D": "ModelExchange"}
+    )
+    with pytest.raises(ValueError, match="implementation='ModelExchange', but FMU .* has no ModelExchange"):
+        run_ssp(folder)
+    with pytest.raises(ValueError, match="has no ModelExchange interface"):
+        run_ssp(write_ssd(tmp_path / "s2", {"D": fmu}, stop_time=1.0, step=0.1), model_exchange=["D"])
+
+
+def test_solver_settings_are_checked():
+    for bad in ({"relative_tolerance": 0.0}, {"relative_tolerance": 2.0}, {"max_step": 0.0}):
+        with pytest.raises(ValueError, match="solver"):
+            me.SolverSettings(**bad)

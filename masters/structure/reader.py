@@ -68,8 +68,9 @@ What is read, and how
   it is an integer multiple of the system step.
 
 Not supported (reported, never ignored): nested systems, signal dictionaries, connections to the
-system's own connectors, parameter mappings, non-linear transformations, Model Exchange, FMU
-sources that are URIs; from SSP 2.0, clocks, scheduled execution and array parameter values.
+system's own connectors, parameter mappings, non-linear transformations, FMU sources that are
+URIs; from SSP 2.0, clocks, scheduled execution and array parameter values. A component's
+``implementation`` (any, CoSimulation, ModelExchange) is kept for the master (`Component`).
 """
 
 from __future__ import annotations

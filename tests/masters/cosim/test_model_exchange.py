@@ -15,6 +15,7 @@ The tests skip with the reason where ../shared is absent.
 
 from __future__ import annotations
 
+import json
 import shutil
 import zipfile
 
@@ -22,10 +23,12 @@ import numpy as np
 import pytest
 from reference_fmus import as_numbers, assert_equal_to_fmusim, fmusim_run, reference_fmu, write_ssd
 
+from escmrac import cli
 from escmrac.masters.cosim import model_exchange as me
-from escmrac.masters.cosim.execution import run_ssp
+from escmrac.masters.cosim.execution import Execution, run_ssp
 from escmrac.masters.cosim.loaded import LoadedSystem
 from escmrac.masters.errors import SimulationError
+from escmrac.masters.structure import reader
 
 RTOL = 1e-8
 #: (start, stop, communication step) of each run
@@ -153,6 +156,29 @@ def test_model_exchange_and_co_simulation_components_connected(tmp_path):
     assert result.metadata["components"]["FtMe"]["events"]["input"] >= 2
 
 
+def test_a_state_set_again_gives_the_same_step_across_a_bounce(tmp_path):
+    """get/set FMU state (what solving an algebraic loop does) includes the adapter's time and
+    restarts CVode: the same step from the same state gives the same values, to the bit when both
+    start from a set state; and the bounce at t = 0.45 s is inside the step."""
+    _, folder = _me_system(tmp_path, 3, "BouncingBall")
+    with reader.open_system(folder) as system, Execution(system, solver=SOLVER) as ex:
+        ex.initialize()
+        for _ in range(40):
+            ex.step()
+        ball, t = ex.slaves["BouncingBall"], ex.time
+        vrs = [ball.variables[v].valueReference for v in ("h", "v")]
+        state = ball.get_state()
+        after = []
+        for _ in range(3):
+            assert ball.do_step(ball.c, t, 0.2) == 0
+            after.append(ball.fmu.getFloat64(vrs))
+            ball.set_state(state)
+        ball.free_state(state)
+    assert after[2] == after[1]
+    np.testing.assert_allclose(after[0], after[1], atol=1e-7)
+    assert after[0][1] > 0  # going up again: it bounced
+
+
 def _as_read(values, order, src: str, dst: str):
     """A source's recorded values as its destination reads them under Gauss-Seidel: at the same
     communication point if the source steps first, else one step late (an output without direct
@@ -213,3 +239,17 @@ def test_solver_settings_are_checked():
     for bad in ({"relative_tolerance": 0.0}, {"relative_tolerance": 2.0}, {"max_step": 0.0}):
         with pytest.raises(ValueError, match="solver"):
             me.SolverSettings(**bad)
+
+
+def test_the_command_line_chooses_model_exchange_and_its_tolerance(tmp_path):
+    fmu = reference_fmu(2, "BouncingBall")
+    folder = write_ssd(tmp_path / "system", {"B": fmu}, stop_time=1.0, step=0.01, implementation={"B": "any"})
+    out = tmp_path / "run"
+    argv = ["run", str(folder), "--model-exchange", "B", "--solver-tolerance", "1e-7", "-o", str(out), "-q"]
+    assert cli.main(argv) == 0
+    meta = json.loads((out / "results.json").read_text())
+    meta = meta.get("metadata", meta)
+    assert meta["components"]["B"]["interface"] == "ModelExchange"
+    assert meta["components"]["B"]["solver"]["relative_tolerance"] == 1e-7
+    assert meta["loop"] == "python"
+    assert cli.main([*argv[:2], "--model-exchange", "Nobody", "-o", str(out), "-q"]) != 0

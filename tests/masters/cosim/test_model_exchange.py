@@ -154,6 +154,10 @@ def test_model_exchange_and_co_simulation_components_connected(tmp_path):
         result["FtMe.Int32_output"], _as_read(result["Stair.counter"], order, "Stair", "FtMe")
     )
     assert result.metadata["components"]["FtMe"]["events"]["input"] >= 2
+    jacobi = run_ssp(folder, solver=SOLVER, algorithm="jacobi")  # every input from the last step
+    np.testing.assert_array_equal(jacobi["Ball.h"], alone["BouncingBall.h"])
+    delayed = np.r_[alone["BouncingBall.h"][:1], alone["BouncingBall.h"][:-1]]
+    np.testing.assert_array_equal(jacobi["FtCs.Float64_continuous_output"], delayed)
 
 
 def test_a_state_set_again_gives_the_same_step_across_a_bounce(tmp_path):
@@ -177,6 +181,42 @@ def test_a_state_set_again_gives_the_same_step_across_a_bounce(tmp_path):
     assert after[2] == after[1]
     np.testing.assert_allclose(after[0], after[1], atol=1e-7)
     assert after[0][1] > 0  # going up again: it bounced
+
+
+def _stepped(folder, steps: int, completed=None, **kw):
+    """h of BouncingBall at each communication point, its fmi2CompletedIntegratorStep replaced by
+    ``completed`` (a step event on demand: the Reference FMUs ask for none)."""
+    with reader.open_system(folder) as system, Execution(system, solver=SOLVER, **kw) as ex:
+        ball = ex.slaves["BouncingBall"]
+        if completed is not None:
+            ball.fmu.completedIntegratorStep = completed
+        ex.initialize()
+        h = [ex.value("BouncingBall.h")]
+        for _ in range(steps):
+            ex.step()
+            h.append(ex.value("BouncingBall.h"))
+        return np.array(h), dict(ball.counts)
+
+
+def test_step_events_are_iterated_and_a_request_to_terminate_fails_the_step(tmp_path):
+    fmu, folder = _me_system(tmp_path, 2, "BouncingBall")
+    want = as_numbers(_fmusim_me(fmu, tmp_path, "BouncingBall")["h"])
+    calls = []
+
+    def every_step_an_event(*args):
+        calls.append(args)
+        return True, False  # enterEventMode, terminateSimulation
+
+    h, counts = _stepped(folder, len(want) - 1, every_step_an_event)
+    assert counts["step"] == len(calls) >= len(want) - 1
+    # an event iteration that changes nothing, then CVode restarted (as after every event): the
+    # same ball, but each restart begins again with CVode's first-order start and its error
+    # estimate from scratch, which costs up to a few times rtol each (measured: 8e-6 after 312
+    # restarts, where the 12 restarts of the bounces alone give 5e-13); bound: 10 rtol a restart
+    assert counts["restarts"] > counts["step"]
+    np.testing.assert_allclose(h, want, rtol=0, atol=10 * RTOL * counts["restarts"])
+    with pytest.raises(SimulationError, match="asked to terminate"):
+        _stepped(folder, 10, lambda *args: (False, True))
 
 
 def _as_read(values, order, src: str, dst: str):

@@ -146,8 +146,6 @@ class ModelExchangeSlave(Slave):
         #: every FMU state set or reset)
         self.setters: list[_InputSetter] = []
         self._clear()
-        #: what the last runs of this instance counted (metadata): events by kind, solver restarts
-        self.counts = {"state": 0, "time": 0, "step": 0, "input": 0, "restarts": 0}
 
     def _clear(self) -> None:
         self.mode = "instantiated"  # -> initialization -> continuous
@@ -156,6 +154,8 @@ class ModelExchangeSlave(Slave):
         self.t_event = -math.inf
         self.solver = None
         self.restart = True
+        #: what this run counted (metadata): events by kind, solver restarts
+        self.counts = {"state": 0, "time": 0, "step": 0, "input": 0, "restarts": 0}
         for setter in getattr(self, "setters", ()):
             setter.last.clear()
 
@@ -354,7 +354,6 @@ class _InputSetter:
 
     def __init__(self, slave: ModelExchangeSlave, fn, name: str, remember: bool):
         self.slave, self.fn, self.__name__, self.remember = slave, fn, name, remember
-        self.raw = getattr(fn, "raw", fn)
         #: the bytes last set, per value-reference array (None: unknown, e.g. a Binary's)
         self.last: dict[int, bytes | None] = {}
         self.discrete: dict[int, bool] = {}

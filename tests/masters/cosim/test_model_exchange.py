@@ -234,7 +234,9 @@ def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path):
     (tmp_path / "bb.zip").rename(tmp_path / "bb.ssp")
     with LoadedSystem(tmp_path / "bb.ssp") as system:
         first, second = system.run(), system.run()
-    assert first.metadata["components"]["BouncingBall"]["interface"] == "ModelExchange"
+    meta = [r.metadata["components"]["BouncingBall"] for r in (first, second)]
+    assert meta[0]["interface"] == "ModelExchange"
+    assert meta[0]["events"] == meta[1]["events"] and meta[0]["events"]["state"] > 0  # each run's own
     for key in first.values:
         np.testing.assert_array_equal(first[key], second[key], err_msg=key)
 

@@ -214,8 +214,8 @@ class Slave:
     def create_fmu(self):
         """fmpy's object for this FMU's co-simulation interface (`model_exchange` makes the
         Model Exchange one)."""
-        from fmpy.fmi2 import FMU2Slave
-        from fmpy.fmi3 import FMU3Slave
+        from fmpy.fmi2 import FMU2Slave  # fmpy is imported at first use (as before: the CLI's start)
+        from fmpy.fmi3 import FMU3Slave  # (same reason)
 
         md = self.model_description
         if md.coSimulation is None:

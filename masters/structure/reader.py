@@ -68,8 +68,9 @@ What is read, and how
   it is an integer multiple of the system step.
 
 Not supported (reported, never ignored): nested systems, signal dictionaries, connections to the
-system's own connectors, parameter mappings, non-linear transformations, Model Exchange, FMU
-sources that are URIs; from SSP 2.0, clocks, scheduled execution and array parameter values.
+system's own connectors, parameter mappings, non-linear transformations, FMU sources that are
+URIs; from SSP 2.0, clocks, scheduled execution and array parameter values. A component's
+``implementation`` (any, CoSimulation, ModelExchange) is kept for the master (`Component`).
 """
 
 from __future__ import annotations
@@ -138,6 +139,8 @@ MAX_NAME = 1000
 #: Largest escmrac:StepMultiple (an FMI Integer).
 MAX_STEP_MULTIPLE = 2**31 - 1
 KINDS = ("input", "output", "parameter", "calculatedParameter")
+#: the ssd:Component/@implementation values the master runs (ScheduledExecution is refused)
+IMPLEMENTATIONS = ("any", "CoSimulation", "ModelExchange")
 
 
 @dataclass
@@ -165,6 +168,9 @@ class Component:
     parameter_sets: dict[str, dict[str, float | int | bool | str]] = field(default_factory=dict)
     #: unit given with a Real parameter value (name -> unit), if any
     parameter_units: dict[str, str] = field(default_factory=dict)
+    #: ssd:Component/@implementation: "any" (co-simulation if the FMU has it, else Model
+    #: Exchange), "CoSimulation" or "ModelExchange"
+    implementation: str = "any"
 
 
 @dataclass
@@ -424,9 +430,8 @@ class _Reader:
                 continue
             if el.get("type", FMU_TYPE) != FMU_TYPE:
                 self.problem(where, f"type {el.get('type')!r}: only FMUs ({FMU_TYPE}) are supported")
-            if el.get("implementation", "any") == "ModelExchange":
-                self.problem(where, "implementation='ModelExchange' is not supported (co-simulation master)")
-            if el.get("implementation", "any") == "ScheduledExecution":
+            implementation = el.get("implementation", "any")
+            if implementation == "ScheduledExecution":
                 self.problem(
                     where, "implementation='ScheduledExecution' is not supported (no scheduled execution)"
                 )
@@ -439,6 +444,7 @@ class _Reader:
                 connectors=self.read_connectors(el, name, units),
                 parameters={},
                 step_multiple=self.read_step_multiple(el, where, step),
+                implementation=implementation if implementation in IMPLEMENTATIONS else "any",
             )
             bindings[name] = self.read_bindings(el, comp)
             components[name] = comp

@@ -583,6 +583,8 @@ class Execution:
                     ) from None
                 if self.reusable:
                     s.fresh = s.snapshot()
+                    if s.fresh is None:
+                        self._instantiate_again(s)
             self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
         for name, s in self.slaves.items():
             for var, value in self.start_values[name].items():
@@ -1034,6 +1036,24 @@ class Execution:
         self.k = 0
         self.state = "created"
         return recreated
+
+    def _instantiate_again(self, s: Slave) -> None:
+        """A new instance of ``s`` from its loaded library, and its log forgotten: a getter it
+        refused right after instantiation (FMI 2.0 allows none before Initialization Mode, and
+        e.g. the Reference FMUs then refuse every later call) may have left the old one unusable.
+        Its ``fresh`` stays None: `rearm` re-creates it for every run instead of resetting it."""
+        try:
+            s.free_instance()
+        except Exception:  # it is dropped either way
+            pass
+        s.instantiated, s.c = False, None
+        self._log.messages.pop(s.name, None)
+        try:
+            s.instantiate(self._log)
+        except Exception as exc:
+            self.state = "failed"
+            function = s.fmi_name("fmi2Instantiate")
+            raise SimulationError(f"component {s.name}: {function} failed ({exc})") from None
 
     def _reset(self, s: Slave) -> str:
         """Reset one instance; "" if it now exposes its freshly instantiated values, else why not."""

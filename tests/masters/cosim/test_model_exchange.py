@@ -226,10 +226,12 @@ def _as_read(values, order, src: str, dst: str):
     return values if order.index(src) < order.index(dst) else np.r_[values[:1], values[:-1]]
 
 
-def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path):
-    # FMI 3.0: a loaded system's snapshot after instantiation (fmi2GetReal before Initialization
-    # Mode) puts the FMI 2.0 Reference FMUs in an error state, co-simulation as well
-    _, folder = _me_system(tmp_path, 3, "BouncingBall")
+@pytest.mark.parametrize("version", (2, 3))
+def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path, version):
+    """FMI 2.0 too: the FMI 2.0 Reference FMUs refuse the loaded system's snapshot right after
+    instantiation (fmi2GetReal before Initialization Mode) and every call after it, so that
+    instance is replaced by a new one and re-created for each run."""
+    _, folder = _me_system(tmp_path, version, "BouncingBall")
     shutil.make_archive(str(tmp_path / "bb"), "zip", folder)
     (tmp_path / "bb.zip").rename(tmp_path / "bb.ssp")
     with LoadedSystem(tmp_path / "bb.ssp") as system:

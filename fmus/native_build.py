@@ -51,8 +51,10 @@ class Platform:
 PLATFORMS = (
     Platform("x86_64-linux-gnu.2.17", ".so", {2: "linux64", 3: "x86_64-linux"}),
     Platform("x86_64-windows-gnu", ".dll", {2: "win64", 3: "x86_64-windows"}),
-    Platform("x86_64-macos", ".dylib", {2: "darwin64", 3: "x86_64-darwin"}),
-    Platform("aarch64-macos", ".dylib", {3: "aarch64-darwin"}),
+    # the version in a macOS triple is the deployment target (the Mach-O's minos): zig's default is
+    # its own newest SDK (macOS 15), which older Macs refuse to load
+    Platform("x86_64-macos.10.13", ".dylib", {2: "darwin64", 3: "x86_64-darwin"}),
+    Platform("aarch64-macos.11.0", ".dylib", {3: "aarch64-darwin"}),
 )
 
 CFLAGS = (
@@ -69,7 +71,8 @@ CFLAGS = (
 #: The documented rebuild command per platform (docs/fmus.md), run in the unzipped FMU's folder.
 REBUILD_COMMANDS = {
     "linux": "cc -std=c99 -O2 -ffp-contract=off -shared -fPIC -fvisibility=hidden -o {id}.so sources/*.c -lm",
-    "darwin": "cc -std=c99 -O2 -ffp-contract=off -dynamiclib -fvisibility=hidden -o {id}.dylib sources/*.c",
+    "darwin": "cc -std=c99 -O2 -ffp-contract=off -dynamiclib -fvisibility=hidden "
+    "-install_name @rpath/{id}.dylib -o {id}.dylib sources/*.c",
     "windows": "python -m ziglang cc -target x86_64-windows-gnu -std=c99 -O2 -ffp-contract=off -shared "
     "-o {id}.dll sources/*.c",
 }
@@ -140,7 +143,7 @@ def _cached_binary(
                 target,
                 *CFLAGS,
                 _compiler_identity(compiler),
-                *MODELS[name].link_flags(_os_of(platform)),
+                *_target_flags(name, platform),
             ]
         ).encode()
     )
@@ -172,13 +175,8 @@ def _compile(
         if platform:
             cmd += ["cc", "-target", platform.zig_target]
         cmd += [*CFLAGS, "-shared", "-o", str(out)]
-        if platform is None or "linux" in platform.zig_target:
-            cmd += ["-fPIC"]
         cmd += [str(work / f) for f in files if f.endswith(".c")]
-        os_name = _os_of(platform)
-        if os_name == "linux":
-            cmd += ["-lm"]
-        cmd += MODELS[name].link_flags(os_name)
+        cmd += _target_flags(name, platform)
         env = dict(os.environ)
         # zig's own cache (its libc builds per target, minutes when cold) is shared by every binary cache
         env.setdefault("ZIG_GLOBAL_CACHE_DIR", str(_cache_root() / "zig"))
@@ -191,6 +189,18 @@ def _compile(
             )
         write_atomic(cached, lambda tmp: shutil.copyfile(out, tmp))
     return cached
+
+
+def _target_flags(name: str, platform: Platform | None) -> list[str]:
+    """The per-target flags of one binary (part of its cache key, so changing them rebuilds it)."""
+    os_name = _os_of(platform)
+    flags = {
+        "linux": ["-fPIC", "-lm"],
+        # the install name (LC_ID_DYLIB) is otherwise the temporary output path of the build
+        "darwin": [f"-Wl,-install_name,@rpath/{name}.dylib"],
+        "windows": [],
+    }[os_name]
+    return [*flags, *MODELS[name].link_flags(os_name)]
 
 
 def _os_of(platform: Platform | None) -> str:

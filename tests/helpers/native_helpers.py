@@ -156,12 +156,23 @@ def _pe_exports(data: bytes) -> tuple[str, set[str]]:
     return {0x8664: "x86_64"}.get(machine, hex(machine)), names
 
 
-def _macho_exports(data: bytes) -> tuple[str, set[str]]:
+def _macho_commands(data: bytes) -> tuple[str, list[tuple[int, int, int]]]:
+    """(architecture, [(command, offset, size)]) of a 64-bit little-endian Mach-O: its load commands,
+    which follow the 32-byte mach_header_64."""
     magic, cputype, _, _, ncmds, _, _, _ = struct.unpack_from("<IiiIIIII", data, 0)
     assert magic == 0xFEEDFACF, "64-bit Mach-O expected"
-    off, names = 32, set()
+    off, commands = 32, []
     for _ in range(ncmds):
         cmd, size = struct.unpack_from("<II", data, off)
+        commands.append((cmd, off, size))
+        off += size
+    return {0x01000007: "x86_64", 0x0100000C: "aarch64"}.get(cputype, hex(cputype)), commands
+
+
+def _macho_exports(data: bytes) -> tuple[str, set[str]]:
+    arch, commands = _macho_commands(data)
+    names = set()
+    for cmd, off, _ in commands:
         if cmd == 0x2:  # LC_SYMTAB
             symoff, nsyms, stroff, _ = struct.unpack_from("<IIII", data, off + 8)
             for i in range(nsyms):
@@ -169,8 +180,36 @@ def _macho_exports(data: bytes) -> tuple[str, set[str]]:
                 if ntype & 0xE0 == 0 and ntype & 0x01 and ntype & 0x0E == 0x0E and not ntype & 0x10:
                     start = stroff + strx
                     names.add(data[start : data.index(b"\0", start)].decode().removeprefix("_"))
-        off += size
-    return {0x01000007: "x86_64", 0x0100000C: "aarch64"}.get(cputype, hex(cputype)), names
+    return arch, names
+
+
+def _version(packed: int) -> str:
+    """A Mach-O version (xxxx.yy.zz nibbles) as "11.0" or "10.13.2"."""
+    major, minor, patch = packed >> 16, (packed >> 8) & 0xFF, packed & 0xFF
+    return f"{major}.{minor}" + (f".{patch}" if patch else "")
+
+
+def macho_load_commands(data: bytes) -> dict:
+    """What a macOS loader checks of a dylib, read from its load commands: ``arch``; ``platform``
+    and ``minos`` (LC_BUILD_VERSION 0x32, or LC_VERSION_MIN_MACOSX 0x24, which linkers write
+    instead for a deployment target before 10.14); ``install_name`` (LC_ID_DYLIB 0xd) and
+    ``signed`` (an LC_CODE_SIGNATURE 0x1d whose blob lies inside the file)."""
+    arch, commands = _macho_commands(data)
+    facts = {"arch": arch, "platform": None, "minos": None, "install_name": None, "signed": False}
+    for cmd, off, size in commands:
+        if cmd == 0x32:
+            facts["platform"], minos = struct.unpack_from("<II", data, off + 8)
+            facts["minos"] = _version(minos)
+        elif cmd == 0x24:
+            facts["platform"], facts["minos"] = 1, _version(struct.unpack_from("<I", data, off + 8)[0])
+        elif cmd == 0xD:
+            (name_off,) = struct.unpack_from("<I", data, off + 8)
+            facts["install_name"] = data[off + name_off : off + size].split(b"\0")[0].decode()
+        elif cmd == 0x1D:
+            dataoff, datasize = struct.unpack_from("<II", data, off + 8)
+            # a SuperBlob of code signatures starts with the magic 0xfade0cc0 (big-endian)
+            facts["signed"] = datasize > 0 and data[dataoff : dataoff + 4] == b"\xfa\xde\x0c\xc0"
+    return facts
 
 
 def exported_functions(data: bytes) -> tuple[str, set[str]]:

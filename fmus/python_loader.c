@@ -33,30 +33,11 @@
 
 #include "config.h"
 
-#define EXPORT __attribute__((visibility("default")))
+/* The FMI 2.0 types and the prototypes of the functions this loader exports: the vendored headers
+ * of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.python_loader). */
+#include "fmi2Functions.h"
 
-/* FMI 2.0 types (fmi2TypesPlatform.h, fmi2FunctionTypes.h), spelled out to need no headers. */
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef enum { fmi2DoStepStatus, fmi2PendingStatus, fmi2LastSuccessfulTime, fmi2Terminated } fmi2StatusKind;
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-typedef struct {
-    fmi2CallbackLogger logger;
-    void *(*allocateMemory)(size_t, size_t);
-    void (*freeMemory)(void *);
-    void (*stepFinished)(fmi2ComponentEnvironment, fmi2Status);
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+#define EXPORT FMI2_Export /* the header's: visibility("default") */
 
 #define REAL_LIBRARY "libpythonfmu-export.so"
 #define MESSAGE_SIZE 2048
@@ -235,19 +216,17 @@ static int load(char *message)
 
 /* -- FMI 2.0 ------------------------------------------------------------------------------- */
 
-#define REAL(name) ((name##Type)dlsym(real_library, #name))
+/* pythonfmu's function of that name, with the header's type (fmi2DoStep: fmi2DoStepTYPE) */
+#define REAL(name) ((name##TYPE *)dlsym(real_library, #name))
 
 EXPORT const char *fmi2GetTypesPlatform(void) { return "default"; }
 EXPORT const char *fmi2GetVersion(void) { return "2.0"; }
-
-typedef fmi2Component (*fmi2InstantiateType)(fmi2String, fmi2Type, fmi2String, fmi2String,
-                                             const fmi2CallbackFunctions *, fmi2Boolean, fmi2Boolean);
 
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn)
 {
-    static fmi2InstantiateType instantiate;
+    static fmi2InstantiateTYPE *instantiate;
     char message[MESSAGE_SIZE];
     int failed = 0;
 
@@ -271,18 +250,16 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type type, fmi
 
 /* Every other function takes an instance, which only exists once the library is loaded. */
 #define FORWARD(name, params, args)                                                           \
-    typedef fmi2Status(*name##Type) params;                                                   \
     EXPORT fmi2Status name params                                                             \
     {                                                                                         \
-        static name##Type f;                                                                  \
+        static name##TYPE *f;                                                                 \
         if (!f && !(real_library && (f = REAL(name)))) return fmi2Error;                      \
         return f args;                                                                        \
     }
 
-typedef void (*fmi2FreeInstanceType)(fmi2Component);
 EXPORT void fmi2FreeInstance(fmi2Component c)
 {
-    static fmi2FreeInstanceType f;
+    static fmi2FreeInstanceTYPE *f;
     if (!f && !(real_library && (f = REAL(fmi2FreeInstance)))) return;
     f(c);
 }

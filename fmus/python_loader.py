@@ -19,6 +19,8 @@ import tempfile
 from pathlib import Path
 
 SOURCE = Path(__file__).with_name("python_loader.c")
+#: The vendored FMI headers (those of the native FMUs): the loader and the guard include them.
+FMI_INCLUDE = Path(__file__).with_name("native") / "include"
 #: Name of pythonfmu's library inside the FMU (binaries/linux64/), loaded by the loader.
 REAL_LIBRARY = "libpythonfmu-export.so"
 
@@ -76,6 +78,7 @@ def loader_binary(libpython: str | None = None, python: str | None = None) -> by
             "-Wall",
             "-Werror",
             f"-I{folder}",
+            f"-I{FMI_INCLUDE}",
             "-o",
             str(out),
             str(SOURCE),

@@ -3,7 +3,8 @@ FMU-state tokens, refusals as fmi2Error). In a Linux FMU the chain is ``<id>.so`
 `escmrac.fmus.python_loader`) → ``libpythonfmu-export.so`` (this guard) →
 ``libpythonfmu-export.pythonfmu.so`` (pythonfmu's library): the guard loads the library whose
 name is its own with ``.so`` replaced by :data:`REAL_SUFFIX`. Compiled at build time with the
-loader's compiler (cc, gcc, clang, or ziglang for glibc 2.17). Windows FMUs are unguarded."""
+loader's compiler (cc, gcc, clang, or ziglang for glibc 2.17), with the FMI 2.0 headers of the
+native FMUs (``fmus/native/include``) on the include path. Windows FMUs are unguarded."""
 
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import subprocess
 import tempfile
 from pathlib import Path
 
-from ..python_loader import c_compiler
+from ..python_loader import FMI_INCLUDE, c_compiler
 
 SOURCE = Path(__file__).resolve().with_name("fmi2_guard.c")
 #: pythonfmu's library beside the guard: the guard's own file name with ``.so`` -> this.
@@ -38,6 +39,7 @@ def guard_binary() -> bytes:
             "-Wall",
             "-Wextra",
             "-Werror",
+            f"-I{FMI_INCLUDE}",
             "-o",
             str(out),
             str(SOURCE),

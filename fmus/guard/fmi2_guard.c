@@ -27,33 +27,13 @@
 #include <stdlib.h>
 #include <string.h>
 
-typedef void *fmi2Component;
-typedef void *fmi2ComponentEnvironment;
-typedef void *fmi2FMUstate;
-typedef unsigned int fmi2ValueReference;
-typedef double fmi2Real;
-typedef int fmi2Integer;
-typedef int fmi2Boolean;
-typedef char fmi2Char;
-typedef const fmi2Char *fmi2String;
-typedef char fmi2Byte;
-typedef enum { fmi2OK, fmi2Warning, fmi2Discard, fmi2Error, fmi2Fatal, fmi2Pending } fmi2Status;
-typedef enum { fmi2ModelExchange, fmi2CoSimulation } fmi2Type;
-typedef int fmi2StatusKind;
+/* The FMI 2.0 types and the prototypes of the functions this library exports: the vendored
+ * headers of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.guard). */
+#include "fmi2Functions.h"
 
-typedef void (*fmi2CallbackLogger)(fmi2ComponentEnvironment, fmi2String, fmi2Status, fmi2String, fmi2String, ...);
-typedef void *(*fmi2CallbackAllocateMemory)(size_t, size_t);
-typedef void (*fmi2CallbackFreeMemory)(void *);
-typedef void (*fmi2StepFinished)(fmi2ComponentEnvironment, fmi2Status);
-typedef struct {
-    fmi2CallbackLogger logger;
-    fmi2CallbackAllocateMemory allocateMemory;
-    fmi2CallbackFreeMemory freeMemory;
-    fmi2StepFinished stepFinished;
-    fmi2ComponentEnvironment componentEnvironment;
-} fmi2CallbackFunctions;
+typedef void finalizePythonInterpreterTYPE(void);
 
-#define EXPORT __attribute__((visibility("default")))
+#define EXPORT FMI2_Export /* the header's: visibility("default") */
 
 enum mode { INSTANTIATED, INITIALIZATION, STEP, TERMINATED };
 static const char *MODE_NAME[] = {"Instantiated", "Initialization Mode", "Step Mode", "Terminated"};
@@ -97,7 +77,8 @@ static void *real(const char *symbol) {
     return dlsym(real_lib, symbol);
 }
 
-#define REAL(type, name) static type name##_real; if (!name##_real) name##_real = (type)real(#name)
+/* REAL(fmi2DoStep): fmi2DoStep_real, pythonfmu's fmi2DoStep (the header's fmi2DoStepTYPE) */
+#define REAL(name) static name##TYPE *name##_real; if (!name##_real) name##_real = (name##TYPE *)real(#name)
 
 /* Load pythonfmu's library when this one is loaded, not at the first call: its C++ static
  * destructors must be registered before whatever the loader registers after loading us (the
@@ -168,9 +149,8 @@ static fmi2Status refuse(Guard *g, const char *function, const char *allowed) {
 /* pythonfmu's exit-time fix (fmus/slaves/base.py, third defect): the loader calls this in the
  * library it loaded, which is this one */
 EXPORT void finalizePythonInterpreter(void) {
-    typedef void (*F)(void);
     if (!real_lib) return;  /* never loaded: nothing to finalize */
-    REAL(F, finalizePythonInterpreter);
+    REAL(finalizePythonInterpreter);
     if (finalizePythonInterpreter_real) finalizePythonInterpreter_real();
 }
 
@@ -248,10 +228,8 @@ static int own_guid(const char *resources, char *guid, size_t size, char *why, s
 EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, fmi2String guid,
                                      fmi2String resources, const fmi2CallbackFunctions *functions,
                                      fmi2Boolean visible, fmi2Boolean loggingOn) {
-    typedef fmi2Component (*F)(fmi2String, fmi2Type, fmi2String, fmi2String, const fmi2CallbackFunctions *,
-                               fmi2Boolean, fmi2Boolean);
     char why[4096], expected[256];
-    REAL(F, fmi2Instantiate);
+    REAL(fmi2Instantiate);
     if (!functions) return NULL;
     why[0] = '\0';
     if (!instanceName || !*instanceName)
@@ -296,10 +274,8 @@ EXPORT fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuType, 
 }
 
 EXPORT void fmi2FreeInstance(fmi2Component c) {
-    typedef void (*F)(fmi2Component);
-    typedef fmi2Status (*Free)(fmi2Component, fmi2FMUstate *);
-    REAL(F, fmi2FreeInstance);
-    REAL(Free, fmi2FreeFMUstate);
+    REAL(fmi2FreeInstance);
+    REAL(fmi2FreeFMUstate);
     Guard *g = c;
     if (!g) return;
     for (size_t i = 0; i < g->n_states; i++)  /* states the importer did not free */
@@ -311,8 +287,7 @@ EXPORT void fmi2FreeInstance(fmi2Component c) {
 }
 
 EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n, const fmi2String categories[]) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2Boolean, size_t, const fmi2String[]);
-    REAL(F, fmi2SetDebugLogging);
+    REAL(fmi2SetDebugLogging);
     Guard *g = c;
     g->logging = on ? 1 : 0;
     return outcome(g, fmi2SetDebugLogging_real(g->inner, 1, n, categories)); /* see fmi2Instantiate */
@@ -321,16 +296,14 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
 /* ---- life cycle --------------------------------------------------------------------------- */
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real start,
                                       fmi2Boolean stopDefined, fmi2Real stop) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2Boolean, fmi2Real, fmi2Real, fmi2Boolean, fmi2Real);
-    REAL(F, fmi2SetupExperiment);
+    REAL(fmi2SetupExperiment);
     Guard *g = c;
     if (g->mode != INSTANTIATED) return refuse(g, "fmi2SetupExperiment", "after fmi2Instantiate");
     return outcome(g, fmi2SetupExperiment_real(g->inner, tolDefined, tol, start, stopDefined, stop));
 }
 
 EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    typedef fmi2Status (*F)(fmi2Component);
-    REAL(F, fmi2EnterInitializationMode);
+    REAL(fmi2EnterInitializationMode);
     Guard *g = c;
     if (g->mode != INSTANTIATED) return refuse(g, "fmi2EnterInitializationMode", "after fmi2Instantiate");
     fmi2Status s = outcome(g, fmi2EnterInitializationMode_real(g->inner));
@@ -339,8 +312,7 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    typedef fmi2Status (*F)(fmi2Component);
-    REAL(F, fmi2ExitInitializationMode);
+    REAL(fmi2ExitInitializationMode);
     Guard *g = c;
     if (g->mode != INITIALIZATION) return refuse(g, "fmi2ExitInitializationMode", "in Initialization Mode");
     fmi2Status s = outcome(g, fmi2ExitInitializationMode_real(g->inner));
@@ -349,8 +321,7 @@ EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
-    typedef fmi2Status (*F)(fmi2Component);
-    REAL(F, fmi2Terminate);
+    REAL(fmi2Terminate);
     Guard *g = c;
     /* Initialization Mode too (the Reference-FMUs refuse it there; stopping a run that failed
      * during initialization is harmless) */
@@ -362,8 +333,7 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
-    typedef fmi2Status (*F)(fmi2Component);
-    REAL(F, fmi2Reset);
+    REAL(fmi2Reset);
     Guard *g = c;
     fmi2Status s = outcome(g, fmi2Reset_real(g->inner));
     if (s <= fmi2Warning) g->mode = INSTANTIATED;
@@ -371,8 +341,7 @@ EXPORT fmi2Status fmi2Reset(fmi2Component c) {
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2Real, fmi2Real, fmi2Boolean);
-    REAL(F, fmi2DoStep);
+    REAL(fmi2DoStep);
     Guard *g = c;
     if (g->mode != STEP) return refuse(g, "fmi2DoStep", "in Step Mode (after fmi2ExitInitializationMode, before fmi2Terminate)");
     if (h != h || t != t) {
@@ -390,15 +359,13 @@ EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolea
 /* ---- values ------------------------------------------------------------------------------- */
 #define GETTER(NAME, T)                                                                           \
     EXPORT fmi2Status NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, T value[]) { \
-        typedef fmi2Status (*F)(fmi2Component, const fmi2ValueReference[], size_t, T[]);          \
-        REAL(F, NAME);                                                                            \
+        REAL(NAME);                                                                            \
         Guard *g = c;                                                                             \
         return outcome(g, NAME##_real(g->inner, vr, n, value));                                   \
     }
 #define SETTER(NAME, T)                                                                                 \
     EXPORT fmi2Status NAME(fmi2Component c, const fmi2ValueReference vr[], size_t n, const T value[]) { \
-        typedef fmi2Status (*F)(fmi2Component, const fmi2ValueReference[], size_t, const T[]);          \
-        REAL(F, NAME);                                                                                  \
+        REAL(NAME);                                                                                  \
         Guard *g = c;                                                                                   \
         if (g->mode == TERMINATED) return refuse(g, #NAME, "before fmi2Terminate");                     \
         return outcome(g, NAME##_real(g->inner, vr, n, value));                                         \
@@ -436,9 +403,8 @@ static fmi2Status add(Guard *g, fmi2FMUstate real_state, fmi2FMUstate *out) {
 }
 
 EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2FMUstate *);
-    REAL(F, fmi2GetFMUstate);
-    REAL(F, fmi2FreeFMUstate);
+    REAL(fmi2GetFMUstate);
+    REAL(fmi2FreeFMUstate);
     Guard *g = c;
     if (!state) return refuse(g, "fmi2GetFMUstate", "with a place for the state");
     State *old = *state ? find(g, *state) : NULL;
@@ -458,8 +424,7 @@ EXPORT fmi2Status fmi2GetFMUstate(fmi2Component c, fmi2FMUstate *state) {
 }
 
 EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2FMUstate);
-    REAL(F, fmi2SetFMUstate);
+    REAL(fmi2SetFMUstate);
     Guard *g = c;
     State *s = find(g, state);
     if (!s) {
@@ -471,8 +436,7 @@ EXPORT fmi2Status fmi2SetFMUstate(fmi2Component c, fmi2FMUstate state) {
 }
 
 EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2FMUstate *);
-    REAL(F, fmi2FreeFMUstate);
+    REAL(fmi2FreeFMUstate);
     Guard *g = c;
     if (!state || !*state) return fmi2OK;  /* FMI 2.0: freeing NULL does nothing */
     State *s = find(g, *state);
@@ -487,8 +451,7 @@ EXPORT fmi2Status fmi2FreeFMUstate(fmi2Component c, fmi2FMUstate *state) {
 }
 
 EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state, size_t *size) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2FMUstate, size_t *);
-    REAL(F, fmi2SerializedFMUstateSize);
+    REAL(fmi2SerializedFMUstateSize);
     Guard *g = c;
     State *s = find(g, state);
     if (!s) return refuse(g, "fmi2SerializedFMUstateSize", "for a live state of this instance");
@@ -496,8 +459,7 @@ EXPORT fmi2Status fmi2SerializedFMUstateSize(fmi2Component c, fmi2FMUstate state
 }
 
 EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi2Byte bytes[], size_t size) {
-    typedef fmi2Status (*F)(fmi2Component, fmi2FMUstate, fmi2Byte[], size_t);
-    REAL(F, fmi2SerializeFMUstate);
+    REAL(fmi2SerializeFMUstate);
     Guard *g = c;
     State *s = find(g, state);
     if (!s) return refuse(g, "fmi2SerializeFMUstate", "for a live state of this instance");
@@ -505,8 +467,7 @@ EXPORT fmi2Status fmi2SerializeFMUstate(fmi2Component c, fmi2FMUstate state, fmi
 }
 
 EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[], size_t size, fmi2FMUstate *state) {
-    typedef fmi2Status (*F)(fmi2Component, const fmi2Byte[], size_t, fmi2FMUstate *);
-    REAL(F, fmi2DeSerializeFMUstate);
+    REAL(fmi2DeSerializeFMUstate);
     Guard *g = c;
     if (!state) return refuse(g, "fmi2DeSerializeFMUstate", "with a place for the state");
     fmi2FMUstate fresh = NULL;
@@ -519,40 +480,34 @@ EXPORT fmi2Status fmi2DeSerializeFMUstate(fmi2Component c, const fmi2Byte bytes[
 EXPORT fmi2Status fmi2GetDirectionalDerivative(fmi2Component c, const fmi2ValueReference u[], size_t nu,
                                                const fmi2ValueReference z[], size_t nz, const fmi2Real dv[],
                                                fmi2Real dz[]) {
-    typedef fmi2Status (*F)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2ValueReference[],
-                            size_t, const fmi2Real[], fmi2Real[]);
-    REAL(F, fmi2GetDirectionalDerivative);
+    REAL(fmi2GetDirectionalDerivative);
     Guard *g = c;
     return outcome(g, fmi2GetDirectionalDerivative_real(g->inner, u, nu, z, nz, dv, dz));
 }
 
 EXPORT fmi2Status fmi2SetRealInputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                               const fmi2Integer order[], const fmi2Real value[]) {
-    typedef fmi2Status (*F)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[], const fmi2Real[]);
-    REAL(F, fmi2SetRealInputDerivatives);
+    REAL(fmi2SetRealInputDerivatives);
     Guard *g = c;
     return outcome(g, fmi2SetRealInputDerivatives_real(g->inner, vr, n, order, value));
 }
 
 EXPORT fmi2Status fmi2GetRealOutputDerivatives(fmi2Component c, const fmi2ValueReference vr[], size_t n,
                                                const fmi2Integer order[], fmi2Real value[]) {
-    typedef fmi2Status (*F)(fmi2Component, const fmi2ValueReference[], size_t, const fmi2Integer[], fmi2Real[]);
-    REAL(F, fmi2GetRealOutputDerivatives);
+    REAL(fmi2GetRealOutputDerivatives);
     Guard *g = c;
     return outcome(g, fmi2GetRealOutputDerivatives_real(g->inner, vr, n, order, value));
 }
 
 EXPORT fmi2Status fmi2CancelStep(fmi2Component c) {
-    typedef fmi2Status (*F)(fmi2Component);
-    REAL(F, fmi2CancelStep);
+    REAL(fmi2CancelStep);
     Guard *g = c;
     return outcome(g, fmi2CancelStep_real(g->inner));
 }
 
 #define STATUS_GETTER(NAME, T)                                                      \
     EXPORT fmi2Status NAME(fmi2Component c, const fmi2StatusKind kind, T *value) {  \
-        typedef fmi2Status (*F)(fmi2Component, const fmi2StatusKind, T *);          \
-        REAL(F, NAME);                                                              \
+        REAL(NAME);                                                              \
         Guard *g = c;                                                               \
         return outcome(g, NAME##_real(g->inner, kind, value));                      \
     }

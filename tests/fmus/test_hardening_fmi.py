@@ -162,3 +162,25 @@ def test_every_linux_fmu_ships_the_guard_between_loader_and_pythonfmu(built_fmus
                 zf.read(f"binaries/linux64/{REAL_LIBRARY}") == guard.guard_binary()
             )  # what the loader loads
             assert guard.real_name(REAL_LIBRARY) in [n.rsplit("/", 1)[-1] for n in zf.namelist()]
+
+
+def test_the_guard_and_the_loader_take_every_fmi_type_from_the_vendored_headers():
+    """One set of FMI 2.0 definitions (issue 21): the guard and the loader include the native FMUs'
+    fmi2Functions.h and declare no fmi2 type or FMI function-pointer type of their own (their hand-made
+    copies had drifted: fmi2StatusKind an int in one, an enum in the other)."""
+    import re
+
+    from escmrac.fmus import python_loader
+
+    for source in (guard.SOURCE, python_loader.SOURCE):
+        text = source.read_text()
+        assert '#include "fmi2Functions.h"' in text, source
+        assert (python_loader.FMI_INCLUDE / "fmi2Functions.h").is_file()
+        flat = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
+        while (inner := re.sub(r"\{[^{}]*\}", "", flat)) != flat:  # struct/enum bodies, function bodies
+            flat = inner
+        names = []
+        for decl in re.findall(r"\btypedef\b([^;]*);", flat):  # the declared name of each typedef
+            found = re.search(r"\(\s*\*\s*(\w+)\s*\)", decl) or re.search(r"(\w+)\s*(?:\(|\[|$)", decl)
+            names.append(found.group(1))
+        assert names and not [n for n in names if n.startswith("fmi2")], (source, names)

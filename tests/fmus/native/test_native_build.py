@@ -93,3 +93,20 @@ def test_the_binary_cache_is_where_the_docs_say(monkeypatch, tmp_path):
     assert native_build._cache_root() == tmp_path / "xdg" / "escmrac" / "native"
     monkeypatch.setenv("ESCMRAC_NATIVE_CACHE", str(tmp_path / "mine"))
     assert native_build._cache_root() == Path(tmp_path / "mine")
+
+
+def test_the_per_target_flags_are_part_of_the_binary_cache_key(monkeypatch, tmp_path):
+    """A changed target flag (e.g. the macOS install name, issue 21) rebuilds the binary: the flags
+    the compile command carries are part of the key."""
+    monkeypatch.setattr(native_build, "_compiler_identity", lambda compiler: "fixed")
+    files = native_build.source_files("ReferenceSignal", 3)
+    keys = {}
+    for platform in native_build.PLATFORMS:
+        before = native_build._cached_binary("ReferenceSignal", platform, ["zig"], files, tmp_path)
+        with monkeypatch.context() as m:
+            flags = native_build._target_flags
+            m.setattr(native_build, "_target_flags", lambda n, p, flags=flags: [*flags(n, p), "-DX"])
+            after = native_build._cached_binary("ReferenceSignal", platform, ["zig"], files, tmp_path)
+        assert before != after, platform
+        keys[platform.zig_target] = before
+    assert len(set(keys.values())) == len(keys)  # and each target has its own

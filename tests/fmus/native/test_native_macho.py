@@ -1,5 +1,6 @@
 """The macOS binaries of every native FMU load on the Macs they are meant for (issue 21): read from
-their Mach-O load commands (tests/helpers/native_helpers.py: no macOS tool needed)."""
+their Mach-O load commands (tests/helpers/native_helpers.py: no macOS tool needed). The Python FMUs
+carry no macOS binary (checked too), so these are all the darwin binaries the build writes."""
 
 from __future__ import annotations
 
@@ -34,3 +35,9 @@ def test_every_macos_binary_targets_the_oldest_macos_with_a_relocatable_install_
                     assert facts["signed"], where
                 seen.add((name, version, arc.split("/")[1]))
     assert len(seen) == 3 * len({n for n, _ in native_fmus}), seen
+
+
+def test_the_python_fmus_carry_no_macos_binary(built_fmus):
+    for path in built_fmus.values():
+        with zipfile.ZipFile(path) as zf:
+            assert not [n for n in zf.namelist() if n.endswith(".dylib") or "darwin" in n], path

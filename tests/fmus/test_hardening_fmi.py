@@ -6,6 +6,7 @@ instance steps on afterwards. The guard library doing it sits between the FMU's 
 
 from __future__ import annotations
 
+import re
 import subprocess
 import sys
 import textwrap
@@ -15,7 +16,7 @@ from pathlib import Path
 import pytest
 from hardening_fmu import ERROR, OK, RawFmu
 
-from escmrac.fmus import guard
+from escmrac.fmus import guard, python_loader
 
 
 @pytest.fixture
@@ -168,10 +169,6 @@ def test_the_guard_and_the_loader_take_every_fmi_type_from_the_vendored_headers(
     """One set of FMI 2.0 definitions (issue 21): the guard and the loader include the native FMUs'
     fmi2Functions.h and declare no fmi2 type or FMI function-pointer type of their own (their hand-made
     copies had drifted: fmi2StatusKind an int in one, an enum in the other)."""
-    import re
-
-    from escmrac.fmus import python_loader
-
     for source in (guard.SOURCE, python_loader.SOURCE):
         text = source.read_text()
         assert '#include "fmi2Functions.h"' in text, source

@@ -141,8 +141,8 @@ def _native_driver(folder: Path) -> Path | None:
     import subprocess
     import sys
 
-    from escmrac.fmus.native_build import zig_command
-    from escmrac.fmus.native_codegen import NATIVE_DIR
+    from escmrac.fmus.toolchain.native_build import zig_command
+    from escmrac.fmus.toolchain.native_codegen import NATIVE_DIR
 
     if not sys.platform.startswith("linux"):
         return None
@@ -199,7 +199,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     runs = max(3, args.runs)
 
-    from escmrac.fmus.build import build_fmus
+    from escmrac.fmus.toolchain.build import build_fmus
 
     mono = monolithic_us_per_step(runs)
     print(f"monolithic closed loop (20 s at 1 ms, median of {runs}): {mono:.1f} us/step")
@@ -218,7 +218,7 @@ def main(argv=None) -> int:
             )
         loop = fmpy_loop_us_per_step(paths, args.loop_seconds)
         print(f"Gauss-Seidel loop of the 5 FMUs through fmpy: {loop:.1f} us/step")
-        from escmrac.fmus.build import native_fmu_paths
+        from escmrac.fmus.toolchain.build import native_fmu_paths
 
         # the HIL adapter's step is a network round trip to a device (docs/hil.md has its figures)
         native = {

@@ -225,7 +225,7 @@ def summarize(res: dict, stop: float) -> dict:
 
 def build_ssp(folder: str) -> tuple[str, str]:
     """engraving.ssp and engraving_native.ssp (FMI 2.0) built into ``folder``."""
-    from escmrac.fmus.build import build_fmus
+    from escmrac.fmus.toolchain.build import build_fmus
     from escmrac.masters.structure.packer import build_native_ssp
     from escmrac.masters.structure.packer import build_ssp as pack
 

@@ -236,7 +236,7 @@ def c_floor(duration: float, step: float, spin_us: float, priority: int, build_d
 
 def native_hil_ssp(build_dir: Path) -> Path:
     """engraving_hil.ssp with the native FMI 2.0 twins of its four components swapped in."""
-    from escmrac.fmus.native_build import build_native_fmus
+    from escmrac.fmus.toolchain.native_build import build_native_fmus
     from escmrac.masters.structure.swap import swap
 
     names = ("ThrustTubeAdapter", "EscMracController", "ReferenceModel", "ReferenceSignal")

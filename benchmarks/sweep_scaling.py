@@ -101,7 +101,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         ssp = None
         if args.engine == "cosim":
-            from escmrac.fmus.build import build_fmus
+            from escmrac.fmus.toolchain.build import build_fmus
             from escmrac.masters.structure.packer import build_ssp
 
             build_fmus(tmp / "fmus")

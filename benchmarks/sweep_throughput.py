@@ -120,8 +120,8 @@ def main(argv=None) -> int:
             p.error("run counts must be even and ≥ 2")
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        from escmrac.fmus.build import build_fmus
-        from escmrac.fmus.native_build import build_native_fmus
+        from escmrac.fmus.toolchain.build import build_fmus
+        from escmrac.fmus.toolchain.native_build import build_native_fmus
         from escmrac.masters.structure.systems import NATIVE_SYSTEMS
         from escmrac.masters.structure.packer import build_native_ssp, build_ssp
 

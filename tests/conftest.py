@@ -110,11 +110,11 @@ def pytest_runtest_protocol(item, nextitem):
 
 @pytest.fixture(scope="session")
 def built_fmus(tmp_path_factory) -> dict[str, Path]:
-    """{FMU name: path}: the five components (escmrac.fmus.build.build_fmus) and the variant FMUs.
+    """{FMU name: path}: the five components (escmrac.fmus.toolchain.build.build_fmus) and the variant FMUs.
 
     Built once per source tree (tests/helpers/fmu_build_cache.py: a fresh copy for each session).
     """
-    from escmrac.fmus.build import build_fmus
+    from escmrac.fmus.toolchain.build import build_fmus
     from escmrac.masters.structure.systems import VARIANT_FMUS
     from escmrac.masters.structure.packer import build_variant_fmus
     from fmu_build_cache import cached_build
@@ -155,11 +155,11 @@ def built_ssp_unilateral(fmu_dir, tmp_path_factory) -> Path:
 @pytest.fixture(scope="session")
 def modelica_fmus(tmp_path_factory) -> dict[str, Path]:
     """{identifier: path}: PlantModelica and ContactEnvironmentModelica
-    (escmrac.fmus.modelica_build.build_modelica_fmus), built once per source tree (~4 s a build;
+    (escmrac.fmus.toolchain.modelica_build.build_modelica_fmus), built once per source tree (~4 s a build;
     tests/helpers/fmu_build_cache.py: a fresh copy for each session)."""
     pytest.importorskip("pymoca")
     pytest.importorskip("casadi")
-    from escmrac.fmus import modelica_build as mb
+    from escmrac.fmus.toolchain import modelica_build as mb
     from fmu_build_cache import cached_build
 
     return cached_build(
@@ -199,12 +199,12 @@ def make_system(fmu_dir, tmp_path):
 
 @pytest.fixture(scope="session")
 def native_fmus(tmp_path_factory) -> dict[tuple[str, int], Path]:
-    """{(name, FMI version): path}: the native FMUs (escmrac.fmus.native_build), built once per session.
+    """{(name, FMI version): path}: the native FMUs (fmus.toolchain.native_build), built once per session.
 
     The binaries come from the build's cache (keyed by the hash of their sources), so an
     unchanged tree only re-zips them.
     """
-    from escmrac.fmus.native_build import build_native_fmus
+    from escmrac.fmus.toolchain.native_build import build_native_fmus
 
     return build_native_fmus(tmp_path_factory.mktemp("native"))
 

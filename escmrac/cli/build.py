@@ -1,11 +1,11 @@
 """``escmrac build [--output DIR] [--only NAME ...]``: the parser; the builders are
-`escmrac.fmus.build` (FMUs) and `escmrac.masters.structure.writer` (the .ssp systems)."""
+`escmrac.fmus.toolchain.build` (FMUs) and `escmrac.masters.structure.writer` (the .ssp systems)."""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from ..fmus.build import DEFAULT_OUTPUT, FMUS
+from ..fmus.toolchain.build import DEFAULT_OUTPUT, FMUS
 
 
 def add_parser(subparsers) -> None:
@@ -29,7 +29,7 @@ def add_parser(subparsers) -> None:
 def _run(args) -> int:
     if args.output.exists() and not args.output.is_dir():
         raise ValueError(f"{args.output}: output exists and is not a folder")
-    from ..fmus.build import build_fmu, build_fmus, native_fmu_paths
+    from ..fmus.toolchain.build import build_fmu, build_fmus, native_fmu_paths
 
     built = build_fmus(args.output, args.only)
     if not args.only:  # the native twins and the FMUs of the other systems too: every FMU written is listed
@@ -41,7 +41,7 @@ def _run(args) -> int:
     for name, path in built.items():
         print(f"{name}: {path}")
     if not args.only:  # pack the SSP systems from these FMUs
-        from ..fmus import modelica_build
+        from ..fmus.toolchain import modelica_build
 
         ssp_dir = DEFAULT_OUTPUT.parent / "ssp" if args.output == DEFAULT_OUTPUT else args.output / "ssp"
         for name, path in packer.pack_all_ssp(args.output, ssp_dir).items():

@@ -9,7 +9,7 @@ InitialUnknowns, which pythonfmu does not write), and FMU state get/set/serializ
 Declaring a slave (the API other code builds on; keep it stable)
 ----------------------------------------------------------------
 Subclass :class:`EscmracSlave` in a module with a name unique within the build (the FMU imports
-it as ``<name>_<bundle hash>``: `escmrac.fmus.bundle`), set the class attributes and implement
+it as ``<name>_<bundle hash>``: `escmrac.fmus.toolchain.bundle`), set the class attributes and implement
 the hooks::
 
     class ContactEnvironment(EscmracSlave):
@@ -61,7 +61,7 @@ Rules the base class implements:
 * ``advance`` returning ``False`` makes ``fmi2DoStep`` return ``fmi2Discard`` (pythonfmu turns a
   raised exception into ``fmi2Fatal``: the importer must stop); log why with
   ``self.log(msg, Fmi2Status.error)``. A refusal that leaves the instance usable raises
-  :class:`FmuRefusal`, which the FMI guard (`escmrac.fmus.guard`, the Linux FMUs' entry library)
+  :class:`FmuRefusal`, which the FMI guard (`escmrac.fmus.toolchain.guard`, the Linux FMUs' entry library)
   reports as ``fmi2Error``; the guard also refuses calls outside the FMI 2.0 state machine
   (doStep outside Step Mode, a second terminate, a step size <= 0) and hands out its own
   FMU-state tokens, so a freed or foreign state is ``fmi2Error``, never a dangling pointer.
@@ -312,7 +312,7 @@ class FmuFatalError(RuntimeError):
 class FmuRefusal(ValueError):
     """A refused call that leaves the instance as it was (a set on an output or on a fixed
     parameter, a value reference of another type, a state of another FMU). Raised into pythonfmu
-    like any exception; the FMI guard in front of pythonfmu's library (`escmrac.fmus.guard`)
+    like any exception; the FMI guard in front of pythonfmu's library (`escmrac.fmus.toolchain.guard`)
     finds this class's name in the message and reports fmi2Error instead of fmi2Fatal."""
 
 

@@ -1,4 +1,4 @@
-"""Generic FMU slave for a Modelica model compiled by ``escmrac.fmus.modelica_build``.
+"""Generic FMU slave for a Modelica model compiled by ``escmrac.fmus.toolchain.modelica_build``.
 
 A generated slave script (unique module name, e.g. ``escmrac_modelica_plantmodelica``)
 subclasses :class:`ModelicaOdeSlave` and supplies, as plain Python (``math`` only):

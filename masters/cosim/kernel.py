@@ -28,10 +28,8 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
-import importlib.util
 import os
 import shlex
-import shutil
 import subprocess
 import sys
 import time
@@ -41,6 +39,7 @@ from pathlib import Path
 import numpy as np
 
 from ...fmus.atomic import write_atomic
+from ...fmus.toolchain.compilers import c_compilers
 from ..errors import SimulationError
 from ..structure import fmi_types
 from . import algorithm as alg
@@ -188,12 +187,7 @@ def compilers() -> list[list[str]]:
     """Compiler commands to try, in order (``$ESCMRAC_CC`` alone when it is set)."""
     if os.environ.get("ESCMRAC_CC"):
         return [shlex.split(os.environ["ESCMRAC_CC"])]
-    out = []
-    if shutil.which("cc"):
-        out.append(["cc"])
-    if importlib.util.find_spec("ziglang") is not None:
-        out.append([sys.executable, "-m", "ziglang", "cc"])
-    return out
+    return c_compilers()
 
 
 def compile_kernel(source: Path = SOURCE, folder: Path | None = None) -> tuple[Path | None, str]:

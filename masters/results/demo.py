@@ -29,7 +29,7 @@ def run_demo(
     Returns {"mimo": RunResult, "siso": RunResult, "files": [paths], "summary": {...}}.
     """
     # Imported here for start-up time: escmrac/cli/run.py imports this module for its defaults.
-    from ...fmus.build import build_fmus, native_fmu_paths  # start-up time (pythonfmu)
+    from ...fmus.toolchain.build import build_fmus, native_fmu_paths  # start-up time (pythonfmu)
     from ..cosim.execution import run_ssp  # start-up time (fmpy)
     from ..cosim.interrupts import DeferredInterrupt  # start-up time, with execution
     from ..structure.shipped import SYSTEM_DIR  # start-up time, with the packer

@@ -1,5 +1,5 @@
 """Packing the shipped systems into ``.ssp`` archives with their FMUs (and building the FMUs
-the alternative and HIL systems need beyond the five of `escmrac.fmus.build`).
+the alternative and HIL systems need beyond the five of `escmrac.fmus.toolchain.build`).
 
 An archive holds ``SystemStructure.ssd``, the FMUs it references and its parameter files; it is
 checked before it replaces any previous archive (:func:`build_ssp`).
@@ -18,7 +18,7 @@ from .systems import HIL_SSD, NATIVE_DEVICE_SYSTEM, NATIVE_SYSTEMS, SYSTEMS, VAR
 from .writer import modelica_ssd_path, native_ssd_path
 from ...fmus import components as registry
 from ...fmus.atomic import write_atomic
-from ...fmus.build import FMUS, build_fmu, build_fmus
+from ...fmus.toolchain.build import FMUS, build_fmu, build_fmus
 
 
 def build_ssp(fmu_dir, output_path, ssd=None) -> Path:
@@ -65,7 +65,7 @@ def build_ssp(fmu_dir, output_path, ssd=None) -> Path:
 
 
 def build_variant_fmus(output_dir) -> dict[str, Path]:
-    """Build the :data:`VARIANT_FMUS` into ``output_dir`` (with escmrac.fmus.build.build_fmu)."""
+    """Build the :data:`VARIANT_FMUS` into ``output_dir`` (with escmrac.fmus.toolchain.build.build_fmu)."""
     return {name: build_fmu(module, output_dir) for name, module in VARIANT_FMUS.items()}
 
 
@@ -115,9 +115,9 @@ def build_modelica_ssp(fmu_dir: str | os.PathLike, output_path: str | os.PathLik
 
 
 def build_native_ssp(fmu_dir: str | os.PathLike, output_dir: str | os.PathLike) -> dict[str, Path]:
-    """Pack both native systems with the FMUs of ``fmu_dir/native/fmi<v>/`` (escmrac.fmus.native_build)
-    and :data:`NATIVE_DEVICE_SYSTEM` (FMI 2.0) into ``output_dir/<system>.ssp``; returns
-    {system name: path}."""
+    """Pack both native systems with the FMUs of ``fmu_dir/native/fmi<v>/``
+    (escmrac.fmus.toolchain.native_build) and :data:`NATIVE_DEVICE_SYSTEM` (FMI 2.0) into
+    ``output_dir/<system>.ssp``; returns {system name: path}."""
     built = {
         name: build_ssp(
             Path(fmu_dir) / "native" / f"fmi{v}", Path(output_dir) / f"{name}.ssp", native_ssd_path(v)

@@ -111,7 +111,7 @@ def set_description(name: str) -> str:
 FIG3_INITIAL_ERROR = 1e-3  # m
 
 
-#: FMUs the alternative systems need beyond the five of escmrac.fmus.build.FMUS: name -> slave module.
+#: FMUs the alternative systems need beyond the five of `fmus.toolchain.build.FMUS`: name -> slave module.
 VARIANT_FMUS = registry.slave_modules("variant")
 
 

@@ -246,17 +246,17 @@ def modelica_ssd() -> bytes:
     An SSP edit only: the component names, connectors, connections, parameter bindings and the
     default experiment are those of ``engraving.ssd``; two ``source`` attributes change.
     """
-    from ...fmus import modelica_build as _modelica  # start-up time (numpy, the Modelica toolchain)
+    from ...fmus.toolchain import modelica_build as _modelica  # start-up time (numpy, the Modelica toolchain)
 
     root = etree.fromstring(ssd_document("engraving"))
     root.set("name", MODELICA_SYSTEM)
-    root.set("generationTool", "escmrac.fmus.modelica_build")
+    root.set("generationTool", "escmrac.fmus.toolchain.modelica_build")
     system = root.find("ssd:System", NS)
     system.set("name", MODELICA_SYSTEM)
     system.set(
         "description",
         "The engraving task with the Plant and the ContactEnvironment compiled from "
-        "Modelica (fmus/modelica/*.mo, escmrac.fmus.modelica_build): an SSP edit only.",
+        "Modelica (fmus/modelica/*.mo, escmrac.fmus.toolchain.modelica_build): an SSP edit only.",
     )
     for model, _ in _modelica.PROJECT_MODELS:
         comp = system.find(f"ssd:Elements/ssd:Component[@name='{model}']", NS)
@@ -281,7 +281,7 @@ def native_ssd(fmi_version: int, ssp_version: str | None = None) -> bytes:
         "engraving",
         NATIVE_SYSTEMS[fmi_version],
         f"The engraving task with the native (C) FMI {fmi_version}.0 FMUs "
-        "(fmus/native/, escmrac.fmus.native_build): an SSP edit of engraving.ssd only"
+        "(fmus/native/, escmrac.fmus.toolchain.native_build): an SSP edit of engraving.ssd only"
         + (f", written as SSP {version}." if version != "1.0" else "."),
         version,
     )
@@ -294,7 +294,7 @@ def native_device_ssd() -> bytes:
         "engraving_device",
         NATIVE_DEVICE_SYSTEM,
         "The experiment of Sec. IV-B in simulation with the native (C) FMI 2.0 FMUs (fmus/native/, "
-        "escmrac.fmus.native_build; the ThrustTubeDevice twin included): an SSP edit of "
+        "escmrac.fmus.toolchain.native_build; the ThrustTubeDevice twin included): an SSP edit of "
         "engraving_device.ssd only.",
     )
 
@@ -322,3 +322,5 @@ if __name__ == "__main__":
         print(native_ssd_path(v))
     (SYSTEM_DIR / f"{NATIVE_DEVICE_SYSTEM}.ssd").write_bytes(native_device_ssd())
     print(SYSTEM_DIR / f"{NATIVE_DEVICE_SYSTEM}.ssd")
+    modelica_ssd_path().write_bytes(modelica_ssd())
+    print(modelica_ssd_path())

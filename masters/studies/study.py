@@ -50,7 +50,7 @@ class _Runner:
 def native_archive(folder: Path, log=None) -> Path:
     """Build the native FMUs of :data:`comparison.NATIVE_SYSTEM` (compiled once into the cache of
     `escmrac build`, ~/.cache/escmrac) and pack the system into ``folder``; returns the archive."""
-    from ...fmus.native_build import build_native_fmus  # loads the compiler tooling only here
+    from ...fmus.toolchain.native_build import build_native_fmus  # loads the compiler tooling only here
 
     log = log or sys.stderr
     ssd = SYSTEM_DIR / f"{comparison.NATIVE_SYSTEM}.ssd"

@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from escmrac.fmus import build, components, modelica_build, native_codegen
+from escmrac.fmus import components
+from escmrac.fmus.toolchain import build, modelica_build, native_codegen
 from escmrac.fmus.slaves.base import slave_class
 from escmrac.masters.structure import packer, systems
 

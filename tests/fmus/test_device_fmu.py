@@ -58,7 +58,7 @@ def test_parameter_values_are_what_the_slave_reads_back_as_the_device():
     from dataclasses import asdict
 
     from escmrac.fmus.models.plasticine import PlasticineParameters
-    from escmrac.fmus.native_codegen import slave_instance
+    from escmrac.fmus.toolchain.native_codegen import slave_instance
     from escmrac.fmus.slaves.escmrac_thrusttube_device import parameter_values
 
     d, c = DeviceParameters(), PlasticineParameters()

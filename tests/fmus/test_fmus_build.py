@@ -17,7 +17,7 @@ from fmpy.validation import validate_fmu
 from escmrac import cli
 from escmrac.controllers import presets
 from escmrac.controllers.design import demodulation_phases
-from escmrac.fmus.build import FMUS, build_fmus
+from escmrac.fmus.toolchain.build import FMUS, build_fmus
 
 # The port contract of docs/fmus.md (inputs, outputs), FMI names.
 CONTRACT = {

@@ -28,7 +28,7 @@ def fmu_set(built_fmus, modelica_fmus, tmp_path_factory):
     which needs a device to step: only the fmuCheck test runs it)."""
     from fmu_files import copy_fmus
 
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
     from escmrac.masters.structure.packer import build_modelica_ssp, build_ssp
 
     folder = tmp_path_factory.mktemp("isolation_fmus")
@@ -95,8 +95,8 @@ def test_two_builds_of_one_fmu_run_their_own_code_in_one_process(
 ):
     """A second build of ReferenceModel from changed code (its ZOH input term doubled), loaded in
     one process before, after and between the first build's: each runs the code it carries."""
-    from escmrac.fmus import bundle
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain import bundle
+    from escmrac.fmus.toolchain.build import build_fmu
 
     real_sources = bundle._package_sources
     line = "self.state = phi @ self.state + gamma @ self.r"

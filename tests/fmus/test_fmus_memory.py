@@ -183,7 +183,7 @@ def _check(result: dict, names: list[str], rounds: int, constant: set[str]) -> N
 
 @pytest.fixture(scope="module")
 def thin_fmu(tmp_path_factory) -> Path:
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     src = tmp_path_factory.mktemp("memtoy_src")
     (src / "escmrac_memtoy.py").write_text(textwrap.dedent(THIN_SLAVE))
@@ -221,7 +221,7 @@ def test_modelica_slaves_survive_many_instantiations(modelica_fmus, tmp_path):
 
 
 def test_instances_made_in_python_raise_the_original_exceptions(built_fmus):
-    from escmrac.fmus.build import slave_class
+    from escmrac.fmus.toolchain.build import slave_class
 
     _, cls = slave_class("escmrac.fmus.slaves.escmrac_plant")
     slave = cls(instance_name="py")

@@ -11,7 +11,7 @@ import sys
 import pytest
 from venv_driver import DRIVER, run_driver
 
-from escmrac.fmus.build import build_fmus
+from escmrac.fmus.toolchain.build import build_fmus
 
 
 @pytest.mark.slow

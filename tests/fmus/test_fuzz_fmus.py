@@ -32,7 +32,7 @@ CASES = [
 @pytest.fixture(scope="module")
 def python_fmus(built_fmus, tmp_path_factory) -> dict[str, Path]:
     """The build's Python FMUs and the Python ThrustTubeAdapter (built on its own, as its tests do)."""
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     adapter = build_fmu("escmrac.fmus.slaves.escmrac_thrusttube_adapter", tmp_path_factory.mktemp("adapter"))
     return {**built_fmus, "ThrustTubeAdapter": adapter}

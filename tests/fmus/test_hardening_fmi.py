@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from hardening_fmu import ERROR, OK, RawFmu
 
-from escmrac.fmus import guard, python_loader
+from escmrac.fmus.toolchain import guard, python_loader
 
 
 @pytest.fixture
@@ -155,7 +155,7 @@ def test_set_fmu_state_with_a_freed_state_does_not_crash_the_host(built_fmus, tm
 
 
 def test_every_linux_fmu_ships_the_guard_between_loader_and_pythonfmu(built_fmus):
-    from escmrac.fmus.python_loader import REAL_LIBRARY
+    from escmrac.fmus.toolchain.python_loader import REAL_LIBRARY
 
     for name, path in built_fmus.items():
         with zipfile.ZipFile(path) as zf:

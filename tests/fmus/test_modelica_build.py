@@ -1,4 +1,4 @@
-"""The Modelica -> FMU path (escmrac.fmus.modelica_build): compiled equations, FMUs, step semantics.
+"""The Modelica -> FMU path (escmrac.fmus.toolchain.modelica_build): compiled equations, FMUs, step semantics.
 
 References are independent of the generated code: eq. (1) evaluated with numpy, the Python
 Plant/ContactEnvironment FMUs (exact zero-order hold), and the RK4 error order.
@@ -18,7 +18,7 @@ import pytest
 pytest.importorskip("pymoca")
 pytest.importorskip("casadi")
 
-from escmrac.fmus import modelica_build as mb
+from escmrac.fmus.toolchain import modelica_build as mb
 
 PLANT_MO = mb.MODELICA_DIR / "Plant.mo"
 ENV_MO = mb.MODELICA_DIR / "ContactEnvironment.mo"
@@ -26,7 +26,7 @@ ENV_MO = mb.MODELICA_DIR / "ContactEnvironment.mo"
 
 @pytest.fixture(scope="module")
 def python_fmus(tmp_path_factory) -> dict[str, Path]:
-    from escmrac.fmus.build import build_fmus
+    from escmrac.fmus.toolchain.build import build_fmus
 
     return build_fmus(tmp_path_factory.mktemp("python_fmus"), ["Plant", "ContactEnvironment"])
 

@@ -4,15 +4,14 @@
 from __future__ import annotations
 
 import ctypes
-import shutil
 import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import numpy as np
 
 from escmrac.controllers.escmrac import EscMracSettings
+from escmrac.fmus.toolchain import compilers
 
 ROOT = Path(__file__).resolve().parents[2]
 SRC = ROOT / "fmus" / "native" / "src"
@@ -21,14 +20,9 @@ D10 = ctypes.c_double * 10
 
 
 def c_compiler() -> list[str] | None:
-    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
-    if cc:
-        return [cc]
-    try:
-        import ziglang  # noqa: F401
-    except ImportError:
-        return None
-    return [sys.executable, "-m", "ziglang", "cc"]
+    """The project's first C compiler (`escmrac.fmus.toolchain.compilers`), or None."""
+    found = compilers.c_compilers()
+    return found[0] if found else None
 
 
 def compile_shared(sources, out: Path, include=(SRC,)) -> Path:

@@ -84,7 +84,7 @@ def simulate(path, outputs, *, stop_time: float, step: float = 1e-3, inputs=None
 import re  # noqa: E402
 import struct  # noqa: E402
 
-from escmrac.fmus.native_codegen import NATIVE_DIR  # noqa: E402
+from escmrac.fmus.toolchain.native_codegen import NATIVE_DIR  # noqa: E402
 
 #: FMI 2.0 Model Exchange functions: a co-simulation-only FMU need not export them.
 FMI2_MODEL_EXCHANGE = {

@@ -27,7 +27,7 @@ NOWHERE = {"port": "9", "connect_timeout": "0.2", "receive_timeout": "0.01"}  # 
 
 @pytest.fixture(scope="module")
 def python_adapter(tmp_path_factory):
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     return build_fmu(ADAPTER, tmp_path_factory.mktemp("adapter"))
 

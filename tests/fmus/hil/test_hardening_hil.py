@@ -213,7 +213,7 @@ def test_replayed_datagrams_are_refused(key_file, key):
 
 @pytest.fixture(scope="module")
 def adapter_fmu(tmp_path_factory):
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     return build_fmu("escmrac.fmus.slaves.escmrac_thrusttube_adapter", tmp_path_factory.mktemp("adapter"))
 

@@ -181,7 +181,7 @@ ADAPTER = "escmrac.fmus.slaves.escmrac_thrusttube_adapter"
 
 @pytest.fixture(scope="module")
 def adapter_fmu(tmp_path_factory):
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     return build_fmu(ADAPTER, tmp_path_factory.mktemp("adapter"))
 

@@ -9,9 +9,9 @@ import zipfile
 
 import pytest
 
-from escmrac.fmus import native_build
-from escmrac.fmus.build import FMUS, build_fmus, native_fmu_paths
-from escmrac.fmus.native_codegen import MODELS
+from escmrac.fmus.toolchain import native_build
+from escmrac.fmus.toolchain.build import FMUS, build_fmus, native_fmu_paths
+from escmrac.fmus.toolchain.native_codegen import MODELS
 
 
 @pytest.mark.slow

@@ -16,8 +16,8 @@ import fmpy
 import pytest
 from lxml import etree
 
-from escmrac.fmus.native_build import PLATFORMS, build_description
-from escmrac.fmus.native_codegen import MODELS
+from escmrac.fmus.toolchain.native_build import PLATFORMS, build_description
+from escmrac.fmus.toolchain.native_codegen import MODELS
 
 SCHEMA = Path(fmpy.__file__).parent / "schema" / "fmi3" / "fmi3BuildDescription.xsd"
 

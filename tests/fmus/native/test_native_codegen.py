@@ -9,21 +9,27 @@ import re
 import pytest
 from fmpy import read_model_description
 
-from escmrac.fmus.build import model_description
+from escmrac.fmus.toolchain.build import model_description
 from escmrac.fmus.components import COMPONENTS
-from escmrac.fmus.native_codegen import MODELS, NATIVE_DIR, c_fields, generated_files, slave_instance
+from escmrac.fmus.toolchain.native_codegen import (
+    MODELS,
+    NATIVE_DIR,
+    c_fields,
+    generated_files,
+    slave_instance,
+)
 
 
 def test_committed_files_are_what_the_generator_writes():
     for rel, data in generated_files().items():
         path = NATIVE_DIR / rel
         assert path.is_file() and path.read_bytes() == data, (
-            f"fmus/native/{rel} is stale: run python -m escmrac.fmus.native_codegen"
+            f"fmus/native/{rel} is stale: run python -m escmrac.fmus.toolchain.native_codegen"
         )
 
 
 def _python_description(name, tmp_path):
-    from escmrac.fmus.build import slave_class
+    from escmrac.fmus.toolchain.build import slave_class
 
     _, cls = slave_class(COMPONENTS[name].slave_module)
     path = tmp_path / f"{name}_python.xml"

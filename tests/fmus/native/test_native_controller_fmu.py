@@ -16,7 +16,7 @@ import pytest
 from fmpy.fmi1 import FMICallException
 
 from escmrac.controllers import presets
-from escmrac.fmus.build import build_fmu
+from escmrac.fmus.toolchain.build import build_fmu
 from escmrac.fmus.models.environment import LinearContact
 from escmrac.fmus.models.plant import ImpedancePlant
 from escmrac.fmus.models.reference import EngravingDemonstration, ReferenceModel

@@ -126,7 +126,7 @@ def _steps(slave, version, vrs, forces, k0, k1, h=STEP):
 def _python_model(start):
     """The Python twin's device model (fmus/hil/device.py) with the FMU's parameters ``start``."""
     from escmrac.fmus.hil.device import ThrustTubeDevice
-    from escmrac.fmus.native_codegen import slave_instance
+    from escmrac.fmus.toolchain.native_codegen import slave_instance
 
     slave = slave_instance(NAME)
     slave.values.update(start)
@@ -189,7 +189,7 @@ def test_delay_steps_shows_the_measurement_of_d_steps_before(fmu, delay, native_
 def test_a_delay_outside_0_to_100_steps_is_refused_by_both_twins(delay, version, native_fmus, tmp_path):
     from fmpy.fmi1 import FMICallException
 
-    from escmrac.fmus.native_codegen import slave_instance
+    from escmrac.fmus.toolchain.native_codegen import slave_instance
     from escmrac.fmus.slaves.escmrac_thrusttube_device import MAX_DELAY_STEPS
 
     assert MAX_DELAY_STEPS == 100

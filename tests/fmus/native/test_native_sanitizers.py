@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from escmrac.fmus.native_build import source_files
-from escmrac.fmus.native_codegen import MODELS
+from escmrac.fmus.toolchain.native_build import source_files
+from escmrac.fmus.toolchain.native_codegen import MODELS
 from native_helpers import device_for
 
 # real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)

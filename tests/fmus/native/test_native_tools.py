@@ -10,7 +10,7 @@ import zipfile
 import pytest
 from fmpy.validation import validate_fmu
 
-from escmrac.fmus.native_codegen import MODELS
+from escmrac.fmus.toolchain.native_codegen import MODELS
 from native_helpers import device_for, exported_functions, fmi_functions, run_fmusim, shared_tool
 
 FMUS = [(name, version) for name in MODELS for version in (2, 3)]

@@ -16,7 +16,7 @@ from fmpy import read_model_description
 from fmpy.fmi2 import FMU2Slave
 from fmpy.fmi3 import FMU3Slave
 
-from escmrac.fmus.native_build import rebuild_command
+from escmrac.fmus.toolchain.native_build import rebuild_command
 from native_helpers import random_inputs, simulate
 
 GOAL, FAIL = 1e-12, 1e-10
@@ -203,8 +203,8 @@ def test_sources_in_the_fmu_rebuild_a_binary_with_the_same_results(version, nati
 def test_documented_windows_command_builds_a_dll_exporting_the_fmi_functions(version, native_fmus, tmp_path):
     """The Windows command of docs/fmus.md (zig from pip) on the FMU's own sources: a PE that
     exports every FMI function (it cannot run here; the shipped win64 binary is built the same way)."""
-    from escmrac.fmus import native_build
-    from escmrac.fmus.native_build import zig_command
+    from escmrac.fmus.toolchain import native_build
+    from escmrac.fmus.toolchain.native_build import zig_command
     from native_helpers import exported_functions, fmi_functions
 
     if zig_command() is None:

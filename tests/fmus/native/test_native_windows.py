@@ -14,8 +14,8 @@ from pathlib import Path, PureWindowsPath
 import pytest
 from fmpy import read_model_description
 
-from escmrac.fmus import native_build
-from escmrac.fmus.native_codegen import MODELS, NATIVE_DIR
+from escmrac.fmus.toolchain import native_build
+from escmrac.fmus.toolchain.native_codegen import MODELS, NATIVE_DIR
 
 HOST = Path(__file__).resolve().parents[2] / "helpers" / "win_host" / "win_host.c"
 STEPS, H = 2000, 1e-3

@@ -73,7 +73,7 @@ class ToyGain(EscmracSlave):
 
 @pytest.fixture(scope="session")
 def toy_fmus(tmp_path_factory) -> dict[str, Path]:
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     src = tmp_path_factory.mktemp("toy_src")
     for name, text in (("escmrac_toy_clock", CLOCK), ("escmrac_toy_gain", GAIN)):

@@ -60,7 +60,7 @@ H, STEPS = 0.1, 30
 
 @pytest.fixture(scope="module")
 def loop_fmus(tmp_path_factory):
-    from escmrac.fmus.build import build_fmu
+    from escmrac.fmus.toolchain.build import build_fmu
 
     src = tmp_path_factory.mktemp("loop_src")
     (src / "escmrac_loop_affine.py").write_text(textwrap.dedent(AFFINE))

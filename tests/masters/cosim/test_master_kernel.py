@@ -314,7 +314,7 @@ def test_the_kernel_built_by_ziglang_is_bit_identical(built_ssp, tmp_path):
 
     if importlib.util.find_spec("ziglang") is None:
         pytest.skip("ziglang is not installed (a dependency in pyproject.toml)")
-    from escmrac.fmus import native_build
+    from escmrac.fmus.toolchain import native_build
 
     # zig's own cache (its C library for the host, built once) is the native build's, kept across
     # sessions and keyed by zig; the kernel's cache stays this test's own (XDG_CACHE_HOME below)
@@ -333,15 +333,17 @@ def test_the_kernel_built_by_ziglang_is_bit_identical(built_ssp, tmp_path):
 
 
 def test_the_kernels_compiler_and_cache_are_the_documented_ones(monkeypatch, tmp_path):
-    """docs/master.md ("Build and fallback"): $ESCMRAC_CC if set (alone), else the system cc, else
-    python -m ziglang cc; the library goes to ~/.cache/escmrac/ ($XDG_CACHE_HOME)."""
+    """docs/master.md ("Build and fallback"): $ESCMRAC_CC if set (alone), else the system cc (cc,
+    gcc or clang on PATH: `fmus.toolchain.compilers`), else python -m ziglang cc; the library goes
+    to ~/.cache/escmrac/ ($XDG_CACHE_HOME)."""
     import shutil
     import sys
 
     monkeypatch.setenv("ESCMRAC_CC", "my-cc -O1")
     assert kernel.compilers() == [["my-cc", "-O1"]]
     monkeypatch.delenv("ESCMRAC_CC")
-    expected = [["cc"]] if shutil.which("cc") else []
+    cc = shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    expected = [[cc]] if cc else []
     expected += [[sys.executable, "-m", "ziglang", "cc"]]  # ziglang: a dependency of the project
     assert kernel.compilers() == expected
     monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path / "xdg"))

@@ -18,7 +18,7 @@ from lxml import etree
 pytest.importorskip("pymoca")
 
 from escmrac import cli
-from escmrac.fmus import modelica_build as mb
+from escmrac.fmus.toolchain import modelica_build as mb
 from escmrac.masters.cosim.execution import run_ssp
 from escmrac.masters.structure.swap import SwapError, swap
 from fmu_build_cache import cached_build

@@ -1,6 +1,6 @@
 """Build the native (C) FMUs: FMI 2.0 and FMI 3.0 co-simulation, sources + binaries for four platforms.
 
-Every model of :data:`escmrac.fmus.native_codegen.MODELS` is compiled from ``fmus/native/``
+Every model of :data:`escmrac.fmus.toolchain.native_codegen.MODELS` is compiled from ``fmus/native/``
 (``include/``, ``src/``, ``<Model>/config.h`` + ``model.c``) with ``python -m ziglang cc``
 (the ``ziglang`` package: one pip-installed compiler that cross-compiles to every target), for
 
@@ -37,7 +37,8 @@ from concurrent.futures import ThreadPoolExecutor, as_completed
 from dataclasses import dataclass
 from pathlib import Path
 
-from .atomic import write_atomic
+from ..atomic import write_atomic
+from . import compilers
 from .native_codegen import FMI_HEADERS, HEADERS, MODELS, NATIVE_DIR, generated_files, model_sources
 
 
@@ -91,16 +92,8 @@ def _cache_root() -> Path:
 
 
 def zig_command() -> list[str] | None:
-    """``[python, -m, ziglang]`` when the ziglang package is installed, else None."""
-    try:
-        import ziglang  # noqa: F401  (optional at run time: without zig, the system cc builds Linux only)
-    except ImportError:
-        return None
-    return [sys.executable, "-m", "ziglang"]
-
-
-def _system_cc() -> str | None:
-    return shutil.which("cc") or shutil.which("gcc") or shutil.which("clang")
+    """``[python, -m, ziglang]`` when the ziglang package is installed, else None (`compilers.zig`)."""
+    return compilers.zig()
 
 
 def source_files(name: str, fmi_version: int) -> dict[str, bytes]:
@@ -253,7 +246,9 @@ def _check_generated(names) -> None:
     for rel, data in generated_files(names).items():
         path = NATIVE_DIR / rel
         if not path.is_file() or path.read_bytes() != data:
-            raise NativeBuildError(f"fmus/native/{rel} is stale: run python -m escmrac.fmus.native_codegen")
+            raise NativeBuildError(
+                f"fmus/native/{rel} is stale: run python -m escmrac.fmus.toolchain.native_codegen"
+            )
 
 
 def _say(line: str) -> None:
@@ -286,7 +281,7 @@ def build_native_fmus(
     if zig:
         compiler, platforms = zig, list(PLATFORMS)
     else:
-        cc = _system_cc()
+        cc = compilers.system_cc()
         if cc is None or not sys.platform.startswith("linux"):
             raise NativeBuildError("no compiler: pip install ziglang (or install cc on Linux)")
         print(

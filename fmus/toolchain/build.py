@@ -5,15 +5,15 @@ modelDescription is complete (units, ModelStructure/Outputs dependencies, Initia
 see `escmrac.fmus.slaves.base`) and the archive is self-contained:
 
     modelDescription.xml
-    binaries/linux64/<id>.so                            the loader (escmrac.fmus.python_loader): finds
+    binaries/linux64/<id>.so                            the loader (toolchain.python_loader): finds
                                                         and starts Python, forwards to ...
-    binaries/linux64/libpythonfmu-export.so             the FMI guard (escmrac.fmus.guard: state machine,
+    binaries/linux64/libpythonfmu-export.so             the FMI guard (toolchain.guard: state machine,
                                                         FMU-state tokens, refusals as fmi2Error) ...
     binaries/linux64/libpythonfmu-export.pythonfmu.so   ... in front of pythonfmu's Python-embedding library
     binaries/win64/<id>.dll                             pythonfmu's library for Windows
     resources/slavemodule.txt                           the slave module's name
     resources/guid.txt                                  the modelDescription's guid (the C guard checks it)
-    resources/<slave>_<hash>.py                         the slave module (a stub, escmrac.fmus.bundle)
+    resources/<slave>_<hash>.py                         the slave module (a stub, toolchain.bundle)
     resources/escmrac_<hash>/...                        the project code and pythonfmu's runtime,
                                                         under a name unique to their content
 
@@ -22,7 +22,7 @@ Files are written atomically (`escmrac.fmus.atomic`: temporary file in the targe
 `os.replace`).
 
 A full build also writes the native (C) twins, FMI 2.0 and FMI 3.0, into ``native/fmi2/`` and
-``native/fmi3/`` of the same folder (`escmrac.fmus.native_build`).
+``native/fmi3/`` of the same folder (`escmrac.fmus.toolchain.native_build`).
 
 Other code builds FMUs with :func:`build_fmus` (the five components) or :func:`build_fmu`
 (any slave module deriving from `escmrac.fmus.slaves.base.EscmracSlave`).
@@ -38,14 +38,14 @@ from xml.etree import ElementTree as ET
 
 import pythonfmu
 
-from .atomic import write_atomic
+from ..atomic import write_atomic
 from .bundle import make_bundle, stub_module
 from . import guard
-from .components import slave_modules
+from ..components import slave_modules
 from .native_build import build_native_fmus
 from .native_codegen import MODELS as NATIVE_MODELS
 from .python_loader import REAL_LIBRARY, loader_binary
-from .slaves.base import slave_class
+from ..slaves.base import slave_class
 
 #: FMU name -> slave module (each with a unique module name).
 FMUS: dict[str, str] = slave_modules("engraving")  # the five of the engraving loop: name -> slave module
@@ -53,7 +53,7 @@ FMUS: dict[str, str] = slave_modules("engraving")  # the five of the engraving l
 DEFAULT_OUTPUT = Path("build") / "fmus"
 
 
-#: The file in resources/ holding the FMU's guid: fmus/guard/fmi2_guard.c refuses another (hosts such as
+#: The file in resources/ holding the FMU's guid: toolchain/guard/fmi2_guard.c refuses another (hosts such as
 #: fmpy.simulate_fmu unzip resources/ and binaries/ only, not modelDescription.xml).
 GUID_FILE = "guid.txt"
 
@@ -68,7 +68,7 @@ def model_description(cls) -> bytes:
 
 def _binaries(model_identifier: str) -> list[tuple[Path, str]]:
     """(pythonfmu library, archive name): linux64 keeps it under its own name behind the loader
-    (:mod:`escmrac.fmus.python_loader`), the other platforms as ``<id>`` (their builds link Python)."""
+    (:mod:`~escmrac.fmus.toolchain.python_loader`), the others as ``<id>`` (their builds link Python)."""
     root = Path(pythonfmu.__file__).parent / "resources" / "binaries"
     out = []
     for lib in sorted(root.rglob("*")):
@@ -131,7 +131,7 @@ def build_fmus(
     """Build the five component FMUs (or those in `names`); returns {FMU name: path}.
 
     With ``native`` (default: when every FMU is built) the native twins are written beside them
-    (`escmrac.fmus.native_build`): ``output_dir/native/fmi2/<Name>.fmu`` and
+    (`escmrac.fmus.toolchain.native_build`): ``output_dir/native/fmi2/<Name>.fmu`` and
     ``output_dir/native/fmi3/<Name>.fmu``; :func:`native_fmu_paths` lists them.
     """
     build_native = names is None if native is None else native

@@ -147,7 +147,7 @@ import sys as _sys
 
 def _follow_bundle(package):
     # Packages of this bundle imported from a folder a host has since deleted: import the rest from
-    # this FMU's copy (the newest folder on sys.path holding the bundle; see escmrac.fmus.bundle).
+    # this FMU's copy (the newest folder on sys.path holding the bundle; see escmrac.fmus.toolchain.bundle).
     here = next((p for p in _sys.path if _os.path.isdir(_os.path.join(p, package))), None)
     for name, module in list(_sys.modules.items()):
         path = getattr(module, "__path__", None)

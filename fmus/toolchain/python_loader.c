@@ -34,7 +34,7 @@
 #include "config.h"
 
 /* The FMI 2.0 types and the prototypes of the functions this loader exports: the vendored headers
- * of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.python_loader). */
+ * of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.toolchain.python_loader). */
 #include "fmi2Functions.h"
 
 #define EXPORT FMI2_Export /* the header's: visibility("default") */

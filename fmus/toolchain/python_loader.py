@@ -10,17 +10,17 @@ where there is none, with ``python -m ziglang cc`` (the ``ziglang`` package).
 from __future__ import annotations
 
 import functools
-import importlib.util
-import shutil
 import subprocess
 import sys
 import sysconfig
 import tempfile
 from pathlib import Path
 
+from . import compilers
+
 SOURCE = Path(__file__).with_name("python_loader.c")
 #: The vendored FMI headers (those of the native FMUs): the loader and the guard include them.
-FMI_INCLUDE = Path(__file__).with_name("native") / "include"
+FMI_INCLUDE = Path(__file__).resolve().parents[1] / "native" / "include"
 #: Name of pythonfmu's library inside the FMU (binaries/linux64/), loaded by the loader.
 REAL_LIBRARY = "libpythonfmu-export.so"
 
@@ -40,13 +40,13 @@ def _c_string(text: str) -> str:
 
 
 def c_compiler() -> list[str]:
-    for name in ("cc", "gcc", "clang"):
-        found = shutil.which(name)
-        if found:
-            return [found]
-    if importlib.util.find_spec("ziglang") is not None:
-        # glibc 2.17: the oldest the zig toolchain targets, so the FMU loads on old systems too
-        return [sys.executable, "-m", "ziglang", "cc", "-target", "x86_64-linux-gnu.2.17"]
+    """The system's C compiler, else zig's for the oldest glibc it targets (`compilers`)."""
+    cc = compilers.system_cc()
+    if cc:
+        return [cc]
+    zig = compilers.zig_cc(compilers.ZIG_LINUX_TARGET)
+    if zig:
+        return zig
     raise RuntimeError(
         "escmrac build needs a C compiler for the FMUs' loader (python_loader.c): "
         "install cc/gcc/clang, or `pip install ziglang`"

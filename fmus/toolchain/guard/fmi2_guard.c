@@ -3,7 +3,7 @@
  * pythonfmu 0.7.0 turns every Python exception into fmi2Fatal, hands the importer a raw PyObject*
  * as fmi2FMUstate (so fmi2SetFMUstate with a freed state dereferences freed memory and a second
  * fmi2FreeFMUstate frees it twice) and forwards calls in any order. This library sits between the
- * FMU's loader (binaries/linux64/<id>.so, fmus/python_loader.c) and pythonfmu's library, which it
+ * FMU's loader (binaries/linux64/<id>.so, fmus/toolchain/python_loader.c) and pythonfmu's library, which it
  * loads from beside itself (its own name with .so -> .pythonfmu.so), and:
  *
  *   - refuses, with a log line and NULL, fmi2Instantiate with a NULL or empty instance name or
@@ -17,7 +17,7 @@
  *   - reports fmi2Error instead of fmi2Fatal when the slave refused a call without harm (the
  *     Python side raises FmuRefusal; its name is in the message pythonfmu logs).
  *
- * Compiled at build time (escmrac.fmus.guard.guard_binary).
+ * Compiled at build time (escmrac.fmus.toolchain.guard.guard_binary).
  */
 #define _GNU_SOURCE
 #include <dlfcn.h>
@@ -28,7 +28,7 @@
 #include <string.h>
 
 /* The FMI 2.0 types and the prototypes of the functions this library exports: the vendored
- * headers of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.guard). */
+ * headers of the native FMUs (fmus/native/include/, on the include path; escmrac.fmus.toolchain.guard). */
 #include "fmi2Functions.h"
 
 typedef void finalizePythonInterpreterTYPE(void);
@@ -199,7 +199,7 @@ static int uri_path(const char *uri, char *out, size_t size, char *why, size_t n
     return 1;
 }
 
-/* The FMU's guid: resources/guid.txt, written by the build (escmrac.fmus.build.GUID_FILE; hosts
+/* The FMU's guid: resources/guid.txt, written by the build (escmrac.fmus.toolchain.build.GUID_FILE; hosts
  * such as fmpy.simulate_fmu unzip only resources/ and binaries/); 0 and why when unreadable. */
 static int own_guid(const char *resources, char *guid, size_t size, char *why, size_t nwhy) {
     char dir[4096], path[4200];

@@ -1,6 +1,6 @@
 """The FMI 2.0 guard library in front of pythonfmu's (``fmi2_guard.c``: the state machine,
 FMU-state tokens, refusals as fmi2Error). In a Linux FMU the chain is ``<id>.so`` (the loader,
-`escmrac.fmus.python_loader`) → ``libpythonfmu-export.so`` (this guard) →
+`escmrac.fmus.toolchain.python_loader`) → ``libpythonfmu-export.so`` (this guard) →
 ``libpythonfmu-export.pythonfmu.so`` (pythonfmu's library): the guard loads the library whose
 name is its own with ``.so`` replaced by :data:`REAL_SUFFIX`. Compiled at build time with the
 loader's compiler (cc, gcc, clang, or ziglang for glibc 2.17), with the FMI 2.0 headers of the

@@ -53,6 +53,21 @@ def c_compiler() -> list[str]:
     )
 
 
+def compile_linux_library(source: Path, what: str, include_dirs=(), libraries=()) -> bytes:
+    """``source`` compiled into a Linux shared object with `c_compiler` and the vendored FMI
+    headers (the Python FMUs' loader and guard): its bytes. RuntimeError with the compiler's
+    output if it fails."""
+    with tempfile.TemporaryDirectory(prefix="escmrac-cc-") as tmp:
+        out = Path(tmp) / "out.so"
+        cmd = [*c_compiler(), "-shared", "-fPIC", "-O2", "-fvisibility=hidden", "-Wall", "-Wextra", "-Werror"]
+        cmd += [f"-I{d}" for d in (*include_dirs, FMI_INCLUDE)]
+        cmd += ["-o", str(out), str(source), *(f"-l{lib}" for lib in libraries)]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise RuntimeError(f"{source}: compiling {what} failed:\n{proc.stderr.strip()}")
+        return out.read_bytes()
+
+
 @functools.lru_cache(maxsize=None)
 def loader_binary(libpython: str | None = None, python: str | None = None) -> bytes:
     """The compiled loader (a Linux x86-64 shared object) recording libpython and python.
@@ -68,24 +83,4 @@ def loader_binary(libpython: str | None = None, python: str | None = None) -> by
             f"#define ESCMRAC_RECORDED_PYTHON {_c_string(python)}\n",
             encoding="utf-8",
         )
-        out = folder / "loader.so"
-        cmd = [
-            *c_compiler(),
-            "-shared",
-            "-fPIC",
-            "-O2",
-            "-fvisibility=hidden",
-            "-Wall",
-            "-Werror",
-            f"-I{folder}",
-            f"-I{FMI_INCLUDE}",
-            "-o",
-            str(out),
-            str(SOURCE),
-            "-ldl",
-            "-lpthread",
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{SOURCE}: compiling the FMU loader failed:\n{proc.stderr.strip()}")
-        return out.read_bytes()
+        return compile_linux_library(SOURCE, "the FMU loader", [folder], ["dl", "pthread"])

@@ -9,11 +9,9 @@ native FMUs (``fmus/native/include``) on the include path. Windows FMUs are ungu
 from __future__ import annotations
 
 import functools
-import subprocess
-import tempfile
 from pathlib import Path
 
-from ..python_loader import FMI_INCLUDE, c_compiler
+from ..python_loader import compile_linux_library
 
 SOURCE = Path(__file__).resolve().with_name("fmi2_guard.c")
 #: pythonfmu's library beside the guard: the guard's own file name with ``.so`` -> this.
@@ -28,27 +26,7 @@ def real_name(guard_name: str) -> str:
 @functools.lru_cache(maxsize=None)
 def guard_binary() -> bytes:
     """The compiled guard (a Linux shared object), once per process."""
-    with tempfile.TemporaryDirectory(prefix="escmrac-guard-") as tmp:
-        out = Path(tmp) / "guard.so"
-        cmd = [
-            *c_compiler(),
-            "-shared",
-            "-fPIC",
-            "-O2",
-            "-fvisibility=hidden",
-            "-Wall",
-            "-Wextra",
-            "-Werror",
-            f"-I{FMI_INCLUDE}",
-            "-o",
-            str(out),
-            str(SOURCE),
-            "-ldl",
-        ]
-        proc = subprocess.run(cmd, capture_output=True, text=True)
-        if proc.returncode != 0:
-            raise RuntimeError(f"{SOURCE}: compiling the FMI guard failed:\n{proc.stderr.strip()}")
-        return out.read_bytes()
+    return compile_linux_library(SOURCE, "the FMI guard", libraries=["dl"])
 
 
 __all__ = ["REAL_SUFFIX", "SOURCE", "guard_binary", "real_name"]

@@ -35,6 +35,7 @@ Everything here is pure graph logic on names: the FMI details are read by :func:
 
 from __future__ import annotations
 
+import heapq
 from dataclasses import dataclass, field
 from typing import Callable, Iterable, Sequence
 
@@ -260,8 +261,6 @@ def _reaches(graph: dict, start, goal) -> bool:
 
 def _topological(nodes: Iterable, graph: dict, priority: dict) -> list:
     """Kahn's algorithm; among ready nodes the one with the lowest priority value goes first."""
-    import heapq
-
     nodes = list(nodes)
     indeg = {n: 0 for n in nodes}
     for n in nodes:

@@ -48,11 +48,14 @@ from .interrupts import DeferredInterrupt
 from .names import split_name  # re-exported (__all__)
 from .fmu_cache import clear_fmu_cache, prepared_fmu  # public here since 0.1
 
-# this module's short names for slave's public ones (renamed when issue 19/24's one loop reworks it)
+# this module's short names for slave's public ones
 from .slave import FMI_TRUE as _TRUE, STATUS_NAMES as _STATUS, LogSink as _LogSink, Slave, log
 from . import loops, stepping
 from . import model_exchange as me
 from .loops import DEFAULT_LOOP_ITERATIONS, DEFAULT_LOOP_TOLERANCE
+from . import kernel as _kernel
+from .observers import Recorder, run_metadata
+from .divergence import DivergenceGuard
 
 
 # --- the view of a system this module needs --------------------------------------------------
@@ -553,7 +556,7 @@ class Execution:
         raise SimulationError(msg)
 
     def _call(self, slave: Slave, function: str, *args, t=None):
-        from fmpy.fmi1 import FMICallException
+        from fmpy.fmi1 import FMICallException  # start-up time (fmpy)
 
         try:  # a Slave method (FMI version aware) or fmpy's
             return getattr(slave if hasattr(slave, function) else slave.fmu, function)(*args)
@@ -1270,8 +1273,6 @@ def run_system(
     an FMU fails; ValueError for a bad system or arguments. The FMU instances are always freed;
     the extracted FMUs are cached per process and removed at exit (:func:`prepared_fmu`).
     """
-    from . import kernel as _kernel
-
     wall0 = _time.perf_counter()
     lib = _kernel.choose(loop)
     with DeferredInterrupt() as intr:  # Ctrl-C: stop at a step boundary, never inside an FMU
@@ -1321,14 +1322,9 @@ def run_execution(
     kernel ``lib``, or Python when it is None), observe, and return the result (`run_system`).
     ``keep``: leave the instances alive for `Execution.rearm` (a `LoadedSystem`) instead of
     closing the execution."""
-    from . import kernel as _kernel
-    from .observers import Recorder, run_metadata
-
     recorder = Recorder(ex.recorded, output_interval)
     observers = [recorder, *observers]
     if guard:  # after the recorder: the offending sample is among those kept
-        from .divergence import DivergenceGuard
-
         observers.insert(1, DivergenceGuard(divergence_bounds))
     # numpy warnings of a diverging FMU (overflow, NaN) would only repeat what the guard reports
     quiet = np.errstate(all="ignore") if guard else contextlib.nullcontext()
@@ -1441,7 +1437,7 @@ def run_ssp(path, parameter_set: str | None = None, **kw) -> RunResult:
 
     The archive is extracted to a private temporary folder that is removed afterwards.
     """
-    from ..structure import reader as ssp
+    from ..structure import reader as ssp  # start-up time (lxml)
 
     extra = {
         "ssp": os.path.abspath(os.fspath(path)),

@@ -3,6 +3,9 @@ one private temporary folder that is removed when the process exits."""
 
 from __future__ import annotations
 
+import hashlib
+import atexit
+import re
 import os
 import shutil
 import tempfile
@@ -10,6 +13,7 @@ import threading
 from typing import Any
 
 from ..structure.fmi_types import clock_refusal
+from ..structure.safety import extract_archive
 
 _FMU_CACHE: dict[str, tuple[str, Any]] = {}  # sha256 of the .fmu -> (unzip dir, model description)
 _FMU_CACHE_LOCK = threading.Lock()
@@ -24,11 +28,7 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
     FMU library is loaded once and instantiated per component). Everything lives in one private
     temporary folder that is removed when the process exits (:func:`clear_fmu_cache` earlier).
     """
-    import hashlib
-
-    from fmpy import read_model_description
-
-    from ..structure.safety import extract_archive
+    from fmpy import read_model_description  # start-up time (fmpy)
 
     try:
         with open(fmu_path, "rb") as f:
@@ -40,8 +40,6 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
         if hit is not None and os.path.isdir(hit[0]):
             return hit
         if not _FMU_CACHE_ROOT:
-            import atexit
-
             _remove_orphaned_caches()
             _FMU_CACHE_ROOT.append(tempfile.mkdtemp(prefix=f"escmrac-fmus-{os.getpid()}-"))
             atexit.register(clear_fmu_cache)
@@ -73,8 +71,6 @@ def prepared_fmu(fmu_path: str, component: str = "?") -> tuple[str, Any]:
 
 def _remove_orphaned_caches() -> None:
     """Remove caches left by processes that died without running atexit (killed workers)."""
-    import re
-
     root = tempfile.gettempdir()
     try:
         names = os.listdir(root)

@@ -32,6 +32,7 @@ from . import algorithm as alg
 from .execution import Execution, RunResult, run_execution
 from .interrupts import DeferredInterrupt
 from .slave import claim_logger_proxy
+from . import kernel as _kernel
 
 
 class LoadedSystem:
@@ -47,8 +48,7 @@ class LoadedSystem:
         step_size: float | None = None,
         loop: str | None = None,
     ):
-        from ..structure import reader as ssp
-        from . import kernel as _kernel
+        from ..structure import reader as ssp  # start-up time (lxml)
 
         self.path = os.path.abspath(os.fspath(path))
         self.parameter_set = parameter_set

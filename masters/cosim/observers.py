@@ -18,6 +18,7 @@ values after Initialization Mode.
 
 from __future__ import annotations
 
+from importlib import metadata as im
 import functools
 import math
 import os
@@ -181,8 +182,6 @@ class Progress(Observer):
 
 @functools.lru_cache(maxsize=1)
 def _versions() -> tuple:
-    from importlib import metadata as im
-
     out = {"python": platform.python_version(), "platform": platform.platform()}
     for dist in ("escmrac", "fmpy", "numpy", "pythonfmu"):
         try:

@@ -62,7 +62,7 @@ _DISPATCH = None  # fmi2CallbackLoggerTYPE(_dispatch), made at first use (fmpy i
 def _dispatcher():
     global _DISPATCH
     if _DISPATCH is None:
-        from fmpy.fmi2 import fmi2CallbackLoggerTYPE
+        from fmpy.fmi2 import fmi2CallbackLoggerTYPE  # start-up time (fmpy)
 
         _DISPATCH = fmi2CallbackLoggerTYPE(_dispatch)  # alive for the process: the proxy keeps it
     return _DISPATCH
@@ -71,8 +71,8 @@ def _dispatcher():
 def claim_logger_proxy(callbacks=None) -> None:
     """Point fmpy's proxy slot at the dispatcher (again: other code, e.g. fmpy's default
     callbacks, may have pointed it elsewhere) and, given ``callbacks``, route them through it."""
-    from fmpy.fmi2 import fmi2CallbackFunctions
-    from fmpy.logging import addLoggerProxy
+    from fmpy.fmi2 import fmi2CallbackFunctions  # start-up time (fmpy)
+    from fmpy.logging import addLoggerProxy  # start-up time (fmpy)
 
     target = callbacks if callbacks is not None else fmi2CallbackFunctions()
     target.logger = _dispatcher()
@@ -90,8 +90,8 @@ class LogSink:
     """fmi2CallbackLogger: keeps the last messages per instance, forwards to `logging`."""
 
     def __init__(self):
-        from fmpy import calloc, free
-        from fmpy.fmi2 import (
+        from fmpy import calloc, free  # start-up time (fmpy)
+        from fmpy.fmi2 import (  # start-up time (fmpy)
             fmi2CallbackAllocateMemoryTYPE,
             fmi2CallbackFreeMemoryTYPE,
             fmi2CallbackFunctions,

@@ -264,10 +264,9 @@ def test_the_checker_sees_a_private_name(tmp_path):
     assert private_uses(files[:1]) == []
 
 
-#: Packages and modules whose imports inside functions do not say why yet (the master, which the
-#: Model Exchange work of issue 22 is changing). Remove an entry when its imports are moved up or
-#: commented.
-LAZY_IMPORTS_PENDING = ("escmrac.masters.cosim",)
+#: Packages and modules whose imports inside functions do not say why yet (none left). An entry is
+#: removed when its imports are moved up or commented.
+LAZY_IMPORTS_PENDING: tuple[str, ...] = ()
 
 
 def lazy_imports_without_reason(files) -> list[str]:

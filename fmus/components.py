@@ -53,10 +53,6 @@ COMPONENTS: dict[str, Component] = {
         _SLAVES + "escmrac_reference_signal", "engraving", NativeTwin(extra_headers=("segments.h",))
     ),
     "ReferenceModel": Component(_SLAVES + "escmrac_reference_model", "engraving", NativeTwin()),
-    "Plant": Component(_SLAVES + "escmrac_plant", "engraving", NativeTwin(), modelica="Plant.mo"),
-    "ContactEnvironment": Component(
-        _SLAVES + "escmrac_contact_environment", "engraving", NativeTwin(), modelica="ContactEnvironment.mo"
-    ),
     # NaN/inf measurements raise alarm bit 4 and hold the last u (controllers/escmrac.py)
     "EscMracController": Component(
         _SLAVES + "escmrac_controller",
@@ -66,6 +62,10 @@ COMPONENTS: dict[str, Component] = {
             extra_sources=("escmrac_core.c",),
             extra_headers=("escmrac_core.h", "escmrac_alarms.h"),
         ),
+    ),
+    "Plant": Component(_SLAVES + "escmrac_plant", "engraving", NativeTwin(), modelica="Plant.mo"),
+    "ContactEnvironment": Component(
+        _SLAVES + "escmrac_contact_environment", "engraving", NativeTwin(), modelica="ContactEnvironment.mo"
     ),
     "UnilateralContactEnvironment": Component(
         _SLAVES + "escmrac_unilateral_contact", "variant", NativeTwin()

@@ -29,8 +29,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ...controllers import experiment, law, presets
+from ...controllers import experiment, presets
 from ...fmus import components as registry
+from ...fmus.slaves.base import slave_class
 
 START_TIME, STOP_TIME, STEP_SIZE = 0.0, 20.0, 1e-3
 
@@ -51,20 +52,22 @@ _REF = [
 ]
 
 
-#: The port contract (docs/fmus.md, "Ports and parameters"): component -> (inputs, outputs), each
-#: [(name, unit, type, dims)] (unit None: dimensionless or none; type, the master's name
-#: (fmi_types), default Real; dims, an array port's dimensions, default () a scalar).
+def declared_ports(component: str) -> tuple[list, list]:
+    """(inputs, outputs) of ``component`` as its slave's ``declare()`` gives them (the one
+    declaration of every FMU variable), each [(name, unit, type)] in declaration order (unit None:
+    dimensionless or none; type, the master's name: Real, Integer, ...)."""
+    _, cls = slave_class(registry.COMPONENTS[component].slave_module)
+    slave = cls(instance_name="ports", resources=None)
+    return tuple(
+        [(v.name, v.unit, v.type) for v in slave.variables if v.causality == causality]
+        for causality in ("input", "output")
+    )
+
+
+#: The port contract (docs/fmus.md, "Ports and parameters"): component -> (inputs, outputs) of the
+#: five of the engraving loop, read off their declarations (`declared_ports`).
 COMPONENTS: dict[str, tuple[list, list]] = {
-    "ReferenceSignal": ([], [("r1", _POS), ("r2", _POS)]),
-    "ReferenceModel": ([("r1", _POS), ("r2", _POS)], _REF),
-    "EscMracController": (
-        _STATE + _REF,
-        [("u1", "N"), ("u2", "N"), ("J", "m2")]
-        + [(f"a_hat[{j}]", law.A_UNITS[j]) for j in range(10)]
-        + [("alarm", None, "Integer")],
-    ),
-    "Plant": ([("u1", "N"), ("u2", "N"), ("fe1", "N"), ("fe2", "N")], _STATE + [("a1", _ACC), ("a2", _ACC)]),
-    "ContactEnvironment": (_STATE, [("fe1", "N"), ("fe2", "N")]),
+    name: declared_ports(name) for name in registry.slave_modules("engraving")
 }
 
 
@@ -136,9 +139,6 @@ SYSTEMS = {
 EXPERIMENT_SETS = ("paper-experiment", "paper-experiment-siso", *experiment.STUDY_SETS)
 
 
-_DEVICE_PORTS = ([("u1", "N"), ("u2", "N")], _STATE + [("f1", "N"), ("f2", "N")])
-
-
 _LOOP = {name: COMPONENTS[name] for name in ("ReferenceSignal", "ReferenceModel", "EscMracController")}
 
 
@@ -156,10 +156,7 @@ DEVICE_SYSTEMS = {
     "engraving_device": {
         "components": {
             **_LOOP,
-            "ThrustTubeDevice": (
-                _DEVICE_PORTS[0],
-                _DEVICE_PORTS[1] + [("groove", "m"), ("status", None, "Integer")],
-            ),
+            "ThrustTubeDevice": declared_ports("ThrustTubeDevice"),
         },
         "connections": _device_loop("ThrustTubeDevice"),
         "bindings": {c: EXPERIMENT_SETS for c in ("ReferenceModel", "EscMracController", "ThrustTubeDevice")},
@@ -170,23 +167,7 @@ DEVICE_SYSTEMS = {
     "engraving_hil": {
         "components": {
             **_LOOP,
-            "ThrustTubeAdapter": (
-                _DEVICE_PORTS[0],
-                _DEVICE_PORTS[1]
-                + [
-                    (n, None, "Integer")
-                    for n in (
-                        "status",
-                        "rejected",
-                        "rejected_malformed",
-                        "rejected_version",
-                        "rejected_sequence",
-                        "retries",
-                        "device_rejected",
-                    )
-                ]
-                + [("rtt", "s")],
-            ),
+            "ThrustTubeAdapter": declared_ports("ThrustTubeAdapter"),
         },
         "connections": _device_loop("ThrustTubeAdapter"),
         "bindings": {c: EXPERIMENT_SETS for c in ("ReferenceModel", "EscMracController")},

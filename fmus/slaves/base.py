@@ -823,13 +823,7 @@ class EscmracSlave(Fmi2Slave):
         log_categories_and_experiment(root, self)
         mv = SubElement(root, "ModelVariables")
         for v in self.variables:
-            attrib = {
-                "name": v.name,
-                "valueReference": str(v.value_reference),
-                "description": v.description,
-                "causality": v.causality,
-                "variability": v.variability,
-            }
+            attrib = variable_attributes(v)
             attrib["initial"] = "calculated" if v.causality == "output" else "exact"
             if v.causality == "input":
                 del attrib["initial"]  # FMI 2.0: inputs carry no `initial` (start required)
@@ -890,6 +884,17 @@ def model_fingerprint(root: Element) -> str:
 
     text = json.dumps(canonical(root, True), separators=(",", ":"))
     return "{%s}" % uuid.uuid5(uuid.NAMESPACE_URL, "escmrac-model-description:" + text)
+
+
+def variable_attributes(v: Variable) -> dict[str, str]:
+    """The attributes every modelDescription (FMI 2.0 or 3.0) gives variable ``v``."""
+    return {
+        "name": v.name,
+        "valueReference": str(v.value_reference),
+        "description": v.description,
+        "causality": v.causality,
+        "variability": v.variability,
+    }
 
 
 def log_categories_and_experiment(root, slave, fmi_version: int = 2) -> None:

@@ -32,7 +32,13 @@ from ... import __version__
 from . import c_constants
 from ..components import COMPONENTS, NativeTwin
 from ..models.units import unit_definitions
-from ..slaves.base import format_value, log_categories_and_experiment, model_fingerprint, slave_class
+from ..slaves.base import (
+    format_value,
+    log_categories_and_experiment,
+    model_fingerprint,
+    slave_class,
+    variable_attributes,
+)
 
 NATIVE_DIR = Path(__file__).resolve().parents[1] / "native"
 
@@ -251,13 +257,7 @@ def fmi3_xml(name: str) -> bytes:
     log_categories_and_experiment(root, slave, 3)
     mv = SubElement(root, "ModelVariables")
     for v in variables:
-        attrib = {
-            "name": v.name,
-            "valueReference": str(v.value_reference),
-            "description": v.description,
-            "causality": v.causality,
-            "variability": v.variability,
-        }
+        attrib = variable_attributes(v)
         if v.causality == "parameter":
             attrib["initial"] = "exact"
         elif v.causality == "output":

@@ -51,8 +51,8 @@ def hil_constants_h() -> str:
         "MAX_DATAGRAM": max(p.COMMAND_SIZE, p.STATE_SIZE, p.COMMAND_SIZE_V2, p.STATE_SIZE_V2),
     }
     body = [f"#define HIL_{name} {value}" for name, value in sizes.items()]
-    body += [f"#define HIL_MAGIC {_c_string(p.MAGIC.decode('ascii'))} /* 4 bytes, no terminator sent */"]
-    body += [f"#define HIL_KEY_ENV {_c_string(p.KEY_ENV)} /* read for the key file when none is given */"]
+    body += [f"#define HIL_MAGIC {c_string(p.MAGIC.decode('ascii'))} /* 4 bytes, no terminator sent */"]
+    body += [f"#define HIL_KEY_ENV {c_string(p.KEY_ENV)} /* read for the key file when none is given */"]
     body += ["", "/* command flags */"]
     body += _bits(p, "FLAG_", "HIL_FLAG_")
     body += ["", "/* status bits: 0-7 device, 8-15 adapter */"]
@@ -99,10 +99,10 @@ def _bits(module, prefix: str, c_prefix: str, skip=()) -> list[str]:
     return [f"#define {c_prefix}{n[len(prefix) :]} {getattr(module, n)}u" for n in names]
 
 
-def _c_string(text: str) -> str:
-    if not text.isprintable() or '"' in text or "\\" in text:
-        raise ValueError(f"{text!r}: not a plain C string literal")
-    return f'"{text}"'
+def c_string(text: str) -> str:
+    """``text`` as a C string literal (backslashes and quotes escaped)."""
+    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
+    return f'"{escaped}"'
 
 
 #: {path relative to fmus/native/: generator}

@@ -17,6 +17,7 @@ import tempfile
 from pathlib import Path
 
 from . import compilers
+from .c_constants import c_string
 
 SOURCE = Path(__file__).with_name("python_loader.c")
 #: The vendored FMI headers (those of the native FMUs): the loader and the guard include them.
@@ -32,11 +33,6 @@ def recorded_libpython() -> str:
         return ""
     path = Path(libdir) / soname
     return str(path) if path.is_file() else ""
-
-
-def _c_string(text: str) -> str:
-    escaped = text.replace("\\", "\\\\").replace('"', '\\"')
-    return f'"{escaped}"'
 
 
 def c_compiler() -> list[str]:
@@ -79,8 +75,8 @@ def loader_binary(libpython: str | None = None, python: str | None = None) -> by
     with tempfile.TemporaryDirectory(prefix="escmrac-loader-") as tmp:
         folder = Path(tmp)
         (folder / "config.h").write_text(
-            f"#define ESCMRAC_RECORDED_LIBPYTHON {_c_string(libpython)}\n"
-            f"#define ESCMRAC_RECORDED_PYTHON {_c_string(python)}\n",
+            f"#define ESCMRAC_RECORDED_LIBPYTHON {c_string(libpython)}\n"
+            f"#define ESCMRAC_RECORDED_PYTHON {c_string(python)}\n",
             encoding="utf-8",
         )
         return compile_linux_library(SOURCE, "the FMU loader", [folder], ["dl", "pthread"])

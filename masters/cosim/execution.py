@@ -175,6 +175,7 @@ class Execution:
         self.state = "created"
         #: a reusable execution (`rearm`) keeps each FMU's values right after instantiation
         self.reusable = False
+        self._unreadable: set[str] = set()  # components whose values cannot be read after instantiation
         self._log = _LogSink()
         self.slaves: dict[str, Slave] = {}
         try:
@@ -575,19 +576,18 @@ class Execution:
         t0 = self.start_time
         for s in self.slaves.values():
             if not s.instantiated:  # a rearmed execution keeps the instances it could reset
-                try:
-                    s.instantiate(self._log)
-                except Exception as exc:
-                    self.state = "failed"
-                    detail = self._log.last(s.name)
-                    raise SimulationError(
-                        f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
-                        + (f": {detail}" if detail else "")
-                    ) from None
-                if self.reusable:
+                self._instantiate(s)
+                if self.reusable and s.name not in self._unreadable:
                     s.fresh = s.snapshot()
                     if s.fresh is None:
-                        self._instantiate_again(s)
+                        # A getter refused right after instantiation (FMI 2.0 allows none before
+                        # Initialization Mode; e.g. the Reference FMUs then refuse every later
+                        # call): start from a new instance, and never snapshot this one again.
+                        # `rearm` re-creates it for every run instead of resetting it.
+                        self._unreadable.add(s.name)
+                        self._drop_instance(s)
+                        self._log.messages.pop(s.name, None)
+                        self._instantiate(s)
             self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
         for name, s in self.slaves.items():
             for var, value in self.start_values[name].items():
@@ -730,6 +730,18 @@ class Execution:
                 py_timer = timer  # one step per call, its sleep_until from Python
         catch = stepping.owns_sigint(intr)
         t0, h = self.start_time, self.step_size
+
+        def stopped(code: int, k: int) -> None:
+            """Raise what the inner loop stopped for at tick k, if it was not Python's turn."""
+            if code == stepping.FAILED:
+                inner.raise_failure()
+            if code == stepping.REALTIME:
+                raise timer.give_up(t0 + k * h, h / timer.factor)
+            if code == stepping.INTERRUPTED:
+                if intr is not None:
+                    intr.check()  # clears the noted Ctrl-C the Python inner loop stopped for
+                raise KeyboardInterrupt
+
         k = 0
         while True:
             stop = n_steps
@@ -746,14 +758,7 @@ class Execution:
                 inner.drain()
                 if code != stepping.FULL:
                     break
-            if code == stepping.FAILED:
-                inner.raise_failure()
-            if code == stepping.REALTIME:
-                raise timer.give_up(t0 + k * h, h / timer.factor)
-            if code == stepping.INTERRUPTED:
-                if intr is not None:
-                    intr.check()  # clears the noted Ctrl-C the Python inner loop stopped for
-                raise KeyboardInterrupt
+            stopped(code, k)
             if code == stepping.GUARD:
                 for ob in guards:
                     ob.observe(k, t0 + k * h)  # the guard that sees its bound crossed raises
@@ -768,11 +773,7 @@ class Execution:
                     py_timer.sleep_until(t)
             if k >= n_steps:
                 break
-        code = inner.finish(n_steps, catch)  # the kernel waits for the last deadline it paces
-        if code == stepping.REALTIME:
-            raise timer.give_up(t0 + n_steps * h, h / timer.factor)
-        if code == stepping.INTERRUPTED:
-            raise KeyboardInterrupt
+        stopped(inner.finish(n_steps, catch), n_steps)  # the kernel waits for the last deadline it paces
 
     def _step_gauss_seidel(self, k: int, t: float) -> None:
         if self._units is not None:
@@ -1027,12 +1028,7 @@ class Execution:
             if why:
                 recreated[s.name] = why
                 log.info("component %s: instance re-created (%s)", s.name, why)
-                try:
-                    s.free_instance()
-                except Exception:  # it is dropped either way
-                    pass
-                s.instantiated = False
-                s.c = None
+                self._drop_instance(s)
         self._log.messages.clear()  # error reports name this run's messages only
         self.values[:] = 0.0
         self.text[:] = [b""] * len(self.text)
@@ -1040,23 +1036,25 @@ class Execution:
         self.state = "created"
         return recreated
 
-    def _instantiate_again(self, s: Slave) -> None:
-        """A new instance of ``s`` from its loaded library, and its log forgotten: a getter it
-        refused right after instantiation (FMI 2.0 allows none before Initialization Mode, and
-        e.g. the Reference FMUs then refuse every later call) may have left the old one unusable.
-        Its ``fresh`` stays None: `rearm` re-creates it for every run instead of resetting it."""
-        try:
-            s.free_instance()
-        except Exception:  # it is dropped either way
-            pass
-        s.instantiated, s.c = False, None
-        self._log.messages.pop(s.name, None)
+    def _instantiate(self, s: Slave) -> None:
         try:
             s.instantiate(self._log)
         except Exception as exc:
             self.state = "failed"
-            function = s.fmi_name("fmi2Instantiate")
-            raise SimulationError(f"component {s.name}: {function} failed ({exc})") from None
+            detail = self._log.last(s.name)
+            raise SimulationError(
+                f"component {s.name}: {s.fmi_name('fmi2Instantiate')} failed ({exc})"
+                + (f": {detail}" if detail else "")
+            ) from None
+
+    @staticmethod
+    def _drop_instance(s: Slave) -> None:
+        try:
+            s.free_instance()
+        except Exception:  # it is dropped either way
+            pass
+        s.instantiated = False
+        s.c = None
 
     def _reset(self, s: Slave) -> str:
         """Reset one instance; "" if it now exposes its freshly instantiated values, else why not."""

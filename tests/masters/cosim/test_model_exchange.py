@@ -227,15 +227,23 @@ def _as_read(values, order, src: str, dst: str):
 
 
 @pytest.mark.parametrize("version", (2, 3))
-def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path, version):
+def test_a_loaded_system_runs_model_exchange_again_the_same(tmp_path, version, monkeypatch):
     """FMI 2.0 too: the FMI 2.0 Reference FMUs refuse the loaded system's snapshot right after
     instantiation (fmi2GetReal before Initialization Mode) and every call after it, so that
-    instance is replaced by a new one and re-created for each run."""
+    instance is replaced by a new one, re-created for each run, and never asked again."""
     _, folder = _me_system(tmp_path, version, "BouncingBall")
     shutil.make_archive(str(tmp_path / "bb"), "zip", folder)
     (tmp_path / "bb.zip").rename(tmp_path / "bb.ssp")
+    snapshots = []
+    real_snapshot = me.ModelExchangeSlave.snapshot
+    monkeypatch.setattr(
+        me.ModelExchangeSlave, "snapshot", lambda slave: snapshots.append(1) or real_snapshot(slave)
+    )
     with LoadedSystem(tmp_path / "bb.ssp") as system:
-        first, second = system.run(), system.run()
+        first, second, third = system.run(), system.run(), system.run()
+    # FMI 2.0: the one refused snapshot; FMI 3.0: after instantiation, then after each reset
+    assert len(snapshots) == (1 if version == 2 else 3)
+    np.testing.assert_array_equal(third["BouncingBall.h"], first["BouncingBall.h"])
     meta = [r.metadata["components"]["BouncingBall"] for r in (first, second)]
     assert meta[0]["interface"] == "ModelExchange"
     assert meta[0]["events"] == meta[1]["events"] and meta[0]["events"]["state"] > 0  # each run's own

@@ -403,6 +403,10 @@ def simulate_device_loop(
 # helpers for tests, benchmarks and users
 
 
+#: The command that starts the emulator on a free loopback port (it prints the port it listens on).
+LOOPBACK_EMULATOR = (sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0")
+
+
 class EmulatorProcess:
     """`escmrac thrusttube-emulator` started as a separate process on a free loopback port.
 
@@ -417,17 +421,7 @@ class EmulatorProcess:
         self.log_path = log_path or tempfile.mkstemp(prefix="thrusttube-", suffix=".log")[1]
         if not {"--key-file", "--insecure-v1"} & set(args) and not os.environ.get(proto.KEY_ENV):
             args = (*args, "--insecure-v1")  # no key anywhere: the helper speaks version 1, explicitly
-        cmd = [
-            sys.executable,
-            "-m",
-            "escmrac.cli",
-            "thrusttube-emulator",
-            "--bind",
-            "127.0.0.1:0",
-            "--log",
-            str(self.log_path),
-            *args,
-        ]
+        cmd = [*LOOPBACK_EMULATOR, "--log", str(self.log_path), *args]
         self.proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         ready, _, _ = select.select([self.proc.stdout], [], [], timeout)
         line = self.proc.stdout.readline() if ready else ""

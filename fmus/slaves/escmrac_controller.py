@@ -149,20 +149,15 @@ class EscMracController(EscmracSlave):
             bool(defaults.adapt),
             description="false: fixed law with a_check = a_hat(0) + dither (no adaptation)",
         )
-        for i in range(2):
-            self.parameter(
-                f"pd_kp[{i + 1}]",
-                float(defaults.pd_kp[i]),
-                unit="N/m",
-                description=f"superposed PD positional gain K_p, direction {i + 1} (Sec. IV-B)",
-            )
-        for i in range(2):
-            self.parameter(
-                f"pd_kd[{i + 1}]",
-                float(defaults.pd_kd[i]),
-                unit="N.s/m",
-                description=f"superposed PD velocity gain K_d, direction {i + 1} (Sec. IV-B)",
-            )
+        pd_gains = (("pd_kp", "N/m", "positional gain K_p"), ("pd_kd", "N.s/m", "velocity gain K_d"))
+        for gain, unit, what in pd_gains:
+            for i in range(2):
+                self.parameter(
+                    f"{gain}[{i + 1}]",
+                    float(getattr(defaults, gain)[i]),
+                    unit=unit,
+                    description=f"superposed PD {what}, direction {i + 1} (Sec. IV-B)",
+                )
         params = [v.name for v in self.variables]
         units = {"x": "m", "v": "m/s", "a": "m/s2"}
         for name in INPUTS:

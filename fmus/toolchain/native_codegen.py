@@ -48,7 +48,7 @@ MODELS: dict[str, NativeTwin] = {name: c.native for name, c in COMPONENTS.items(
 
 #: Shared sources (fmus/native/src/) compiled into every FMU, beside fmi2Functions.c or fmi3Functions.c.
 COMMON_SOURCES = ("cosimulation.c", "zoh.c")
-HEADERS = ("model.h", "zoh.h")
+HEADERS = ("model.h", "zoh.h", "stateless.h")
 FMI_HEADERS = {
     2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
     3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),

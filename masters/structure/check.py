@@ -121,6 +121,15 @@ def non_finite_refused(variable, value) -> bool:
         return True
 
 
+def binding_problem(v, value) -> str | None:
+    """Why ``value`` cannot be bound to FMU variable ``v`` (None: it can), for the check and ``swap``."""
+    if not settable(v):
+        return f"not a parameter (causality {v.causality!r}, variability {v.variability!r})"
+    if not value_fits(v.type, value):
+        return f"a {_kind_of(value)} value for a {v.type} variable"
+    return None
+
+
 def _kind_of(value) -> str:
     return {bool: "Boolean", int: "Integer", float: "Real", str: "String"}.get(
         type(value), type(value).__name__
@@ -244,16 +253,11 @@ class _Checker:
                 if v is None:
                     self.problems.append(f"{self.label}: {pw}: the FMU has no such variable")
                     continue
-                if not settable(v):
-                    self.problems.append(
-                        f"{self.label}: {pw}: not a parameter "
-                        f"(causality {v.causality!r}, variability {v.variability!r})"
-                    )
-                    continue
-                if not value_fits(v.type, value):
-                    self.problems.append(
-                        f"{self.label}: {pw}: a {_kind_of(value)} value for a {v.type} variable"
-                    )
+                problem = binding_problem(v, value)
+                if problem is not None:
+                    self.problems.append(f"{self.label}: {pw}: {problem}")
+                    if not settable(v):
+                        continue
                 elif v.type == "Real" and non_finite_refused(v, value):
                     self.problems.append(f"{self.label}: {pw}: value {value!r} is not a finite number")
                 unit = comp.parameter_units.get(name)

@@ -38,7 +38,7 @@ from pathlib import Path, PurePosixPath
 from lxml import etree
 
 from .reader import NS, NS_SSC, NS_SSD, SSD_FILE, check_system, open_system
-from .check import read_model_description, settable, value_fits, variable_unit
+from .check import binding_problem, read_model_description, variable_unit
 from .safety import DEFAULT_LIMITS, extract_archive, parse_xml, read_limited, remove_tree
 from .fmi_types import fmi2_typed
 from .units import EXPONENTS, Unit, unit_from_fmpy
@@ -161,15 +161,9 @@ def check_swap(system, component: str, new_fmu: Path) -> SwapReport:
             origin = f"parameter set(s) {', '.join(sets)}" if sets else "an inline parameter binding"
             report.problems.append(f"{where}: missing parameter {name!r} (bound by {origin})")
             continue
-        if not settable(var):
-            report.problems.append(
-                f"{where}: {name!r} is bound as a parameter but is a {var.variability} "
-                f"{var.causality}, which cannot be set"
-            )
-        elif not value_fits(var.type, bound[name]):
-            report.problems.append(
-                f"{where}: parameter {name!r} is {var.type}, the bound value {bound[name]!r} is not"
-            )
+        problem = binding_problem(var, bound[name])
+        if problem is not None:
+            report.problems.append(f"{where}: bound parameter {name!r}: {problem}")
     return report
 
 

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from escmrac.controllers.escmrac import EscMracSettings
+from escmrac.fmus.hil.protocol import REASONS
 from escmrac.fmus.toolchain import compilers
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -200,20 +201,7 @@ class HilState(ctypes.Structure):
     ]
 
 
-REASONS = (
-    "truncated",
-    "bad_magic",
-    "bad_version",
-    "bad_length",
-    "bad_checksum",
-    "bad_type",
-    "non_finite",
-    "bad_mac",
-    "session",
-    "duplicate",
-    "out_of_order",
-    "stale",
-)
+# the C counters' rejected[] is indexed in this order (src/hil_constants.h is generated from it)
 
 
 class HilCounters(ctypes.Structure):

@@ -1,11 +1,7 @@
 /* ContactEnvironment: the paper's plasticine f_e = K_e x + D_e x', K_e = k_e I, D_e = d_e I (Sec. II-A).
  * Twin of fmus/slaves/escmrac_contact_environment.py (fmus/models/environment.py LinearContact):
  * no state; doStep(t_k, h) computes f_e(x_k, v_k) from the inputs set before it and holds it. */
-#include "model.h"
-
-const size_t modelInternalSize = 0;
-
-Status modelBuild(ModelInstance *comp) { (void)comp; return OK; }
+#include "stateless.h"
 
 Status modelEvaluate(ModelInstance *comp) {
     ModelData *m = M(comp);
@@ -13,12 +9,3 @@ Status modelEvaluate(ModelInstance *comp) {
     m->fe2 = m->k_e * m->x2 + m->d_e * m->v2;
     return OK;
 }
-
-Status modelSetStepSize(ModelInstance *comp, double h) { (void)comp; (void)h; return OK; }
-
-Status modelStep(ModelInstance *comp, double t, double h) {
-    (void)t; (void)h;
-    return modelEvaluate(comp);
-}
-
-void modelFreeResources(ModelInstance *comp) { (void)comp; }

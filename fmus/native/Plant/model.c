@@ -66,33 +66,32 @@ static void publishAcceleration(ModelData *m, const Plant *p, const double w[2])
     m->a2 = p->mInv[2] * rhs[0] + p->mInv[3] * rhs[1];
 }
 
+/* The force that drives (1): w = u - f_e, held over the step. */
+static void holdForce(const ModelData *m, Plant *p) {
+    p->force[0] = m->u1 - m->fe1;
+    p->force[1] = m->u2 - m->fe2;
+}
+
 Status modelEvaluate(ModelInstance *comp) {
-    ModelData *m = M(comp);
     Plant *p = INTERNAL(comp, Plant);
-    const double w[2] = {m->u1 - m->fe1, m->u2 - m->fe2};
-    publishState(m, p);
-    publishAcceleration(m, p, w);
+    holdForce(M(comp), p);
+    publishState(M(comp), p);
+    publishAcceleration(M(comp), p, p->force);
     return OK;
 }
 
 Status modelSetStepSize(ModelInstance *comp, double h) {
     Plant *p = INTERNAL(comp, Plant);
-    if (!zeroOrderHold(4, 2, p->a, p->b, h, p->phi, p->gamma)) {
-        logError(comp, "zero-order hold of the plant failed for h = %g (non-finite A)", h);
-        return Error;
-    }
-    return OK;
+    return holdLinearModel(comp, "plant", "A", 4, 2, p->a, p->b, h, p->phi, p->gamma);
 }
 
 Status modelStep(ModelInstance *comp, double t, double h) {
-    ModelData *m = M(comp);
     Plant *p = INTERNAL(comp, Plant);
     (void)t; (void)h;
-    p->force[0] = m->u1 - m->fe1;
-    p->force[1] = m->u2 - m->fe2;
+    holdForce(M(comp), p);
     zohAdvance(4, 2, p->phi, p->gamma, p->state, p->force);
-    publishState(m, p);
-    publishAcceleration(m, p, p->force);
+    publishState(M(comp), p);
+    publishAcceleration(M(comp), p, p->force);
     return OK;
 }
 

@@ -61,32 +61,30 @@ static void publish(ModelData *m, const Reference *p) {
     m->a2_ref = d[3];
 }
 
-Status modelEvaluate(ModelInstance *comp) {
-    ModelData *m = M(comp);
-    Reference *p = INTERNAL(comp, Reference);
-    p->r[0] = m->r1; /* the monolithic loop's initialization: x*''_0 uses r_0 */
+/* The input of (5): r, held over the step (in Initialization Mode x*''_0 uses r_0, as the monolithic loop). */
+static void holdReference(const ModelData *m, Reference *p) {
+    p->r[0] = m->r1;
     p->r[1] = m->r2;
-    publish(m, p);
+}
+
+Status modelEvaluate(ModelInstance *comp) {
+    Reference *p = INTERNAL(comp, Reference);
+    holdReference(M(comp), p);
+    publish(M(comp), p);
     return OK;
 }
 
 Status modelSetStepSize(ModelInstance *comp, double h) {
     Reference *p = INTERNAL(comp, Reference);
-    if (!zeroOrderHold(4, 2, p->aStar, p->bm, h, p->phi, p->gamma)) {
-        logError(comp, "zero-order hold of the reference model failed for h = %g (non-finite A*)", h);
-        return Error;
-    }
-    return OK;
+    return holdLinearModel(comp, "reference model", "A*", 4, 2, p->aStar, p->bm, h, p->phi, p->gamma);
 }
 
 Status modelStep(ModelInstance *comp, double t, double h) {
-    ModelData *m = M(comp);
     Reference *p = INTERNAL(comp, Reference);
     (void)t; (void)h;
-    p->r[0] = m->r1;
-    p->r[1] = m->r2;
+    holdReference(M(comp), p);
     zohAdvance(4, 2, p->phi, p->gamma, p->state, p->r);
-    publish(m, p);
+    publish(M(comp), p);
     return OK;
 }
 

@@ -2,11 +2,7 @@
  * Twin of fmus/slaves/escmrac_unilateral_contact.py (fmus/models/environment.py UnilateralContact):
  *   f_e1 = k_e x1 (1 + x1/depth_scale) + d_e x1',  f_e2 = k_e x2 + d_e x2'  for x1 > 0, else f_e = 0.
  * No state; sampled like ContactEnvironment. */
-#include "model.h"
-
-const size_t modelInternalSize = 0;
-
-Status modelBuild(ModelInstance *comp) { (void)comp; return OK; }
+#include "stateless.h"
 
 Status modelEvaluate(ModelInstance *comp) {
     ModelData *m = M(comp);
@@ -19,12 +15,3 @@ Status modelEvaluate(ModelInstance *comp) {
     m->fe2 = m->k_e * m->x2 + m->d_e * m->v2;
     return OK;
 }
-
-Status modelSetStepSize(ModelInstance *comp, double h) { (void)comp; (void)h; return OK; }
-
-Status modelStep(ModelInstance *comp, double t, double h) {
-    (void)t; (void)h;
-    return modelEvaluate(comp);
-}
-
-void modelFreeResources(ModelInstance *comp) { (void)comp; }

@@ -117,6 +117,12 @@ Status deserializeFmuState(ModelInstance *comp, const unsigned char bytes[], siz
 long long tickIndex(double t, double h);
 double tickTime(double t, double h);
 
+/* -- src/cosimulation.c: used by the models ----------------------------------------------- */
+/* modelSetStepSize of a linear model x' = A x + B w (n states, m inputs): its exact zero-order
+ * hold for h into (Phi, Gamma) (zoh.h), or Error logged with the model's name and its matrix A. */
+Status holdLinearModel(ModelInstance *comp, const char *model, const char *matrix, int n, int m, const double *a,
+                       const double *b, double h, double *phi, double *gamma);
+
 /* -- the hooks: each model's model.c ------------------------------------------------------- */
 extern const size_t modelInternalSize;
 /* Parameters -> internal (derived matrices, initial state); Error (logged) for bad parameters. */

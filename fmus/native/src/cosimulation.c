@@ -15,6 +15,7 @@
 #include <string.h>
 
 #include "model.h"
+#include "zoh.h"
 
 /* -- the variable table, from config.h --------------------------------------------------- */
 #define ROW_REAL(vr, name, causality, member, start) {name, TYPE_REAL, causality, offsetof(ModelData, member)},
@@ -46,12 +47,17 @@ static const char *const TYPE_NAMES[] = {"Real", "Integer", "Boolean", "String"}
 #define SERIAL_HEADER "escmrac-native-fmu-state-1 " MODEL_IDENTIFIER_STRING " " INSTANTIATION_TOKEN_FMI2 \
     " " INSTANTIATION_TOKEN_FMI3
 
+/* What an FMU state saves of an instance, in one list: the struct, getFmuState and setFmuState. */
+#define SAVED_FIELDS(X)                                                                      \
+    X(ModelState, state) X(double, startTime) X(double, time) X(double, stepSize) X(int, built) \
+    X(int, parametersChanged) X(int, stale) X(int, terminateRequested) X(ModelData, data)
+#define DECLARE_FIELD(Type, name) Type name;
+#define SAVE_FIELD(Type, name) s->name = comp->name;
+#define RESTORE_FIELD(Type, name) comp->name = s->name;
+
 struct FmuState {
     uint32_t magic;
-    ModelState state;
-    double startTime, time, stepSize;
-    int built, parametersChanged, stale, terminateRequested;
-    ModelData data;
+    SAVED_FIELDS(DECLARE_FIELD)
     /* modelInternalSize bytes of the model's internal block follow */
 };
 
@@ -434,25 +440,19 @@ Status setReal(ModelInstance *comp, const uint32_t vr[], size_t n, const double 
     return OK;
 }
 
-Status setInteger(ModelInstance *comp, const uint32_t vr[], size_t n, const int32_t value[]) {
-    size_t i;
-    if (!checkSettableArray(comp, "setInteger", vr, n, value, TYPE_INTEGER)) return fail(comp, Error);
-    for (i = 0; i < n; i++) {
-        *VALUE(comp, vr[i], int32_t) = value[i];
-        afterSet(comp, vr[i]);
+#define SETTER(Function, CType, TYPE, stored)                                                    \
+    Status Function(ModelInstance *comp, const uint32_t vr[], size_t n, const CType value[]) {   \
+        size_t i;                                                                                \
+        if (!checkSettableArray(comp, #Function, vr, n, value, TYPE)) return fail(comp, Error);  \
+        for (i = 0; i < n; i++) {                                                                \
+            *VALUE(comp, vr[i], CType) = (stored);                                               \
+            afterSet(comp, vr[i]);                                                               \
+        }                                                                                        \
+        return OK;                                                                               \
     }
-    return OK;
-}
 
-Status setBoolean(ModelInstance *comp, const uint32_t vr[], size_t n, const int value[]) {
-    size_t i;
-    if (!checkSettableArray(comp, "setBoolean", vr, n, value, TYPE_BOOLEAN)) return fail(comp, Error);
-    for (i = 0; i < n; i++) {
-        *VALUE(comp, vr[i], int) = value[i] ? 1 : 0;
-        afterSet(comp, vr[i]);
-    }
-    return OK;
-}
+SETTER(setInteger, int32_t, TYPE_INTEGER, value[i])
+SETTER(setBoolean, int, TYPE_BOOLEAN, value[i] ? 1 : 0)
 
 Status setString(ModelInstance *comp, const uint32_t vr[], size_t n, const char *const value[]) {
     size_t i;
@@ -481,6 +481,14 @@ double tickTime(double t, double h) {
     double scale = fabs(t) > 1.0 ? fabs(t) : 1.0;
     if (fabs((double)k * h - t) <= 1e-9 * scale) return (double)(k + 1) * h;
     return t + h;
+}
+
+/* -- helpers of the models ---------------------------------------------------------------- */
+Status holdLinearModel(ModelInstance *comp, const char *model, const char *matrix, int n, int m, const double *a,
+                       const double *b, double h, double *phi, double *gamma) {
+    if (zeroOrderHold(n, m, a, b, h, phi, gamma)) return OK;
+    logError(comp, "zero-order hold of the %s failed for h = %g (non-finite %s)", model, h, matrix);
+    return Error;
 }
 
 /* -- FMU state ----------------------------------------------------------------------------- */
@@ -538,15 +546,7 @@ Status getFmuState(ModelInstance *comp, FmuState **state) {
             return fail(comp, Error);
         }
     }
-    s->state = comp->state;
-    s->startTime = comp->startTime;
-    s->time = comp->time;
-    s->stepSize = comp->stepSize;
-    s->built = comp->built;
-    s->parametersChanged = comp->parametersChanged;
-    s->stale = comp->stale;
-    s->terminateRequested = comp->terminateRequested;
-    s->data = comp->data;
+    SAVED_FIELDS(SAVE_FIELD)
     memcpy(stateInternal(s), comp->internal, modelInternalSize);
     *state = s;
     return OK;
@@ -578,15 +578,7 @@ Status setFmuState(ModelInstance *comp, FmuState *s) {
         b = build(comp);
         if (b >= Error) return fail(comp, b);
     }
-    comp->state = s->state;
-    comp->startTime = s->startTime;
-    comp->time = s->time;
-    comp->stepSize = s->stepSize;
-    comp->built = s->built;
-    comp->parametersChanged = s->parametersChanged;
-    comp->stale = s->stale;
-    comp->terminateRequested = s->terminateRequested;
-    comp->data = s->data;
+    SAVED_FIELDS(RESTORE_FIELD)
     memcpy(comp->internal, stateInternal(s), modelInternalSize);
     return OK;
 }

@@ -149,19 +149,18 @@ fmi3Status fmi3Reset(fmi3Instance instance) {
     return (fmi3Status)resetModel(comp);
 }
 
-fmi3Status fmi3GetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          fmi3Float64 values[], size_t nValues) {
-    ENTER("fmi3GetFloat64", MASK_GET);
-    if (!sameCount(comp, "fmi3GetFloat64", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)getReal(comp, valueReferences, nValueReferences, values);
-}
+/* A get or set of an array that maps one-to-one onto src/cosimulation.c (the same element type). */
+#define VALUES_CALL(Function, Const, FmiType, mask, core)                                                       \
+    fmi3Status Function(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences, \
+                        Const FmiType values[], size_t nValues) {                                             \
+        ENTER(#Function, mask);                                                                               \
+        if (!sameCount(comp, #Function, nValueReferences, nValues)) return fmi3Error;                         \
+        return (fmi3Status)core(comp, valueReferences, nValueReferences, values);                             \
+    }
 
-fmi3Status fmi3GetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        fmi3Int32 values[], size_t nValues) {
-    ENTER("fmi3GetInt32", MASK_GET);
-    if (!sameCount(comp, "fmi3GetInt32", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)getInteger(comp, valueReferences, nValueReferences, values);
-}
+VALUES_CALL(fmi3GetFloat64, , fmi3Float64, MASK_GET, getReal)
+
+VALUES_CALL(fmi3GetInt32, , fmi3Int32, MASK_GET, getInteger)
 
 fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           fmi3Boolean values[], size_t nValues) {
@@ -177,26 +176,11 @@ fmi3Status fmi3GetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     return fmi3OK;
 }
 
-fmi3Status fmi3GetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         fmi3String values[], size_t nValues) {
-    ENTER("fmi3GetString", MASK_GET);
-    if (!sameCount(comp, "fmi3GetString", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)getString(comp, valueReferences, nValueReferences, values);
-}
+VALUES_CALL(fmi3GetString, , fmi3String, MASK_GET, getString)
 
-fmi3Status fmi3SetFloat64(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                          const fmi3Float64 values[], size_t nValues) {
-    ENTER("fmi3SetFloat64", MASK_SET);
-    if (!sameCount(comp, "fmi3SetFloat64", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)setReal(comp, valueReferences, nValueReferences, values);
-}
+VALUES_CALL(fmi3SetFloat64, const, fmi3Float64, MASK_SET, setReal)
 
-fmi3Status fmi3SetInt32(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                        const fmi3Int32 values[], size_t nValues) {
-    ENTER("fmi3SetInt32", MASK_SET);
-    if (!sameCount(comp, "fmi3SetInt32", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)setInteger(comp, valueReferences, nValueReferences, values);
-}
+VALUES_CALL(fmi3SetInt32, const, fmi3Int32, MASK_SET, setInteger)
 
 fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
                           const fmi3Boolean values[], size_t nValues) {
@@ -211,12 +195,7 @@ fmi3Status fmi3SetBoolean(fmi3Instance instance, const fmi3ValueReference valueR
     return fmi3OK;
 }
 
-fmi3Status fmi3SetString(fmi3Instance instance, const fmi3ValueReference valueReferences[], size_t nValueReferences,
-                         const fmi3String values[], size_t nValues) {
-    ENTER("fmi3SetString", MASK_SET);
-    if (!sameCount(comp, "fmi3SetString", nValueReferences, nValues)) return fmi3Error;
-    return (fmi3Status)setString(comp, valueReferences, nValueReferences, values);
-}
+VALUES_CALL(fmi3SetString, const, fmi3String, MASK_SET, setString)
 
 fmi3Status fmi3GetFMUState(fmi3Instance instance, fmi3FMUState *FMUState) {
     ENTER("fmi3GetFMUState", MASK_ANY);

@@ -294,6 +294,12 @@ EXPORT fmi2Status fmi2SetDebugLogging(fmi2Component c, fmi2Boolean on, size_t n,
 }
 
 /* ---- life cycle --------------------------------------------------------------------------- */
+/* The state machine follows a call that succeeded; a failed one leaves the mode as it was. */
+static fmi2Status moved(Guard *g, fmi2Status s, enum mode next) {
+    if (s <= fmi2Warning) g->mode = next;
+    return s;
+}
+
 EXPORT fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean tolDefined, fmi2Real tol, fmi2Real start,
                                       fmi2Boolean stopDefined, fmi2Real stop) {
     REAL(fmi2SetupExperiment);
@@ -306,18 +312,14 @@ EXPORT fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
     REAL(fmi2EnterInitializationMode);
     Guard *g = c;
     if (g->mode != INSTANTIATED) return refuse(g, "fmi2EnterInitializationMode", "after fmi2Instantiate");
-    fmi2Status s = outcome(g, fmi2EnterInitializationMode_real(g->inner));
-    if (s <= fmi2Warning) g->mode = INITIALIZATION;
-    return s;
+    return moved(g, outcome(g, fmi2EnterInitializationMode_real(g->inner)), INITIALIZATION);
 }
 
 EXPORT fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
     REAL(fmi2ExitInitializationMode);
     Guard *g = c;
     if (g->mode != INITIALIZATION) return refuse(g, "fmi2ExitInitializationMode", "in Initialization Mode");
-    fmi2Status s = outcome(g, fmi2ExitInitializationMode_real(g->inner));
-    if (s <= fmi2Warning) g->mode = STEP;
-    return s;
+    return moved(g, outcome(g, fmi2ExitInitializationMode_real(g->inner)), STEP);
 }
 
 EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
@@ -327,17 +329,13 @@ EXPORT fmi2Status fmi2Terminate(fmi2Component c) {
      * during initialization is harmless) */
     if (g->mode != STEP && g->mode != INITIALIZATION)
         return refuse(g, "fmi2Terminate", "once, in Initialization or Step Mode");
-    fmi2Status s = outcome(g, fmi2Terminate_real(g->inner));
-    if (s <= fmi2Warning) g->mode = TERMINATED;
-    return s;
+    return moved(g, outcome(g, fmi2Terminate_real(g->inner)), TERMINATED);
 }
 
 EXPORT fmi2Status fmi2Reset(fmi2Component c) {
     REAL(fmi2Reset);
     Guard *g = c;
-    fmi2Status s = outcome(g, fmi2Reset_real(g->inner));
-    if (s <= fmi2Warning) g->mode = INSTANTIATED;
-    return s;
+    return moved(g, outcome(g, fmi2Reset_real(g->inner)), INSTANTIATED);
 }
 
 EXPORT fmi2Status fmi2DoStep(fmi2Component c, fmi2Real t, fmi2Real h, fmi2Boolean noPrior) {

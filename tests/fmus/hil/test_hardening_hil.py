@@ -12,13 +12,12 @@ import os
 import socket
 import struct
 import subprocess
-import sys
 import time
 
 import pytest
 
 from escmrac.fmus.hil import protocol as proto
-from escmrac.fmus.hil.emulator import EmulatorProcess
+from escmrac.fmus.hil.emulator import LOOPBACK_EMULATOR, EmulatorProcess
 
 # real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
@@ -87,16 +86,7 @@ def test_key_files_must_be_private_and_long_enough(tmp_path):
 def test_emulator_needs_a_key_or_the_explicit_v1_flag(tmp_path):
     env = {k: v for k, v in os.environ.items() if k != proto.KEY_ENV}
     p = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "escmrac.cli",
-            "thrusttube-emulator",
-            "--bind",
-            "127.0.0.1:0",
-            "--duration",
-            "0.1",
-        ],
+        [*LOOPBACK_EMULATOR, "--duration", "0.1"],
         capture_output=True,
         text=True,
         env=env,
@@ -327,7 +317,7 @@ def test_load_key_refuses_an_odd_file_within_1_s(odd_key_file):
 
 def test_emulator_refuses_an_odd_key_file_with_one_line(odd_key_file):
     path, problem = odd_key_file
-    cmd = [sys.executable, "-m", "escmrac.cli", "thrusttube-emulator", "--bind", "127.0.0.1:0"]
+    cmd = list(LOOPBACK_EMULATOR)
     start = time.monotonic()
     r = subprocess.run([*cmd, "--key-file", path], capture_output=True, text=True, timeout=30)
     took = time.monotonic() - start

@@ -293,7 +293,7 @@ REFUSED = {
                 'causality="parameter" variability="fixed"', 'causality="local" variability="constant"'
             ),
         ),
-        "'k_e' is bound as a parameter but is a constant local, which cannot be set",
+        "bound parameter 'k_e': not a parameter (causality 'local', variability 'constant')",
     ),
     "fixed local for a parameter": (  # k_e made a local variable: not a constant, still not settable
         lambda md: _variable(
@@ -304,13 +304,13 @@ REFUSED = {
                 'causality="local" variability="fixed" initial="approx"',
             ),
         ),
-        "'k_e' is bound as a parameter but is a fixed local, which cannot be set",
+        "bound parameter 'k_e': not a parameter (causality 'local', variability 'fixed')",
     ),
     "Integer for a Real parameter": (  # the parameter sets bind k_e = 2.0, a Real
         lambda md: _variable(
             md, "k_e", lambda v: v.replace('<Real unit="N/m" start="2.0" />', '<Integer start="2" />')
         ),
-        "parameter 'k_e' is Integer, the bound value 2.0 is not",
+        "bound parameter 'k_e': a Real value for a Integer variable",
     ),
 }
 

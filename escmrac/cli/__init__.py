@@ -37,6 +37,32 @@ def add_system_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_cluster_arguments(p: argparse.ArgumentParser) -> None:
+    """Where the batch commands (sweep, study) run: a running Dask scheduler, or a local cluster."""
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of a running `dask scheduler` (e.g. tcp://10.0.0.5:8786); "
+        "default: start a local cluster",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        metavar="N",
+        help="worker processes of the local cluster (default: the number of cores)",
+    )
+
+
+def check_cluster_arguments(args) -> None:
+    """ValueError for a --workers that cannot be met (not ≥ 1, or beside --scheduler)."""
+    if args.workers is not None and args.workers < 1:
+        raise ValueError("--workers must be ≥ 1")
+    if args.workers is not None and args.scheduler:
+        raise ValueError(
+            "--workers sizes the local cluster; with --scheduler the cluster has its own workers"
+        )
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="escmrac",

@@ -10,6 +10,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from . import add_cluster_arguments, check_cluster_arguments
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -21,14 +23,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     )
     p.add_argument("spec", type=Path, help="study spec (TOML), e.g. examples/study_device.toml")
     p.add_argument("--output", type=Path, metavar="DIR", help="output folder (default: ./study-<spec name>)")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="address of a running `dask scheduler` (default: a local cluster)",
-    )
-    p.add_argument(
-        "--workers", type=int, metavar="N", help="worker processes of the local cluster (default: the cores)"
-    )
+    add_cluster_arguments(p)
     p.set_defaults(func=_run)
     return p
 
@@ -37,8 +32,7 @@ def _run(args) -> int:
     from ..masters.studies.study import run_study
     from ..masters.studies.study_spec import load_study_spec
 
-    if args.workers is not None and args.workers < 1:
-        raise ValueError("--workers must be ≥ 1")
+    check_cluster_arguments(args)
     spec = load_study_spec(args.spec)
     output, results, wall = run_study(spec, args.output, scheduler=args.scheduler, workers=args.workers)
     runs = sum(t.budget_used + len(t.runs) + 1 for t in results)

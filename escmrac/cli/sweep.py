@@ -13,6 +13,8 @@ import shlex
 import sys
 from pathlib import Path
 
+from . import add_cluster_arguments, check_cluster_arguments
+
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
     p = subparsers.add_parser(
@@ -22,24 +24,13 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
         "table (CSV, one row per run). See docs/sweep.md for the spec format.",
     )
     p.add_argument("spec", type=Path, help="sweep spec (TOML), e.g. examples/sweep.toml")
-    p.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="address of a running `dask scheduler` (e.g. tcp://10.0.0.5:8786); "
-        "default: start a local cluster",
-    )
+    add_cluster_arguments(p)
     p.add_argument(
         "--connect-timeout",
         type=float,
         default=None,
         metavar="S",
         help="with --scheduler: how long to wait for it before giving up [s] (default 20)",
-    )
-    p.add_argument(
-        "--workers",
-        type=int,
-        metavar="N",
-        help="worker processes of the local cluster (default: the number of cores)",
     )
     p.add_argument(
         "--output", type=Path, metavar="DIR", help="directory for results.csv (default: ./sweep-<spec name>)"
@@ -65,12 +56,7 @@ def _run(args) -> int:
     from ..masters.sweep.runner import DEFAULT_CONNECT_TIMEOUT, run_sweep
     from ..masters.sweep.spec import DEFAULT_MAX_RUNS, load_spec
 
-    if args.workers is not None and args.workers < 1:
-        raise ValueError("--workers must be ≥ 1")
-    if args.workers is not None and args.scheduler:
-        raise ValueError(
-            "--workers sizes the local cluster; with --scheduler the cluster has its own workers"
-        )
+    check_cluster_arguments(args)
     max_runs = args.max_runs or DEFAULT_MAX_RUNS
     timeout = DEFAULT_CONNECT_TIMEOUT if args.connect_timeout is None else args.connect_timeout
     if not timeout > 0 or timeout == float("inf"):

@@ -62,3 +62,24 @@ def test_output_defaults_to_sweep_name_and_an_existing_table_needs_resume(
     assert f"{table} exists: pass --resume" in err, err
     assert unreachable == []  # refused before any client is started
     assert table.read_text() == "run_id,index,status\n"  # never overwritten
+
+
+@pytest.mark.parametrize("command", ["sweep", "study"])
+@pytest.mark.parametrize(
+    "options, message",
+    [
+        (["--workers", "0"], "--workers must be ≥ 1"),
+        (
+            ["--workers", "2", "--scheduler", "tcp://127.0.0.1:1"],
+            "with --scheduler the cluster has its own workers",
+        ),
+    ],
+)
+def test_batch_commands_refuse_a_worker_count_they_cannot_meet(
+    tmp_path, unreachable, capsys, command, options, message
+):
+    """The same rule for both batch commands (cli.check_cluster_arguments), before any spec is read."""
+    rc = cli.main([command, str(tmp_path / "absent.toml"), *options])
+    err = capsys.readouterr().err
+    assert rc == 1 and message in err and err.count("\n") == 1, err
+    assert unreachable == []  # no cluster was asked for

@@ -38,6 +38,16 @@ class _WorkerCounts:
             self.config.stash[QUICK_DESELECTED] = count
 
 
+@pytest.hookimpl(optionalhook=True)
+def pytest_xdist_auto_num_workers(config):
+    """pyproject's ``-n auto``: a worker per core for the whole suite (no paths given); a run of named
+    files or tests (the edit loop, mutation testing) in this process, unless -n is on the command line."""
+    asked = any(a.startswith(("-n", "--numprocesses")) for a in config.invocation_params.args)
+    if not asked and config.args_source != pytest.Config.ArgsSource.TESTPATHS:
+        return 0
+    return None  # pytest-xdist's count: the cores
+
+
 def pytest_configure(config):
     if config.pluginmanager.hasplugin("xdist") and not hasattr(config, "workerinput"):
         config.pluginmanager.register(_WorkerCounts(config), "escmrac-worker-counts")
@@ -101,10 +111,11 @@ def pytest_collection_modifyitems(config, items):
 
 @pytest.hookimpl(hookwrapper=True)
 def pytest_runtest_protocol(item, nextitem):
-    """Under pytest-xdist, a ``realtime`` or ``serial`` test runs alone (tests/helpers/serial_lock.py);
-    the lock covers the whole protocol, so a session fixture another test builds waits too."""
-    serial = item.get_closest_marker("realtime") is not None or item.get_closest_marker("serial") is not None
-    with hold(serial, getattr(item.config, "workerinput", {}).get("testrunuid")):
+    """Under pytest-xdist, a ``realtime`` test runs alone and a ``serial`` one beside no other serial
+    one (tests/helpers/serial_lock.py); the lock covers the whole protocol, so a session fixture
+    another test builds waits too."""
+    kind = next((k for k in ("realtime", "serial") if item.get_closest_marker(k) is not None), "ordinary")
+    with hold(kind, getattr(item.config, "workerinput", {}).get("testrunuid")):
         yield
 
 

@@ -174,7 +174,7 @@ def test_ctrl_c_in_a_demo_run_ends_interrupted_with_its_samples(tmp_path):
 
 
 @pytest.mark.slow
-@pytest.mark.serial  # moments of wall time: alone under pytest-xdist
+@pytest.mark.serial  # moments of wall time: one at a time under pytest-xdist
 def test_ctrl_c_during_run_at_random_moments_ends_interrupted_or_finished(built_ssp, tmp_path):
     seen = tries(lambda out: run_cmd(built_ssp, out, 6), tmp_path, ["results"])
     print("escmrac run, Ctrl-C at random moments:", seen)
@@ -182,7 +182,7 @@ def test_ctrl_c_during_run_at_random_moments_ends_interrupted_or_finished(built_
 
 
 @pytest.mark.slow
-@pytest.mark.serial  # moments of wall time: alone under pytest-xdist
+@pytest.mark.serial  # moments of wall time: one at a time under pytest-xdist
 def test_ctrl_c_during_demo_at_random_moments_ends_interrupted_or_finished(tmp_path):
     build = tmp_path / "build"
 

@@ -42,8 +42,9 @@ def test_shared_frequencies_make_two_pairs_of_estimates_move_as_one(runs):
     assert np.array_equal(a[:, 1], a[:, 6]) and np.array_equal(a[:, 2], a[:, 7])
 
 
-def test_with_distinct_loops_all_ten_estimates_move_independently(runs):
-    a = runs[True].a_hat
+def test_with_distinct_loops_all_ten_estimates_move_independently():
+    # 4 s suffice: the pairs part by 0.7 of a_j's unit by then (0.03 at 2 s)
+    a = simulate(Scenario(controller=EscMracSettings(distinct_loops=True), stop_time=4.0)).a_hat
     moved = a - a[0]
     for i, j in itertools.combinations(range(10), 2):
         gap = np.max(np.abs(moved[:, i] - moved[:, j]))
@@ -52,6 +53,7 @@ def test_with_distinct_loops_all_ten_estimates_move_independently(runs):
     assert np.max(np.abs(a[:, 2] - a[:, 7])) > 1e-2
 
 
+@pytest.mark.slow  # two 20 s runs
 def test_effect_on_the_default_scenario_is_reported(runs, capsys):
     late = runs[False].time >= 15.0
     rms = {k: np.sqrt(np.mean(r.error[late][:, [0, 2]] ** 2, axis=0)) for k, r in runs.items()}

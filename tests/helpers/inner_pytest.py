@@ -17,7 +17,7 @@ def run_inner(pytester, body: str, *args: str):
         shutil.copy(helper, pytester.path / helper.name)
     pytester.makeini(
         "[pytest]\nmarkers =\n    realtime: wall-clock bounds\n    slow: long\n    one_case_quick: first\n"
-        "    serial: alone\n"
+        "    serial: one at a time\n"
     )
     pytester.makepyfile(test_inner=body)
     return pytester.runpytest_subprocess("-q", "-p", "no:cacheprovider", *args)

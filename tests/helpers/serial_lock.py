@@ -1,12 +1,19 @@
-"""Tests that must run alone while pytest-xdist runs the others in parallel.
+"""Tests that must not run beside some others while pytest-xdist runs the rest in parallel.
 
-A test with a wall-clock bound or a real-time link (marked ``realtime`` or ``serial``) measures
-the machine: a neighbour test stepping FMUs on the other core would fail it for nothing. Under
-xdist every test takes a readers-writer lock shared by the run's workers (``flock`` on files
-named after the run's uid): an ordinary test holds it shared, a serial one exclusive, so a
-serial test starts when the running ones have ended and nothing starts beside it. A turnstile
-(taken briefly by every test, held by a waiting serial one) keeps a stream of ordinary tests
-from starving it. Without xdist (one process) the lock is not taken.
+Three kinds (tests/conftest.py reads them off the markers):
+- ``realtime`` (a wall-clock bound) runs alone: a neighbour test stepping FMUs on the other core
+  would fail it for nothing.
+- ``serial`` (real UDP links with timeouts, the default HIL port, wine's prefix, Ctrl-C at moments
+  of wall time) runs one at a time among themselves, beside the ordinary tests: none of them
+  measures the machine, and all pass with two CPU-bound processes beside them (measured on this
+  2-core machine, docs/testing.md), but two of them share ports and a wine prefix.
+- an ordinary test runs beside anything but a ``realtime`` one.
+
+Under xdist every test takes a readers-writer lock shared by the run's workers (``flock`` on files
+named after the run's uid): ``realtime`` exclusive, the others shared. A ``serial`` test also
+holds a second, exclusive lock of its own. A turnstile (taken briefly by every test, held by a
+waiting ``realtime`` one) keeps a stream of other tests from starving it. Without xdist (one
+process) no lock is taken.
 """
 
 from __future__ import annotations
@@ -16,34 +23,41 @@ import fcntl
 import tempfile
 from pathlib import Path
 
+KINDS = ("ordinary", "serial", "realtime")
 
-def _lock_files(run_id: str | None) -> tuple[Path, Path] | None:
+
+def _lock_files(run_id: str | None) -> tuple[Path, Path, Path] | None:
     if not run_id:
         return None
     base = Path(tempfile.gettempdir()) / f"escmrac-pytest-{run_id}"
-    return base.with_suffix(".turnstile"), base.with_suffix(".lock")
+    return base.with_suffix(".turnstile"), base.with_suffix(".lock"), base.with_suffix(".serial")
 
 
 @contextlib.contextmanager
-def hold(serial: bool, run_id: str | None):
-    """Hold the lock of xdist run ``run_id`` (None: not an xdist worker, no lock) for one test:
-    exclusive if ``serial``, shared otherwise. The id comes from the worker's own config, not
-    from the environment: an inner pytest that a test starts inherits the worker's environment,
-    and would wait for its parent's lock."""
+def hold(kind: str, run_id: str | None):
+    """Hold the locks of xdist run ``run_id`` (None: not an xdist worker, no lock) for one test of
+    ``kind`` (one of KINDS). The id comes from the worker's own config, not from the environment:
+    an inner pytest that a test starts inherits the worker's environment, and would wait for its
+    parent's lock."""
+    if kind not in KINDS:
+        raise ValueError(f"kind {kind!r} not in {KINDS}")
     files = _lock_files(run_id)
     if files is None:
         yield
         return
-    with open(files[0], "a+") as turnstile, open(files[1], "a+") as lock:
-        fcntl.flock(turnstile, fcntl.LOCK_EX)
+    alone = kind == "realtime"
+    with open(files[0], "a+") as turnstile, open(files[1], "a+") as lock, open(files[2], "a+") as serial:
+        if kind == "serial":  # first: waiting for another serial test holds nothing a realtime one needs
+            fcntl.flock(serial, fcntl.LOCK_EX)
         try:
-            fcntl.flock(lock, fcntl.LOCK_EX if serial else fcntl.LOCK_SH)
-        finally:
-            if not serial:
+            fcntl.flock(turnstile, fcntl.LOCK_EX)
+            try:
+                fcntl.flock(lock, fcntl.LOCK_EX if alone else fcntl.LOCK_SH)
+            finally:
                 fcntl.flock(turnstile, fcntl.LOCK_UN)
-        try:
-            if serial:
-                fcntl.flock(turnstile, fcntl.LOCK_UN)
-            yield
+            try:
+                yield
+            finally:
+                fcntl.flock(lock, fcntl.LOCK_UN)
         finally:
-            fcntl.flock(lock, fcntl.LOCK_UN)
+            fcntl.flock(serial, fcntl.LOCK_UN)

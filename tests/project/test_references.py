@@ -10,6 +10,7 @@ import importlib
 import re
 import sys
 import tomllib
+from functools import cache
 from importlib.metadata import packages_distributions
 from pathlib import Path
 
@@ -174,8 +175,13 @@ def third_party_imports(paths) -> dict[str, list[str]]:
     return out
 
 
+@cache  # reads every installed distribution's metadata: once per session
+def _distributions_by_module() -> dict[str, list[str]]:
+    return packages_distributions()
+
+
 def undeclared(imports: dict[str, list[str]], declared: set[str]) -> list[str]:
-    by_module = packages_distributions()
+    by_module = _distributions_by_module()
     found = []
     for top, where in sorted(imports.items()):
         dists = {d.lower().replace("_", "-") for d in by_module.get(top, [top])}

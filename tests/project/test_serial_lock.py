@@ -1,6 +1,7 @@
-"""Under pytest-xdist a test marked ``serial`` or ``realtime`` runs alone (tests/conftest.py,
-tests/helpers/serial_lock.py): on an inner suite of two workers, the intervals in which serial
-tests ran overlap no other test's, while the ordinary tests do run side by side."""
+"""Under pytest-xdist a test marked ``realtime`` runs alone and one marked ``serial`` beside no other
+serial one (tests/conftest.py, tests/helpers/serial_lock.py): on an inner suite of two workers, the
+realtime test's interval overlaps no other test's and the serial tests' intervals overlap no other
+serial one's, while ordinary tests run side by side with each other and with the serial ones."""
 
 from __future__ import annotations
 
@@ -18,19 +19,39 @@ LOG = {log!r}
 
 def span(name):
     t0 = time.monotonic()
-    time.sleep(0.3)
+    time.sleep(0.2)
     with open(LOG, "a") as f:
         f.write(f"{{name}} {{t0}} {{time.monotonic()}}\\n")
 
-@pytest.mark.parametrize("i", range(8))
-def test_ordinary(i):
-    span(f"ordinary{{i}}")
+# --dist loadgroup: worker one runs serial0, serial1, ordinary0-4; worker two serial2, ordinary5-7,
+# realtime. Both start with a serial test (the serial lock parts them), a serial test then runs
+# while the other worker has an ordinary one, and the realtime test comes while worker one still
+# has ordinary tests to run (it must wait for them).
+one = pytest.mark.xdist_group("one")
+two = pytest.mark.xdist_group("two")
 
+@one
 @pytest.mark.serial
-@pytest.mark.parametrize("i", range(3))
-def test_serial(i):
+@pytest.mark.parametrize("i", range(2))
+def test_serial_one(i):
     span(f"serial{{i}}")
 
+@one
+@pytest.mark.parametrize("i", range(5))
+def test_ordinary_one(i):
+    span(f"ordinary{{i}}")
+
+@two
+@pytest.mark.serial
+def test_serial_two():
+    span("serial2")
+
+@two
+@pytest.mark.parametrize("i", range(5, 8))
+def test_ordinary_two(i):
+    span(f"ordinary{{i}}")
+
+@two
 @pytest.mark.realtime
 def test_realtime():
     span("realtime")
@@ -46,15 +67,16 @@ def overlap(a, b) -> bool:
     return a[0] < b[1] and b[0] < a[1]
 
 
-def test_serial_tests_overlap_no_other_test_under_xdist(pytester, tmp_path):
+def test_realtime_tests_run_alone_and_serial_ones_one_at_a_time_under_xdist(pytester, tmp_path):
     log = tmp_path / "spans.txt"
-    result = run_inner(pytester, BODY.format(log=str(log)), "-n", "2", "-p", "no:randomly")
+    result = run_inner(pytester, BODY.format(log=str(log)), "-n", "2", "--dist", "loadgroup", "-p", "no:randomly")
     assert result.ret == 0, result.outlines
     s = spans(log)
     assert len(s) == 12
-    alone = [n for n in s if not n.startswith("ordinary")]
-    for name in alone:
-        others = [m for m in s if m != name and overlap(s[name], s[m])]
-        assert others == [], (name, others)
+    beside_realtime = [m for m in s if m != "realtime" and overlap(s["realtime"], s[m])]
+    assert beside_realtime == []
+    serial = [n for n in s if n.startswith("serial")]
+    assert not any(overlap(s[a], s[b]) for a in serial for b in serial if a < b), "two serial tests at once"
     ordinary = [n for n in s if n.startswith("ordinary")]
     assert any(overlap(s[a], s[b]) for a in ordinary for b in ordinary if a < b), "no parallelism at all"
+    assert any(overlap(s[a], s[b]) for a in serial for b in ordinary), "serial tests held back the others"

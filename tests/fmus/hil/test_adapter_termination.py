@@ -21,7 +21,7 @@ from escmrac.fmus.hil import protocol as proto
 from native_helpers import run_fmusim
 
 ADAPTER = "escmrac.fmus.slaves.escmrac_thrusttube_adapter"
-VARIANTS = ["python", "native-fmi2", "native-fmi3"]
+VARIANTS = ["native-fmi2", "native-fmi3", "python"]  # the first, the quick tier's, starts no interpreter
 NOWHERE = {"port": "9", "connect_timeout": "0.2", "receive_timeout": "0.01"}  # nothing listens on port 9
 
 

@@ -19,7 +19,7 @@ import pytest
 from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import LOOPBACK_EMULATOR, EmulatorProcess
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
 
 
@@ -315,6 +315,7 @@ def test_load_key_refuses_an_odd_file_within_1_s(odd_key_file):
     assert str(exc.value) == f"HIL key file {path}: {problem}"
 
 
+@pytest.mark.one_case_quick
 def test_emulator_refuses_an_odd_key_file_with_one_line(odd_key_file):
     path, problem = odd_key_file
     cmd = list(LOOPBACK_EMULATOR)

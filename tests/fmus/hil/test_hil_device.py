@@ -15,7 +15,7 @@ from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import DeviceParameters, EmulatorProcess, ThrustTubeDevice
 from realtime_helpers import realtime_bound
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
 
 QUIET = dict(velocity_noise=0.0, force_noise=0.0, encoder_resolution=1e-12)
@@ -261,6 +261,7 @@ def test_watchdog_measurement_sees_a_50_ms_watchdog():
 QUIET_ARGS = ("--velocity-noise", "0", "--force-noise", "0", "--encoder-resolution", "1e-12")
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize(
     "answering, caught_up",
     [
@@ -354,6 +355,7 @@ def test_estop_disables_the_force_and_is_reported():
     assert "e-stop pressed" in log
 
 
+@pytest.mark.one_case_quick
 @pytest.mark.parametrize("verbose", [False, True])
 def test_watchdog_trips_are_logged_once_per_session_unless_verbose(verbose):
     """A late master trips the watchdog over and over: the log says the first trip of the session

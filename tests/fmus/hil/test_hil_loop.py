@@ -18,7 +18,7 @@ from escmrac.masters.structure.shipped import SYSTEM_DIR
 from escmrac.masters.structure.packer import build_hil_ssp
 
 #: Both ends read the key of protocol version 2 from $ESCMRAC_HIL_KEY_FILE (conftest.py's hil_key).
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = [pytest.mark.usefixtures("hil_key"), pytest.mark.serial]
 
 

@@ -15,7 +15,7 @@ from hil_adapter import Adapter
 from escmrac.fmus.hil import protocol as proto
 from escmrac.fmus.hil.emulator import EmulatorProcess
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
 
 

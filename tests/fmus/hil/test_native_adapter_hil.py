@@ -19,7 +19,7 @@ from escmrac.masters.structure.packer import build_ssp
 
 NATIVE = ("EscMracController", "ThrustTubeAdapter")
 #: Both ends read the v2 key from $ESCMRAC_HIL_KEY_FILE (conftest.py's hil_key), as in test_hil_loop.py.
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = [pytest.mark.usefixtures("hil_key"), pytest.mark.serial]
 
 

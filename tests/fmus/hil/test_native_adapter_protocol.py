@@ -31,7 +31,7 @@ from realtime_helpers import realtime_bound
 
 from escmrac.fmus.hil import protocol as proto
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = [
     pytest.mark.skipif(c_compiler() is None, reason="no C compiler (cc) and no ziglang package"),
     pytest.mark.serial,

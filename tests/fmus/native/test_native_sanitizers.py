@@ -17,7 +17,7 @@ from escmrac.fmus.toolchain.native_build import source_files
 from escmrac.fmus.toolchain.native_codegen import MODELS
 from native_helpers import device_for
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
 
 DRIVER = Path(__file__).resolve().parents[2] / "helpers" / "native_misuse_driver.c"

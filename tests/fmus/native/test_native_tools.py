@@ -18,7 +18,7 @@ FMUS = [(name, version) for name in MODELS for version in (2, 3)]
 
 def _with_device(name, *rest):
     """A case whose FMU is the ThrustTubeAdapter talks to an emulator over UDP with a 20 ms link:
-    alone under pytest-xdist (tests/helpers/serial_lock.py)."""
+    one at a time under pytest-xdist (tests/helpers/serial_lock.py)."""
     marks = [pytest.mark.serial] if name == "ThrustTubeAdapter" else []
     return pytest.param(name, *rest, marks=marks, id="-".join(map(str, (name, *rest))))
 

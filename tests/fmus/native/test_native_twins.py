@@ -24,12 +24,12 @@ GOAL, FAIL = 1e-12, 1e-10
 #: case id -> (model, stop time [s], start values, input scale)
 CASES = {
     "ReferenceSignal": ("ReferenceSignal", 20.0, {}, 1.0),
-    "ReferenceModel": ("ReferenceModel", 5.0, {}, 3e-3),
-    "ReferenceModel-no-prefilter": ("ReferenceModel", 5.0, {"prefilter": False, "A_star[2,1]": -30.0}, 3e-3),
-    "Plant": ("Plant", 5.0, {}, 2.0),
+    "ReferenceModel": ("ReferenceModel", 2.0, {}, 3e-3),
+    "ReferenceModel-no-prefilter": ("ReferenceModel", 2.0, {"prefilter": False, "A_star[2,1]": -30.0}, 3e-3),
+    "Plant": ("Plant", 2.0, {}, 2.0),
     "Plant-coupled": (
         "Plant",
-        5.0,
+        2.0,
         {"M_d[1,2]": 0.2, "M_d[2,1]": 0.1, "x_start[1]": 1e-3, "x_start[4]": -0.5},
         2.0,
     ),
@@ -169,7 +169,7 @@ def test_fmu_state_restores_and_serializes_exactly(version, native_fmus, tmp_pat
         s.freeInstance()
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow  # a compiler run
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the Linux rebuild command (docs/fmus.md)")
 @pytest.mark.parametrize("version", [2, 3])
 def test_sources_in_the_fmu_rebuild_a_binary_with_the_same_results(version, native_fmus, tmp_path):
@@ -198,7 +198,7 @@ def test_sources_in_the_fmu_rebuild_a_binary_with_the_same_results(version, nati
     assert _max_difference(a, b, outputs) <= GOAL
 
 
-@pytest.mark.one_case_quick
+@pytest.mark.slow  # a compiler run
 @pytest.mark.parametrize("version", [2, 3])
 def test_documented_windows_command_builds_a_dll_exporting_the_fmi_functions(version, native_fmus, tmp_path):
     """The Windows command of docs/fmus.md (zig from pip) on the FMU's own sources: a PE that

@@ -80,7 +80,7 @@ def _rows(stdout: str) -> dict[str, list[list[float]]]:
 
 
 @pytest.mark.slow
-@pytest.mark.serial  # wine starts a wineserver and a prefix: alone, so it is not starved
+@pytest.mark.serial  # wine starts a wineserver and a prefix: one wine test at a time
 def test_the_windows_dlls_give_the_linux_binaries_results_in_a_windows_host(native_fmus, tmp_path):
     if native_build.zig_command() is None:
         pytest.skip("ziglang not installed: no Windows DLLs and no Windows host")

@@ -13,7 +13,7 @@ from realtime_helpers import realtime_bound
 
 from escmrac.masters.cosim.realtime import RealTimeError, RealTimeTimer, format_statistics
 
-# real UDP links with timeouts: alone under pytest-xdist (tests/helpers/serial_lock.py)
+# real UDP links with timeouts: one at a time under pytest-xdist (tests/helpers/serial_lock.py)
 pytestmark = pytest.mark.serial
 
 H = 1e-3

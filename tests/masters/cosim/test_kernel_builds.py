@@ -42,6 +42,7 @@ def test_a_failed_compile_names_each_compiler_and_its_last_error_line(monkeypatc
     assert kernel.compile_kernel(bad, cache) == (None, "no C compiler found (cc, python -m ziglang cc)")
 
 
+@pytest.mark.slow  # three compiler runs
 def test_the_cache_key_is_the_source_flags_and_compiler(monkeypatch, tmp_path):
     """Another source, or the same with another compiler, is another kernel-<key>.so."""
     if not kernel.compilers():

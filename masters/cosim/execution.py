@@ -590,16 +590,17 @@ class Execution:
                         self._instantiate(s)
             self._call(s, "setup_experiment", t0, self.stop_time, t=t0)
         for name, s in self.slaves.items():
-            for var, value in self.start_values[name].items():
-                try:
-                    s.set_start(var, value)
-                except ValueError:  # bad value or variable: the caller's input, not an FMU failure
-                    raise
-                except Exception as exc:  # FMI error while setting
-                    self.state = "failed"
-                    raise SimulationError(
-                        f"component {name}: setting {var} = {value!r} failed: {exc}"
-                    ) from None
+            values = self.start_values[name]
+            try:
+                s.set_starts(values)
+            except ValueError:  # bad value or variable: the caller's input, not an FMU failure
+                raise
+            except Exception as exc:  # FMI error while setting
+                self.state = "failed"
+                raise SimulationError(
+                    f"component {name}: setting its start values failed "
+                    f"({', '.join(f'{var} = {value!r}' for var, value in values.items())}): {exc}"
+                ) from None
         for s in self.slaves.values():
             self._call(s, "enter_initialization_mode", t0, self.stop_time, t=t0)
         # A rearmed execution keeps its plan while nothing it holds has changed: the instances (a

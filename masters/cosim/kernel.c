@@ -100,10 +100,11 @@ typedef struct {
     double *values;
     int64_t n_values;
     double t0, h;
-    /* recording: a row values[rec_idx] at every tick k = 0 (mod rec_every) */
-    int64_t rec_every, rec_cols;
+    /* recording: values[rec_idx] at every tick k = 0 (mod rec_every), column-major: variable j's
+     * samples are rec_data[j * rec_cap ...] (each variable's samples contiguous, no transposing copy) */
+    int64_t rec_every, rec_vars;
     const intptr_t *rec_idx;
-    double *rec_rows;
+    double *rec_data;
     int64_t *rec_k;
     int64_t rec_cap, rec_n;
     /* real time (masters/cosim/realtime.py RealTimeTimer, same fields, same rule) */
@@ -362,8 +363,7 @@ int escmrac_run(kernel_t *K, int64_t k, int64_t k_end, int64_t *k_out, int catch
         if (K->jacobi ? step_jacobi(K, k, t) : step_gauss_seidel(K, k, t)) { code = KERNEL_FAILED; break; }
         k++;
         if (K->rec_every && k % K->rec_every == 0) {
-            double *row = K->rec_rows + K->rec_n * K->rec_cols;
-            for (int64_t j = 0; j < K->rec_cols; j++) row[j] = K->values[K->rec_idx[j]];
+            for (int64_t j = 0; j < K->rec_vars; j++) K->rec_data[j * K->rec_cap + K->rec_n] = K->values[K->rec_idx[j]];
             K->rec_k[K->rec_n++] = k;
         }
         if (K->n_bounds) {

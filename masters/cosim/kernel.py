@@ -138,9 +138,9 @@ class _Kernel(Structure):
         ("t0", c_double),
         ("h", c_double),
         ("rec_every", c_int64),
-        ("rec_cols", c_int64),
+        ("rec_vars", c_int64),
         ("rec_idx", _PI),
-        ("rec_rows", _PD),
+        ("rec_data", _PD),
         ("rec_k", POINTER(c_int64)),
         ("rec_cap", c_int64),
         ("rec_n", c_int64),
@@ -344,15 +344,17 @@ class Kernel:
 
     # -- recording and real time ----------------------------------------------------------------
     def record_into(self, recorder) -> None:
-        """Rows go straight into ``recorder``'s preallocated buffers (`Recorder.kernel_buffers`)."""
-        idx, rows, ticks = recorder.kernel_buffers()
+        """Samples go straight into ``recorder``'s preallocated buffers (`Recorder.kernel_buffers`)."""
+        idx, columns, ticks = recorder.kernel_buffers()
+        if not columns.flags.c_contiguous:
+            raise ValueError("the recorder's buffer must be C-contiguous (variables x samples)")
         self.recorder = recorder
-        self._keep += [idx, rows, ticks]
+        self._keep += [idx, columns, ticks]
         k = self.k
-        k.rec_every, k.rec_cols = recorder.every, rows.shape[1]
-        k.rec_idx, k.rec_rows = idx.ctypes.data_as(_PI), rows.ctypes.data_as(_PD)
+        k.rec_every, k.rec_vars = recorder.every, columns.shape[0]
+        k.rec_idx, k.rec_data = idx.ctypes.data_as(_PI), columns.ctypes.data_as(_PD)
         k.rec_k = ticks.ctypes.data_as(POINTER(c_int64))
-        k.rec_cap, k.rec_n = rows.shape[0], recorder.n_rows
+        k.rec_cap, k.rec_n = columns.shape[1], recorder.n_rows
 
     def guard_with(self, guards) -> None:
         """Guards: observers that act only when a value leaves a bound. Each has

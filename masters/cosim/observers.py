@@ -67,15 +67,15 @@ def _memory_bytes() -> int:
 
 
 class Recorder(Observer):
-    """Keeps chosen variables in memory at the output interval (preallocated, one row per sample
-    of the numbers; String and Binary columns, which only the Python loop has, as lists of text:
-    `Execution.text_value`)."""
+    """Keeps chosen variables in memory at the output interval (preallocated, a contiguous row of
+    samples per number, so that `arrays` copies nothing; String and Binary columns, which only the
+    Python loop has, as lists of text: `Execution.text_value`)."""
 
     def __init__(self, variables: Sequence[str], interval: float | None = None):
         self.variables = list(variables)
         self.interval = interval
         self._t: np.ndarray = np.zeros(0)
-        self._rows: np.ndarray = np.zeros((0, len(self.variables)))
+        self._columns: np.ndarray = np.zeros((len(self.variables), 0))
         self._n = 0
 
     def check_size(self, n_steps: int, step_size: float) -> None:
@@ -104,12 +104,11 @@ class Recorder(Observer):
         self._vals = execution.values
         self._t0, self._h = execution.start_time, execution.step_size
         self._k = np.zeros(rows, dtype=np.int64)
-        self._rows = np.zeros((rows, len(self._numbers)))
+        self._columns = np.zeros((len(self._numbers), rows))
         self._n = 0
-        self._take = np.take
 
     def observe(self, k: int, t: float) -> None:
-        self._take(self._vals, self._idx, out=self._rows[self._n])
+        self._columns[:, self._n] = self._vals[self._idx]
         if self._text_at:
             text, ex = self._ex.text, self._ex
             for name, i in self._text_at:
@@ -118,9 +117,10 @@ class Recorder(Observer):
         self._n += 1
 
     def kernel_buffers(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """(index map into the value array, rows, ticks): the compiled kernel writes rows
-        ``n_rows, n_rows + 1, ...`` there itself and then sets `n_rows` (masters/cosim/kernel.py)."""
-        return self._idx, self._rows, self._k
+        """(index map into the value array, samples [variable, sample], ticks): the compiled kernel
+        writes samples ``n_rows, n_rows + 1, ...`` there itself and then sets `n_rows`
+        (masters/cosim/kernel.py)."""
+        return self._idx, self._columns, self._k
 
     @property
     def n_rows(self) -> int:
@@ -137,9 +137,9 @@ class Recorder(Observer):
         return self._t0 + self._k[: self._n] * self._h  # from integer ticks
 
     def arrays(self) -> dict[str, np.ndarray]:
-        # one transposing copy, then a contiguous row per variable (3x faster than a strided
-        # copy per column: it counts in batch runs of a loaded system)
-        data = np.ascontiguousarray(self._rows[: self._n].T)
+        # views of the buffer, no copy (it counts in batch runs of a loaded system); `start` makes
+        # a new buffer for the next run, so a result keeps its arrays
+        data = self._columns[:, : self._n]
         numbers = {name: data[i] for i, name in enumerate(getattr(self, "_numbers", self.variables))}
         texts = {name: np.array(v[: self._n], dtype=str) for name, v in getattr(self, "_texts", {}).items()}
         return {name: numbers[name] if name in numbers else texts[name] for name in self.variables}

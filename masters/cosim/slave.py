@@ -16,6 +16,7 @@ import logging
 import os
 import weakref
 from collections import deque
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -374,9 +375,22 @@ class Slave:
     def depends_initially(self, output: str) -> bool:
         return alg.has_feedthrough(self.initial_dependencies, output, len(self.inputs))
 
-    def set_start(self, name: str, value) -> None:
-        """Set a start value / parameter before or during initialization, typed by the variable
-        (an array variable takes a sequence or a string of space-separated values)."""
+    def set_starts(self, values: Mapping[str, Any]) -> None:
+        """Set start values / parameters before or during initialization, each typed by its
+        variable (an array variable takes a sequence or a string of space-separated values): all
+        checked and converted first (ValueError naming the first bad one, nothing set), then one
+        FMI call per type (a run sets ~80 parameters)."""
+        calls: dict[str, tuple[list, list]] = {}
+        for name, value in values.items():
+            setter, vr, converted = self._start_value(name, value)
+            vrs, all_values = calls.setdefault(setter, ([], []))
+            vrs.append(vr)
+            all_values.extend(converted)
+        for setter, (vrs, all_values) in calls.items():
+            getattr(self.fmu, setter)(vrs, all_values)
+
+    def _start_value(self, name: str, value) -> tuple[str, int, list]:
+        """(the FMI setter's name, the value reference, the values converted) for `set_starts`."""
         v = self.variable(name)
         if v.causality in ("output", "calculatedParameter", "independent") or v.variability == "constant":
             raise ValueError(f"component {self.name}: {name} ({v.causality}, {v.variability}) cannot be set")
@@ -403,9 +417,11 @@ class Slave:
                 if t.floating
                 else {"Boolean": _as_bool, "String": str, "Binary": _as_bytes}.get(v.type, _as_int)
             )
-            values = [convert(x) for x in values]
-            setter = "set" + (t.fmi3 if self.fmi_version == 3 else t.fmi2)
-            getattr(self.fmu, setter)([v.valueReference], values)
+            return (
+                "set" + (t.fmi3 if self.fmi_version == 3 else t.fmi2),
+                v.valueReference,
+                [convert(x) for x in values],
+            )
         except (TypeError, ValueError) as exc:
             raise ValueError(
                 f"component {self.name}: bad value {value!r} for {name} ({v.type}): {exc}"

@@ -69,7 +69,9 @@ def overlap(a, b) -> bool:
 
 def test_realtime_tests_run_alone_and_serial_ones_one_at_a_time_under_xdist(pytester, tmp_path):
     log = tmp_path / "spans.txt"
-    result = run_inner(pytester, BODY.format(log=str(log)), "-n", "2", "--dist", "loadgroup", "-p", "no:randomly")
+    result = run_inner(
+        pytester, BODY.format(log=str(log)), "-n", "2", "--dist", "loadgroup", "-p", "no:randomly"
+    )
     assert result.ret == 0, result.outlines
     s = spans(log)
     assert len(s) == 12

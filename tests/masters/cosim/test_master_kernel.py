@@ -217,6 +217,40 @@ def test_kernel_paces_real_time_with_the_timer_statistics(toy_fmus):
     assert_identical(a, run_system(s, start_values={"A.u": 1.0}, loop="python"))
 
 
+def test_a_default_clock_timer_is_paced_in_c_and_a_timer_on_another_clock_in_python(toy_fmus):
+    """docs/master.md: the kernel paces a `RealTimeTimer` on its default clock itself (its
+    sleep_until is never called); a timer on another clock is paced from Python, by that clock."""
+    import time
+
+    s = system(toy_fmus, [("A", "ToyClock", {}, 1)], [], stop=0.05, step=0.005)  # 10 steps
+    in_python = []
+    timer = RealTimeTimer()
+    timer.sleep_until = in_python.append  # Python's pacing: never called when C paces
+    run_system(s, timer=timer, loop="kernel")
+    assert in_python == [] and timer.statistics()["steps"] == 10
+    reads = []
+
+    def clock():
+        reads.append(1)
+        return time.perf_counter()
+
+    timer = RealTimeTimer(clock=clock)
+    run_system(s, timer=timer, loop="kernel")
+    assert len(reads) > 10 and timer.statistics()["steps"] == 10  # read at every step, in Python
+
+
+def test_both_loops_keep_the_first_20_miss_times_across_the_kernels_drains(toy_fmus):
+    """RealTimeTimer.statistics' first_miss_times: the first 20 misses, also when the kernel hands
+    its measurements over in several drains (every RT_BUFFER steps)."""
+    steps = kernel.RT_BUFFER + 500
+    s = system(toy_fmus, [("A", "ToyClock", {}, 1)], [], stop=steps * 1e-3, step=1e-3)
+    for loop in ("kernel", "python"):
+        timer = RealTimeTimer(factor=1e9, max_consecutive_misses=10**9)  # 1 ps per step: all miss
+        run_system(s, timer=timer, loop=loop)
+        assert timer.misses == steps, loop
+        assert timer.statistics()["first_miss_times"] == pytest.approx([1e-3 * (i + 1) for i in range(20)])
+
+
 def test_too_many_misses_stop_both_loops_with_the_realtime_error(toy_fmus):
     s = system(toy_fmus, [("A", "ToyClock", {}, 1)], [], stop=1.0, step=0.1)
     results = []

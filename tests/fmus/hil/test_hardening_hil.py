@@ -6,12 +6,16 @@ loopback against the emulator process; the tag is recomputed here with hashlib/h
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import hmac
 import os
+import re
 import socket
+import stat
 import struct
 import subprocess
+import threading
 import time
 
 import pytest
@@ -81,6 +85,91 @@ def test_key_files_must_be_private_and_long_enough(tmp_path):
         proto.load_key(short)
     with pytest.raises(ValueError, match="No such file"):
         proto.load_key(tmp_path / "missing.key")
+
+
+# the key file's edges (mutation testing, issue 25)
+
+
+def test_make_key_writes_64_hex_digits_mode_600_and_never_overwrites(tmp_path):
+    # docs/hil.md: "--make-key FILE writes 64 random hex digits with mode 600"
+    path = tmp_path / "hil.key"
+    assert proto.make_key(path) == str(path)
+    text = path.read_text()
+    assert re.fullmatch(r"[0-9a-f]{64}\n", text) and stat.S_IMODE(path.stat().st_mode) == 0o600
+    assert proto.make_key(tmp_path / "other.key") and (tmp_path / "other.key").read_text() != text
+    with pytest.raises(FileExistsError):
+        proto.make_key(path)
+    assert path.read_text() == text
+
+
+def _key_file(tmp_path, data: bytes, mode=0o600):
+    path = tmp_path / "hil.key"
+    path.write_bytes(data)
+    path.chmod(mode)
+    return path
+
+
+def test_a_key_is_its_bytes_without_surrounding_white_space_at_least_32(tmp_path):
+    assert proto.load_key(_key_file(tmp_path, b" \t" + b"k" * 32 + b"\r\n")) == b"k" * 32
+    path = _key_file(tmp_path, b"\n" + b"k" * 31 + b"\n")
+    with pytest.raises(ValueError) as exc:
+        proto.load_key(path)
+    assert str(exc.value) == f"HIL key file {path}: 31 bytes, at least 32 needed"
+
+
+def test_at_most_the_first_4096_bytes_of_a_key_file_are_read(tmp_path):
+    # docs/hil.md (and the C twin's HIL_MAX_KEY_BYTES): the key is what the first 4096 bytes hold
+    data = bytes(range(33, 127)) * 60  # 5640 bytes, no white space
+    assert proto.load_key(_key_file(tmp_path, data)) == data[:4096]
+
+
+@pytest.mark.parametrize("mode", [0o640, 0o604], ids=["640", "604"])
+def test_a_key_file_group_or_others_may_read_is_refused_naming_its_mode(tmp_path, mode):
+    path = _key_file(tmp_path, b"k" * 32, mode)
+    with pytest.raises(ValueError) as exc:
+        proto.load_key(path)
+    assert str(exc.value) == f"HIL key file {path}: readable by others (mode {mode:o}); chmod 600 it"
+
+
+def test_a_missing_key_file_is_named_with_the_systems_reason(tmp_path):
+    path = tmp_path / "missing.key"
+    with pytest.raises(ValueError) as exc:
+        proto.load_key(path)
+    assert str(exc.value) == f"HIL key file {path}: {os.strerror(errno.ENOENT)}"
+
+
+def test_a_key_file_swapped_for_a_fifo_after_its_check_is_refused_not_waited_on(tmp_path, monkeypatch):
+    """docs/hil.md: the key file is checked before it is opened *and opened without blocking*: a
+    FIFO put in its place between the check and the open is refused at once (run in a thread: an
+    open that blocks would wait for a writer for ever)."""
+    regular = _key_file(tmp_path, b"k" * 32)
+    fifo = tmp_path / "swapped.key"
+    os.mkfifo(fifo, 0o600)
+
+    class SwappedAfterTheStat:  # os, whose stat() still sees the regular file that was there
+        def __getattr__(self, name):
+            return getattr(os, name)
+
+        @staticmethod
+        def stat(path):
+            return os.stat(regular)
+
+    monkeypatch.setattr(proto, "os", SwappedAfterTheStat())
+    outcome = []
+
+    def load():
+        try:
+            proto.load_key(fifo)
+        except ValueError as exc:
+            outcome.append(str(exc))
+
+    thread = threading.Thread(target=load, daemon=True)
+    thread.start()
+    thread.join(5.0)
+    if thread.is_alive():  # unblock the open with a writer, then fail
+        os.close(os.open(fifo, os.O_WRONLY | os.O_NONBLOCK))
+        pytest.fail("load_key waited on a FIFO")
+    assert outcome == [f"HIL key file {fifo}: a FIFO (named pipe), not a regular file"]
 
 
 def test_emulator_needs_a_key_or_the_explicit_v1_flag(tmp_path):

@@ -8,6 +8,7 @@ sender that mixes garbage, truncated, replayed and wrong-version datagrams into 
 from __future__ import annotations
 
 import math
+import re
 import socket
 import struct
 import threading
@@ -102,6 +103,62 @@ def test_length_field_must_match_the_type():
     assert err.value.reason == "truncated"  # 48 bytes received where 84 are announced
 
 
+# ---------------------------------------------------------------------------------------------
+# the protocol's numbers and the validation order at its edges (mutation testing, issue 25)
+
+
+def test_the_protocol_numbers_are_the_documented_ones():
+    """docs/hil.md, typed in: type bytes, flags, the device's and the adapter's status bits, sizes."""
+    assert (proto.MAGIC, proto.VERSION, proto.VERSION_AUTH, proto.TAG_SIZE) == (b"TTHL", 1, 2, 16)
+    assert (proto.TYPE_COMMAND, proto.TYPE_STATE, proto.DEFAULT_PORT) == (1, 2, 50210)
+    sizes = (proto.COMMAND_SIZE, proto.STATE_SIZE, proto.COMMAND_SIZE_V2, proto.STATE_SIZE_V2)
+    assert sizes == (48, 84, 60, 96)
+    flags = ("ENABLE", "HELLO", "FAULT", "FINAL", "RETRY")
+    assert [getattr(proto, f"FLAG_{f}") for f in flags] == [1, 2, 4, 8, 16]
+    device = ("LIMIT_1", "LIMIT_2", "FAULT", "ESTOP", "WATCHDOG", "ENABLED", "DEVICE_CLAMPED")
+    assert [getattr(proto, f"STATUS_{b}") for b in device] == [1, 2, 4, 8, 16, 32, 64]
+    adapter = ("LINK_LOST", "FORCE_CLAMPED", "POSITION_LIMIT", "DEVICE_FAULT", "BAD_INPUT")
+    assert [getattr(proto, f"ADAPTER_{b}") for b in adapter] == [256, 512, 1024, 2048, 4096]
+    # the bits that stop the run (docs/hil.md "Safety behaviour"); a clamp (512) does not
+    assert proto.ADAPTER_FAULT_MASK == 256 + 1024 + 2048 + 4096
+    assert state(3)[5] == 2 and command(3)[5] == 1  # the type byte on the wire
+
+
+@pytest.mark.parametrize(
+    "data, reason",
+    [
+        (with_version(command(1), 9)[:16], "bad_version"),  # a whole header: the version is checked first
+        (b"\xff" * 15, "bad_magic"),  # shorter than a header, not starting like the magic
+        (b"TTHL\x01", "truncated"),  # shorter than a header, starting like it
+    ],
+)
+def test_a_datagram_of_a_header_or_less_is_judged_in_the_documented_order(data, reason):
+    with pytest.raises(proto.ProtocolError) as err:
+        proto.parse(data, proto.TYPE_COMMAND)
+    assert err.value.reason == reason
+
+
+def _resized(data: bytes, size: int, ptype: int) -> bytes:
+    """``data``'s header with type byte ``ptype`` and length field ``size``, padded to it, CRC valid."""
+    body = bytearray(data[:16]) + bytes(size - 20)
+    body[5], body[6:8] = ptype, size.to_bytes(2, "little")
+    return bytes(body) + zlib.crc32(bytes(body)).to_bytes(4, "little")
+
+
+def test_a_consistent_length_of_the_wrong_size_is_bad_length_and_an_unknown_type_bad_type():
+    # the length field agrees with the datagram's size, but that is not the size of its type
+    # (bad_length), or the type is neither 1 nor 2 (bad_type): docs/hil.md's validation order
+    for data, expected, reason in (
+        (_resized(command(1), 84, 1), proto.TYPE_COMMAND, "bad_length"),  # a command of state size
+        (_resized(state(1), 48, 2), proto.TYPE_STATE, "bad_length"),  # a state of command size
+        (_resized(command(1), 48, 3), proto.TYPE_COMMAND, "bad_type"),
+        (_resized(command(1), 84, 0), proto.TYPE_STATE, "bad_type"),
+    ):
+        with pytest.raises(proto.ProtocolError) as err:
+            proto.parse(data, expected)
+        assert err.value.reason == reason, (data[5], len(data))
+
+
 def test_device_sequence_and_session_rules():
     f = proto.CommandFilter()
     c = lambda seq, t=0.0, flags=proto.FLAG_ENABLE, session=7: proto.Command(session, seq, t, 0, 0, flags)  # noqa: E731
@@ -118,6 +175,34 @@ def test_device_sequence_and_session_rules():
     assert f.check(c(1, flags=proto.FLAG_HELLO, session=8), other, idle=False) == "session"  # busy
     assert f.check(c(1, flags=proto.FLAG_HELLO, session=8), other, idle=True) is None  # idle: taken over
     assert f.check(c(10, 4e-3), peer, idle=False) == "session"  # the old session is gone
+
+
+def test_device_filter_opens_on_no_session_whatever_the_watchdog_and_reopens_an_id_only_in_version_1():
+    """docs/hil.md: a HELLO opens a session while the device is idle — no session, or its watchdog
+    tripped; a version-2 device (``refuse_seen_sessions``) opens each session id once, version 1
+    (the default) again after the session closed."""
+    hello = lambda session, seq=1: proto.Command(session, seq, 0.0, 0, 0, proto.FLAG_HELLO)  # noqa: E731
+    peer = ("127.0.0.1", 1000)
+    for v2, reopened in ((False, None), (True, "session")):
+        f = proto.CommandFilter(refuse_seen_sessions=True) if v2 else proto.CommandFilter()
+        assert f.check(hello(7), peer, idle=False) is None  # no session: idle, watchdog or not
+        f.close()
+        assert f.check(proto.Command(7, 2, 1e-3, 0, 0, proto.FLAG_ENABLE), peer, idle=False) == "session"
+        assert f.check(hello(7, seq=5), peer, idle=False) == reopened, v2
+        # version 1: 7 is open again, the device busy; version 2: still no session
+        assert f.check(hello(8), peer, idle=False) == (None if v2 else "session")
+
+
+def test_counters_start_at_zero_and_count_each_reason():
+    reasons = "truncated bad_magic bad_version bad_length bad_checksum bad_type non_finite bad_mac"
+    reasons = (reasons + " session duplicate out_of_order stale").split()  # docs/hil.md's reasons
+    c = proto.Counters()
+    assert c.as_dict() == {"accepted": 0, "rejected": 0, "retries": 0, "gaps": 0} | {
+        f"rejected_{r}": 0 for r in reasons
+    }
+    for r in ("stale", "bad_mac", "stale"):
+        c.reject(r)
+    assert c.total_rejected == 3 and (c.rejected["stale"], c.rejected["bad_mac"]) == (2, 1)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -171,6 +256,206 @@ def test_link_times_out_no_later_than_its_timeout():
         link.close()
         dev.close()  # joins the device thread and drains its socket: the last retry may still be there
     assert len(dev.commands) == link.counters.retries + 1
+
+
+# ---------------------------------------------------------------------------------------------
+# the adapter end's link alone: its parameters, its rules and its ways of giving up (issue 25)
+
+
+def _free_port() -> int:
+    """A loopback UDP port nothing listens on (bound, then closed): the kernel answers "port unreachable"."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    probe.bind(("127.0.0.1", 0))
+    port = probe.getsockname()[1]
+    probe.close()
+    return port
+
+
+def test_link_defaults_are_the_documented_ones():
+    # docs/hil.md: the emulator's port 50210 on loopback, receive_timeout 20 ms, retry_interval 2 ms,
+    # any local port, a random session id (never 0); rtt NaN before the first exchange (hil_link.h)
+    links = [proto.DeviceLink(), proto.DeviceLink()]  # nothing is sent: no device needed
+    try:
+        a, b = links
+        assert a.address == ("127.0.0.1", 50210) and a.key is None
+        assert (a.receive_timeout, a.retry_interval) == (0.02, 0.002)
+        assert a.local_address == a.sock.getsockname() and a.local_address[0] == "127.0.0.1"
+        assert a.local_address[1] != b.local_address[1]  # each its own ephemeral port
+        assert 0 < a.session < 2**32 and a.session != b.session
+        assert (a.seq, a.refused, a.counters.accepted, a.counters.total_rejected) == (0, 0, 0, 0)
+        assert math.isnan(a.last_rtt)
+    finally:
+        for link in links:
+            link.close()
+
+
+@pytest.mark.parametrize(
+    "arguments",
+    [
+        {"receive_timeout": 0.0},
+        {"receive_timeout": -0.01},
+        {"receive_timeout": math.nan},
+        {"port": -1},
+        {"port": 65536},
+        {"local_port": -1},
+        {"local_port": 65536},
+    ],
+)
+def test_link_refuses_a_timeout_that_is_not_positive_and_ports_outside_0_to_65535(arguments):
+    with pytest.raises(ValueError, match="receive_timeout must be > 0 s|port numbers must be 0..65535"):
+        proto.DeviceLink(**arguments)
+
+
+def test_link_accepts_the_edges_of_its_ranges():
+    # ports 0 and 65535 (device and local), a receive timeout just above zero
+    free = _free_port()
+    for arguments in ({"port": 0, "local_port": free}, {"port": 65535, "receive_timeout": 1e-6}):
+        link = proto.DeviceLink(**arguments)
+        try:
+            assert link.address[1] == arguments["port"]
+        finally:
+            link.close()
+    link = proto.DeviceLink(local_port=65535)
+    try:
+        assert link.local_address[1] == 65535
+    finally:
+        link.close()
+
+
+def test_link_to_a_device_beyond_loopback_is_not_bound_to_loopback():
+    """A device on the network (docs/hil.md "Running against the real device"): the link's socket
+    must be able to send there, so it is not bound to 127.0.0.1 (nothing is sent here)."""
+    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    try:
+        probe.connect(("203.0.113.1", 9))  # TEST-NET-3: needs only a route, sends nothing
+        own = probe.getsockname()[0]
+    except OSError:
+        pytest.skip("no route off loopback on this machine")
+    finally:
+        probe.close()
+    link = proto.DeviceLink("203.0.113.1", 9)
+    try:
+        assert link.local_address[0] == own != "127.0.0.1"
+    finally:
+        link.close()
+
+
+def test_link_rejects_other_sessions_repeats_and_numbers_never_sent_and_counts_each():
+    """docs/hil.md, sequence rules of the adapter: another session id is ``session``, the accepted
+    state again ``duplicate``, a number beyond the last sent or below the last accepted
+    ``out_of_order``; the right answer after them is still taken."""
+    sent = {}
+
+    def script(cmd):
+        sent[cmd.seq] = answer(cmd)
+        if cmd.seq == 2:  # another session, a number not sent yet, then the answer
+            return [answer(cmd, session=cmd.session ^ 1, x1=1.0), answer(cmd, seq=3, x1=1.0), sent[2]]
+        if cmd.seq == 3:  # the state accepted last step, an older one, then the answer
+            return [sent[2], sent[1], sent[3]]
+        return [sent[cmd.seq]]
+
+    dev = FakeDevice(script)
+    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.5, retry_interval=0.4, session=7)
+    try:
+        assert link.exchange(0.0, 0, 0, proto.FLAG_HELLO).seq == 1
+        s = link.exchange(1e-3, 1.0, 0, proto.FLAG_ENABLE)
+        assert (s.seq, s.session, s.x1) == (2, 7, 2e-6)
+        assert link.exchange(2e-3, 1.0, 0, proto.FLAG_ENABLE).seq == 3
+        rejected = {k: v for k, v in link.counters.rejected.items() if v}
+        assert rejected == {"session": 1, "out_of_order": 2, "duplicate": 1}
+        assert link.counters.accepted == 3 and link.counters.retries == 0
+        assert 0 < link.last_rtt < 0.5
+    finally:
+        link.close()
+        dev.close()
+
+
+def test_link_with_retry_interval_zero_never_retries():
+    # docs/hil.md: the adapter's retry_interval 0 means no retries; a late answer is still taken
+    dev = FakeDevice(lambda cmd: [0.05, answer(cmd)])
+    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.4, retry_interval=0.0, session=7)
+    try:
+        assert link.exchange(0.0, 0, 0, proto.FLAG_HELLO).seq == 1
+        assert link.counters.retries == 0 and link.seq == 1
+    finally:
+        link.close()
+        dev.close()
+    assert [c.seq for c in dev.commands] == [1]
+
+
+def test_link_gives_up_at_its_timeout_on_a_device_that_answers_only_garbage():
+    """ "A step never waits longer than receive_timeout": also after a datagram that was not a state.
+    (Run in a thread: a link that blocks on its socket would hang the test.)"""
+    dev = FakeDevice(lambda cmd: [b"noise"])
+    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.05, retry_interval=0.0, session=7)
+    outcome = []
+
+    def run():
+        try:
+            link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
+        except proto.LinkLost as exc:
+            outcome.append(str(exc))
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(5.0)
+    try:
+        assert not thread.is_alive(), "exchange() still waiting 5 s after its 50 ms timeout"
+        assert outcome == [f"no valid state from 127.0.0.1:{dev.port} within 50 ms (last sequence number 1)"]
+        assert link.counters.rejected["bad_magic"] == 1
+    finally:
+        link.close()
+        dev.close()
+
+
+def test_link_counts_port_unreachable_and_gives_up_at_once_unless_told_to_wait():
+    """docs/hil.md: "port unreachable" (nothing listens) is a lost link at once; while connecting
+    (refused_is_lost false) the link waits its timeout and says how many such answers it got."""
+    port = _free_port()
+    link = proto.DeviceLink("127.0.0.1", port, receive_timeout=0.1, retry_interval=0.0, session=7)
+    try:
+        # on loopback the ICMP answer is there before send() returns: each next send reports it
+        for n in range(4):
+            assert link.send(n * 1e-3, 0.0, 0.0, 0) == n + 1
+        assert link.refused == 2  # the 2nd and the 4th send found the 1st's and the 3rd's answer
+        t0 = time.monotonic()
+        with pytest.raises(proto.LinkLost) as lost:
+            link.exchange(0.0, 0.0, 0.0, proto.FLAG_HELLO)
+        took = 1e3 * (time.monotonic() - t0)
+        message = str(lost.value)
+        head, ms, tail = re.fullmatch(
+            r"(nothing listening at 127\.0\.0\.1:(\d+) any more \(ICMP port unreachable )([0-9.]+)"
+            r"( ms after sequence number 5\): the device program has stopped)",
+            message,
+        ).group(1, 3, 4)
+        assert f":{port} " in head and 0 <= float(ms) <= took + 0.05, (message, took)
+        with pytest.raises(proto.LinkLost) as lost:
+            link.exchange(1e-3, 0.0, 0.0, proto.FLAG_HELLO, refused_is_lost=False)
+        assert str(lost.value) == (
+            f"no valid state from 127.0.0.1:{port} within 100 ms (last sequence number 6; "
+            f"nothing listening there: 4 ICMP port unreachable)"
+        )
+        assert link.refused == 4  # one more answer per exchange (no retries)
+    finally:
+        link.close()
+
+
+def test_send_final_commands_zero_force_and_closes_the_session_without_waiting():
+    dev = FakeDevice(lambda cmd: [answer(cmd)])
+    link = proto.DeviceLink("127.0.0.1", dev.port, receive_timeout=0.5, session=7)
+    try:
+        link.exchange(0.0, 0, 0, proto.FLAG_HELLO)
+        link.send_final(2e-3, proto.FLAG_FAULT)
+        link.send_final(3e-3)
+        assert link.seq == 3 and link.counters.accepted == 1  # nothing awaited
+    finally:
+        link.close()
+        time.sleep(0.05)
+        dev.close()
+    assert [(c.seq, c.t, c.u1, c.u2, c.flags) for c in dev.commands[1:]] == [
+        (2, 2e-3, 0.0, 0.0, 8 | 4),  # FINAL | FAULT
+        (3, 3e-3, 0.0, 0.0, 8),
+    ]
 
 
 # ---------------------------------------------------------------------------------------------
@@ -439,10 +724,7 @@ def test_adapter_fmu_new_parameters_close_the_old_session_first(adapter_fmu):
 def test_adapter_fmu_waits_for_a_device_program_that_is_still_starting(adapter_fmu):
     # while connecting, "port unreachable" means the program is not up yet: keep trying until
     # connect_timeout (docs/hil.md), do not give up at the first ICMP answer
-    probe = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-    probe.bind(("127.0.0.1", 0))
-    port = probe.getsockname()[1]
-    probe.close()
+    port = _free_port()
     started = {}
 
     def late_device():

@@ -43,7 +43,7 @@ from ...fmus.toolchain.compilers import c_compilers
 from ..errors import SimulationError
 from ..structure import fmi_types
 from . import algorithm as alg
-from .realtime import RealTimeTimer
+from .realtime import FIRST_MISSES, RealTimeTimer
 from .stepping import DONE
 
 SOURCE = Path(__file__).with_name("kernel.c")
@@ -380,13 +380,13 @@ class Kernel:
         k = self.k
         k.rt, k.catch_up, k.max_consecutive_misses = 1, timer.catch_up, timer.max_consecutive_misses
         k.factor, k.tolerance, k.spin, k.rt_t0 = timer.factor, timer.tolerance, timer.spin, timer.t0
-        self._lat, self._jit, self._miss = np.zeros(RT_BUFFER), np.zeros(RT_BUFFER), np.zeros(20)
+        self._lat, self._jit, self._miss = np.zeros(RT_BUFFER), np.zeros(RT_BUFFER), np.zeros(FIRST_MISSES)
         k.latency, k.jitter = self._lat.ctypes.data_as(_PD), self._jit.ctypes.data_as(_PD)
         k.miss_times, k.rt_cap = self._miss.ctypes.data_as(_PD), RT_BUFFER
         for name in ("wall0", "misses", "consecutive", "max_consecutive", "slip"):
             setattr(k, name, getattr(timer, name))
         k.wake, k.t_last = timer.wake, timer.t_last
-        k.miss_cap = max(0, 20 - len(timer.miss_times))
+        k.miss_cap = max(0, len(self._miss) - len(timer.miss_times))  # the C writes at most this many
 
     def drain(self) -> None:
         """Hand what the kernel recorded and measured to the recorder and the timer."""
@@ -403,7 +403,7 @@ class Kernel:
                 setattr(timer, name, getattr(k, name))
             timer.wake, timer.t_last = k.wake, k.t_last
             k.rt_n = k.miss_n = 0
-            k.miss_cap = max(0, 20 - len(timer.miss_times))
+            k.miss_cap = max(0, len(self._miss) - len(timer.miss_times))  # the C writes at most this many
 
     def run(self, k: int, k_end: int, catch_sigint: bool) -> tuple[int, int]:
         """Steps k .. k_end - 1 (see kernel.c escmrac_run): (code, ticks completed)."""

@@ -44,6 +44,10 @@ def _summary(values_s) -> dict:
 DEVICE_ADAPTERS = ("ThrustTubeAdapter",)
 
 
+#: How many miss times a timer keeps (the first ones; `statistics()['first_miss_times']`).
+FIRST_MISSES = 20
+
+
 class RealTimeTimer:
     """Paces `sleep_until(t)` calls to wall clock at `factor` × real time and keeps statistics.
 
@@ -114,7 +118,7 @@ class RealTimeTimer:
             self.misses += 1
             self.consecutive += 1
             self.max_consecutive = max(self.max_consecutive, self.consecutive)
-            if len(self.miss_times) < 20:
+            if len(self.miss_times) < FIRST_MISSES:
                 self.miss_times.append(t)
             self.jitter.append(late)
             if not self.catch_up:

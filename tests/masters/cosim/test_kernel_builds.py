@@ -56,3 +56,44 @@ def test_the_cache_key_is_the_source_flags_and_compiler(monkeypatch, tmp_path):
     monkeypatch.setattr(kernel, "compilers", lambda: [[*cc, "-O1"]])
     three, _ = kernel.compile_kernel(folder=tmp_path)
     assert len({one, two, three}) == 3 and all(p.is_file() for p in (one, two, three))
+
+
+def test_without_a_working_compiler_the_reason_is_kept_said_once_and_refused_for_kernel(
+    monkeypatch, tmp_path, capsys
+):
+    """docs/master.md ("Build and fallback"): no compiler worked, so the master steps in Python and
+    says so once per process, with the reason; ``loop="kernel"`` is refused with it. The compiler
+    here really fails (``false``); the cache is an empty folder of this test."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(kernel, "compilers", lambda: [["false"]])
+    monkeypatch.setattr(kernel, "_lib", None)
+    monkeypatch.setattr(kernel, "_why_not", None)
+    monkeypatch.setattr(kernel, "_told", False)
+    tries = []
+    compile_kernel = kernel.compile_kernel
+    monkeypatch.setattr(kernel, "compile_kernel", lambda *a: tries.append(a) or compile_kernel(*a))
+    assert kernel.choose("auto") is None and kernel.choose(None) is None
+    why = kernel.unavailable()
+    assert tries == [()] and why.startswith("false: ")  # tried once per process
+    err = capsys.readouterr().err.splitlines()
+    assert err == [f"escmrac: no C compiler worked, so the master steps in Python (slower): {why}"]
+    with pytest.raises(RuntimeError, match="the compiled stepping kernel is not available: false: "):
+        kernel.choose("kernel")
+    assert kernel.choose("python") is None
+
+
+def test_a_cached_kernel_that_does_not_load_is_the_reason(monkeypatch, tmp_path):
+    """A kernel-<key>.so in the cache that is no shared library (e.g. cut short): the master steps
+    in Python and names that file and the loader's error."""
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    monkeypatch.setattr(kernel, "compilers", lambda: [["cc"]])
+    key_path, _ = kernel.compile_kernel(folder=tmp_path / "probe") if shutil.which("cc") else (None, "")
+    if key_path is None:
+        pytest.skip("no system cc")
+    broken = kernel.cache_dir() / key_path.name
+    broken.parent.mkdir(parents=True)
+    broken.write_bytes(b"not a shared library")
+    monkeypatch.setattr(kernel, "_lib", None)
+    monkeypatch.setattr(kernel, "_why_not", None)
+    assert kernel.library() is None
+    assert kernel.unavailable().startswith(f"{broken}: ")

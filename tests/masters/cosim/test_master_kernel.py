@@ -195,6 +195,25 @@ def test_a_failure_is_the_same_error_with_the_same_partial_result(toy_fmus):
     assert errors[0].result.metadata["status"] == "failed"
 
 
+def test_an_fmi3_failure_is_named_by_its_fmi3_function_in_both_loops(built_native_ssp):
+    # k_e = 1e250 without the divergence guard: the contact force overflows and the native FMI 3.0
+    # ContactEnvironment refuses it in its doStep
+    errors = []
+    for loop in ("kernel", "python"):
+        with pytest.raises(SimulationError) as err:
+            run_ssp(
+                built_native_ssp[3],
+                "paper-simulation",
+                stop_time=2.0,
+                start_values={"ContactEnvironment.k_e": 1e250},
+                guard=False,
+                loop=loop,
+            )
+        errors.append(str(err.value))
+    assert errors[0] == errors[1]
+    assert "component ContactEnvironment: fmi3DoStep returned error at t = " in errors[0], errors[0]
+
+
 def test_kernel_paces_real_time_with_the_timer_statistics(toy_fmus):
     s = system(
         toy_fmus,
@@ -228,6 +247,10 @@ def test_a_default_clock_timer_is_paced_in_c_and_a_timer_on_another_clock_in_pyt
     timer.sleep_until = in_python.append  # Python's pacing: never called when C paces
     run_system(s, timer=timer, loop="kernel")
     assert in_python == [] and timer.statistics()["steps"] == 10
+    two_steps = system(toy_fmus, [("A", "ToyClock", {}, 1)], [], stop=0.1, step=0.05)
+    timer = RealTimeTimer()
+    run_system(two_steps, timer=timer, loop="kernel")
+    assert time.perf_counter() >= timer.target(0.1)  # it returns after the last step's deadline
     reads = []
 
     def clock():

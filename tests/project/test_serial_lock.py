@@ -12,7 +12,7 @@ pytest_plugins = ["pytester"]
 pytest.importorskip("xdist")
 
 BODY = """
-import os, time
+import glob, os, time
 import pytest
 
 LOG = {log!r}
@@ -23,12 +23,25 @@ def span(name):
     with open(LOG, "a") as f:
         f.write(f"{{name}} {{t0}} {{time.monotonic()}}\\n")
 
-# --dist loadgroup: worker one runs serial0, serial1, ordinary0-4; worker two serial2, ordinary5-7,
-# realtime. Both start with a serial test (the serial lock parts them), a serial test then runs
-# while the other worker has an ordinary one, and the realtime test comes while worker one still
-# has ordinary tests to run (it must wait for them).
+def both_workers_started():
+    # on a loaded machine one worker may start a second after the other: wait for it (each
+    # worker's first test is an ordinary one, which holds the lock shared: no deadlock)
+    open(f"{{LOG}}.{{os.environ['PYTEST_XDIST_WORKER']}}", "w").close()
+    deadline = time.monotonic() + 60
+    while len(glob.glob(LOG + ".gw*")) < 2 and time.monotonic() < deadline:
+        time.sleep(0.01)
+
+# --dist loadgroup, in file order: worker one runs ordinary0, serial0, serial1, ordinary1-4;
+# worker two ordinary5, serial2, ordinary6-7, realtime. After the start both want the serial
+# lock (it parts them), a serial test then runs while the other worker has an ordinary one, and
+# the realtime test comes while worker one still has ordinary tests to run (it must wait).
 one = pytest.mark.xdist_group("one")
 two = pytest.mark.xdist_group("two")
+
+@one
+def test_first_one():
+    both_workers_started()
+    span("ordinary0")
 
 @one
 @pytest.mark.serial
@@ -37,9 +50,14 @@ def test_serial_one(i):
     span(f"serial{{i}}")
 
 @one
-@pytest.mark.parametrize("i", range(5))
+@pytest.mark.parametrize("i", range(1, 5))
 def test_ordinary_one(i):
     span(f"ordinary{{i}}")
+
+@two
+def test_first_two():
+    both_workers_started()
+    span("ordinary5")
 
 @two
 @pytest.mark.serial
@@ -47,7 +65,7 @@ def test_serial_two():
     span("serial2")
 
 @two
-@pytest.mark.parametrize("i", range(5, 8))
+@pytest.mark.parametrize("i", range(6, 8))
 def test_ordinary_two(i):
     span(f"ordinary{{i}}")
 

@@ -94,9 +94,19 @@ def test_qmc_random_is_numpys_generator(tmp_path):
         ("sobol", 12, "qmc-1", "powers of two"),
         ("random", 4, "qmc-2", "must be one of escmrac-1, qmc-1"),
         ("halton", 4, "qmc-1", "must be one of 'random', 'latin-hypercube', 'sobol'"),
+        ("random", 0, None, "'count': must be an integer ≥ 1, got 0"),
+        ("random", 2.5, None, "'count': must be an integer ≥ 1, got 2.5"),
     ],
 )
 def test_bad_sampler_settings_name_the_key(tmp_path, method, count, sampler, fragment):
     with pytest.raises(ValueError, match=r"\[sample\]") as info:
         spec(tmp_path, method, count, 1, sampler)
     assert fragment in str(info.value), str(info.value)
+
+
+def test_one_point_is_a_sample_and_a_seed_is_a_whole_number_from_zero(tmp_path):
+    # docs/sweep.md: count = 2^m for Sobol' (1, 2, 4, ...): one point is a power of two (2^0)
+    assert len(spec(tmp_path, "sobol", 1, 0, "qmc-1").runs()) == 1
+    assert len(spec(tmp_path, "random", 1, 0, name="one.toml").runs()) == 1
+    with pytest.raises(ValueError, match=r"\[sample\] 'seed': must be an integer ≥ 0, got -1"):
+        spec(tmp_path, "random", 2, -1, name="minus.toml")

@@ -4,7 +4,9 @@ monolithic parameter table, run identity, and the metrics against independent fo
 from __future__ import annotations
 
 import math
+import re
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -35,6 +37,7 @@ HEAD = """
 engine = "monolithic"
 stop_time = 1.5
 """
+SAMPLE = '[sample]\nmethod = "random"\ncount = 2\nseed = 0\n[sample.ranges]\n'
 
 
 def test_grid_is_the_full_product_of_lists_and_ranges(tmp_path):
@@ -60,6 +63,14 @@ def test_grid_is_the_full_product_of_lists_and_ranges(tmp_path):
     for r in runs:
         assert len({r.values[f"EscMracController.g[{j}]"] for j in range(10)}) == 1
     assert len({r.run_id for r in runs}) == len(runs)
+    # an axis of one point; a log axis may start below 1 (the bounds need only be > 0)
+    edge = HEAD + '[grid]\n"ContactEnvironment.k_e" = { start = 1.0, stop = 2.0, num = 1 }\n'
+    edge += '"ContactEnvironment.d_e" = { start = 0.25, stop = 0.5, num = 2, scale = "log" }\n'
+    runs = load_spec(write(tmp_path, edge, "edge.toml")).runs()
+    assert [(r.values["ContactEnvironment.k_e"], r.values["ContactEnvironment.d_e"]) for r in runs] == [
+        (1.0, pytest.approx(0.25, rel=1e-12)),
+        (1.0, pytest.approx(0.5, rel=1e-12)),
+    ]
 
 
 def test_latin_hypercube_is_stratified_and_seeded(tmp_path):
@@ -115,13 +126,59 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
     assert all(0.2 <= r.values["ContactEnvironment.d_e"] <= 0.4 for r in runs)
     assert {r.stop_time for r in runs} == {1.0, 2.0}
     assert all(r.values["EscMracController.c[0]"] == 0.25 for r in runs)
-    assert spec.parameter_columns()[:1] == ["EscMracController.c[0]"]
+    # docs/sweep.md: the parameter columns as written (fixed, case, grid, sample), then the settings
+    assert spec.parameter_columns() == [
+        "EscMracController.c[0]",
+        "stop_time",
+        "EscMracController.mimo",
+        "ContactEnvironment.d_e",
+        "step_size",
+    ]
+    assert spec.count() == len(runs)
     # docs/sweep.md: numbered in the nesting order cases × grid points × samples (samples fastest)
     assert [r.index for r in runs] == list(range(12))
     assert [r.stop_time for r in runs] == [1.0] * 6 + [2.0] * 6
     assert [r.values["EscMracController.mimo"] for r in runs] == ([True] * 3 + [False] * 3) * 2
     d = [r.values["ContactEnvironment.d_e"] for r in runs]
     assert d[0:3] == d[3:6] == d[6:9] == d[9:12] and len(set(d[0:3])) == 3
+
+
+def test_a_namespace_takes_fmu_names_outside_the_port_contract():
+    # docs/sweep.md: cosim sets any parameter of the archive's FMUs; a Modelica FMU's dotted name
+    # (`body.m`) is no contract name, yet the namespace is built and only indexed names form arrays
+    ns = spec.Namespace(
+        {"Arm.body.m": "Real", "Arm.g[1]": "Real", "Arm.g[2]": "Real", "Arm.k": "Integer"}, "a.ssp"
+    )
+    assert [(v.name, v.type) for v in ns.resolve("Arm.g")] == [("Arm.g[1]", "Real"), ("Arm.g[2]", "Real")]
+    assert [(v.name, v.type) for v in ns.resolve("Arm.k")] == [("Arm.k", "Integer")]
+    with pytest.raises(KeyError, match="a.ssp cannot set 'Arm.body'"):
+        ns.resolve("Arm.body")
+
+
+def test_a_sample_range_may_be_a_setting_and_a_log_range_may_start_below_one(tmp_path):
+    # docs/sweep.md: settings are varied like parameters; scale = "log" is uniform in the logarithm
+    # (low > 0 is all it needs). escmrac-1 "random": default_rng(seed), one dimension after the other
+    body = SAMPLE + "stop_time = { low = 1.0, high = 2.0 }\n"
+    body += '"ContactEnvironment.k_e" = { low = 0.5, high = 2.0, scale = "log" }\n'
+    runs = load_spec(write(tmp_path, HEAD + body)).runs()
+    rng = np.random.default_rng(0)
+    u_stop, u_k = rng.random(2), rng.random(2)
+    assert [r.stop_time for r in runs] == pytest.approx(1.0 + u_stop, rel=1e-12)
+    assert [r.values["ContactEnvironment.k_e"] for r in runs] == pytest.approx(0.5 * 4.0**u_k, rel=1e-12)
+
+
+def test_the_windows_of_a_spec_and_their_defaults(tmp_path):
+    # docs/sweep.md: { start, stop } (start 0 and stop the run's end unless given), { last } or
+    # { last_fraction } in (0, 1]: the whole run is last_fraction = 1
+    body = (
+        "[metrics.windows]\nhead = { stop = 0.5 }\ntail = { start = 0.5 }\nwhole = { last_fraction = 1.0 }\n"
+    )
+    s = load_spec(write(tmp_path, HEAD + body))
+    assert s.metrics.windows == (
+        Window("head", start=0.0, stop=0.5),
+        Window("tail", start=0.5, stop=math.inf),
+        Window("whole", last_fraction=1.0),
+    )
 
 
 @pytest.mark.parametrize(
@@ -135,7 +192,77 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
         ('[grid]\n"ContactEnvironment.k_e" = []', "empty list"),
         ('[grid]\n"ContactEnvironment.k_e" = [1.0, 1.0]', "repeated value"),
         ('[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2 }', "'num': required key missing"),
-        ('[grid]\n"EscMracController.q" = [[1.0, 2.0]]', "needs 4 values"),
+        (
+            '[grid]\n"EscMracController.q" = [[1.0, 2.0]]',
+            "needs 4 values (EscMracController.q[1] ... EscMracController.q[4]), got 2",
+        ),
+        ('[grid]\n"ContactEnvironment.k_e" = [[1.0, 2.0]]', "a scalar parameter takes one value, got a list"),
+        ("[grid]\nstep_size = [1e-3, 0.0]", "'step_size': must be a finite number > 0, got 0.0"),
+        (
+            '[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2, num = 2.5 }',
+            "'ContactEnvironment.k_e.num': must be",
+        ),
+        *[
+            (
+                f'[grid]\n"ContactEnvironment.k_e" = {{ start = {a}, stop = {b}, num = 2, scale = "log" }}',
+                "needs start > 0",
+            )
+            for a, b in ((0.0, 1.0), (1.0, 0.0), (-1.0, 1.0))
+        ],
+        (
+            '[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2, num = 2, scale = "cubic" }',
+            "'ContactEnvironment.k_e.scale': must be",
+        ),
+        *[
+            (f'{SAMPLE}"ContactEnvironment.k_e" = {{ {rg} }}', fragment)
+            for rg, fragment in (
+                ("choices = []", "choices must be a non-empty list"),
+                ("low = 1.0, high = 1.0", "needs finite low < high"),
+                ("low = 1.0, high = inf", "needs finite low < high"),
+                ('low = 1.0, high = 2.0, scale = "cubic"', "'ContactEnvironment.k_e.scale': must be"),
+                ('low = 0.0, high = 2.0, scale = "log"', 'scale = "log" needs low > 0'),
+            )
+        ],
+        (
+            SAMPLE + '"Robot.k_e" = { low = 1.0, high = 2.0 }',
+            "[sample.ranges] 'Robot.k_e': no component 'Robot'",
+        ),
+        (SAMPLE + "algorithm = { low = 0.0, high = 1.0 }", "'algorithm': not a number: use choices"),
+        ("[metrics]\nwindows = {}", "'windows': must be a table of named windows"),
+        (
+            "[metrics]\nwindows = { tail = { last_fraction = 1.5 } }",
+            "'tail.last_fraction': must be in (0, 1]",
+        ),
+        (
+            "[metrics]\nwindows = { tail = { last_fraction = 0.0 } }",
+            "'tail.last_fraction': must be a finite number > 0",
+        ),
+        ("[metrics]\nwindows = { mid = { start = 1.0, stop = 1.0 } }", "'mid': needs start < stop"),
+        ("[metrics]\nsettling_tolerance = 0.0", "'settling_tolerance': must be a finite number > 0"),
+        (
+            '[parameters]\n"Plant.K_P[1,2]" = 1.0\n"Plant.K_P[1, 2]" = 2.0',
+            "'Plant.K_P[1, 2]': same parameter as 'Plant.K_P[1,2]'",
+        ),
+        (
+            SAMPLE.replace("[sample.ranges]\n", "ranges = {}\n"),
+            "'ranges': must be a non-empty table [sample.ranges]",
+        ),
+        ("[[case]]\n", "[case 1]: empty case"),
+        (
+            '[[case]]\n"ContactEnvironment.k_x" = 1.0',
+            "[case 1] 'ContactEnvironment.k_x': the monolithic engine",
+        ),
+        (
+            '[parameters]\n"ContactEnvironment.k_e" = 1.0\n[[case]]\n"ContactEnvironment.k_e" = 2.0',
+            "[case 1] 'ContactEnvironment.k_e': ContactEnvironment.k_e is also set in [parameters]",
+        ),
+        ('[[case]]\nalgorithm = "jacobi"', "[case 1] 'algorithm': only the cosim engine"),
+        ("[metrics]\ndiverged_threshold = -1.0", "'diverged_threshold': must be a finite number > 0"),
+        (
+            '[grid]\n"ContactEnvironment.k_e" = { start = 1, stop = 2, num = 73 }\n'
+            '"ContactEnvironment.d_e" = { start = 1, stop = 2, num = 137 }',
+            "the sweep has 10001 runs, more than --max-runs 10000",  # docs/sweep.md: the default 10 000
+        ),
         (
             '[parameters]\n"ContactEnvironment.k_e" = 1.0\n[grid]\n"ContactEnvironment.k_e" = [2.0]',
             "also set in [parameters]",
@@ -154,7 +281,7 @@ def test_random_samples_in_range_crossed_with_grid_and_cases(tmp_path):
         ("[extra]\nx = 1", "'extra': unknown key"),
         (
             '[[case]]\n"ContactEnvironment.k_e" = 1.0\n[[case]]\n"ContactEnvironment.k_e" = 1.0',
-            "identical parameters",
+            "runs 0 and 1 have identical parameters",
         ),
     ],
 )
@@ -174,6 +301,27 @@ def test_head_errors(tmp_path):
         ('[sweep]\nengine = "fast"\nstop_time = 1.0\n', "must be one of monolithic, cosim"),
         ('[sweep]\nengine = "cosim"\nstop_time = 1.0\n', "needs the base SSP archive"),
         ('[sweep]\nengine = "monolithic"\nstop_time = 0\n', "must be a finite number > 0"),
+        ('[sweep]\nengine = "monolithic"\nstop_time = true\n', "'stop_time': must be a number, got True"),
+        (
+            '[sweep]\nengine = "monolithic"\nstop_time = 1.0\nstep_size = -1e-3\n',
+            "'step_size': must be a finite",
+        ),
+        (
+            '[sweep]\nengine = "monolithic"\nstop_time = 1.0\nparameter_set = "siso"\n',
+            "a parameter set needs an SSP",
+        ),
+        (
+            '[sweep]\nengine = "monolithic"\nstop_time = 1.0\nparameter_set = 3\n',
+            "'parameter_set': must be a string",
+        ),
+        (
+            'parameters = 1\n[sweep]\nengine = "monolithic"\nstop_time = 1.0\n',
+            "'parameters': must be a table [parameters]",
+        ),
+        (
+            'case = 1\n[sweep]\nengine = "monolithic"\nstop_time = 1.0\n',
+            "'case': must be an array of tables [[case]]",
+        ),
         ('[sweep]\nengine = "monolithic"\nstop_time = 1.0\nssp = "nowhere.ssp"\n', "not found"),
         ("[sweep\n", "not valid TOML"),
     ]
@@ -226,6 +374,61 @@ def test_build_scenario_puts_each_value_where_the_fmu_would():
     assert np.allclose(np.delete(sc.controller.phi, 2), np.delete(expected, 2))
     with pytest.raises(ValueError, match="cannot set 'Plant.x_start"):
         build_scenario({"Plant.x_start[1]": 0.0}, 1.0, 1e-3)
+    # docs/sweep.md: phi[j] is used only with auto_phi = false; auto_phi = true given explicitly (with a
+    # phi and another ω) still designs φ at start (None) from the run's β, q, ω
+    given = {
+        "EscMracController.auto_phi": True,
+        "EscMracController.phi[2]": 0.1,
+        "EscMracController.omega[0]": 90.0,
+    }
+    assert build_scenario(given, 1.0, 1e-3).controller.phi is None
+
+
+OURS = {
+    c: c for c in ("ReferenceSignal", "ReferenceModel", "EscMracController", "Plant", "ContactEnvironment")
+}
+
+
+@pytest.mark.parametrize(
+    "components, fragment",
+    [
+        ({**OURS, "Plant": "PlantModelica"}, "has Plant (PlantModelica):"),
+        ({**OURS, "Plant": "UnilateralContactEnvironment"}, "has Plant (UnilateralContactEnvironment):"),
+        ({**OURS, "Logger": "Logger"}, "has Logger (Logger):"),
+        (
+            {k: v for k, v in OURS.items() if k != "ReferenceSignal"},
+            "has no others and lacks ReferenceSignal:",
+        ),
+    ],
+)
+def test_the_monolithic_engine_refuses_an_ssp_of_other_components(monkeypatch, components, fragment):
+    # docs/sweep.md: with ssp the archive must hold exactly our five components (the contact either
+    # environment FMU); the archive's reading is replaced, the check on its components is spec.py's
+    system = {"components": components, "parameters": {}, "values": {}}
+    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set: system)
+    with pytest.raises(ValueError) as info:
+        spec.ssp_namespace(Path("x.ssp"), "monolithic", None)
+    assert "the monolithic engine runs only our five components" in str(info.value)
+    assert str(info.value).endswith(f'x.ssp {fragment} use engine = "cosim"'), str(info.value)
+
+
+@pytest.mark.parametrize(
+    "model, contact", [("ContactEnvironment", "linear"), ("UnilateralContactEnvironment", "unilateral")]
+)
+def test_the_monolithic_engine_takes_our_components_and_the_archives_values(monkeypatch, model, contact):
+    values = {"ContactEnvironment.k_e": 3.0, "EscMracController.q[2]": 0.1}
+    system = {"components": {**OURS, "ContactEnvironment": model}, "parameters": {}, "values": values}
+    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set: system)
+    ns, base, got = spec.ssp_namespace(Path("x.ssp"), "monolithic", None)
+    assert (base, got) == (values, contact)
+    assert ("ContactEnvironment.depth_scale" in ns.variables) == (contact == "unilateral")
+    # a depth_scale bound in the archive: the unilateral model's, no equivalent for the linear one
+    values["ContactEnvironment.depth_scale"] = 3e-3
+    if contact == "unilateral":
+        assert spec.ssp_namespace(Path("x.ssp"), "monolithic", None)[1] == values
+    else:
+        with pytest.raises(ValueError, match="'ContactEnvironment.depth_scale' of x.ssp has no monolithic"):
+            spec.ssp_namespace(Path("x.ssp"), "monolithic", None)
 
 
 def test_run_id_depends_on_every_input_only(tmp_path):
@@ -248,6 +451,47 @@ def test_run_id_depends_on_every_input_only(tmp_path):
     f_text = HEAD + "[parameters]\n" + "".join(f'"EscMracController.g[{j}]" = 1e8\n' for j in range(10))
     f = load_spec(write(tmp_path, f_text, "f.toml")).runs()[0]
     assert e.run_id == f.run_id
+    assert all(re.fullmatch(r"[0-9a-f]{16}", r.run_id) for r in (a, c, d, e))  # "the first 16 hex digits"
+    # cosim: the algorithm determines the row (the archive's reading replaced: any name is Real)
+    (tmp_path / "x.ssp").write_bytes(b"an archive")
+    ns = spec.Namespace({"C.k": "Real"}, "x.ssp")
+    text = '[sweep]\nssp = "x.ssp"\nstop_time = 1.0\n[grid]\nalgorithm = ["gauss-seidel", "jacobi"]\n'
+    cosim = load_spec(
+        write(tmp_path, text, "g.toml"), lambda path, engine, parameter_set: (ns, {}, "linear")
+    ).runs()
+    assert len({r.run_id for r in cosim}) == 2
+    # and the archive (its sha256): the same spec on other bytes is another run
+    (tmp_path / "y.ssp").write_bytes(b"another archive")
+    other = load_spec(
+        write(tmp_path, text.replace("x.ssp", "y.ssp"), "g2.toml"), lambda *args: (ns, {}, "linear")
+    )
+    assert other.ssp_bytes == b"another archive"
+    assert {r.run_id for r in other.runs()}.isdisjoint(r.run_id for r in cosim)
+
+
+def test_an_array_of_one_element_named_without_its_index_takes_a_list_of_one_value(tmp_path):
+    # docs/sweep.md: an array name without index, a list gives the elements in order (an FMU's x[1]
+    # alone; the archive's reading replaced)
+    (tmp_path / "x.ssp").write_bytes(b"an archive")
+    ns = spec.Namespace({"C.x[1]": "Real"}, "x.ssp")
+    text = '[sweep]\nssp = "x.ssp"\nstop_time = 1.0\n[parameters]\n"C.x" = [3.0]\n'
+    (run,) = load_spec(write(tmp_path, text), lambda path, engine, parameter_set: (ns, {}, "linear")).runs()
+    assert run.values == {"C.x[1]": 3.0}
+
+
+def test_an_integer_parameter_takes_whole_numbers_only(tmp_path):
+    # docs/sweep.md: seeds of a stochastic component are an axis, "an Integer parameter of its FMU"
+    # (the archive's reading replaced); 2.0 is the whole number 2, 1.5 is refused
+    (tmp_path / "x.ssp").write_bytes(b"an archive")
+    ns = spec.Namespace({"C.seed": "Integer"}, "x.ssp")
+    text = '[sweep]\nssp = "x.ssp"\nstop_time = 1.0\n[grid]\n"C.seed" = [1, 2.0, 3]\n'
+    runs = load_spec(write(tmp_path, text), lambda path, engine, parameter_set: (ns, {}, "linear")).runs()
+    assert [r.values["C.seed"] for r in runs] == [1, 2, 3]
+    with pytest.raises(ValueError, match=r"\[grid\] 'C.seed': is Integer, got 1.5"):
+        load_spec(
+            write(tmp_path, text.replace("3]", "1.5]")),
+            lambda path, engine, parameter_set: (ns, {}, "linear"),
+        )
 
 
 def test_metrics_match_independent_formulas():
@@ -276,6 +520,7 @@ def test_metrics_match_independent_formulas():
     assert out["settling_time"] == pytest.approx(math.ceil(t_settle / 1e-3) * 1e-3, abs=1.1e-3)
     assert out["final_J"] == cost[-1]
     assert out["u_rms_1"] == pytest.approx(np.sqrt(np.mean(u[:, 0] ** 2)))
+    assert out["u_rms_2"] == pytest.approx(np.sqrt(np.mean(u[:, 1] ** 2)), rel=1e-12)
     assert out["u_peak"] == np.max(np.abs(u))
     assert out["diverged"] is False and "_why" not in out
     state[1500, 2] = np.nan
@@ -284,6 +529,16 @@ def test_metrics_match_independent_formulas():
     state[1500, 2] = 0.05
     bad = ms.evaluate(t, state, ref, u, cost)
     assert bad["diverged"] is True and "exceeds diverged_threshold" in bad["_why"]
+    # "peak |e| > diverged_threshold": |e| at the threshold (a power of two, exact) is no divergence,
+    # and the message names the first sample beyond it
+    ref = np.zeros((n, 4))
+    state = ref.copy()
+    state[1000, 0] = 2.0**-7
+    ms = MetricSettings(windows=(Window("all"),), diverged_threshold=2.0**-7)
+    assert ms.evaluate(t, state, ref, u, cost)["diverged"] is False
+    state[1500, 0] = 2.0**-6
+    bad = ms.evaluate(t, state, ref, u, cost)
+    assert bad["diverged"] is True and bad["_why"].endswith("at t = 1.5 s"), bad["_why"]
 
 
 def test_the_example_spec_is_valid(tmp_path, built_native_ssp):
@@ -312,11 +567,16 @@ def test_the_documented_defaults_of_a_spec(tmp_path):
     assert s.name == "my-sweep"
     (run,) = s.runs()
     assert run.step_size == 1e-3 and run.stop_time == 1.5
+    assert run.contact == "linear"  # monolithic without an archive: the paper's system, its linear contact
     cols = s.metrics.columns()
     for w in ("all", "late"):
         for stat in ("rms", "peak"):
             assert {f"{stat}_e1_{w}", f"{stat}_e2_{w}", f"{stat}_e_{w}"} <= set(cols), cols
     assert {"settling_time", "final_J", "u_rms_1", "u_rms_2", "u_peak", "diverged"} <= set(cols)
+    # no [metrics] and an empty one are the same settings: the example's 1e-4 m and 1e-2 m
+    documented = "[metrics]\nsettling_tolerance = 1e-4\ndiverged_threshold = 1e-2\n"
+    assert s.metrics == load_spec(write(tmp_path, HEAD + documented, "documented.toml")).metrics
+    assert s.metrics == load_spec(write(tmp_path, HEAD + "[metrics]\n", "empty.toml")).metrics
     # the late window is the last quarter: e1 = 1 mm there and 0 before, so its RMS is 1 mm exactly,
     # and the whole run's is 1 mm * sqrt(share of samples in the last quarter)
     n = 2001
@@ -346,3 +606,65 @@ def test_settling_time_is_nan_when_never_settled_and_last_fraction_is_the_tail()
     state[t >= 0.5 - 1e-12, 0] = 0.0  # within the tolerance from t = 0.5 s on
     out = ms.evaluate(t, state, ref, np.zeros((n - 1, 2)), np.zeros(n - 1))
     assert out["settling_time"] == pytest.approx(0.5, abs=1e-12)
+
+
+def test_a_window_holds_the_samples_at_its_edges_and_settled_is_within_or_at_the_tolerance():
+    """docs/sweep.md: a window [start, stop] holds the samples t_k with start ≤ t_k ≤ stop (its
+    edges too) and no other; settling_time is the first t_k after which |e| ≤ settling_tolerance."""
+    t = np.arange(11) / 8  # 0, 0.125, ..., 1.25 s: exact binary fractions, so t_k = 0.25 and 0.5 exactly
+    ref = np.zeros((11, 4))
+    state = ref.copy()
+    state[4, 0] = 3e-3  # e1 peaks inside the window at its stop, t = 0.5
+    state[8, 0] = 5e-3  # and higher outside it, t = 1.0
+    state[2, 2] = 2e-3  # e2 only at the window's start, t = 0.25
+    ms = MetricSettings(windows=(Window("mid", start=0.25, stop=0.5),))
+    out = ms.evaluate(t, state, ref, np.zeros((10, 2)), np.zeros(10))
+    assert (out["peak_e1_mid"], out["peak_e2_mid"]) == (3e-3, 2e-3)
+    assert out["rms_e1_mid"] == pytest.approx(3e-3 / math.sqrt(3), rel=1e-12)  # t = 0.25, 0.375, 0.5
+    # |e| equal to the tolerance (a power of two: its norm is exact) from t = 0.75 on is settled
+    tolerance = 2.0**-10
+    state = ref.copy()
+    state[:, 0] = np.where(t >= 0.75, tolerance, 1e-2)
+    out = MetricSettings(windows=(Window("all"),), settling_tolerance=tolerance).evaluate(
+        t, state, ref, np.zeros((10, 2)), np.zeros(10)
+    )
+    assert out["settling_time"] == 0.75
+    out = MetricSettings(windows=(Window("all"),)).evaluate(t, ref, ref, np.zeros((10, 2)), np.zeros(10))
+    assert out["settling_time"] == 0.0  # within the tolerance throughout: settled from the first sample
+
+
+def test_the_run_count_of_a_spec_without_cases_or_samples(tmp_path):
+    """docs/sweep.md: the runs are cases × grid points × samples (a missing factor counts as one)."""
+    plain = load_spec(
+        write(tmp_path, HEAD + '[grid]\n"EscMracController.mimo" = [true, false]\n', "plain.toml")
+    )
+    assert plain.count() == 2 == len(plain.runs())  # no cases, no samples: one each
+
+
+def test_a_repeated_run_is_refused_naming_both_runs_and_the_first_four_parameters(tmp_path):
+    """docs/sweep.md: a spec that would repeat a run is refused (the message shows the run's
+    parameters, the first four, then "...")."""
+    case = '[[case]]\n"ContactEnvironment.k_e" = 1.0\n"ContactEnvironment.d_e" = 0.5\n'
+    with pytest.raises(
+        ValueError,
+        match=r"runs 1 and 2 have identical parameters \(ContactEnvironment.k_e=1.0, "
+        r"ContactEnvironment.d_e=0.5, stop_time=1.5, step_size=0.001\); a sweep must not repeat",
+    ):
+        load_spec(
+            write(tmp_path, HEAD + '[[case]]\n"ContactEnvironment.k_e" = 2.0\n' + case + case, "four.toml")
+        )
+    five = case + '"EscMracController.mimo" = false\n'
+    with pytest.raises(
+        ValueError,
+        match=r"runs 0 and 1 have identical parameters \(ContactEnvironment.k_e=1.0, "
+        r"ContactEnvironment.d_e=0.5, EscMracController.mimo=False, stop_time=1.5, \.\.\.\)",
+    ):
+        load_spec(write(tmp_path, HEAD + five + five, "five.toml"))
+
+
+def test_max_runs_refuses_a_sweep_of_more_runs_only(tmp_path):
+    """docs/sweep.md: --max-runs N refuses a sweep of more than N runs (N runs are run)."""
+    path = write(tmp_path, HEAD + '[grid]\n"ContactEnvironment.k_e" = [1.0, 2.0, 3.0]\n')
+    assert len(load_spec(path, max_runs=3).runs()) == 3
+    with pytest.raises(ValueError, match="the sweep has 3 runs, more than --max-runs 2; pass --max-runs 3"):
+        load_spec(path, max_runs=2)

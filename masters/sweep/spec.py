@@ -365,6 +365,7 @@ class MetricSettings:
         e = base_metrics.position_errors(state, ref_state)
         finite = bool(np.all(np.isfinite(state)) and np.all(np.isfinite(ref_state)))
         norm = np.linalg.norm(e, axis=1)
+        squares = e**2
         out: dict = {}
         t_end = float(time[-1])
         with np.errstate(invalid="ignore", over="ignore"):
@@ -375,11 +376,10 @@ class MetricSettings:
                     raise ValueError(
                         f"metrics window {w.name!r} [{start}, {stop}] s holds no sample of the run"
                     )
-                if "rms" in self.compute:
-                    for label, cols in (("e1", [0]), ("e2", [1]), ("e", [0, 1])):
-                        out[f"rms_{label}_{w.name}"] = base_metrics.rms_error(
-                            time, e[:, cols], start=start - 1e-12, stop=stop + 1e-12
-                        )
+                if "rms" in self.compute:  # base_metrics.rms_error's sums, the squares taken once
+                    sq = squares[sel]
+                    for label, terms in (("e1", sq[:, 0]), ("e2", sq[:, 1]), ("e", sq[:, 0] + sq[:, 1])):
+                        out[f"rms_{label}_{w.name}"] = float(np.sqrt(np.mean(terms)))
                 if "peak" in self.compute:
                     out[f"peak_e1_{w.name}"] = float(np.max(np.abs(e[sel, 0])))
                     out[f"peak_e2_{w.name}"] = float(np.max(np.abs(e[sel, 1])))

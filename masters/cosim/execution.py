@@ -774,7 +774,6 @@ class Execution:
                     py_timer.sleep_until(t)
             if k >= n_steps:
                 break
-        stopped(inner.finish(n_steps, catch), n_steps)  # the kernel waits for the last deadline it paces
 
     def _step_gauss_seidel(self, k: int, t: float) -> None:
         if self._units is not None:

@@ -44,7 +44,6 @@ from ..errors import SimulationError
 from ..structure import fmi_types
 from . import algorithm as alg
 from .realtime import FIRST_MISSES, RealTimeTimer
-from .stepping import DONE
 
 SOURCE = Path(__file__).with_name("kernel.c")
 FLAGS = ("-O2", "-shared", "-fPIC", "-std=c11", "-ffp-contract=off", "-fno-fast-math")
@@ -375,7 +374,8 @@ class Kernel:
         return type(timer) is RealTimeTimer and timer.clock is time.perf_counter
 
     def pace_with(self, timer) -> None:
-        """Pace in C with a started `RealTimeTimer`'s settings and state (synced back by `drain`)."""
+        """Pace in C with a started `RealTimeTimer`'s settings and state (synced back by `drain`).
+        A run(k, k_end) waits for tick k_end's deadline before it returns: the last step's too."""
         self.timer = timer
         k = self.k
         k.rt, k.catch_up, k.max_consecutive_misses = 1, timer.catch_up, timer.max_consecutive_misses
@@ -422,14 +422,6 @@ class Kernel:
         plan = self.ex.ordered_plans[k.fail_slave]
         fmi = 3 if getattr(plan.slave, "fmi_version", 2) == 3 else 2
         self.ex.fail(plan.slave, FUNCTIONS[fmi][k.fail_fn], k.fail_status, k.fail_time)
-
-    def finish(self, n_steps: int, catch_sigint: bool) -> int:
-        """The last step's deadline when pacing (the Python loop waits for it too): a code."""
-        if self.timer is None:
-            return DONE
-        code, _ = self.run(n_steps, n_steps, catch_sigint)
-        self.drain()
-        return code
 
 
 def _fn_addr(fn) -> int:

@@ -44,9 +44,6 @@ class InnerLoop(Protocol):
     def raise_failure(self) -> None:
         """Raise the `SimulationError` of the FAILED code."""
 
-    def finish(self, n_steps: int, catch_sigint: bool) -> int:
-        """After the last step (the kernel waits for its deadline): a code."""
-
 
 class PythonSteps:
     """The inner loop in Python: `Execution.advance`, then the recorder and the guards observe
@@ -87,9 +84,6 @@ class PythonSteps:
 
     def raise_failure(self) -> None:  # pragma: no cover - a failing step raises in run()
         raise AssertionError("the Python inner loop raises failures where they happen")
-
-    def finish(self, n_steps: int, catch_sigint: bool) -> int:
-        return DONE
 
 
 def owns_sigint(intr=None) -> bool:

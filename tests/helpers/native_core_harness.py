@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from escmrac.controllers.escmrac import EscMracSettings
-from escmrac.fmus.hil.protocol import REASONS
+from escmrac.fmus.hil.protocol import REASONS  # the order of the C counters' rejected[] (hil_constants.h)
 from escmrac.fmus.toolchain import compilers
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -199,9 +199,6 @@ class HilState(ctypes.Structure):
         ("status", ctypes.c_uint32),
         ("rejected", ctypes.c_uint32),
     ]
-
-
-# the C counters' rejected[] is indexed in this order (src/hil_constants.h is generated from it)
 
 
 class HilCounters(ctypes.Structure):

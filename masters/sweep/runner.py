@@ -117,7 +117,9 @@ def simulate_run(run: Run, ssp_bytes: bytes | None = None, systems: "SystemCache
     )
     if not res.complete:
         raise RuntimeError(f"the co-simulation stopped early: {res.metadata.get('error')}")
-    col = lambda names: np.column_stack([np.asarray(res[n], float) for n in names])  # noqa: E731
+    # (N+1, k) as the transpose of one (k, N+1) copy: the recorder's rows copied whole (a
+    # column_stack interleaves them, several times slower)
+    col = lambda names: np.array([res[n] for n in names], float).T  # noqa: E731
     return {
         "time": np.asarray(res.time, float),
         "state": col(STATE_OUTPUTS),

@@ -33,7 +33,6 @@ from pathlib import Path
 import numpy as np
 
 from ..cosim.algorithm import ALGORITHMS, GAUSS_SEIDEL  # one definition: the master's
-from ..results import metrics as base_metrics
 from ..structure.fmi_types import FMI3_TYPES
 
 ENGINES = ("monolithic", "cosim")
@@ -362,27 +361,40 @@ class MetricSettings:
     def evaluate(self, time, state, ref_state, u, cost) -> dict:
         """The metric columns of one run (NaN where a value is undefined, e.g. never settled)."""
         time = np.asarray(time, float)
-        e = base_metrics.position_errors(state, ref_state)
+        state, ref_state = np.asarray(state, float), np.asarray(ref_state, float)
+        # e1, e2 and |e|² as results.metrics.position_errors and np.linalg.norm give them (the same
+        # operations, so the same bits), without the (N, 2) copies
+        e1 = state[:, 0] - ref_state[:, 0]
+        e2 = state[:, 2] - ref_state[:, 2]
+        with np.errstate(over="ignore"):  # an overflowing error reads inf (see the end)
+            sq1, sq2 = e1 * e1, e2 * e2
+            sq = sq1 + sq2
+        norm = np.sqrt(sq)
         finite = bool(np.all(np.isfinite(state)) and np.all(np.isfinite(ref_state)))
-        norm = np.linalg.norm(e, axis=1)
-        squares = e**2
+        # a window of sorted times is a slice (a view), else a mask (the same samples)
+        in_order = bool(np.all(time[1:] >= time[:-1]))  # (False with a NaN)
         out: dict = {}
         t_end = float(time[-1])
         with np.errstate(invalid="ignore", over="ignore"):
             for w in self.windows:
                 start, stop = w.bounds(t_end)
-                sel = (time >= start - 1e-12) & (time <= stop + 1e-12)
-                if not np.any(sel):
+                if in_order:
+                    i0 = int(np.searchsorted(time, start - 1e-12, side="left"))
+                    sel = slice(i0, max(i0, int(np.searchsorted(time, stop + 1e-12, side="right"))))
+                    empty = sel.start == sel.stop
+                else:
+                    sel = (time >= start - 1e-12) & (time <= stop + 1e-12)
+                    empty = not np.any(sel)
+                if empty:
                     raise ValueError(
                         f"metrics window {w.name!r} [{start}, {stop}] s holds no sample of the run"
                     )
-                if "rms" in self.compute:  # base_metrics.rms_error's sums, the squares taken once
-                    sq = squares[sel]
-                    for label, terms in (("e1", sq[:, 0]), ("e2", sq[:, 1]), ("e", sq[:, 0] + sq[:, 1])):
-                        out[f"rms_{label}_{w.name}"] = float(np.sqrt(np.mean(terms)))
+                if "rms" in self.compute:  # results.metrics.rms_error's sums, the squares taken once
+                    for label, terms in (("e1", sq1), ("e2", sq2), ("e", sq)):
+                        out[f"rms_{label}_{w.name}"] = float(np.sqrt(np.mean(terms[sel])))
                 if "peak" in self.compute:
-                    out[f"peak_e1_{w.name}"] = float(np.max(np.abs(e[sel, 0])))
-                    out[f"peak_e2_{w.name}"] = float(np.max(np.abs(e[sel, 1])))
+                    out[f"peak_e1_{w.name}"] = float(np.max(np.abs(e1[sel])))
+                    out[f"peak_e2_{w.name}"] = float(np.max(np.abs(e2[sel])))
                     out[f"peak_e_{w.name}"] = float(np.max(norm[sel]))
             if "settling_time" in self.compute:
                 outside = np.flatnonzero(~(norm <= self.settling_tolerance))
@@ -482,7 +494,14 @@ class SweepSpec:
 
     @property
     def ssp_sha256(self) -> str | None:
-        return hashlib.sha256(self.ssp_bytes).hexdigest() if self.ssp_bytes is not None else None
+        # hashed once per bytes object: every run carries it (1 MB hashed per run was ~2 ms)
+        data = self.ssp_bytes
+        if data is None:
+            return None
+        cached = self.__dict__.get("_sha256_of")
+        if cached is None or cached[0] is not data:
+            cached = self.__dict__["_sha256_of"] = (data, hashlib.sha256(data).hexdigest())
+        return cached[1]
 
     def parameter_columns(self) -> list[str]:
         """Spec-level names shown as table columns: fixed, case, grid, sample; then settings."""

@@ -203,15 +203,22 @@ static void listValues(const ModelInstance *comp, Causality causality, char *buf
     if (used >= size) buf[size - 1] = '\0';
 }
 
+/* The Real outputs' value references in order, from config.h, -1 last: checked after every
+ * step, so the check does not walk the whole variable table (a fifth of a controller's step). */
+#define REAL_OUTPUT_CAUSALITY_OUTPUT(vr) vr,
+#define REAL_OUTPUT_CAUSALITY_INPUT(vr)
+#define REAL_OUTPUT_CAUSALITY_PARAMETER(vr)
+#define ROW_REAL_OUTPUT(vr, name, causality, member, start) REAL_OUTPUT_##causality(vr)
+#define ROW_OTHER(vr, name, causality, member, start)
+static const int realOutputs[] = {MODEL_VARIABLES(ROW_REAL_OUTPUT, ROW_OTHER, ROW_OTHER, ROW_OTHER) - 1};
+
 /* Error if a Real output is not finite (never returned with OK): names it and what made it. */
 static Status checkOutputs(ModelInstance *comp, const char *where) {
-    int vr;
-    for (vr = 0; vr < N_VARIABLES; vr++) {
-        const VariableInfo *v = &modelVariables[vr];
-        double x;
+    const int *vr;
+    for (vr = realOutputs; *vr >= 0; vr++) {
+        const VariableInfo *v = &modelVariables[*vr];
+        double x = *VALUE(comp, *vr, double);
         char inputs[400], parameters[400];
-        if (v->type != TYPE_REAL || v->causality != CAUSALITY_OUTPUT) continue;
-        x = *(const double *)((const char *)&comp->data + v->offset);
         if (isfinite(x)) continue;
         listValues(comp, CAUSALITY_INPUT, inputs, sizeof inputs);
         listValues(comp, CAUSALITY_PARAMETER, parameters, sizeof parameters);

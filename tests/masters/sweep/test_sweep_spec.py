@@ -541,6 +541,28 @@ def test_metrics_match_independent_formulas():
     assert bad["diverged"] is True and bad["_why"].endswith("at t = 1.5 s"), bad["_why"]
 
 
+def test_metric_windows_take_the_same_samples_on_times_that_do_not_increase():
+    # evaluate slices a window of sorted times and masks any other: both are the samples
+    # start - 1e-12 <= t_k <= stop + 1e-12 (times out of order: a trace pasted from two runs)
+    rng = np.random.default_rng(1)
+    n = 2001
+    ref = np.zeros((n, 4))
+    state = rng.normal(size=(n, 4)) * 1e-3
+    u, cost = np.zeros((n - 1, 2)), np.zeros(n - 1)
+    ms = MetricSettings(windows=(Window("mid", start=0.5, stop=1.0), Window("late", last=0.25)))
+    back = np.arange(n) * 1e-3
+    back[[400, 700]] = back[[700, 400]]  # one sample inside the window, one before it, swapped
+    for t in (np.arange(n) * 1e-3, back):
+        out = ms.evaluate(t, state, ref, u, cost)
+        for name, start, stop in (("mid", 0.5, 1.0), ("late", t[-1] - 0.25, t[-1])):
+            sel = (t >= start - 1e-12) & (t <= stop + 1e-12)
+            assert out[f"rms_e1_{name}"] == pytest.approx(np.sqrt(np.mean(state[sel, 0] ** 2)), rel=1e-12)
+            assert out[f"peak_e2_{name}"] == np.max(np.abs(state[sel, 2]))
+            assert out[f"peak_e_{name}"] == pytest.approx(
+                np.max(np.hypot(state[sel, 0], state[sel, 2])), rel=1e-12
+            )
+
+
 def test_the_example_spec_is_valid(tmp_path, built_native_ssp):
     from sweep_helpers import example_spec
 

@@ -344,9 +344,11 @@ def _payload(name: str | None) -> SspPayload | None:
 def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None = None) -> list[dict]:
     """The Dask task: the rows of several runs, one after the other on this worker's loaded system.
 
-    With ``topic``, each row of a chunk of several runs is also sent to the client as a Dask event
-    as soon as it is made (`Worker.log_event`): if the worker dies in the middle of the chunk, the
-    runs it finished are kept and only the others are rerun."""
+    With ``topic``, the rows of a chunk of several runs are also sent to the client as Dask events
+    (`Worker.log_event`) while it runs, those finished since the last event at most every
+    `REPORT_SECONDS`: if the worker dies in the middle of the chunk, the runs it finished before
+    its last event are kept and only the others are rerun. (An event per row cost the scheduler
+    and the client, which share the workers' cores on one machine, a fifth of a 2-worker sweep.)"""
     try:
         plugin = _payload(payload)
     except Exception as exc:  # any failure becomes the runs' rows
@@ -367,19 +369,26 @@ def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None
         systems = plugin.systems = SystemCache()
         keep_large_allocations()
     rows = []
-    for run in runs:
+    sent, last = 0, time.monotonic()
+    for i, run in enumerate(runs):
         rows.append(execute_run(run, data, systems))
-        if len(runs) > 1 and topic is not None:  # the client keeps it should this worker die
-            _report(topic, rows[-1])
+        more = i + 1 < len(runs)  # (the last rows come with the result)
+        if topic is not None and more and time.monotonic() - last >= REPORT_SECONDS:
+            _report(topic, rows[sent:])  # the client keeps them should this worker die
+            sent, last = len(rows), time.monotonic()
     return rows
 
 
-def _report(topic: str, row: dict) -> None:
+#: A chunk's finished rows go to the client at most this often [s] while it runs (`execute_chunk`).
+REPORT_SECONDS = 0.1
+
+
+def _report(topic: str, rows: list[dict]) -> None:
     from distributed import get_worker  # start-up time (dask)
 
     try:
-        get_worker().log_event(topic, row)
-    except ValueError:  # not in a worker (a chunk run in the client): the result carries the row
+        get_worker().log_event(topic, rows)
+    except ValueError:  # not in a worker (a chunk run in the client): the result carries the rows
         pass
 
 
@@ -799,9 +808,9 @@ def _run_batch(
     threads = {"n": 1, "at": -math.inf}
     pace = {"runs": 0, "seconds": 0.0}  # wall time of the runs reported so far
     reported: set[str] = set()  # run_ids recorded by this batch (a row may come twice: event, result)
-    early: deque = deque()  # rows of unfinished chunks, sent as Dask events (appended by Dask's thread)
+    early: deque = deque()  # rows of unfinished chunks, sent as Dask events (added by Dask's thread)
     topic = f"escmrac-rows-{uuid.uuid4().hex[:12]}"
-    client.subscribe_topic(topic, lambda event: early.append(event[1]))
+    client.subscribe_topic(topic, lambda event: early.extend(event[1]))  # (a list of rows)
 
     def take(row: dict) -> None:
         if row["run_id"] in reported:

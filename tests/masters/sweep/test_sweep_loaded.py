@@ -272,8 +272,8 @@ def test_chunk_sizes_follow_the_run_time(monkeypatch):
 @pytest.mark.slow
 def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, built_native_ssp, monkeypatch):
     """A run in the middle of a chunk kills its worker: the runs of that chunk it had finished are
-    kept (their rows came as Dask events); only the others run again, alone (quarantine), and only
-    the killing run ends "killed"."""
+    kept (their rows came as Dask events, at most every REPORT_SECONDS); only the others run again,
+    alone (quarantine), and only the killing run ends "killed"."""
     import distributed
 
     submitted = []
@@ -289,7 +289,8 @@ def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, bui
     cases = "".join(f'[[case]]\n"ContactEnvironment.k_e" = {1.0 + i / 10}\n' for i in range(45))
     cases += '[[case]]\n"ContactEnvironment.k_e" = 9.0\nfault_injection = "exit"\n'
     cases += "".join(f'[[case]]\n"ContactEnvironment.k_e" = {9.5 + i / 10}\n' for i in range(15))
-    spec = load_spec(spec_file(tmp_path, built_native_ssp[2], cases, stop=0.5))
+    # runs of 60 s (≥ 30 ms each): the five before the killing one outlast REPORT_SECONDS
+    spec = load_spec(spec_file(tmp_path, built_native_ssp[2], cases, stop=60.0))
     result = run_sweep(spec, output=tmp_path / "out", workers=2, chunk_size=10)
     assert result.counts == {"ok": 60, "killed": 1}
     rows = {r["index"]: r for r in read_table(tmp_path / "out" / "results.csv")}
@@ -298,8 +299,8 @@ def test_a_lost_worker_costs_only_the_unfinished_runs_of_its_chunk(tmp_path, bui
     reran = [runs[0] for kind, runs in submitted if kind == "rerun"]
     assert killing == list(range(40, 50)), killing
     # 45..49 had not run: rerun. Of 40..44, which finished, those whose rows had arrived are kept
-    # (not rerun); the last rows sent before the worker died may have been in flight (Dask sends
-    # events every few ms; longer when the machine is loaded): those runs are rerun.
+    # (not rerun); the rows finished since the last event, or still in flight when the worker died
+    # (Dask sends events every few ms; longer when the machine is loaded), are rerun.
     kept = set(killing) - set(reran)
     assert {45, 46, 47, 48, 49} <= set(reran), reran
     assert kept and kept <= {40, 41, 42, 43, 44}, (kept, reran)

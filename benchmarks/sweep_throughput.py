@@ -174,7 +174,8 @@ def main(argv=None) -> int:
         ):
             print(f"{label:28s}: {rate:8.2f} runs/s  {1e3 / rate:8.1f} ms/run  {target}")
         print(
-            f"native: all sweeps 1 worker {', '.join(f'{t:.2f}' for t in times[1])} s, kernel "
+            f"native: all sweeps 1 worker {', '.join(f'{t:.2f}' for t in times[1])} s, 2 workers "
+            f"{', '.join(f'{t:.2f}' for t in times[2])} s, kernel "
             f"{', '.join(f'{t:.2f}' for t in times['kernel'])} s"
         )
         print(

@@ -44,6 +44,7 @@ import math
 import os
 import re
 import signal
+import statistics
 import sys
 import tempfile
 import threading
@@ -781,6 +782,8 @@ def run_sweep(
 CHUNK_SECONDS = 0.15
 #: The most runs in one task (so that a lost worker costs at most this many reruns).
 MAX_CHUNK = 64
+#: How many of the last runs' wall times set the chunk size (their median).
+PACE_RUNS = 64
 
 
 def _run_batch(
@@ -790,7 +793,7 @@ def _run_batch(
     the rows of each chunk as it reports.
 
     The first tasks hold one run each; then a chunk holds as many runs as last about
-    `CHUNK_SECONDS` by the mean wall time of the runs so far (at most `MAX_CHUNK`, and at most its
+    `CHUNK_SECONDS` by the median wall time of the last runs (at most `MAX_CHUNK`, and at most its
     share of the runs left, so that every worker has work until the end); ``fixed_chunk`` fixes it.
     Rows also come as Dask events while a chunk runs (`execute_chunk`): when a chunk sees
     KilledWorker, only its runs whose rows did not arrive are returned as suspects (when `alone`,
@@ -806,7 +809,9 @@ def _run_batch(
     ac = as_completed()
 
     threads = {"n": 1, "at": -math.inf}
-    pace = {"runs": 0, "seconds": 0.0}  # wall time of the runs reported so far
+    # wall times of the last runs reported: their median, so that a worker's first run (which
+    # loads the system, ~10 runs' time) does not keep the first chunks small
+    pace: deque = deque(maxlen=PACE_RUNS)
     reported: set[str] = set()  # run_ids recorded by this batch (a row may come twice: event, result)
     early: deque = deque()  # rows of unfinished chunks, sent as Dask events (added by Dask's thread)
     topic = f"escmrac-rows-{uuid.uuid4().hex[:12]}"
@@ -819,17 +824,16 @@ def _run_batch(
         record(row)
         wall = row.get("wall_time")
         if isinstance(wall, float) and math.isfinite(wall):
-            pace["runs"] += 1
-            pace["seconds"] += wall
+            pace.append(wall)
 
     def chunk_size() -> int:
         if alone:
             return 1
         if fixed_chunk:  # fixed by the caller
             return fixed_chunk
-        if not pace["runs"]:
+        if not pace:
             return 1
-        per_run = max(pace["seconds"] / pace["runs"], 1e-6)
+        per_run = max(statistics.median(pace), 1e-6)
         share = math.ceil(len(pending) / (limit_per_thread * threads["n"]))
         return max(1, min(math.ceil(CHUNK_SECONDS / per_run), share, MAX_CHUNK))
 

@@ -1,6 +1,6 @@
 """Sweep throughput of the cosim engine on loaded systems, against the kernel-only floor (issue 19).
 
-    python benchmarks/sweep_throughput.py [--runs 48] [--python-runs 8] [--monolithic-runs 4] [--repeats 2]
+    python benchmarks/sweep_throughput.py [--runs 48] [--python-runs 8] [--monolithic-runs 4] [--repeats 5]
 
 All figures are measured in this one invocation, side by side, on runs of 20 s at 1 ms:
 
@@ -17,6 +17,9 @@ All figures are measured in this one invocation, side by side, on runs of 20 s a
     python_ratio_to_kernel        against the kernel-only loop on the Python FMUs     target ≥ 0.8
     monolithic_runs_per_s_per_core  the numpy loop's sweep (engine = "monolithic"), for comparison
     speedup_2_workers             native sweep on 2 workers (one core each) / on 1    target ≥ 1.85
+    kernel_speedup_2_processes    the kernel-only loop of the same runs split over 2 processes (a
+                                  core each, no Dask) / in 1: what the machine's two cores give
+                                  this work, the ceiling of the figure above
 
 The machine has 2 cores; the client and the scheduler share them with the workers, so other load
 (see the load average printed before and after) lowers every figure. The best of ``--repeats``
@@ -30,10 +33,12 @@ from __future__ import annotations
 import argparse
 import io
 import json
+import multiprocessing
 import os
 import sys
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import sweep_scaling  # benchmarks/: its spec and cluster
@@ -103,6 +108,23 @@ def _kernel_loop(spec, runs) -> float:
     return wall
 
 
+def _pinned_kernel_loop(spec_path: Path, core: int, part: int, parts: int) -> float:
+    """In a pool process: the kernel-only loop of every `parts`-th run of the spec, pinned to `core`."""
+    os.sched_setaffinity(0, {core})
+    spec = load_spec(spec_path)
+    return _kernel_loop(spec, spec.runs()[part::parts])
+
+
+def kernel_speedup(spec, pool) -> tuple[float, float]:
+    """(one process, two in parallel) wall times of the kernel-only loop of the spec's runs, each
+    process pinned to a core of its own: what two cores give this work with no Dask at all (the
+    ceiling of `speedup_2_workers`)."""
+    cores = sorted(os.sched_getaffinity(0))
+    one = pool.submit(_pinned_kernel_loop, spec.path, cores[0], 0, 1).result()
+    halves = [pool.submit(_pinned_kernel_loop, spec.path, cores[i % len(cores)], i, 2) for i in range(2)]
+    return one, max(f.result() for f in halves)
+
+
 def main(argv=None) -> int:
     import logging
 
@@ -111,7 +133,7 @@ def main(argv=None) -> int:
     p.add_argument("--runs", type=int, default=48, help="native runs (even, ≥ 48 for the issue's figure)")
     p.add_argument("--python-runs", type=int, default=8)
     p.add_argument("--monolithic-runs", type=int, default=4)
-    p.add_argument("--repeats", type=int, default=2, help="interleaved repeats of the native figures")
+    p.add_argument("--repeats", type=int, default=5, help="interleaved repeats of the native figures")
     p.add_argument("--python-repeats", type=int, default=2, help="the same for the Python FMU figures")
     p.add_argument("--stop-time", type=float, default=20.0, help="s per run (the issue's figures: 20)")
     args = p.parse_args(argv)
@@ -142,12 +164,16 @@ def main(argv=None) -> int:
             f"best of {args.repeats}"
         )
         clusters = {w: Cluster(w) for w in (1, 2)}
-        times: dict[str, list[float]] = {"kernel": [], 1: [], 2: []}
+        pool = ProcessPoolExecutor(2, mp_context=multiprocessing.get_context("spawn"))
+        times: dict[str, list[float]] = {"kernel": [], 1: [], 2: [], "one": [], "two": []}
         try:
             for rep in range(args.repeats):  # interleaved: a burst of other load hits all alike
                 times["kernel"].append(kernel_loop(native))
                 for w, cl in clusters.items():
                     times[w].append(cl.sweep(native, tmp / f"native-{w}-{rep}"))
+                one, two = kernel_speedup(native, pool)
+                times["one"].append(one)
+                times["two"].append(two)
             python_kernel, python_sweep = [], []
             for rep in range(args.python_repeats):
                 python_kernel.append(kernel_loop(python))
@@ -155,6 +181,7 @@ def main(argv=None) -> int:
             python_kernel, python_sweep = min(python_kernel), min(python_sweep)
             mono_sweep = clusters[1].sweep(mono, tmp / "monolithic")
         finally:
+            pool.shutdown()
             for cl in clusters.values():
                 cl.close()
         best = {k: min(v) for k, v in times.items()}
@@ -182,7 +209,11 @@ def main(argv=None) -> int:
             f"ratio to the kernel: native {native_rate / kernel_rate:.3f} (target ≥ 0.7), Python "
             f"{python_rate / python_kernel_rate:.3f} (target ≥ 0.8)"
         )
-        print(f"speedup 1 -> 2 workers: {speedup:.3f} (target ≥ 1.85)")
+        ceiling = best["one"] / best["two"]
+        print(
+            f"speedup 1 -> 2 workers: {speedup:.3f} (target ≥ 1.85); the kernel-only loop in 2 processes "
+            f"(a core each, no Dask) against 1: {ceiling:.3f}"
+        )
         print(f"load average before/after: {load0:.2f}/{load1:.2f} (above ~1 other jobs share the 2 cores)")
         print(
             json.dumps(
@@ -194,6 +225,7 @@ def main(argv=None) -> int:
                     "python_ratio_to_kernel": round(python_rate / python_kernel_rate, 4),
                     "monolithic_runs_per_s_per_core": round(mono_rate, 4),
                     "speedup_2_workers": round(speedup, 4),
+                    "kernel_speedup_2_processes": round(ceiling, 4),
                     "runs": {"native": n, "python": len(python.runs()), "monolithic": len(mono.runs())},
                     "stop_time": args.stop_time,
                     "step_size": STEP,

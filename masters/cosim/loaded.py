@@ -47,7 +47,10 @@ class LoadedSystem:
         algorithm: str = alg.GAUSS_SEIDEL,
         step_size: float | None = None,
         loop: str | None = None,
+        check: bool = True,
     ):
+        """``check=False`` skips the master's check of the system (`check_system`): only for an
+        archive whose very bytes passed it already (a sweep's workers: `SweepSpec.ssp_checked`)."""
         from ..structure import reader as ssp  # start-up time (lxml)
 
         self.path = os.path.abspath(os.fspath(path))
@@ -60,7 +63,7 @@ class LoadedSystem:
         try:
             # held open: a parameter may name a data file inside the extracted archive
             system = self._stack.enter_context(ssp.open_system(path, parameter_set))
-            problems = ssp.check_system(system)
+            problems = ssp.check_system(system) if check else []
             if problems:
                 raise ValueError(f"{path}: " + "; ".join(problems))
             self.system = system

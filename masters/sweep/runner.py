@@ -136,9 +136,10 @@ class SystemCache:
     loaded at its first run, reused for the next ones, the least recently used closed beyond
     ``limit``."""
 
-    def __init__(self, limit: int = 4, record: list[str] | None = None):
+    def __init__(self, limit: int = 4, record: list[str] | None = None, checked: frozenset = frozenset()):
         self.limit = limit
         self.record = list(RECORD if record is None else record)  # what every run records
+        self.checked = checked  # SHA-256 of archives checked by the client: not checked again here
         self._systems: dict[tuple, object] = {}  # insertion order = least recently used first
         self._dir: str | None = None
 
@@ -159,7 +160,7 @@ class SystemCache:
                 part = path.with_name(f".{path.name}.{threading.get_ident()}")
                 part.write_bytes(ssp_bytes)
                 os.replace(part, path)
-            system = LoadedSystem(path, parameter_set, record=self.record)
+            system = LoadedSystem(path, parameter_set, record=self.record, check=sha256 not in self.checked)
         self._systems[key] = system
         while len(self._systems) > self.limit:
             self._systems.pop(next(iter(self._systems))).close()
@@ -282,13 +283,19 @@ class SspPayload(WorkerPlugin):
     the worker that holds the data (locality), and scattered data dies with its worker.
     """
 
-    def __init__(self, name: str, data: bytes):
+    def __init__(self, name: str, data: bytes, checked_sha256: str | None = None):
         self.name = name
         self.data = data
+        self.checked = frozenset([checked_sha256] if checked_sha256 else [])  # `SweepSpec.ssp_checked`
         self.systems = None
 
+    @classmethod
+    def of(cls, spec, name: str) -> "SspPayload":
+        """The payload of a cosim sweep's archive (checked when the spec was read, if it was)."""
+        return cls(name, spec.ssp_bytes, spec.ssp_sha256 if spec.ssp_checked else None)
+
     def setup(self, worker):  # WorkerPlugin hook; the bytes arrive with the plugin
-        self.systems = SystemCache()
+        self.systems = SystemCache(checked=self.checked)
         keep_large_allocations()
         # The FMUs' warnings (a controller's alarms, two per diverging run) stay out of the
         # terminal: each run's row says how it ended, and an error keeps the FMU's last messages.
@@ -299,7 +306,7 @@ class SspPayload(WorkerPlugin):
             self.systems.close()
 
     def __getstate__(self):  # the loaded systems stay in their worker process
-        return {"name": self.name, "data": self.data, "systems": None}
+        return {"name": self.name, "data": self.data, "checked": self.checked, "systems": None}
 
 
 #: glibc mallopt parameters (malloc.h) and the values a sweep worker sets
@@ -367,7 +374,7 @@ def execute_chunk(runs: list[Run], payload: str | None = None, topic: str | None
         ]
     data, systems = (None, None) if plugin is None else (plugin.data, plugin.systems)
     if plugin is not None and systems is None:  # (a plugin whose setup did not run here)
-        systems = plugin.systems = SystemCache()
+        systems = plugin.systems = SystemCache(checked=plugin.checked)
         keep_large_allocations()
     rows = []
     sent, last = 0, time.monotonic()
@@ -745,7 +752,7 @@ def run_sweep(
         progress = Progress(len(todo), stream)
         if spec.engine == "cosim":
             ssp_ref = f"escmrac-ssp-{spec.ssp_sha256[:16]}-{uuid.uuid4().hex[:8]}"
-            client.register_plugin(SspPayload(ssp_ref, spec.ssp_bytes), name=ssp_ref)
+            client.register_plugin(SspPayload.of(spec, ssp_ref), name=ssp_ref)
 
         def record(row):
             table.add(row)

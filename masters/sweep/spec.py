@@ -234,7 +234,7 @@ def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
     CONTACT_MODELS), and its parameter values are mapped through MONOLITHIC_TABLE (a value the
     table cannot map is refused, naming it).
     """
-    system = _open_system(path, parameter_set)
+    system = _open_system(path, parameter_set, check=engine == "cosim")
     if engine == "cosim":
         return Namespace(system["parameters"], f"the SSP archive {path.name}"), {}, "linear"
     comps = system["components"]
@@ -263,18 +263,22 @@ def ssp_namespace(path: Path, engine: str, parameter_set: str | None):
     return monolithic_namespace(contact), base, contact
 
 
-def _open_system(path: Path, parameter_set: str | None) -> dict:
+def _open_system(path: Path, parameter_set: str | None, check: bool = False) -> dict:
     """{components: {name: model identifier}, parameters: {Comp.var: type}, values: {Comp.var: value}}.
 
     Settable names are the FMUs' parameters (causality "parameter"); values are those the SSP
-    binds (inline bindings and the chosen parameter set), as the master would apply them.
+    binds (inline bindings and the chosen parameter set), as the master would apply them. With
+    ``check``, the system must also pass the master's check (`check_system`, as `LoadedSystem`).
     """
     from fmpy import read_model_description  # only a spec with an SSP base reads FMUs (start-up time)
 
-    from ..structure.reader import open_system  # as fmpy: lxml and the SSP reader
+    from ..structure.reader import check_system, open_system  # as fmpy: lxml and the SSP reader
 
     out = {"components": {}, "parameters": {}, "values": {}}
     with open_system(path, parameter_set) as system:
+        problems = check_system(system) if check else []
+        if problems:
+            raise ValueError("; ".join(problems))
         for name, comp in system.components.items():
             try:
                 md = read_model_description(str(comp.fmu_path))
@@ -489,6 +493,9 @@ class SweepSpec:
     metrics: MetricSettings
     namespace: Namespace
     ssp_bytes: bytes | None = field(default=None, repr=False)
+    #: the archive of ``ssp_bytes`` passed the master's check when the spec was read: a sweep's
+    #: workers load it without checking it again (`LoadedSystem(check=False)`)
+    ssp_checked: bool = False
     ssp_base: dict = field(default_factory=dict)  # monolithic: parameter values from the SSP
     contact: str = "linear"  # monolithic: the contact model (CONTACT_MODELS)
 
@@ -922,6 +929,8 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
             namespace, base, contact = (namespace_for_ssp or ssp_namespace)(ssp, engine, parameter_set)
         except ValueError as exc:
             raise w.error("sweep", "ssp", str(exc)) from None
+        if hashlib.sha256(ssp.read_bytes()).digest() != hashlib.sha256(ssp_bytes).digest():
+            raise w.error("sweep", "ssp", f"{ssp} changed while the spec was read: read it again")
     else:
         namespace = monolithic_namespace()
 
@@ -1032,6 +1041,7 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
         metrics=metric_settings,
         namespace=namespace,
         ssp_bytes=ssp_bytes,
+        ssp_checked=ssp is not None and engine == "cosim" and namespace_for_ssp is None,
         ssp_base=base,
         contact=contact,
     )

@@ -4,6 +4,7 @@ finite range is "diverged" with the quantity and the time; runs go to the worker
 
 from __future__ import annotations
 
+import pickle
 import subprocess
 import sys
 import textwrap
@@ -327,7 +328,7 @@ def test_a_worker_keeps_at_most_4_loaded_systems_closing_the_least_recently_used
     opened, closed = [], []
 
     class Stub:
-        def __init__(self, path, parameter_set, record=None):
+        def __init__(self, path, parameter_set, record=None, check=True):
             self.name = parameter_set
             opened.append(parameter_set)
 
@@ -350,6 +351,49 @@ def test_a_worker_keeps_at_most_4_loaded_systems_closing_the_least_recently_used
     finally:
         systems.close()
     assert sorted(closed) == sorted("ABCDEB")  # every one closed at the end
+
+
+def test_the_spec_checks_the_archive_once_and_the_workers_do_not_check_it_again(
+    tmp_path, built_native_ssp, monkeypatch
+):
+    """A cosim spec's archive must pass the master's check when the spec is read (a broken one is
+    refused there, with the check's words); a worker then loads those bytes without checking them
+    again (`SystemCache(checked=...)` -> `LoadedSystem(check=False)`), and checks any other."""
+    from types import SimpleNamespace
+
+    from cli_runs import repack
+
+    from escmrac.masters.cosim import loaded
+
+    old = 'startElement="ContactEnvironment" startConnector="fe2"'
+    broken = repack(
+        built_native_ssp[2],
+        tmp_path / "broken.ssp",
+        edit=lambda t: t.replace(old, 'startElement="ContactEnvironment" startConnector="fe3"'),
+    )
+    with pytest.raises(ValueError, match="declares no connector 'fe3'"):
+        load_spec(spec_file(tmp_path, broken, "", name="broken.toml"))
+    spec = load_spec(spec_file(tmp_path, built_native_ssp[2], ""))
+    assert spec.ssp_checked
+    payload = pickle.loads(pickle.dumps(runner.SspPayload.of(spec, "p")))  # as it reaches a worker
+    assert payload.checked == {spec.ssp_sha256}  # its setup makes SystemCache(checked=payload.checked)
+    checks = []
+
+    class Stub:
+        def __init__(self, path, parameter_set, record=None, check=True):
+            checks.append(check)
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(loaded, "LoadedSystem", Stub)
+    systems = SystemCache(checked=frozenset([spec.ssp_sha256]))
+    try:
+        for sha in (spec.ssp_sha256, "cd" * 32):
+            systems.get(SimpleNamespace(ssp_sha256=sha, parameter_set=None), b"archive")
+    finally:
+        systems.close()
+    assert checks == [False, True]
 
 
 @pytest.mark.slow

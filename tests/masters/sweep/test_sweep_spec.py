@@ -405,7 +405,7 @@ def test_the_monolithic_engine_refuses_an_ssp_of_other_components(monkeypatch, c
     # docs/sweep.md: with ssp the archive must hold exactly our five components (the contact either
     # environment FMU); the archive's reading is replaced, the check on its components is spec.py's
     system = {"components": components, "parameters": {}, "values": {}}
-    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set: system)
+    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set, check=False: system)
     with pytest.raises(ValueError) as info:
         spec.ssp_namespace(Path("x.ssp"), "monolithic", None)
     assert "the monolithic engine runs only our five components" in str(info.value)
@@ -418,7 +418,7 @@ def test_the_monolithic_engine_refuses_an_ssp_of_other_components(monkeypatch, c
 def test_the_monolithic_engine_takes_our_components_and_the_archives_values(monkeypatch, model, contact):
     values = {"ContactEnvironment.k_e": 3.0, "EscMracController.q[2]": 0.1}
     system = {"components": {**OURS, "ContactEnvironment": model}, "parameters": {}, "values": values}
-    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set: system)
+    monkeypatch.setattr(spec, "_open_system", lambda path, parameter_set, check=False: system)
     ns, base, got = spec.ssp_namespace(Path("x.ssp"), "monolithic", None)
     assert (base, got) == (values, contact)
     assert ("ContactEnvironment.depth_scale" in ns.variables) == (contact == "unilateral")

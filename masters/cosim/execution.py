@@ -1126,8 +1126,12 @@ class Execution:
 
 
 def _same_values(a: tuple, b: tuple) -> bool:
-    """Two `Slave.snapshot` results equal, NaN equal to NaN."""
-    return len(a) == len(b) and all(np.array_equal(x, y, equal_nan=True) for x, y in zip(a, b))
+    """Two `Slave.snapshot` results equal, NaN equal to NaN (the same bytes first: the usual case,
+    ~20 times faster than array_equal on these small arrays; -0.0 and NaN payloads then decide)."""
+    return len(a) == len(b) and all(
+        (x.shape == y.shape and x.tobytes() == y.tobytes()) or np.array_equal(x, y, equal_nan=True)
+        for x, y in zip(a, b)
+    )
 
 
 @dataclass

@@ -184,7 +184,8 @@ class EscMracController:
             a_hat = np.clip(a_hat, -self.a_hat_max, self.a_hat_max)
         z1, z2 = z_signals(self._beta_f, e, (acc1, acc2))  # (9)
         v = regressor((x1, v1, x2, v2), (z1, z2))  # regressors of (6)
-        u = self._select @ ((a_hat + dither) * v)  # (8); SISO: coupling rows are zero
+        with np.errstate(over="ignore", invalid="ignore"):  # a non-finite u is held below (bit 4)
+            u = self._select @ ((a_hat + dither) * v)  # (8); SISO: coupling rows are zero
         if self._has_pd:
             u = u + self.pd(e)
         if not math.isfinite(u[0] + u[1]):

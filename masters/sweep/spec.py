@@ -113,6 +113,7 @@ MONOLITHIC_TABLE = {
     "EscMracController.d": ("controller.d", "Real", (10,), 0),
     "EscMracController.phi": ("controller.phi", "Real", (10,), 0),  # used only if auto_phi = false
     "EscMracController.auto_phi": ("controller.auto_phi", "Boolean", (), 0),
+    "EscMracController.distinct_loops": ("controller.distinct_loops", "Boolean", (), 0),
     "EscMracController.a_hat_start": ("controller.a_hat_start", "Real", (10,), 0),
     "EscMracController.beta": ("controller.beta", "Real", (8,), 0),
     "EscMracController.q": ("controller.q", "Real", (4,), 1),

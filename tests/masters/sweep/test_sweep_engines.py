@@ -50,6 +50,7 @@ def rows(tmp_path, engine, ssp, parameter_set, grid):
             1,
         ),
         ("built_ssp_unilateral", "paper-simulation", '"ContactEnvironment.depth_scale" = [1e-3, 3e-3]\n', 2),
+        ("built_ssp", "paper-simulation", '"EscMracController.distinct_loops" = [true]\n', 1),
     ],
 )
 def test_monolithic_rows_equal_cosim_rows(tmp_path, request, system, parameter_set, grid, n_runs):

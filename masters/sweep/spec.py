@@ -21,6 +21,7 @@ Every problem is reported as one ValueError naming the file, the key and what is
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import itertools
 import json
@@ -500,16 +501,10 @@ class SweepSpec:
     ssp_base: dict = field(default_factory=dict)  # monolithic: parameter values from the SSP
     contact: str = "linear"  # monolithic: the contact model (CONTACT_MODELS)
 
-    @property
+    @functools.cached_property
     def ssp_sha256(self) -> str | None:
-        # hashed once per bytes object: every run carries it (1 MB hashed per run was ~2 ms)
-        data = self.ssp_bytes
-        if data is None:
-            return None
-        cached = self.__dict__.get("_sha256_of")
-        if cached is None or cached[0] is not data:
-            cached = self.__dict__["_sha256_of"] = (data, hashlib.sha256(data).hexdigest())
-        return cached[1]
+        # once: every run carries it (1 MB hashed per run was ~2 ms); ssp_bytes is set only by load_spec
+        return hashlib.sha256(self.ssp_bytes).hexdigest() if self.ssp_bytes is not None else None
 
     def parameter_columns(self) -> list[str]:
         """Spec-level names shown as table columns: fixed, case, grid, sample; then settings."""
@@ -930,7 +925,7 @@ def load_spec(path, namespace_for_ssp=None, max_runs: int | None = DEFAULT_MAX_R
             namespace, base, contact = (namespace_for_ssp or ssp_namespace)(ssp, engine, parameter_set)
         except ValueError as exc:
             raise w.error("sweep", "ssp", str(exc)) from None
-        if hashlib.sha256(ssp.read_bytes()).digest() != hashlib.sha256(ssp_bytes).digest():
+        if ssp.read_bytes() != ssp_bytes:  # what was read and checked is what the workers get
             raise w.error("sweep", "ssp", f"{ssp} changed while the spec was read: read it again")
     else:
         namespace = monolithic_namespace()

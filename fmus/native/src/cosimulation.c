@@ -204,7 +204,7 @@ static void listValues(const ModelInstance *comp, Causality causality, char *buf
 }
 
 /* The Real outputs' value references in order, from config.h, -1 last: checked after every
- * step, so the check does not walk the whole variable table (a fifth of a controller's step). */
+ * step, so the check does not walk the whole variable table (that walk was 6 % of a sweep run). */
 #define REAL_OUTPUT_CAUSALITY_OUTPUT(vr) vr,
 #define REAL_OUTPUT_CAUSALITY_INPUT(vr)
 #define REAL_OUTPUT_CAUSALITY_PARAMETER(vr)

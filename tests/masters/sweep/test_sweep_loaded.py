@@ -222,7 +222,8 @@ def test_a_sweep_sends_chunks_and_each_worker_keeps_its_loaded_system(
 
 def test_chunk_sizes_follow_the_run_time(monkeypatch):
     """A fake client: the first tasks hold one run; then chunks last about CHUNK_SECONDS, and never
-    take more than their share of what is left."""
+    take more than their share of what is left. The first run took 50 runs' time (a worker's
+    set-up): the median of the last runs, not their mean, sets the size, so chunks still reach it."""
     import distributed
 
     from escmrac.masters.sweep.spec import Run
@@ -234,7 +235,10 @@ def test_chunk_sizes_follow_the_run_time(monkeypatch):
             self.key, self.runs = f"k{len(sizes)}", runs
 
         def result(self):
-            return [{"run_id": r.run_id, "status": "ok", "wall_time": 0.01} for r in self.runs]
+            return [
+                {"run_id": r.run_id, "status": "ok", "wall_time": 0.5 if r.index == 0 else 0.01}
+                for r in self.runs
+            ]
 
         def release(self):
             pass
@@ -268,6 +272,31 @@ def test_chunk_sizes_follow_the_run_time(monkeypatch):
     assert runner._run_batch(Client(), runs, None, rows.append, limit_per_thread=2) == []
     assert sorted(r["run_id"] for r in rows) == sorted(str(i) for i in range(100))
     assert sizes[:2] == [1, 1] and max(sizes) == 15 and sizes[-1] < 15  # 0.15 s of 0.01 s runs
+
+
+def test_a_chunk_sends_its_finished_rows_at_most_every_report_seconds(monkeypatch):
+    """execute_chunk: while a chunk runs, the rows finished since the last event go as one event
+    once REPORT_SECONDS have passed; the last rows only with the result. A fake clock: each run
+    takes 1/16 s, so with 0.1 s an event holds two rows."""
+    from types import SimpleNamespace
+
+    now = [0.0]
+    events = []
+
+    def run(r, data, systems):
+        now[0] += 0.0625
+        return {"run_id": str(r)}
+
+    monkeypatch.setattr(runner, "time", SimpleNamespace(monotonic=lambda: now[0]))
+    monkeypatch.setattr(runner, "execute_run", run)
+    monkeypatch.setattr(runner, "_report", lambda topic, rows: events.append([x["run_id"] for x in rows]))
+    rows = runner.execute_chunk(list(range(10)), None, "topic")
+    assert [r["run_id"] for r in rows] == [str(i) for i in range(10)]
+    assert runner.REPORT_SECONDS == 0.1
+    # 8 and 9 are due at 9's end, but 9 is the last run: both come with the result
+    assert events == [["0", "1"], ["2", "3"], ["4", "5"], ["6", "7"]]
+    events.clear()
+    assert runner.execute_chunk(list(range(10)), None, None) and events == []  # no topic, no events
 
 
 @pytest.mark.slow

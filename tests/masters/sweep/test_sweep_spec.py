@@ -469,6 +469,20 @@ def test_run_id_depends_on_every_input_only(tmp_path):
     assert {r.run_id for r in other.runs()}.isdisjoint(r.run_id for r in cosim)
 
 
+def test_an_archive_that_changes_while_the_spec_is_read_is_refused(tmp_path):
+    # the workers get the bytes read first; the archive the check read must be those bytes
+    (tmp_path / "x.ssp").write_bytes(b"an archive")
+    ns = spec.Namespace({"C.k": "Real"}, "x.ssp")
+
+    def reading_while_it_changes(path, engine, parameter_set):
+        path.write_bytes(b"another archive")
+        return ns, {}, "linear"
+
+    text = '[sweep]\nssp = "x.ssp"\nstop_time = 1.0\n[grid]\n"C.k" = [1.0, 2.0]\n'
+    with pytest.raises(ValueError, match="changed while the spec was read"):
+        load_spec(write(tmp_path, text), reading_while_it_changes)
+
+
 def test_an_array_of_one_element_named_without_its_index_takes_a_list_of_one_value(tmp_path):
     # docs/sweep.md: an array name without index, a list gives the elements in order (an FMU's x[1]
     # alone; the archive's reading replaced)
